@@ -1,0 +1,1 @@
+"""Speed measurements behind ``tsigl bench``; each returns a JSON-ready dict of figures and ratios."""

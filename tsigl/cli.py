@@ -1,0 +1,73 @@
+"""The ``tsigl`` command: benchmarks, experiments, training and evaluation as subcommands.
+
+User mistakes (bad names, shapes, values, missing files) raise ``ValueError``/``FileNotFoundError``
+deep inside; :func:`main` turns them into one line on stderr and exit code 2, with no traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+import typer
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="Theoretically stable in-grasp learning.")
+bench_app = typer.Typer(no_args_is_help=True, help="Speed measurements, reported as ratios to a baseline.")
+app.add_typer(bench_app, name="bench")
+
+
+class UserError(Exception):
+    """An error caused by the user's input; printed as one line."""
+
+
+def _emit(result: dict, as_json: bool) -> None:
+    if as_json:
+        typer.echo(json.dumps(result))
+    else:
+        for k, v in result.items():
+            typer.echo(f"{k:>28}: {v}")
+
+
+def _positive(name: str, value: int) -> int:
+    if value < 1:
+        raise UserError(f"--{name} must be a positive integer, got {value}")
+    return value
+
+
+@bench_app.command("physics")
+def bench_physics(
+    envs: int = typer.Option(96, help="Number of parallel environments."),
+    steps: int = typer.Option(200, help="Physics steps per environment per repeat."),
+    threads: int = typer.Option(0, help="Threads (0: all cores)."),
+    repeats: int = typer.Option(3, help="Repeats; the best is reported."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Batched simulator vs mujoco.rollout on the same scene and states (target ratio >= 0.8)."""
+    from tsigl.bench import physics
+
+    _positive("envs", envs), _positive("steps", steps), _positive("repeats", repeats)
+    _emit(physics.run(n_envs=envs, nstep=steps, threads=threads or None, repeats=repeats), as_json)
+
+
+@app.command("demo")
+def demo() -> None:
+    """The main job with sensible defaults: what the project can do so far, printed as a short report."""
+    from tsigl.demo import run_demo
+
+    run_demo()
+
+
+def main() -> None:
+    try:
+        app()
+    except (UserError, ValueError, FileNotFoundError, KeyError) as e:
+        msg = e.args[0] if e.args else str(e)
+        typer.echo(f"error: {msg}", err=True)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,153 @@
+"""Build the torque-controlled, fully actuated Shadow Hand from the gymnasium-robotics MJCF.
+
+The model files stay inside the installed ``gymnasium-robotics`` wheel (their LICENSE.md lives there
+too); this module loads them with :class:`mujoco.MjSpec` and edits them in memory:
+
+* the 20 position actuators and all fixed (coupling) tendons are deleted;
+* one ``motor`` per hand joint is added (22 in all), with the original force ranges as torque limits;
+* the wrist joints are removed, so the palm is welded to the forearm;
+* the 1 mm ``robot0:V_*`` boxes that keep collisions on (a bug of the original file, SPEC §8) are made
+  non-colliding;
+* the contact settings under which a fingertip grasp holds (elliptic cone, impratio, noslip, finger
+  gravity compensation; SPEC §8) are applied, each from a documented :class:`HandConfig` field.
+
+In this model the palm faces +z, so gravity "away from the palm" is +9.81 z.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from tsigl.hand import constants as C
+
+#: Direction the palm faces (palm -> grasped object), world frame.
+PALM_NORMAL = np.array([0.0, 0.0, 1.0])
+
+
+def assets_dir() -> Path:
+    """Folder of the Shadow Hand MJCF inside the installed gymnasium-robotics package."""
+    spec = importlib.util.find_spec("gymnasium_robotics")
+    if spec is None or spec.origin is None:
+        raise RuntimeError("gymnasium-robotics is not installed; run `make test` or `pip install -e .`")
+    path = Path(spec.origin).parent / "envs" / "assets" / "hand"
+    if not (path / "robot.xml").exists():
+        raise RuntimeError(f"Shadow Hand model not found at {path}; gymnasium-robotics layout changed?")
+    return path
+
+
+@dataclass(frozen=True)
+class HandConfig:
+    """Physics settings of the hand model. Defaults are the settings measured to hold a grasp (SPEC §8)."""
+
+    gravity: tuple[float, float, float] = (0.0, 0.0, 9.81)
+    """World gravity (m/s²). +z points away from the palm; (0, 0, 0) gives zero gravity."""
+    timestep: float = 0.002
+    """Physics step (s); the original model's 2 ms."""
+    iterations: int = 20
+    """Constraint solver iterations (the original model's 20)."""
+    cone: str = "elliptic"
+    """Friction cone, "elliptic" or "pyramidal". Pyramidal (the original) drops a 50 g grasp in 2.4 s."""
+    impratio: float = 100.0
+    """Frictional-to-normal impedance ratio; 100 stops most fingertip slip (original: 1)."""
+    noslip_iterations: int = 10
+    """Noslip post-solver iterations; 10 removes the residual creep (costs ~40 % speed). 0 turns it off."""
+    finger_gravcomp: bool = True
+    """Compensate gravity on the finger links (gravcomp = 1), as a torque-controlled hand's firmware does."""
+    fix_thumb_collision_bug: bool = True
+    """Disable collisions of the ``robot0:V_*`` geoms; ``V_thbase`` sits inside the palm and makes THJ4 chatter."""
+    integrator: str = "Euler"
+    """MuJoCo integrator name: "Euler", "implicitfast" or "implicit" (RK4 cannot be split into step1/step2)."""
+    tip_condim: int = 4
+    """Contact dimensionality of the distal geoms (4: with torsional friction; 3 measured worse)."""
+
+    def __post_init__(self) -> None:
+        if len(self.gravity) != 3 or not all(math.isfinite(g) for g in self.gravity):
+            raise ValueError(f"gravity must be 3 finite numbers, got {self.gravity}")
+        if not (self.timestep > 0 and math.isfinite(self.timestep)):
+            raise ValueError(f"timestep must be positive, got {self.timestep}")
+        if self.iterations < 1:
+            raise ValueError(f"iterations must be >= 1, got {self.iterations}")
+        if self.cone not in ("elliptic", "pyramidal"):
+            raise ValueError(f"cone must be 'elliptic' or 'pyramidal', got {self.cone!r}")
+        if not self.impratio >= 1:
+            raise ValueError(f"impratio must be >= 1, got {self.impratio}")
+        if self.noslip_iterations < 0:
+            raise ValueError(f"noslip_iterations must be >= 0, got {self.noslip_iterations}")
+        if self.integrator not in ("Euler", "implicitfast", "implicit"):
+            raise ValueError(f"integrator must be Euler, implicitfast or implicit, got {self.integrator!r}")
+        if self.tip_condim not in (1, 3, 4, 6):
+            raise ValueError(f"tip_condim must be 1, 3, 4 or 6, got {self.tip_condim}")
+
+    def replace(self, **changes) -> HandConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def build_hand_spec(cfg: HandConfig = HandConfig()) -> mujoco.MjSpec:
+    """The edited hand as an :class:`mujoco.MjSpec`, with no object yet (see :mod:`tsigl.objects`)."""
+    spec = mujoco.MjSpec.from_file(str(assets_dir() / "manipulate_block.xml"))
+    # The block scene brings a floor, the block and its target; tsigl adds its own object.
+    for name in ("object", "target"):
+        spec.delete(spec.body(name))
+    spec.delete(spec.geom("floor0"))
+    spec.delete(spec.body("floor0"))
+    for tex in ("texture:object", "texture:hidden"):
+        spec.delete(spec.texture(tex))
+    for mat in ("material:object", "material:hidden", "material:target"):
+        spec.delete(spec.material(mat))
+    for act in list(spec.actuators):
+        spec.delete(act)
+    for ten in list(spec.tendons):
+        spec.delete(ten)
+    for sens in list(spec.sensors):
+        # Joint-position and touch sensors of the original refer to deleted parts or are unused.
+        spec.delete(sens)
+    for j in C.WRIST_JOINTS:
+        spec.delete(spec.joint(C.PREFIX + j))
+
+    if cfg.fix_thumb_collision_bug:
+        for g in spec.geoms:
+            if g.name.startswith(C.PREFIX + "V_"):
+                g.contype = 0
+                g.conaffinity = 0
+    for f in C.FINGERS:
+        spec.geom(C.DISTAL_GEOMS[f]).condim = cfg.tip_condim
+    if cfg.finger_gravcomp:
+        for f in C.FINGERS:
+            for b in C.FINGER_BODY_PREFIXES[f]:
+                body = spec.body(C.PREFIX + b)
+                if body is not None:
+                    body.gravcomp = 1.0
+
+    for j in C.HAND_JOINTS:
+        lim = C.TORQUE_LIMITS[j]
+        act = spec.add_actuator()
+        act.name = C.actuator_name(j)
+        act.target = C.PREFIX + j
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        act.gainprm[0] = 1.0
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = np.array([-lim, lim])
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = np.array([-lim, lim])
+
+    opt = spec.option
+    opt.timestep = cfg.timestep
+    opt.iterations = cfg.iterations
+    opt.gravity = np.array(cfg.gravity, dtype=float)
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC if cfg.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.impratio = cfg.impratio
+    opt.noslip_iterations = cfg.noslip_iterations
+    opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{cfg.integrator.upper()}")
+    return spec
+
+
+def build_hand_model(cfg: HandConfig = HandConfig()) -> mujoco.MjModel:
+    """Compile the hand alone (no object)."""
+    return build_hand_spec(cfg).compile()
