@@ -105,7 +105,8 @@ def prism_vertices(side: float, half_length: float) -> np.ndarray:
 
 def elliptic_cylinder_vertices(ax: float, ay: float, half_height: float, segments: int = 24) -> np.ndarray:
     """Convex elliptic cylinder along z with semi-axes ``ax``, ``ay``."""
-    ang = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    # half-segment offset: the axes cross faces, not edges (a fingertip on an edge rolls off it)
+    ang = np.linspace(0.0, 2 * np.pi, segments, endpoint=False) + np.pi / segments
     ring = np.stack([ax * np.cos(ang), ay * np.sin(ang)], axis=1)
     return np.vstack([np.column_stack([ring, np.full(segments, z)]) for z in (-half_height, half_height)])
 
@@ -142,6 +143,10 @@ def _evaluation() -> dict[str, ObjectSpec]:
                                      vertices=elliptic_cylinder_vertices(0.019, 0.0116, 0.038)),
     }
 
+
+#: Contact softness of the object (MuJoCo solref/solimp); see :func:`add_object`.
+CONTACT_SOLREF = (0.004, 1.0)
+CONTACT_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 
 EVALUATION_OBJECTS: tuple[str, ...] = ("tuna_can", "spam_can", "triangular_prism", "mustard_bottle")
 TRAINING_OBJECTS: tuple[str, ...] = tuple(PRIMITIVE_RANGES)
@@ -210,6 +215,10 @@ def add_object(spec: mujoco.MjSpec, obj: ObjectSpec, pos=(0.975, 0.82, 0.20), qu
     geom.priority = 1
     geom.friction = np.array([obj.friction, 0.005, 0.0001])
     geom.condim = 4
+    # Stiff contacts: the default solref (0.02 s) lets a 5 N fingertip force sink 2-3 mm into the object;
+    # 0.004 s (2 physics steps, MuJoCo's stability limit) with a high impedance keeps it under 1 mm.
+    geom.solref = np.array(CONTACT_SOLREF)
+    geom.solimp = np.array(CONTACT_SOLIMP)
     geom.rgba = np.array([0.85, 0.55, 0.2, 1.0])
     body.add_site(name="object:center", size=[0.002, 0.002, 0.002], rgba=[1, 0, 0, 0])
 

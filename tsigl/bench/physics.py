@@ -65,7 +65,7 @@ def physics_scene(n_envs: int, threads: int | None, seed: int = 0):
 
     sim = BatchSim(build_scene("cylinder"), SimConfig(n_envs=n_envs, threads=threads, seed=seed))
     try:
-        from tsigl.grasps import load_or_make_grasps  # built by the FTODG issue
+        from tsigl.tasks.grasps import load_or_make_grasps
     except ImportError:
         return sim, "default pose (object free)"
     grasps = load_or_make_grasps("cylinder", ("th", "ff", "mf"))

@@ -115,13 +115,22 @@ class BatchSim:
     :meth:`step` holds the given control over all its substeps.
     """
 
-    def __init__(self, model: mujoco.MjModel, config: SimConfig = SimConfig()):
-        if not isinstance(model, mujoco.MjModel):
-            raise TypeError(f"model must be a mujoco.MjModel, got {type(model).__name__}")
+    def __init__(self, model: mujoco.MjModel | list[mujoco.MjModel], config: SimConfig = SimConfig()):
+        models = list(model) if isinstance(model, (list, tuple)) else [model] * config.n_envs
+        if len(models) != config.n_envs:
+            raise ValueError(f"got {len(models)} models for {config.n_envs} envs; pass one, or one per env")
+        for m in models:
+            if not isinstance(m, mujoco.MjModel):
+                raise TypeError(f"model must be a mujoco.MjModel, got {type(m).__name__}")
+            if (m.nq, m.nv, m.nu) != (models[0].nq, models[0].nv, models[0].nu):
+                raise ValueError("all env models must have the same nq, nv and nu")
+        model = models[0]
         self.config = config
         self.n = config.n_envs
         self.base_model = model
-        self.models = [copy.deepcopy(model) for _ in range(self.n)]
+        #: the un-randomized model of each env (envs may hold different objects)
+        self.base_models = models
+        self.models = [copy.deepcopy(m) for m in models]
         self.datas = [mujoco.MjData(m) for m in self.models]
         self.nq, self.nv, self.nu = model.nq, model.nv, model.nu
         self.dt = model.opt.timestep
@@ -172,10 +181,10 @@ class BatchSim:
     def randomize(self, idx: np.ndarray) -> None:
         """Draw new physics for envs ``idx`` (nominal physics when randomization is disabled)."""
         idx = self._check_idx(idx)
-        r, base, rng = self.config.randomization, self.base_model, self.rng
+        r, rng = self.config.randomization, self.rng
         dofs = self.hand_dof_adr
         for i in idx:
-            m = self.models[i]
+            m, base = self.models[i], self.base_models[i]
             k = self.config.joint_stiffness
             if r.enabled:
                 m.dof_frictionloss[dofs] = base.dof_frictionloss[dofs] * rng.uniform(*r.joint_friction_scale, len(dofs))

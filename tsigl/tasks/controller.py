@@ -1,0 +1,88 @@
+"""FTODG in the simulator: a control hook that computes torques for all envs at every physics step.
+
+The hook reads tip positions, their per-finger Jacobians and joint velocities from
+:meth:`BatchSim.readout` (one batched pass, no per-env Python), evaluates FTODG
+(:mod:`tsigl.control.ftodg`) and scatters the torques to the motors, clipped to their limits.
+Fingers not in the grasp are held curled, out of the way, by a joint PD.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tsigl.control.ftodg import FTODGConfig, HandState, ftodg_apply, ftodg_terms
+from tsigl.hand import constants as C
+from tsigl.sim.batch import BatchSim
+
+#: Curled posture of a finger that does not take part in the grasp (rad, proximal to distal).
+IDLE_POSTURE: dict[str, tuple[float, ...]] = {
+    "th": (0.0, 0.0, 0.0, 0.0, 0.0),
+    "ff": (0.0, 1.4, 1.4, 1.0),
+    "mf": (0.0, 1.4, 1.4, 1.0),
+    "rf": (0.0, 1.4, 1.4, 1.0),
+    "lf": (0.0, 0.0, 1.4, 1.4, 1.0),
+}
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The FTODG controller in the simulator, plus our optional additions (off by default)."""
+
+    ftodg: FTODGConfig = FTODGConfig()
+    idle_kp: float = 0.5
+    """PD stiffness holding the fingers outside the grasp at :data:`IDLE_POSTURE`, N·m/rad."""
+    idle_kd: float = 0.01
+    """PD damping of the idle fingers, N·m·s/rad."""
+    weight_feedforward: bool = False
+    """Our addition, not the paper's: add J_iᵀ(−m g/|I|) so the fingers carry the object's weight.
+    u_stable alone has no net force, so without joint springs the grasp sinks along gravity (SPEC §8)."""
+
+    def __post_init__(self) -> None:
+        if self.idle_kp < 0 or self.idle_kd < 0:
+            raise ValueError(f"idle_kp and idle_kd must be >= 0, got {self.idle_kp}, {self.idle_kd}")
+
+
+class FTODGController:
+    """Callable hook ``controller(sim) -> (N, nu)`` torques; set as ``sim.control_fn``.
+
+    Gains and goals are attributes the task sets between control steps: ``P`` (N, F, 3) with ``x_d``
+    (N, 3); ``O_n``, ``O_t`` (N, F, 3) with ``R_d`` (N, 3, 3). None means that term is off.
+    """
+
+    def __init__(self, sim: BatchSim, config: ControllerConfig = ControllerConfig()):
+        self.sim, self.config = sim, config
+        self.fingers = config.ftodg.fingers
+        self.P = self.O_n = self.O_t = self.x_d = self.R_d = None
+        self.last = None  # FTODGResult of the latest physics step, for logging and the CBF rows
+        idle = [f for f in C.FINGERS if f not in self.fingers]
+        self._idle_act = np.array([sim.actuator_ids[C.HAND_JOINTS.index(j)] for f in idle for j in C.FINGER_JOINTS[f]],
+                                  dtype=int)
+        self._idle_q = np.array([q for f in idle for q in IDLE_POSTURE[f]])
+        self._idle_qadr = np.array([sim.hand_qpos_adr[C.HAND_JOINTS.index(j)] for f in idle for j in C.FINGER_JOINTS[f]],
+                                   dtype=int)
+        self._idle_vadr = np.array([sim.hand_dof_adr[C.HAND_JOINTS.index(j)] for f in idle for j in C.FINGER_JOINTS[f]],
+                                   dtype=int)
+        self._object_mass = np.array([m.body_mass[sim.obj_body] for m in sim.models]) if sim.obj_body >= 0 else None
+        self._gravity = np.array(sim.base_model.opt.gravity)
+
+    def hand_state(self) -> HandState:
+        r = self.sim.readout(self.fingers)
+        return HandState(tips=r.tips, J=r.J, qd=r.qd, joint_mask=r.joint_mask, obj_pos=r.obj_pos, obj_rot=r.obj_rot)
+
+    def __call__(self, sim: BatchSim) -> np.ndarray:
+        state = self.hand_state()
+        terms = ftodg_terms(state, self.config.ftodg, self.x_d, self.R_d)
+        res = ftodg_apply(state, terms, self.P, self.O_n, self.O_t)
+        self.last = res
+        u = res.u
+        if self.config.weight_feedforward and self._object_mass is not None:
+            f_ff = -(self._object_mass[:, None] * self._gravity[None, :]) / len(self.fingers)  # (N, 3)
+            u = u + np.einsum("nfkj,nk->nfj", state.J, f_ff)
+        ctrl = sim.torques_to_ctrl(self.fingers, u)
+        if self._idle_act.size:
+            q = sim.qpos[:, self._idle_qadr]
+            qd = sim.qvel[:, self._idle_vadr]
+            ctrl[:, self._idle_act] = self.config.idle_kp * (self._idle_q - q) - self.config.idle_kd * qd
+        return ctrl

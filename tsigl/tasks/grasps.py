@@ -1,0 +1,341 @@
+"""Initial grasps: states in which the chosen fingertips touch the object, held under gravity by FTODG.
+
+How a grasp is produced (once per object, size variant and finger set; cached on disk):
+
+1. The object is placed at the grasp centre (``GRASP_CENTRE`` plus a few mm of random offset and a
+   random yaw). For each finger, a ray cast from outside towards the centre, along that finger's
+   approach direction in the VF plane, finds the object's surface.
+2. Damped-least-squares inverse kinematics puts each tip site ``PAD_OFFSET + CLEARANCE`` outside that
+   surface point (the site sits on the distal capsule's axis, the pad is ~7 mm from it), starting from
+   a pre-shape found for a 2 cm cylinder (SPEC §8). The fingers start clear of the object.
+3. With gravity off, FTODG's stable-grasp term closes the fingers onto the object for ``CLOSE_TIME``.
+4. Gravity is switched on, the joint springs get their rest posture at the grasp, and the grasp
+   settles for ``SETTLE_TIME``.
+5. A candidate is kept if every chosen fingertip touches the object, no hand geom penetrates it by more
+   than ``MAX_PENETRATION``, and the object moved less than ``MAX_SETTLE_MOTION``.
+
+Resets then draw one cached grasp at random (varied centre, yaw and, for primitives, size), which is
+the randomization of "position and posture" around them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from tsigl.control.ftodg import FTODGConfig
+from tsigl.hand import constants as C
+from tsigl.hand.model import HandConfig
+from tsigl.objects import ObjectSpec, build_scene, get_object, sample_object
+from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
+from tsigl.tasks.controller import ControllerConfig, FTODGController
+
+GRASP_CENTRE = np.array([0.975, 0.82, 0.20])
+#: Approach direction of each finger in the VF plane (degrees from +x, the plane is parallel to the palm).
+FINGER_ANGLES: dict[tuple[str, ...], dict[str, float]] = {
+    ("th", "ff", "mf"): {"th": 90.0, "ff": 213.0, "mf": 327.0},
+    ("th", "ff", "mf", "rf"): {"th": 90.0, "ff": 205.0, "mf": 268.0, "rf": 335.0},
+}
+#: Pre-shape seeds for the inverse kinematics (SPEC §8 for th, ff, mf; rf mirrors ff).
+SEED_POSTURE: dict[str, tuple[float, ...]] = {
+    "th": (1.027, 1.109, -0.189, 0.251, -0.020),
+    "ff": (0.270, 0.499, 0.020, 0.973),
+    "mf": (-0.189, 0.340, 0.524, 0.707),
+    "rf": (-0.300, 0.400, 0.500, 0.800),
+    "lf": (0.0, 0.0, 1.4, 1.4, 1.0),
+}
+PAD_OFFSET = 0.0075
+CLEARANCE = 0.003
+CLOSE_TIME = 0.4
+SETTLE_TIME = 0.8
+MAX_PENETRATION = 0.001
+MAX_SETTLE_MOTION = 0.012
+#: Orientation of each object in the grasp (w, x, y, z) before the random yaw: flat faces to the fingers.
+#: The prism turns a flat face (not an edge) to the thumb; the spam can turns its thin side to it.
+BASE_QUAT: dict[str, tuple[float, float, float, float]] = {
+    "triangular_prism": (0.0, 0.0, 0.0, 1.0),
+    "spam_can": (0.7071067811865476, 0.0, 0.0, 0.7071067811865476),
+    "cuboid": (0.7071067811865476, 0.0, 0.0, 0.7071067811865476),
+    # lying down, long axis along x: standing, its lower half would intersect the proximal phalanges
+    "mustard_bottle": (0.7071067811865476, 0.0, -0.7071067811865476, 0.0),
+}
+#: Per-object overrides of :data:`FINGER_ANGLES`: the prism has three faces, so with four fingers ff and
+#: mf share the face at 210 degrees instead of mf pressing on the edge at 270.
+OBJECT_FINGER_ANGLES: dict[tuple[str, tuple[str, ...]], dict[str, float]] = {
+    ("triangular_prism", ("th", "ff", "mf", "rf")): {"th": 90.0, "ff": 195.0, "mf": 238.0, "rf": 330.0},
+}
+
+
+@dataclass(frozen=True)
+class GraspConfig:
+    """How initial grasps are generated and how strongly they are held."""
+
+    fingers: tuple[str, ...] = ("th", "ff", "mf")
+    """The finger set; one of the keys of :data:`FINGER_ANGLES`."""
+    count: int = 8
+    """Grasps kept per object."""
+    seed: int = 0
+    """Seed of the centre offsets, yaws and primitive sizes."""
+    centre_jitter: float = 0.003
+    """Uniform jitter of the grasp centre per axis in the VF plane, m."""
+    yaw_jitter: float = 0.25
+    """Uniform jitter of the object's yaw about the palm normal, rad."""
+    f_d: float = 200.0
+    """Stable-grasp stiffness used while closing and settling, N/m."""
+    joint_stiffness: float = 0.05
+    """Passive joint springs during settling, N·m/rad (see :attr:`SimConfig.joint_stiffness`)."""
+
+    def __post_init__(self) -> None:
+        fingers = C.check_fingers(self.fingers)
+        if fingers not in FINGER_ANGLES:
+            raise ValueError(f"no grasp layout for fingers {fingers}; valid: {list(FINGER_ANGLES)}")
+        if self.count < 1:
+            raise ValueError(f"count must be >= 1, got {self.count}")
+        if self.f_d <= 0 or self.joint_stiffness < 0 or self.centre_jitter < 0 or self.yaw_jitter < 0:
+            raise ValueError("f_d must be > 0; joint_stiffness, centre_jitter and yaw_jitter >= 0")
+
+
+@dataclass
+class GraspSet:
+    """Cached grasps of one object: ``qpos`` (K, nq) and the object variant of each."""
+
+    object_name: str
+    fingers: tuple[str, ...]
+    qpos: np.ndarray
+    objects: list[ObjectSpec]
+
+    def __len__(self) -> int:
+        return len(self.qpos)
+
+    def hand_q(self, sim: BatchSim) -> np.ndarray:
+        """Hand joint positions (K, 22) of each grasp."""
+        return self.qpos[:, sim.hand_qpos_adr]
+
+    def models(self, hand: HandConfig = HandConfig()) -> list[mujoco.MjModel]:
+        """One compiled scene per grasp (its own object variant)."""
+        cache: dict[tuple, mujoco.MjModel] = {}
+        out = []
+        for obj in self.objects:
+            key = (obj.name, obj.size, obj.mass)
+            if key not in cache:
+                cache[key] = build_scene(obj, hand)
+            out.append(cache[key])
+        return out
+
+
+def _rotz(yaw: float) -> np.ndarray:
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.zeros(4)
+    mujoco.mju_mulQuat(out, np.asarray(a, float), np.asarray(b, float))
+    return out
+
+
+def surface_distance(model: mujoco.MjModel, data: mujoco.MjData, centre: np.ndarray, u: np.ndarray) -> float:
+    """Distance from ``centre`` to the object's surface along the unit direction ``u`` (ray cast)."""
+    start = centre + 0.1 * u
+    geomid = np.zeros(1, dtype=np.int32)
+    group = np.zeros(6, dtype=np.uint8)
+    group[0] = 1  # the object's geom group; hand geoms are in groups 1 and 4, the goal marker in 2
+    dist = mujoco.mj_ray(model, data, start, -u, group, 1, -1, geomid)
+    if dist < 0 or geomid[0] != model.geom(C.OBJECT_GEOM).id:
+        raise RuntimeError("ray cast missed the object while placing fingertips")
+    return 0.1 - dist
+
+
+def solve_ik(model: mujoco.MjModel, data: mujoco.MjData, targets: dict[str, np.ndarray],
+             seed: dict[str, tuple[float, ...]], iters: int = 200, damping: float = 1e-3) -> float:
+    """Damped least squares on each finger's joints to put its tip site at ``targets[finger]``.
+
+    Writes the solution into ``data.qpos`` and returns the largest remaining tip error (m).
+    """
+    jac = np.zeros((3, model.nv))
+    worst = 0.0
+    for f, target in targets.items():
+        joints = [model.joint(C.PREFIX + j) for j in C.FINGER_JOINTS[f]]
+        qadr = np.array([j.qposadr[0] for j in joints])
+        vadr = np.array([j.dofadr[0] for j in joints])
+        lo, hi = np.array([j.range[0] for j in joints]), np.array([j.range[1] for j in joints])
+        data.qpos[qadr] = seed[f]
+        site = model.site(C.TIP_SITES[f]).id
+        for _ in range(iters):
+            mujoco.mj_kinematics(model, data)
+            err = target - data.site_xpos[site]
+            if np.linalg.norm(err) < 1e-5:
+                break
+            mujoco.mj_jacSite(model, data, jac, None, site)
+            Jf = jac[:, vadr]
+            dq = Jf.T @ np.linalg.solve(Jf @ Jf.T + damping * np.eye(3), err)
+            data.qpos[qadr] = np.clip(data.qpos[qadr] + np.clip(dq, -0.2, 0.2), lo, hi)
+        mujoco.mj_kinematics(model, data)
+        worst = max(worst, float(np.linalg.norm(target - data.site_xpos[site])))
+    return worst
+
+
+def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.random.Generator):
+    """Place one object variant and pre-shape the fingers around it; returns (model, qpos0)."""
+    centre = GRASP_CENTRE.copy()
+    centre[:2] += rng.uniform(-cfg.centre_jitter, cfg.centre_jitter, 2)
+    quat = _quat_mul(_rotz(rng.uniform(-cfg.yaw_jitter, cfg.yaw_jitter)), BASE_QUAT.get(obj.name, (1, 0, 0, 0)))
+    model = build_scene(obj, hand, pos=centre, quat=quat)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    targets = {}
+    angles = OBJECT_FINGER_ANGLES.get((obj.name, cfg.fingers), FINGER_ANGLES[cfg.fingers])
+    dirs = {f: np.array([np.cos(np.radians(a)), np.sin(np.radians(a)), 0.0]) for f, a in angles.items()}
+    surface = {f: surface_distance(model, data, centre, u) for f, u in dirs.items()}
+    clearance = {f: CLEARANCE for f in cfg.fingers}
+    from tsigl.tasks.controller import IDLE_POSTURE
+
+    for f in C.FINGERS:
+        if f not in cfg.fingers:
+            for j, q in zip(C.FINGER_JOINTS[f], IDLE_POSTURE[f]):
+                data.qpos[model.joint(C.PREFIX + j).qposadr[0]] = q
+    seed = {f: SEED_POSTURE[f] for f in cfg.fingers}
+    # A finger that reaches its target with a curled posture can wrap into the object; back that finger
+    # off in 3 mm steps until nothing of the hand penetrates the object.
+    for _ in range(6):
+        targets = {f: centre + dirs[f] * (surface[f] + PAD_OFFSET + clearance[f]) for f in cfg.fingers}
+        solve_ik(model, data, targets, seed)
+        mujoco.mj_forward(model, data)
+        bad = _penetrating_fingers(model, data)
+        if not bad:
+            return model, data.qpos.copy()
+        for f in bad & set(cfg.fingers):
+            clearance[f] += 0.003
+        if not bad & set(cfg.fingers):
+            break
+    return model, None
+
+
+def _penetrating_fingers(model: mujoco.MjModel, data: mujoco.MjData) -> set[str]:
+    """Fingers with any geom inside the object (contact distance < 0)."""
+    obj = model.geom(C.OBJECT_GEOM).id
+    out = set()
+    for c in data.contact[: data.ncon]:
+        if obj in (c.geom1, c.geom2) and c.dist < 0:
+            other = model.geom(c.geom2 if c.geom1 == obj else c.geom1).name.removeprefix(C.PREFIX + "C_")
+            out.add(other[:2] if other[:2] in C.FINGERS else "palm")
+    return out
+
+
+
+
+def contact_report(sim: BatchSim, i: int, fingers: tuple[str, ...]) -> tuple[set[str], float]:
+    """Fingers whose distal geom touches the object in env ``i``, and the deepest hand-object penetration (m)."""
+    m, d = sim.models[i], sim.datas[i]
+    obj = sim.obj_geom
+    distal = {m.geom(C.DISTAL_GEOMS[f]).id: f for f in fingers}
+    touching, deepest = set(), 0.0
+    for c in d.contact[: d.ncon]:
+        if obj not in (c.geom1, c.geom2):
+            continue
+        other = c.geom2 if c.geom1 == obj else c.geom1
+        deepest = max(deepest, -float(c.dist))
+        if other in distal and c.dist < 0.0005:
+            touching.add(distal[other])
+    return touching, deepest
+
+
+def hold_test(sim: BatchSim, controller: FTODGController, seconds: float) -> np.ndarray:
+    """Run FTODG for ``seconds`` and return each env's object displacement from its start (N,) in m."""
+    start = sim.readout(controller.fingers).obj_pos
+    sim.control_fn = controller
+    sim.step(max(1, int(round(seconds / sim.dt))))
+    sim.control_fn = None
+    return np.linalg.norm(sim.readout(controller.fingers).obj_pos - start, axis=1)
+
+
+def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandConfig = HandConfig()) -> GraspSet:
+    """Generate ``cfg.count`` verified grasps of ``object_name`` (see the module docstring)."""
+    get_object(object_name)  # validates the name
+    rng = np.random.default_rng(cfg.seed)
+    n_try = 2 * cfg.count
+    objects = [get_object(object_name)] + [sample_object(object_name, rng) for _ in range(n_try - 1)]
+    built, objs = [], []
+    for o in objects:
+        model, q0 = _candidate(o, cfg, hand, rng)
+        if q0 is not None:
+            built.append((model, q0))
+            objs.append(o)
+    if not built:
+        raise RuntimeError(f"no collision-free pre-shape found for {object_name} with fingers {cfg.fingers}")
+    objects, n_try = objs, len(built)
+    models = [b[0] for b in built]
+    # close in zero gravity: the env models are copies, so gravity can be switched per env
+    sim = BatchSim(models, SimConfig(n_envs=n_try, seed=cfg.seed, joint_stiffness=0.0,
+                                     randomization=RandomizationConfig(enabled=False)))
+    sim.set_state(np.arange(n_try), np.stack([b[1] for b in built]))
+    for m in sim.models:
+        m.opt.gravity[:] = 0.0
+    ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=cfg.fingers, f_d=cfg.f_d)))
+    hold_test(sim, ctrl, CLOSE_TIME)
+    closed = sim.qpos.copy()
+    for m in sim.models:
+        m.opt.gravity[:] = hand.gravity
+        m.jnt_stiffness[sim._jnt_ids] = cfg.joint_stiffness
+    sim.set_spring_reference(np.arange(n_try), closed[:, sim.hand_qpos_adr])
+    moved = hold_test(sim, ctrl, SETTLE_TIME)
+    keep = []
+    reasons = []
+    for i in range(n_try):
+        touching, deepest = contact_report(sim, i, cfg.fingers)
+        if touching == set(cfg.fingers) and deepest <= MAX_PENETRATION and moved[i] <= MAX_SETTLE_MOTION:
+            keep.append(i)
+        else:
+            reasons.append(f"touching={sorted(touching)} penetration={deepest * 1e3:.2f}mm moved={moved[i] * 1e3:.1f}mm")
+    if os.environ.get("TSIGL_DEBUG_GRASPS"):
+        print(object_name, cfg.fingers, "rejected:", *reasons, sep="\n  ")
+    sim.close()
+    if not keep:
+        raise RuntimeError(f"no stable grasp found for {object_name} with fingers {cfg.fingers}")
+    keep = keep[: cfg.count]
+    return GraspSet(object_name, cfg.fingers, closed[keep], [objects[i] for i in keep])
+
+
+# ---- cache --------------------------------------------------------------------------------------------
+def cache_dir() -> Path:
+    """Where grasps are cached: ``$TSIGL_CACHE`` or ``~/.cache/tsigl``."""
+    return Path(os.environ.get("TSIGL_CACHE", Path.home() / ".cache" / "tsigl")) / "grasps"
+
+
+def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
+    blob = json.dumps([object_name, dataclasses.asdict(cfg), dataclasses.asdict(hand), 3], sort_keys=True)
+    return f"{object_name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
+
+
+def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
+                        cfg: GraspConfig | None = None, hand: HandConfig = HandConfig()) -> GraspSet:
+    """Cached grasps of ``object_name`` for ``fingers``, generating and saving them on first use."""
+    cfg = cfg or GraspConfig(fingers=tuple(fingers))
+    path = cache_dir() / _key(object_name, cfg, hand)
+    if path.exists():
+        z = np.load(path, allow_pickle=False)
+        specs = json.loads(str(z["objects"]))
+        objects = []
+        for s in specs:
+            base = get_object(object_name)
+            verts = None if base.vertices is None else np.asarray(s.pop("vertices"))
+            s.pop("vertices", None)
+            objects.append(ObjectSpec(**{**s, "size": tuple(s["size"])}, vertices=verts))
+        return GraspSet(object_name, cfg.fingers, z["qpos"], objects)
+    grasps = make_grasps(object_name, cfg, hand)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    specs = []
+    for o in grasps.objects:
+        d = {k: v for k, v in dataclasses.asdict(o).items() if k != "vertices"}
+        d["vertices"] = None if o.vertices is None else o.vertices.tolist()
+        specs.append(d)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, qpos=grasps.qpos, objects=json.dumps(specs))
+    os.replace(tmp, path)
+    return grasps
