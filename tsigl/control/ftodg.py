@@ -1,0 +1,806 @@
+r"""FTODG: fingers-thumb opposability-based dynamic grasping (paper §3.1), as pure batched numpy.
+
+Every function works on a batch of ``N`` environments with ``F`` fingers in contact. Per-finger joint
+arrays are zero-padded to ``n`` columns (the largest finger has 5 joints), so one array holds all
+fingers:
+
+- ``tips``  (N, F, 3)    fingertip positions :math:`X_i`, world frame, m;
+- ``J``     (N, F, 3, n) translational Jacobian of tip ``i`` w.r.t. finger ``i``'s own joints (m/rad),
+  padded columns zero;
+- ``qd``    (N, F, n)    joint velocities, rad/s, padded entries ignored;
+- torques   (N, F, n)    N·m, padded entries exactly 0.
+
+The controller (equation numbers are the paper's):
+
+.. math::
+
+    X_{VF} &= \sum_i f_{d,i} X_i / \sum_i f_{d,i}                                          \quad (1)\\
+    u_{stable,i} &= f_{d,i} J_i^T (X_{VF} - X_i) - \mathrm{diag}(C_i)\,\dot q_i              \quad (2)\\
+    u_i &= u_{stable,i} + u_{pos,i} + u_{ori,i}                                              \quad (3)\\
+    e_{pos} &= X_d + [X_{VF} - X_{obj}] - X_{VF}                                             \quad (4)\\
+    u_{pos,i} &= J_i^T \mathrm{diag}(P_i)\, e_{pos}                                          \quad (5)\\
+    [r_{dx}\ r_{dy}\ r_{dz}] &= R_d\,[R_{obj}^{-1} R_{VF}]                                   \quad (6)\\
+    \omega = e_{ori}\hat\omega &= \textstyle\sum_k r_{VF,k} \times r_{d,k}
+        = \omega_n + \omega_t                                                                \quad (7)\\
+    l_{n,i} &= (X_{VF} - X_i)/\lVert X_{VF} - X_i\rVert                                      \quad (8)\\
+    l_{t,i} &= s\,(l_{n,i}\cdot s)/\lVert s\rVert^2,\quad s = r_z \times \omega_t            \quad (9)\\
+    u_{ori,i} &= J_i^T [\mathrm{diag}(O_{n,i})(l_{n,i}\times\omega_n)
+                 + \mathrm{diag}(O_{t,i})(l_{t,i}\times\omega_t)]                            \quad (10)
+
+Bracketed terms are used only when the object pose is sensed (else 0 / the identity).
+
+(9) is not the paper's ``l_t = [ω̂_n×] ω̂_t`` (one direction shared by all fingers, which cannot make a
+moment about ω̂_t); it is the per-finger moment arm of the EPFL LASA implementation of Tahara's
+attitude control (SPEC §3). With it, the tangential fingertip forces are
+``F_t,i = -O e_t (l_n,i·ŝ) r_z``: fingers on the two sides of the axis ω̂_t push in opposite
+directions along the VF normal, and the net moment about X_VF has a positive component along ω_t (it
+is exactly parallel to ω_t for a symmetric grasp, approximately otherwise).
+
+R_VF follows the same LASA code: with ``x1, x2, x3`` the tips of ``vf_frame_fingers`` (default ff, mf,
+th), ``r_x = (x3 − x1)/‖·‖``, ``r_z = normalize((x2 − x1) × r_x)`` flipped to point away from the palm,
+``r_y = r_z × r_x``.
+
+The orientation error (7) equals ``2 sin θ · a`` in world coordinates when the target VF orientation is
+``Rot(a, θ) R_VF``; rotating the VF by a small step about +ω reduces it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import NamedTuple
+
+import numpy as np
+
+from tsigl.hand.constants import FINGERS, check_fingers
+
+#: Distances (m) below which a fingertip geometry is degenerate (coincident or collinear tips).
+TINY_LENGTH: float = 1e-9
+#: ``‖ω_t‖`` (dimensionless, ≈ 2 sin θ) below which the tangential moment arm l_t is set to 0,
+#: and below which the unit vectors of :func:`split_normal_tangent` are set to 0.
+TANGENT_EPS: float = 1e-9
+
+
+# --------------------------------------------------------------------------------------------------
+# small helpers
+# --------------------------------------------------------------------------------------------------
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis, with broadcasting (faster than ``np.cross`` on small arrays)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
+def _check_tips(tips: np.ndarray, name: str = "tips") -> np.ndarray:
+    tips = np.asarray(tips, dtype=float)
+    if tips.ndim != 3 or tips.shape[-1] != 3:
+        raise ValueError(f"{name} must have shape (N, F, 3), got {tips.shape}")
+    return tips
+
+
+def _check_J(J: np.ndarray, N: int, F: int) -> np.ndarray:
+    J = np.asarray(J, dtype=float)
+    if J.ndim != 4 or J.shape[:3] != (N, F, 3):
+        raise ValueError(f"J must have shape (N, F, 3, n) = ({N}, {F}, 3, n), got {J.shape}")
+    return J
+
+
+def _vec3_batch(x: np.ndarray, N: int, name: str) -> np.ndarray:
+    """``x`` of shape (3,) or (N, 3) -> (N, 3)."""
+    x = np.asarray(x, dtype=float)
+    if x.shape == (3,):
+        return np.broadcast_to(x, (N, 3))
+    if x.shape != (N, 3):
+        raise ValueError(f"{name} must have shape (3,) or (N, 3) = ({N}, 3), got {x.shape}")
+    return x
+
+
+def _rot_batch(R: np.ndarray, N: int, name: str) -> np.ndarray:
+    """``R`` of shape (3, 3) or (N, 3, 3) -> (N, 3, 3)."""
+    R = np.asarray(R, dtype=float)
+    if R.shape == (3, 3):
+        return np.broadcast_to(R, (N, 3, 3))
+    if R.shape != (N, 3, 3):
+        raise ValueError(f"{name} must have shape (3, 3) or (N, 3, 3) = ({N}, 3, 3), got {R.shape}")
+    return R
+
+
+def _finger_weights(f_d: float | np.ndarray, N: int, F: int, name: str = "f_d") -> np.ndarray:
+    """Scalar, (F,) or (N, F) per-finger values -> (N, F)."""
+    w = np.asarray(f_d, dtype=float)
+    if w.ndim == 0 or w.shape == (F,) or w.shape == (N, F):
+        return np.broadcast_to(w, (N, F))
+    raise ValueError(f"{name} must be a scalar, (F,) = ({F},) or (N, F) = ({N}, {F}), got {w.shape}")
+
+
+def _gain_batch(K: np.ndarray, N: int, F: int, name: str) -> np.ndarray:
+    """Per-finger 3-vector gains, (F, 3) or (N, F, 3) -> (N, F, 3)."""
+    K = np.asarray(K, dtype=float)
+    if K.shape == (F, 3):
+        return np.broadcast_to(K, (N, F, 3))
+    if K.shape != (N, F, 3):
+        raise ValueError(f"{name} must have shape (F, 3) or (N, F, 3) = ({N}, {F}, 3), got {K.shape}")
+    return K
+
+
+def tip_forces_to_torques(J: np.ndarray, forces: np.ndarray) -> np.ndarray:
+    """``J_iᵀ F_i`` for every finger: J (N, F, 3, n), forces (N, F, 3) -> (N, F, n)."""
+    if forces.shape != J.shape[:3]:
+        raise ValueError(f"forces must have shape {J.shape[:3]} to match J, got {forces.shape}")
+    return np.einsum("nfkj,nfk->nfj", J, forces)
+
+
+# --------------------------------------------------------------------------------------------------
+# (1)-(2): virtual frame and stable grasp
+# --------------------------------------------------------------------------------------------------
+def virtual_frame_position(tips: np.ndarray, f_d: float | np.ndarray) -> np.ndarray:
+    """Eq. (1): ``X_VF = Σ f_d,i X_i / Σ f_d,i``.
+
+    tips (N, F, 3) m; f_d scalar, (F,) or (N, F) N/m, positive. Returns (N, 3) m.
+    """
+    tips = _check_tips(tips)
+    N, F, _ = tips.shape
+    w = _finger_weights(f_d, N, F)
+    return np.einsum("nf,nfk->nk", w, tips) / w.sum(axis=1)[:, None]
+
+
+def stable_tip_forces(
+    tips: np.ndarray, f_d: float | np.ndarray, x_vf: np.ndarray | None = None
+) -> np.ndarray:
+    """Force/torque-equilibrium fingertip forces ``f_d,i (X_VF − X_i)`` (first term of eq. 2).
+
+    tips (N, F, 3) m; f_d scalar, (F,) or (N, F) N/m; x_vf (N, 3) m, computed by eq. (1) if None.
+    Returns (N, F, 3) N. Their sum over fingers is 0 and so is their moment about X_VF.
+    """
+    tips = _check_tips(tips)
+    N, F, _ = tips.shape
+    w = _finger_weights(f_d, N, F)
+    if x_vf is None:
+        x_vf = np.einsum("nf,nfk->nk", w, tips) / w.sum(axis=1)[:, None]
+    else:
+        x_vf = _vec3_batch(x_vf, N, "x_vf")
+    return w[..., None] * (x_vf[:, None, :] - tips)
+
+
+def damping_torques(
+    qd: np.ndarray, damping: float | np.ndarray, joint_mask: np.ndarray | None = None
+) -> np.ndarray:
+    """``diag(C_i) q̇_i`` (second term of eq. 2, without its minus sign), padded joints zeroed.
+
+    qd (N, F, n) rad/s; damping N·m·s/rad: scalar, (F,) per finger, (F, n) or (N, F, n) per joint
+    (a 1-D array always means per finger); joint_mask (F, n) bool, True for real joints.
+    Returns (N, F, n) N·m.
+    """
+    qd = np.asarray(qd, dtype=float)
+    if qd.ndim != 3:
+        raise ValueError(f"qd must have shape (N, F, n), got {qd.shape}")
+    N, F, n = qd.shape
+    C = np.asarray(damping, dtype=float)
+    if C.shape == (F,):
+        C = C[:, None]
+    elif not (C.ndim == 0 or C.shape == (F, n) or C.shape == (N, F, n)):
+        raise ValueError(
+            f"damping must be a scalar, (F,), (F, n) or (N, F, n) for qd {qd.shape}, got {C.shape}"
+        )
+    out = C * qd
+    if joint_mask is not None:
+        mask = np.asarray(joint_mask, dtype=bool)
+        if mask.shape != (F, n):
+            raise ValueError(f"joint_mask must have shape (F, n) = ({F}, {n}), got {mask.shape}")
+        out = np.where(mask, out, 0.0)
+    return out
+
+
+def u_stable(
+    J: np.ndarray,
+    tips: np.ndarray,
+    qd: np.ndarray,
+    f_d: float | np.ndarray,
+    damping: float | np.ndarray,
+    joint_mask: np.ndarray | None = None,
+) -> np.ndarray:
+    """Eq. (2): ``u_stable,i = f_d,i J_iᵀ (X_VF − X_i) − diag(C_i) q̇_i``.
+
+    J (N, F, 3, n) m/rad; tips (N, F, 3) m; qd (N, F, n) rad/s; f_d scalar/(F,)/(N, F) N/m;
+    damping N·m·s/rad (see :func:`damping_torques`); joint_mask (F, n) bool or None (all joints real).
+    Returns (N, F, n) N·m.
+    """
+    tips = _check_tips(tips)
+    N, F, _ = tips.shape
+    J = _check_J(J, N, F)
+    qd = np.asarray(qd, dtype=float)
+    if qd.shape != (N, F, J.shape[-1]):
+        raise ValueError(f"qd must have shape (N, F, n) = {(N, F, J.shape[-1])}, got {qd.shape}")
+    return tip_forces_to_torques(J, stable_tip_forces(tips, f_d)) - damping_torques(qd, damping, joint_mask)
+
+
+# --------------------------------------------------------------------------------------------------
+# (4)-(5): reposition
+# --------------------------------------------------------------------------------------------------
+def position_error(x_d: np.ndarray, x_vf: np.ndarray, x_obj: np.ndarray | None = None) -> np.ndarray:
+    """Eq. (4): ``e_pos = X_d + (X_VF − X_obj) − X_VF``, the bracket only when ``x_obj`` is given.
+
+    x_d (3,) or (N, 3) m; x_vf (N, 3) m; x_obj (N, 3) m or None (sensorless: ``e_pos = X_d − X_VF``).
+    Returns (N, 3) m.
+    """
+    x_vf = np.asarray(x_vf, dtype=float)
+    if x_vf.ndim != 2 or x_vf.shape[1] != 3:
+        raise ValueError(f"x_vf must have shape (N, 3), got {x_vf.shape}")
+    N = x_vf.shape[0]
+    x_d = _vec3_batch(x_d, N, "x_d")
+    if x_obj is None:
+        return x_d - x_vf
+    x_obj = _vec3_batch(x_obj, N, "x_obj")
+    return x_d + (x_vf - x_obj) - x_vf
+
+
+def position_tip_forces(P: np.ndarray, e_pos: np.ndarray) -> np.ndarray:
+    """Reposition fingertip forces ``diag(P_i) e_pos``: P (N, F, 3) N/m, e_pos (N, 3) m -> (N, F, 3) N."""
+    e_pos = np.asarray(e_pos, dtype=float)
+    if e_pos.ndim != 2 or e_pos.shape[1] != 3:
+        raise ValueError(f"e_pos must have shape (N, 3), got {e_pos.shape}")
+    N = e_pos.shape[0]
+    P = np.asarray(P, dtype=float)
+    if P.ndim != 3 or P.shape[0] != N or P.shape[2] != 3:
+        raise ValueError(f"P must have shape (N, F, 3) with N = {N}, got {P.shape}")
+    return P * e_pos[:, None, :]
+
+
+def u_pos(J: np.ndarray, P: np.ndarray, e_pos: np.ndarray) -> np.ndarray:
+    """Eq. (5): ``u_pos,i = J_iᵀ diag(P_i) e_pos``.
+
+    J (N, F, 3, n) m/rad; P (N, F, 3) N/m; e_pos (N, 3) m. Returns (N, F, n) N·m.
+    """
+    forces = position_tip_forces(P, e_pos)
+    J = _check_J(J, *forces.shape[:2])
+    return tip_forces_to_torques(J, forces)
+
+
+# --------------------------------------------------------------------------------------------------
+# (6)-(10): reorientation
+# --------------------------------------------------------------------------------------------------
+def vf_orientation(
+    tips: np.ndarray,
+    frame_idx: tuple[int, int, int] = (1, 2, 0),
+    palm_normal: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 1.0),
+) -> np.ndarray:
+    """VF orientation ``R_VF = [r_x r_y r_z]`` (columns) from three fingertips (SPEC §3, LASA code).
+
+    tips (N, F, 3) m; frame_idx = indices (i1, i2, i3) into the finger axis of the tips x1, x2, x3
+    (default (1, 2, 0) = ff, mf, th for the finger order th, ff, mf, ...); palm_normal (3,), the
+    direction the palm faces (from the palm toward the object). Returns (N, 3, 3), det = +1.
+
+    ``r_x = (x3 − x1)/‖x3 − x1‖``, ``r_z = normalize((x2 − x1) × r_x)``, with r_z negated where
+    ``r_z · palm_normal < 0``, then ``r_y = r_z × r_x`` (so the frame stays right-handed).
+    Raises ValueError for coincident or collinear frame tips.
+    """
+    tips = _check_tips(tips)
+    F = tips.shape[1]
+    i1, i2, i3 = (int(i) for i in frame_idx)
+    if len({i1, i2, i3}) != 3 or not all(0 <= i < F for i in (i1, i2, i3)):
+        raise ValueError(f"frame_idx must be 3 distinct finger indices in [0, {F}), got {frame_idx}")
+    pn = np.asarray(palm_normal, dtype=float)
+    if pn.shape != (3,) or not np.all(np.isfinite(pn)) or np.linalg.norm(pn) < TINY_LENGTH:
+        raise ValueError(f"palm_normal must be a finite nonzero 3-vector, got {palm_normal}")
+    return _vf_orientation(tips[:, i1], tips[:, i2], tips[:, i3], pn)
+
+
+def _vf_orientation(x1: np.ndarray, x2: np.ndarray, x3: np.ndarray, pn: np.ndarray) -> np.ndarray:
+    """Kernel of :func:`vf_orientation` on (N, 3) frame tips, without argument checks."""
+    rx = x3 - x1
+    nx = np.sqrt(np.einsum("nk,nk->n", rx, rx))
+    if nx.min() < TINY_LENGTH:
+        raise ValueError(f"VF frame tips x1 and x3 coincide in envs {np.flatnonzero(nx < TINY_LENGTH)[:10]}")
+    rx /= nx[:, None]
+    rz = cross3(x2 - x1, rx)
+    nz = np.sqrt(np.einsum("nk,nk->n", rz, rz))
+    if nz.min() < TINY_LENGTH:
+        raise ValueError(f"VF frame tips are collinear in envs {np.flatnonzero(nz < TINY_LENGTH)[:10]}")
+    nz[rz @ pn < 0.0] *= -1.0
+    rz /= nz[:, None]
+    return np.stack((rx, cross3(rz, rx), rz), axis=-1)
+
+
+def orientation_error(R_vf: np.ndarray, R_d: np.ndarray, R_obj: np.ndarray | None = None) -> np.ndarray:
+    """Eqs. (6)-(7): ``ω = e_ori ω̂ = Σ_k r_VF,k × r_d,k`` (world frame, dimensionless).
+
+    ``[r_dx r_dy r_dz] = R_d R_objᵀ R_VF`` when R_obj is given (object orientation sensed), else
+    ``R_d``. R_vf (N, 3, 3); R_d (3, 3) or (N, 3, 3); R_obj (N, 3, 3) or None. Returns (N, 3).
+
+    If the target is ``Rot(a, θ) R_VF`` then ``ω = 2 sin θ · a``. Computed as ``vex(M − Mᵀ)`` with
+    ``M = R_target R_VFᵀ``, which equals the sum of cross products.
+    """
+    R_vf = np.asarray(R_vf, dtype=float)
+    if R_vf.ndim != 3 or R_vf.shape[1:] != (3, 3):
+        raise ValueError(f"R_vf must have shape (N, 3, 3), got {R_vf.shape}")
+    N = R_vf.shape[0]
+    R_t = _rot_batch(R_d, N, "R_d")
+    if R_obj is not None:
+        R_obj = _rot_batch(R_obj, N, "R_obj")
+        R_t = R_t @ np.swapaxes(R_obj, -1, -2) @ R_vf
+    return _vex_asym(R_t, R_vf)
+
+
+def _vex_asym(R_t: np.ndarray, R_vf: np.ndarray) -> np.ndarray:
+    """``Σ_k R_vf[:, :, k] × R_t[:, :, k]`` as ``vex(M − Mᵀ)``, ``M = R_t R_vfᵀ``: (N, 3, 3) x2 -> (N, 3)."""
+    M = np.einsum("nik,njk->nij", R_t, R_vf).reshape(-1, 9)
+    return M[:, [7, 2, 3]] - M[:, [5, 6, 1]]
+
+
+class NormalTangentSplit(NamedTuple):
+    """ω split into the VF normal part and the in-plane part (all world frame)."""
+
+    omega_n: np.ndarray  #: (N, 3) ``r_z r_zᵀ ω``
+    omega_t: np.ndarray  #: (N, 3) ``ω − ω_n``
+    e_n: np.ndarray  #: (N,) ``‖ω_n‖``
+    e_t: np.ndarray  #: (N,) ``‖ω_t‖``
+    omega_n_hat: np.ndarray  #: (N, 3) ``ω_n/e_n``, 0 where e_n < TANGENT_EPS
+    omega_t_hat: np.ndarray  #: (N, 3) ``ω_t/e_t``, 0 where e_t < TANGENT_EPS
+
+
+def split_normal_tangent(omega: np.ndarray, r_z: np.ndarray) -> NormalTangentSplit:
+    """Split ω (N, 3) with the unit VF normal r_z (N, 3): ``ω_n = r_z r_zᵀ ω``, ``ω_t = ω − ω_n``."""
+    omega = np.asarray(omega, dtype=float)
+    r_z = np.asarray(r_z, dtype=float)
+    if omega.ndim != 2 or omega.shape[1] != 3 or r_z.shape != omega.shape:
+        raise ValueError(f"omega and r_z must both have shape (N, 3), got {omega.shape} and {r_z.shape}")
+    omega_n, omega_t, e_n, e_t = _split(omega, r_z)
+    n_hat = np.where((e_n >= TANGENT_EPS)[:, None], omega_n / np.maximum(e_n, TANGENT_EPS)[:, None], 0.0)
+    t_hat = np.where((e_t >= TANGENT_EPS)[:, None], omega_t / np.maximum(e_t, TANGENT_EPS)[:, None], 0.0)
+    return NormalTangentSplit(omega_n, omega_t, e_n, e_t, n_hat, t_hat)
+
+
+def _split(omega: np.ndarray, r_z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Kernel of :func:`split_normal_tangent`: (omega_n, omega_t, e_n, e_t), no unit vectors."""
+    c = np.einsum("nk,nk->n", r_z, omega)
+    omega_n = r_z * c[:, None]
+    omega_t = omega - omega_n
+    e_t = np.sqrt(np.einsum("nk,nk->n", omega_t, omega_t))
+    return omega_n, omega_t, np.abs(c), e_t
+
+
+def normal_moment_arms(tips: np.ndarray, x_vf: np.ndarray) -> np.ndarray:
+    """Eq. (8): ``l_n,i = (X_VF − X_i)/‖X_VF − X_i‖``. tips (N, F, 3), x_vf (N, 3) -> (N, F, 3) unit.
+
+    Raises ValueError where a tip coincides with X_VF.
+    """
+    tips = _check_tips(tips)
+    x_vf = _vec3_batch(x_vf, tips.shape[0], "x_vf")
+    return _unit_arms(x_vf[:, None, :] - tips)
+
+
+def _unit_arms(d: np.ndarray) -> np.ndarray:
+    """(N, F, 3) X_VF − X_i -> unit l_n; ValueError where a tip coincides with X_VF."""
+    dist = np.sqrt(np.einsum("nfk,nfk->nf", d, d))
+    if dist.min() < TINY_LENGTH:
+        env = np.flatnonzero(np.any(dist < TINY_LENGTH, axis=1))[:10]
+        raise ValueError(f"a fingertip coincides with X_VF in envs {env}")
+    return d / dist[..., None]
+
+
+def moment_arms(
+    tips: np.ndarray, x_vf: np.ndarray, r_z: np.ndarray, omega_t: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eqs. (8)-(9) with the per-finger tangential arm of SPEC §3. Returns ``(l_n, l_t)``, (N, F, 3) each.
+
+    tips (N, F, 3) m; x_vf (N, 3) m; r_z (N, 3) unit VF normal; omega_t (N, 3).
+    ``s = r_z × ω_t``, ``l_t,i = s (l_n,i · s)/‖s‖²``; ``l_t = 0`` where ``‖s‖ < TANGENT_EPS``
+    (``‖s‖ = ‖ω_t‖`` for ω_t ⊥ r_z).
+    """
+    l_n = normal_moment_arms(tips, x_vf)
+    N = l_n.shape[0]
+    return l_n, _tangent_arms(l_n, _vec3_batch(r_z, N, "r_z"), _vec3_batch(omega_t, N, "omega_t"))
+
+
+def _tangent_arms(l_n: np.ndarray, r_z: np.ndarray, omega_t: np.ndarray) -> np.ndarray:
+    """Eq. (9) (SPEC form): l_n (N, F, 3), r_z (N, 3), omega_t (N, 3) -> l_t (N, F, 3)."""
+    s = cross3(r_z, omega_t)
+    s2 = np.einsum("nk,nk->n", s, s)
+    ok = s2 >= TANGENT_EPS**2
+    scale = np.where(ok, 1.0 / np.where(ok, s2, 1.0), 0.0)
+    return s[:, None, :] * (np.einsum("nfk,nk->nf", l_n, s) * scale[:, None])[..., None]
+
+
+def orientation_tip_forces(
+    O_n: np.ndarray,
+    O_t: np.ndarray,
+    l_n: np.ndarray,
+    l_t: np.ndarray,
+    omega_n: np.ndarray,
+    omega_t: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Reorientation fingertip forces of eq. (10), returned as ``(F_n, F_t)``, (N, F, 3) N each.
+
+    ``F_n,i = diag(O_n,i)(l_n,i × ω_n)`` and ``F_t,i = diag(O_t,i)(l_t,i × ω_t)``
+    (``e_n ω̂_n = ω_n``). O_n, O_t (N, F, 3) N; l_n, l_t (N, F, 3); omega_n, omega_t (N, 3).
+    """
+    l_n = np.asarray(l_n, dtype=float)
+    l_t = np.asarray(l_t, dtype=float)
+    if l_n.ndim != 3 or l_n.shape[2] != 3 or l_t.shape != l_n.shape:
+        raise ValueError(f"l_n and l_t must both have shape (N, F, 3), got {l_n.shape} and {l_t.shape}")
+    N, F, _ = l_n.shape
+    O_n = _gain_batch(O_n, N, F, "O_n")
+    O_t = _gain_batch(O_t, N, F, "O_t")
+    omega_n = _vec3_batch(omega_n, N, "omega_n")
+    omega_t = _vec3_batch(omega_t, N, "omega_t")
+    return O_n * cross3(l_n, omega_n[:, None, :]), O_t * cross3(l_t, omega_t[:, None, :])
+
+
+def u_ori(
+    J: np.ndarray,
+    O_n: np.ndarray,
+    O_t: np.ndarray,
+    l_n: np.ndarray,
+    l_t: np.ndarray,
+    omega_n: np.ndarray,
+    omega_t: np.ndarray,
+) -> np.ndarray:
+    """Eq. (10): ``u_ori,i = J_iᵀ [diag(O_n,i)(l_n,i × ω_n) + diag(O_t,i)(l_t,i × ω_t)]``.
+
+    J (N, F, 3, n) m/rad; other arguments as :func:`orientation_tip_forces`. Returns (N, F, n) N·m.
+    """
+    f_n, f_t = orientation_tip_forces(O_n, O_t, l_n, l_t, omega_n, omega_t)
+    J = _check_J(J, *f_n.shape[:2])
+    return tip_forces_to_torques(J, f_n + f_t)
+
+
+# --------------------------------------------------------------------------------------------------
+# state, config and the whole controller
+# --------------------------------------------------------------------------------------------------
+def _finite_array(name: str, x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return x
+
+
+@dataclass(frozen=True)
+class HandState:
+    """Hand (and optionally object) readouts of N environments for F fingers in contact.
+
+    Arrays are converted to float64 (joint_mask to bool) and validated on construction.
+    """
+
+    tips: np.ndarray
+    """(N, F, 3) fingertip positions X_i, world frame, m."""
+    J: np.ndarray
+    """(N, F, 3, n) translational tip Jacobians w.r.t. each finger's own joints, m/rad; columns of
+    padded (absent) joints must be zero."""
+    qd: np.ndarray
+    """(N, F, n) joint velocities, rad/s (padded entries are ignored)."""
+    joint_mask: np.ndarray | None = None
+    """(F, n) bool, True for real joints, False for padding; None means all True."""
+    obj_pos: np.ndarray | None = None
+    """(N, 3) object position, world frame, m; only read when position sensing is on."""
+    obj_rot: np.ndarray | None = None
+    """(N, 3, 3) object rotation matrix (world from object); only read when orientation sensing is on."""
+
+    def __post_init__(self) -> None:
+        tips = _finite_array("tips", self.tips)
+        if tips.ndim != 3 or tips.shape[-1] != 3:
+            raise ValueError(f"tips must have shape (N, F, 3), got {tips.shape}")
+        N, F, _ = tips.shape
+        J = _finite_array("J", self.J)
+        if J.ndim != 4 or J.shape[:3] != (N, F, 3):
+            raise ValueError(f"J must have shape (N, F, 3, n) = ({N}, {F}, 3, n), got {J.shape}")
+        n = J.shape[3]
+        qd = _finite_array("qd", self.qd)
+        if qd.shape != (N, F, n):
+            raise ValueError(f"qd must have shape (N, F, n) = ({N}, {F}, {n}), got {qd.shape}")
+        if self.joint_mask is None:
+            mask = np.ones((F, n), dtype=bool)
+        else:
+            mask = np.asarray(self.joint_mask)
+            if mask.dtype != bool or mask.shape != (F, n):
+                raise ValueError(
+                    f"joint_mask must be a bool array of shape (F, n) = ({F}, {n}), "
+                    f"got {mask.dtype} {mask.shape}"
+                )
+            if np.any(np.swapaxes(J, 2, 3)[:, ~mask] != 0.0):
+                raise ValueError("J has nonzero columns for joints that joint_mask marks as padding")
+        object.__setattr__(self, "tips", tips)
+        object.__setattr__(self, "J", J)
+        object.__setattr__(self, "qd", qd)
+        object.__setattr__(self, "joint_mask", mask)
+        if self.obj_pos is not None:
+            p = _finite_array("obj_pos", self.obj_pos)
+            if p.shape != (N, 3):
+                raise ValueError(f"obj_pos must have shape (N, 3) = ({N}, 3), got {p.shape}")
+            object.__setattr__(self, "obj_pos", p)
+        if self.obj_rot is not None:
+            R = _finite_array("obj_rot", self.obj_rot)
+            if R.shape != (N, 3, 3):
+                raise ValueError(f"obj_rot must have shape (N, 3, 3) = ({N}, 3, 3), got {R.shape}")
+            object.__setattr__(self, "obj_rot", R)
+
+    @property
+    def num_envs(self) -> int:
+        """N."""
+        return self.tips.shape[0]
+
+    @property
+    def num_fingers(self) -> int:
+        """F."""
+        return self.tips.shape[1]
+
+    @property
+    def num_joints(self) -> int:
+        """n, the padded joints per finger."""
+        return self.J.shape[3]
+
+
+def _per_finger(name: str, value: float | tuple[float, ...], F: int) -> tuple[float, ...]:
+    vals = tuple(float(v) for v in value) if isinstance(value, (tuple, list)) else (float(value),) * F
+    if len(vals) != F:
+        raise ValueError(f"{name} must be a scalar or have one value per finger ({F}), got {len(vals)}")
+    if not all(np.isfinite(vals)):
+        raise ValueError(f"{name} must be finite, got {value}")
+    return vals
+
+
+@dataclass(frozen=True)
+class FTODGConfig:
+    """Configuration of the FTODG controller (paper §3.1). Make variants with ``dataclasses.replace``."""
+
+    fingers: tuple[str, ...] = ("th", "ff", "mf")
+    """Fingers in contact, the set I (≥ 3 of th, ff, mf, rf, lf), in the order of the finger axis of
+    every array. Skills 1-2 use (th, ff, mf); skill 3 uses (th, ff, mf, rf)."""
+    f_d: float | tuple[float, ...] = 200.0
+    """Stable-grasp stiffness f_d,i, N/m (scalar or one per finger), > 0. Also the weights of X_VF.
+    Our choice (unpublished): 200 N/m held a 4.6 N, 0.67 s pulse in all six directions and 6.5-8.3 N
+    ramps sideways on the gymnasium-robotics hand (SPEC §8); torque limits do not bind up to ~400."""
+    damping: float | tuple[float, ...] = 0.02
+    """Joint damping C_i of eq. (2), N·m·s/rad (scalar or one per finger, same for all its joints), ≥ 0.
+    Our choice (unpublished): 0.02, the value of every grasp measurement in SPEC §8; up to 0.3 was
+    stable there and cut the sinking under gravity about threefold."""
+    sense_object_position: bool = False
+    """Use the sensed object position in e_pos (eq. 4); False = sensorless (VF only)."""
+    sense_object_orientation: bool = False
+    """Use the sensed object orientation in the orientation error (eq. 6); False = VF only."""
+    vf_frame_fingers: tuple[str, str, str] = ("ff", "mf", "th")
+    """The fingers (x1, x2, x3) whose tips define R_VF (LASA: ff, mf, th). Our choice for four fingers
+    is the same triple: the ff-mf-th triangle is the widest and best-conditioned one that the
+    three-finger skills also use, so R_VF means the same thing in every skill."""
+    palm_normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    """Direction the palm faces (palm -> object), world frame, unit-less; r_z of R_VF points along it.
+    (0, 0, 1) for the gymnasium-robotics hand."""
+
+    def __post_init__(self) -> None:
+        fingers = check_fingers(self.fingers)
+        if len(fingers) < 3:
+            raise ValueError(f"FTODG needs at least 3 fingers in contact, got {fingers}")
+        object.__setattr__(self, "fingers", fingers)
+        F = len(fingers)
+        f_d = _per_finger("f_d", self.f_d, F)
+        if min(f_d) <= 0.0:
+            raise ValueError(f"f_d must be > 0 N/m, got {self.f_d}")
+        damping = _per_finger("damping", self.damping, F)
+        if min(damping) < 0.0:
+            raise ValueError(f"damping must be >= 0 N·m·s/rad, got {self.damping}")
+        frame = tuple(self.vf_frame_fingers)
+        check_fingers(frame)
+        if len(frame) != 3:
+            raise ValueError(f"vf_frame_fingers must name 3 distinct fingers, got {frame}")
+        missing = [f for f in frame if f not in fingers]
+        if missing:
+            raise ValueError(f"vf_frame_fingers {missing} are not in fingers {fingers}")
+        object.__setattr__(self, "vf_frame_fingers", frame)
+        pn = tuple(float(v) for v in self.palm_normal)
+        if len(pn) != 3 or not np.all(np.isfinite(pn)) or np.linalg.norm(pn) == 0.0:
+            raise ValueError(f"palm_normal must be a finite nonzero 3-vector, got {self.palm_normal}")
+        object.__setattr__(self, "palm_normal", pn)
+        if isinstance(self.f_d, list):
+            object.__setattr__(self, "f_d", tuple(self.f_d))
+        if isinstance(self.damping, list):
+            object.__setattr__(self, "damping", tuple(self.damping))
+
+    @property
+    def num_fingers(self) -> int:
+        """F = len(fingers)."""
+        return len(self.fingers)
+
+    @cached_property
+    def f_d_array(self) -> np.ndarray:
+        """(F,) f_d per finger, N/m."""
+        return np.array(_per_finger("f_d", self.f_d, self.num_fingers))
+
+    @cached_property
+    def damping_array(self) -> np.ndarray:
+        """(F,) damping per finger, N·m·s/rad."""
+        return np.array(_per_finger("damping", self.damping, self.num_fingers))
+
+    @cached_property
+    def palm_normal_array(self) -> np.ndarray:
+        """(3,) palm_normal as an array."""
+        return np.array(self.palm_normal)
+
+    @cached_property
+    def frame_idx(self) -> tuple[int, int, int]:
+        """Indices of vf_frame_fingers in fingers."""
+        return tuple(self.fingers.index(f) for f in self.vf_frame_fingers)  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class FTODGTerms:
+    """Everything of FTODG that does not depend on the RL gains, for one control step.
+
+    Computed once by :func:`ftodg_terms`; reused by the CBF rows and by :func:`ftodg_apply`.
+    """
+
+    x_vf: np.ndarray  #: (N, 3) X_VF, m
+    R_vf: np.ndarray  #: (N, 3, 3) R_VF = [r_x r_y r_z]
+    l_n: np.ndarray  #: (N, F, 3) unit normal moment arms (X_VF − X_i)/‖·‖, eq. (8)
+    f_stable: np.ndarray  #: (N, F, 3) equilibrium tip forces f_d,i (X_VF − X_i), N
+    u_stable: np.ndarray  #: (N, F, n) eq. (2), N·m
+    e_pos: np.ndarray | None = None  #: (N, 3) eq. (4), m; None without x_d
+    omega: np.ndarray | None = None  #: (N, 3) eq. (7); None without R_d
+    omega_n: np.ndarray | None = None  #: (N, 3) normal part of omega
+    omega_t: np.ndarray | None = None  #: (N, 3) tangential part of omega
+    e_n: np.ndarray | None = None  #: (N,) ‖omega_n‖
+    e_t: np.ndarray | None = None  #: (N,) ‖omega_t‖
+    l_t: np.ndarray | None = None  #: (N, F, 3) tangential moment arms, eq. (9)
+
+
+@dataclass(frozen=True)
+class FTODGResult:
+    """Torques of one control step and their parts; ``terms`` holds the intermediates."""
+
+    u: np.ndarray  #: (N, F, n) total torques, eq. (3), N·m
+    u_stable: np.ndarray  #: (N, F, n)
+    u_pos: np.ndarray | None  #: (N, F, n) or None when no reposition gains were given
+    u_ori: np.ndarray | None  #: (N, F, n) or None when no reorientation gains were given
+    terms: FTODGTerms
+
+    @property
+    def x_vf(self) -> np.ndarray:
+        return self.terms.x_vf
+
+    @property
+    def R_vf(self) -> np.ndarray:
+        return self.terms.R_vf
+
+    @property
+    def e_pos(self) -> np.ndarray | None:
+        return self.terms.e_pos
+
+    @property
+    def omega(self) -> np.ndarray | None:
+        return self.terms.omega
+
+    @property
+    def omega_n(self) -> np.ndarray | None:
+        return self.terms.omega_n
+
+    @property
+    def omega_t(self) -> np.ndarray | None:
+        return self.terms.omega_t
+
+    @property
+    def l_n(self) -> np.ndarray:
+        return self.terms.l_n
+
+    @property
+    def l_t(self) -> np.ndarray | None:
+        return self.terms.l_t
+
+
+def ftodg_terms(
+    state: HandState, cfg: FTODGConfig, x_d: np.ndarray | None = None, R_d: np.ndarray | None = None
+) -> FTODGTerms:
+    """The gain-free part of FTODG: X_VF, R_VF, l_n, u_stable, and the errors for the given goals.
+
+    x_d (3,) or (N, 3) m goal position (gives e_pos); R_d (3, 3) or (N, 3, 3) goal orientation (gives
+    omega, its split and l_t). Sensing follows ``cfg``; a sensing flag without the matching field in
+    ``state`` raises ValueError.
+    """
+    if state.num_fingers != cfg.num_fingers:
+        raise ValueError(f"state has {state.num_fingers} fingers but cfg.fingers = {cfg.fingers}")
+    tips = state.tips
+    w = cfg.f_d_array
+    x_vf = np.einsum("f,nfk->nk", w / w.sum(), tips)
+    d = x_vf[:, None, :] - tips
+    f_stable = w[:, None] * d
+    C = cfg.damping_array[:, None] * state.joint_mask  # (F, n), 0 on padding
+    u_st = np.einsum("nfkj,nfk->nfj", state.J, f_stable) - C * state.qd
+    i1, i2, i3 = cfg.frame_idx
+    R_vf = _vf_orientation(tips[:, i1], tips[:, i2], tips[:, i3], cfg.palm_normal_array)
+    l_n = _unit_arms(d)
+    e_pos = None
+    if x_d is not None:
+        x_obj = None
+        if cfg.sense_object_position:
+            if state.obj_pos is None:
+                raise ValueError("cfg.sense_object_position is on but state.obj_pos is None")
+            x_obj = state.obj_pos
+        e_pos = position_error(x_d, x_vf, x_obj)
+    if R_d is None:
+        return FTODGTerms(x_vf, R_vf, l_n, f_stable, u_st, e_pos)
+    R_obj = None
+    if cfg.sense_object_orientation:
+        if state.obj_rot is None:
+            raise ValueError("cfg.sense_object_orientation is on but state.obj_rot is None")
+        R_obj = state.obj_rot
+    omega = orientation_error(R_vf, R_d, R_obj)
+    r_z = R_vf[:, :, 2]
+    omega_n, omega_t, e_n, e_t = _split(omega, r_z)
+    l_t = _tangent_arms(l_n, r_z, omega_t)
+    return FTODGTerms(x_vf, R_vf, l_n, f_stable, u_st, e_pos, omega, omega_n, omega_t, e_n, e_t, l_t)
+
+
+def ftodg_apply(
+    state: HandState,
+    terms: FTODGTerms,
+    P: np.ndarray | None = None,
+    O_n: np.ndarray | None = None,
+    O_t: np.ndarray | None = None,
+) -> FTODGResult:
+    """Eq. (3) from precomputed terms: ``u = u_stable + u_pos (P given) + u_ori (O_n, O_t given)``.
+
+    P, O_n, O_t: (N, F, 3) or (F, 3) gains (N/m for P, N for O). P needs ``terms.e_pos`` and O needs
+    ``terms.omega`` (pass x_d / R_d to :func:`ftodg_terms`); O_n and O_t go together.
+    """
+    N, F = state.num_envs, state.num_fingers
+    u = terms.u_stable
+    up = uo = None
+    if P is not None:
+        if terms.e_pos is None:
+            raise ValueError("reposition gains P given but no goal x_d: terms.e_pos is None")
+        up = tip_forces_to_torques(state.J, _gain_batch(P, N, F, "P") * terms.e_pos[:, None, :])
+        u = u + up
+    if (O_n is None) != (O_t is None):
+        raise ValueError("O_n and O_t must be given together")
+    if O_n is not None:
+        if terms.omega is None:
+            raise ValueError("reorientation gains O_n, O_t given but no goal R_d: terms.omega is None")
+        f_n, f_t = orientation_tip_forces(O_n, O_t, terms.l_n, terms.l_t, terms.omega_n, terms.omega_t)
+        uo = tip_forces_to_torques(state.J, f_n + f_t)
+        u = u + uo
+    return FTODGResult(u, terms.u_stable, up, uo, terms)
+
+
+def ftodg_torques(
+    state: HandState,
+    cfg: FTODGConfig,
+    P: np.ndarray | None = None,
+    O_n: np.ndarray | None = None,
+    O_t: np.ndarray | None = None,
+    x_d: np.ndarray | None = None,
+    R_d: np.ndarray | None = None,
+) -> FTODGResult:
+    """FTODG torques, eq. (3): :func:`ftodg_terms` then :func:`ftodg_apply`. See those for shapes."""
+    if P is not None and x_d is None:
+        raise ValueError("reposition gains P given without a goal position x_d")
+    if (O_n is not None or O_t is not None) and R_d is None:
+        raise ValueError("reorientation gains O_n/O_t given without a goal orientation R_d")
+    return ftodg_apply(state, ftodg_terms(state, cfg, x_d, R_d), P, O_n, O_t)
+
+
+__all__ = [
+    "FINGERS",
+    "TANGENT_EPS",
+    "TINY_LENGTH",
+    "FTODGConfig",
+    "FTODGResult",
+    "FTODGTerms",
+    "HandState",
+    "NormalTangentSplit",
+    "cross3",
+    "damping_torques",
+    "ftodg_apply",
+    "ftodg_terms",
+    "ftodg_torques",
+    "moment_arms",
+    "normal_moment_arms",
+    "orientation_error",
+    "orientation_tip_forces",
+    "position_error",
+    "position_tip_forces",
+    "split_normal_tangent",
+    "stable_tip_forces",
+    "tip_forces_to_torques",
+    "u_ori",
+    "u_pos",
+    "u_stable",
+    "vf_orientation",
+    "virtual_frame_position",
+]
