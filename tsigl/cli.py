@@ -52,6 +52,65 @@ def bench_physics(
     _emit(physics.run(n_envs=envs, nstep=steps, threads=threads or None, repeats=repeats), as_json)
 
 
+@bench_app.command("control")
+def bench_control(
+    envs: int = typer.Option(96, help="Number of parallel environments."),
+    steps: int = typer.Option(200, help="Physics steps per environment per repeat."),
+    threads: int = typer.Option(0, help="Threads (0: all cores)."),
+    repeats: int = typer.Option(3, help="Repeats; the best is reported."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Physics with FTODG at every physics step vs mujoco.rollout (target ratio >= 0.6)."""
+    from tsigl.bench import control
+
+    _positive("envs", envs), _positive("steps", steps), _positive("repeats", repeats)
+    _emit(control.run(n_envs=envs, nstep=steps, threads=threads or None, repeats=repeats), as_json)
+
+
+@bench_app.command("cbf")
+def bench_cbf(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    seed: int = typer.Option(0, help="Seed of the random instances."),
+) -> None:
+    """Exact batched CBF QP solver vs a per-instance DAQP loop, N in {96, 1024, 4096}, G in {3, 6}."""
+    from tsigl.bench import cbf
+
+    res = cbf.run(seed=seed)
+    if as_json:
+        typer.echo(json.dumps(res))
+    else:
+        typer.echo(json.dumps(res, indent=2))
+
+
+@app.command("grasp-test")
+def grasp_test(
+    object_name: str = typer.Option(..., "--object", help="Object name, 'eval', 'train' or 'all'."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    plot: str = typer.Option("", help="Write the displacement traces to this PNG."),
+    feedforward: bool = typer.Option(False, help="Add our weight feed-forward term (not in the paper)."),
+    f_d: float = typer.Option(400.0, help="Stable-grasp stiffness f_d, N/m."),
+    joint_stiffness: float = typer.Option(0.25, help="Passive joint springs, N·m/rad."),
+    trace: bool = typer.Option(False, help="Include the displacement traces in the JSON."),
+) -> None:
+    """Skill 1: ramp a force until slip (max_force_n) and apply a 4.6 N pulse (return_error_mm)."""
+    from tsigl.experiments import grasp_test as gt
+
+    names = "eval" if object_name == "all" else object_name
+    cfg = gt.GraspTestConfig(f_d=f_d, joint_stiffness=joint_stiffness, weight_feedforward=feedforward)
+    res = gt.run(names, cfg, plot=plot or None)
+    if not trace:
+        for v in res.values():
+            v.pop("trace", None)
+    if len(res) == 1:
+        res = next(iter(res.values())) | {"object": next(iter(res))}
+    if as_json:
+        typer.echo(json.dumps(res))
+    else:
+        for name, v in (res.items() if "object" not in res else [(res["object"], res)]):
+            typer.echo(f"{name}: max_force_n={v['max_force_n']} return_error_mm={v['return_error_mm']} "
+                       f"peak_displacement_mm={v['peak_displacement_mm']}")
+
+
 @app.command("demo")
 def demo() -> None:
     """The main job with sensible defaults: what the project can do so far, printed as a short report."""

@@ -85,7 +85,7 @@ def test_object_rests_on_open_palm_with_gravity_reversed():
     """Sanity check of contacts: gravity towards the palm, a cube placed on it stays there for 1 s."""
     cfg = HandConfig(gravity=(0.0, 0.0, -9.81))
     cube = get_object("cube")
-    start = np.array([0.989, 0.922, 0.151 + cube.size[2] + 0.001])
+    start = np.array([1.003, 0.925, 0.151 + cube.size[2] + 0.001])  # clear of the thumb
     m = build_scene(cube, cfg, pos=start)
     d = mujoco.MjData(m)
     mujoco.mj_step(m, d, 100)  # 0.2 s to settle onto the palm

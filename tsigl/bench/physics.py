@@ -26,10 +26,12 @@ def _best_of(fn, repeats: int) -> float:
     return best
 
 
-def measure_rollout(sim: BatchSim, state0: np.ndarray, nstep: int, threads: int, repeats: int) -> float:
-    """Physics steps/s of ``mujoco.rollout`` from ``state0`` with zero control."""
+def measure_rollout(sim: BatchSim, state0: np.ndarray, nstep: int, threads: int, repeats: int,
+                    control: np.ndarray | None = None) -> float:
+    """Physics steps/s of ``mujoco.rollout`` from ``state0`` with ``control`` (N, nstep, nu), default 0."""
     datas = [mujoco.MjData(sim.base_model) for _ in range(threads)]
-    control = np.zeros((sim.n, nstep, sim.nu))
+    if control is None:
+        control = np.zeros((sim.n, nstep, sim.nu))
     out = np.zeros((sim.n, nstep, state0.shape[1]))
 
     def run():

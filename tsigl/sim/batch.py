@@ -148,6 +148,7 @@ class BatchSim:
         self._xaxis = np.zeros((self.n, len(self._jnt_ids), 3))
         self._xanchor = np.zeros((self.n, len(self._jnt_ids), 3))
         self.randomize(np.arange(self.n))
+        self._step1_done = True
         for i in range(self.n):
             mujoco.mj_step1(self.models[i], self.datas[i])
             self._gather(i)
@@ -249,7 +250,7 @@ class BatchSim:
             d.qpos[:] = qpos[row]
             d.qvel[:] = qvel[row]
             self.ctrl[i] = 0.0
-            mujoco.mj_step1(m, d)
+            mujoco.mj_forward(m, d)  # includes mj_step1's work, so either stepping path may follow
             self._gather(i)
 
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -283,22 +284,40 @@ class BatchSim:
         self._xaxis[i] = d.xaxis[self._jnt_ids]
         self._xanchor[i] = d.xanchor[self._jnt_ids]
 
-    def _run_chunk(self, chunk: range, nsteps: int) -> None:
+    def _run_chunk(self, chunk: range, nsteps: int, split: bool) -> None:
         for i in chunk:
             m, d = self.models[i], self.datas[i]
             d.ctrl[:] = self.ctrl[i]
-            mujoco.mj_step2(m, d)
-            if nsteps > 1:
-                mujoco.mj_step(m, d, nsteps - 1)
-            mujoco.mj_step1(m, d)
+            if split:
+                # step1 already ran on this state: finish the step, then prepare the next one
+                mujoco.mj_step2(m, d)
+                mujoco.mj_step1(m, d)
+            else:
+                if self._step1_done:
+                    mujoco.mj_step2(m, d)
+                    nsteps_left = nsteps - 1
+                else:
+                    nsteps_left = nsteps
+                if nsteps_left:
+                    mujoco.mj_step(m, d, nsteps_left)
+                # mj_step leaves kinematics one step stale; the readouts need the current state
+                mujoco.mj_kinematics(m, d)
             self._gather(i)
 
-    def _dispatch(self, nsteps: int) -> None:
+    def _dispatch(self, nsteps: int, split: bool) -> None:
+        """Run ``nsteps`` physics steps in every env. ``split``: one step, ending with mj_step1 for a hook."""
         if self._pool is None:
-            self._run_chunk(range(self.n), nsteps)
+            self._run_chunk(range(self.n), nsteps, split)
         else:
-            for fut in [self._pool.submit(self._run_chunk, c, nsteps) for c in self._chunks]:
+            for fut in [self._pool.submit(self._run_chunk, c, nsteps, split) for c in self._chunks]:
                 fut.result()
+        self._step1_done = split
+
+    def _ensure_step1(self) -> None:
+        if not self._step1_done:
+            for i in range(self.n):
+                mujoco.mj_step1(self.models[i], self.datas[i])
+            self._step1_done = True
 
     def step(self, nsteps: int = 1, ctrl: np.ndarray | None = None) -> None:
         """Advance every env by ``nsteps`` physics steps.
@@ -312,13 +331,14 @@ class BatchSim:
         if self.control_fn is not None:
             if ctrl is not None:
                 raise ValueError("pass ctrl or set control_fn, not both")
+            self._ensure_step1()
             for _ in range(nsteps):
                 self.set_ctrl(self.control_fn(self))
-                self._dispatch(1)
+                self._dispatch(1, split=True)
             return
         if ctrl is not None:
             self.set_ctrl(ctrl)
-        self._dispatch(int(nsteps))
+        self._dispatch(int(nsteps), split=False)
 
     def set_ctrl(self, ctrl: np.ndarray) -> None:
         """Motor torques (N, nu) in N·m, clipped to the motor limits; NaN is an error."""

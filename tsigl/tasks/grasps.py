@@ -339,3 +339,18 @@ def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff"
     np.savez(tmp, qpos=grasps.qpos, objects=json.dumps(specs))
     os.replace(tmp, path)
     return grasps
+
+
+#: How far beyond the object's largest half extent a fingertip may be before the object counts as
+#: out of that finger's reach (a drop), m.
+REACH_MARGIN = 0.02
+
+
+def in_reach(tips: np.ndarray, obj_pos: np.ndarray, half_extent: np.ndarray | float,
+             margin: float = REACH_MARGIN) -> np.ndarray:
+    """(N,) True where the object centre is within ``half_extent + margin`` of every fingertip.
+
+    tips (N, F, 3), obj_pos (N, 3), half_extent scalar or (N,) (the object's largest half extent).
+    """
+    dist = np.linalg.norm(tips - obj_pos[:, None, :], axis=-1)
+    return (dist <= np.asarray(half_extent)[..., None] + margin).all(axis=1)

@@ -1,0 +1,75 @@
+"""``tsigl bench control``: physics with FTODG computed at every physics step, against ``mujoco.rollout``.
+
+Both run from the same held-grasp states. The controller is one batched numpy pass over all envs
+per physics step (tip positions and Jacobians come from the simulator's gathered kinematics), so
+its cost does not grow with a Python loop over envs.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from tsigl.bench.physics import measure_rollout, physics_scene
+from tsigl.control.ftodg import FTODGConfig
+from tsigl.tasks.controller import ControllerConfig, FTODGController
+
+
+def run(n_envs: int = 96, nstep: int = 200, threads: int | None = None, repeats: int = 3) -> dict:
+    if n_envs < 1 or nstep < 1 or repeats < 1:
+        raise ValueError("envs, steps and repeats must be positive")
+    threads = threads or os.cpu_count() or 1
+    sim, scene = physics_scene(n_envs, threads)
+    qpos0, qvel0 = sim.get_state()
+    state0 = sim.full_state()
+    ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=("th", "ff", "mf"), f_d=400.0)))
+    idx = np.arange(n_envs)
+    # Record the torques of one controlled run and replay them open-loop in mujoco.rollout: both then
+    # simulate the same held grasp (same contacts, same solver work), not a hand that lets go.
+    recorded = np.zeros((n_envs, nstep, sim.nu))
+    step_k = [0]
+
+    def recording(s):
+        u = ctrl(s)
+        recorded[:, step_k[0]] = np.clip(u, -s.torque_limit, s.torque_limit)
+        step_k[0] += 1
+        return u
+
+    sim.control_fn = recording
+    sim.step(nstep)
+    sim.control_fn = None
+    sim.set_state(idx, qpos0, qvel0)
+    rollout_sps = measure_rollout(sim, state0, nstep, threads, repeats, control=recorded)
+
+    def timed() -> float:
+        sim.set_state(idx, qpos0, qvel0)
+        sim.control_fn = ctrl
+        t0 = time.perf_counter()
+        sim.step(nstep)
+        dt = time.perf_counter() - t0
+        sim.control_fn = None
+        return dt
+
+    timed()
+    best = min(timed() for _ in range(repeats))
+    # the controller alone, to say what limits the ratio
+    t0 = time.perf_counter()
+    for _ in range(50):
+        ctrl(sim)
+    ctrl_us = (time.perf_counter() - t0) / 50 * 1e6
+    sim.close()
+    control_sps = n_envs * nstep / best
+    return {
+        "envs": n_envs,
+        "threads": threads,
+        "nstep": nstep,
+        "scene": scene,
+        "rollout_sps": round(rollout_sps, 1),
+        "control_sps": round(control_sps, 1),
+        "ratio": round(control_sps / rollout_sps, 3),
+        "controller_us_per_physics_step": round(ctrl_us, 1),
+        "controller_share_of_step": round(ctrl_us * 1e-6 / (best / nstep), 3),
+        "target_ratio": 0.6,
+    }

@@ -1,0 +1,460 @@
+r"""Exact batched solver for the CBF gain-filter QP (paper eq. 16, SPEC §4).
+
+Problem
+-------
+For every environment ``n`` independently (``F`` fingers, ``G`` gains per finger)::
+
+    minimize_{k, eps}   sum_{i,j} h[i,j] (k[i,j] - k_rl[i,j])^2  +  c_eps * eps
+    subject to          f_min[i] - eps <= p_i(k) := sum_j a[i,j] k[i,j] + b[i] <= f_max[i] + eps
+                        k_min <= k <= k_max,   eps >= 0.
+
+The problem is always feasible (``eps`` can grow until every finger's band meets the range of forces that
+the box allows) and strictly convex in ``k``; ``eps`` is unique as well because ``c_eps > 0``.
+
+Inner problem (fixed ``eps``)
+-----------------------------
+For fixed ``eps`` the problem separates per finger.  With the Lagrangian multiplier
+``lambda_i = mu_lo,i - mu_hi,i`` of finger ``i``'s two band rows, stationarity gives::
+
+    k_ij(lambda) = clip(k_rl_ij + lambda * a_ij / (2 h_ij), k_min_ij, k_max_ij),
+
+and ``P_i(lambda) = a_i . k_i(lambda) + b_i`` is continuous, non-decreasing and piecewise linear in
+``lambda``.  Let ``p0_i = P_i(0)`` (the force at ``k = clip(k_rl)``).  Then
+
+* ``f_min_i <= p0_i <= f_max_i``: the finger is inactive, ``lambda_i = 0`` for every ``eps >= 0``;
+* ``p0_i < f_min_i`` (violation ``d_i = f_min_i - p0_i``): ``lambda_i >= 0`` solves ``P_i = f_min_i - eps``;
+* ``p0_i > f_max_i`` (violation ``d_i = p0_i - f_max_i``): ``lambda_i <= 0`` solves ``P_i = f_max_i + eps``.
+
+Flipping the sign of ``a_i`` in the last case (``sigma_i = -1``) turns it into the first, so each finger is
+described by ``lambda >= 0``, the increments ``R_i(lambda) = sigma_i (P_i(lambda) - p0_i)`` and the
+requirement ``R_i(lambda_i) = d_i - eps``.  Gain ``j`` moves linearly on ``[alpha_j, beta_j]`` (clamped
+to ``lambda >= 0``) with slope ``w_j = a_j^2 / (2 h_j)``, so ``R_i`` has the ``2G + 1`` breakpoints
+``tau = sort({0} U {alpha_j} U {beta_j})``; on each piece ``[tau_k, tau_{k+1}]`` its slope is
+``S_k = sum_{j active} w_j``.  Inverting the sorted table ``(R(tau_k), tau_k)`` is exact: a piece with
+``S_k > 0`` maps linearly, a flat piece (``S_k = 0``) is a jump of ``lambda``.  The finger's band is
+reachable iff ``eps >= eps_i^min = max(0, d_i - R_i(inf))``.
+
+Outer problem (``eps``)
+-----------------------
+The optimal value ``V(eps) = sum_i phi_i(eps) + c_eps eps`` is convex for
+``eps >= eps_0 = max_i eps_i^min`` with (right) derivative ``c_eps - g(eps)``, where
+``g(eps) = sum_i |lambda_i(eps)|`` is non-increasing, right-continuous and piecewise linear with the
+``F (2G + 1)`` knots ``e_ik = d_i - R_i(tau_ik)`` (``|lambda_i(e_ik)| = tau_ik``).  Sorting all knots
+(plus ``eps_0``) and counting, for each sorted position, how many knots of each finger lie above it gives
+every finger's piece there, hence ``g`` at every knot with one gather.  The optimum is the smallest
+``eps >= eps_0`` with ``g(eps) <= c_eps``: if ``g(eps_0) <= c_eps`` it is ``eps_0`` (the smallest
+feasible slack), otherwise it lies on the piece just before the first knot where ``g <= c_eps`` and
+solves the linear equation ``sum_i lambda_i(eps) = c_eps`` on that piece (clamped to it, which covers a
+jump of ``g``).  The inner problem is then read off the same pieces.  Every step is closed form, so the
+result is exact up to rounding (about 1e-12 on random instances), and all of it is vectorised over
+environments.
+
+KKT (used by the tests): ``2 h (k - k_rl) = lambda a + z`` with box multipliers ``z``,
+``c_eps = sum_i |lambda_i| + nu`` with ``nu >= 0`` and ``nu eps = 0``, and ``lambda_i != 0`` only on an
+active band side.
+
+The algorithm is written once against a tiny array namespace, so numpy arrays and torch tensors (any
+device, computed in float64 with torch ops only) are both accepted; the output has the input's type.
+``solve_cbf_qp_reference`` solves each instance with DAQP (for tests and benchmarks).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = ["METHODS", "solve_cbf_qp", "solve_cbf_qp_reference"]
+
+METHODS = ("exact", "reference")
+_BIG = 1e30  # DAQP's notion of an absent bound
+# H is singular in eps, so DAQP runs proximal-point outer iterations.  Measured on 100k random instances:
+# the defaults (and eps_prox=-1 alone) stop early on flat instances (errors up to 1e-6); a tight proximal
+# tolerance eta_prox=1e-12 with eps_prox=-1e-2 agreed with the exact solver to 2e-11 and never failed.
+_DAQP_SETTINGS = {"eps_prox": -1e-2, "eta_prox": 1e-12}
+_DAQP_FALLBACK = {"eps_prox": -1.0}
+
+
+# --------------------------------------------------------------------------------------------------
+# array namespace shim
+# --------------------------------------------------------------------------------------------------
+class _NumpyOps:
+    """The handful of array operations the solver needs, for numpy (float64)."""
+
+    @staticmethod
+    def asarray(x: Any) -> np.ndarray:
+        if _is_torch(x):
+            x = x.detach().cpu().numpy()
+        return np.asarray(x, dtype=np.float64)
+
+    where = staticmethod(np.where)
+    maximum = staticmethod(np.maximum)
+    minimum = staticmethod(np.minimum)
+
+    @staticmethod
+    def argsort(x: np.ndarray) -> np.ndarray:
+        return np.argsort(x, axis=-1)
+
+    @staticmethod
+    def gather(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+        """``take_along_axis(x, idx, -1)``, idx broadcast over x's leading axes (one flat take)."""
+        n = x.shape[-1]
+        lead = x.shape[:-1]
+        off = np.arange(0, n * int(np.prod(lead)), n).reshape(lead + (1,))
+        return x.reshape(-1)[idx + off]
+
+    @staticmethod
+    def cat(xs: list) -> np.ndarray:
+        return np.concatenate(xs, axis=-1)
+
+    @staticmethod
+    def zeros(shape: tuple, like: np.ndarray) -> np.ndarray:
+        return np.zeros(shape)
+
+    @staticmethod
+    def argmax(x: np.ndarray) -> np.ndarray:
+        """Index of the first True along the last axis."""
+        return np.argmax(x, axis=-1)
+
+    @staticmethod
+    def amax(x: np.ndarray) -> np.ndarray:
+        return x.max(axis=-1)
+
+    @staticmethod
+    def amin(x: np.ndarray) -> np.ndarray:
+        return x.min(axis=-1)
+
+    @staticmethod
+    def cumsum(x: np.ndarray) -> np.ndarray:
+        return np.cumsum(x, axis=-1)
+
+    @staticmethod
+    def arange_int(n: int, like: np.ndarray) -> np.ndarray:
+        return np.arange(n)
+
+    @staticmethod
+    def tofloat(x: np.ndarray) -> np.ndarray:
+        return x.astype(np.float64)
+
+    @staticmethod
+    def isfinite_all(x: np.ndarray) -> bool:
+        return bool(np.isfinite(x).all())
+
+    @staticmethod
+    def any(x: np.ndarray) -> bool:
+        return bool(x.any())
+
+    @staticmethod
+    def out(x: np.ndarray, like: Any) -> np.ndarray:
+        """Cast a float64 result to ``like``'s floating dtype (float64 otherwise)."""
+        dt = like.dtype if isinstance(like, np.ndarray) and np.issubdtype(like.dtype, np.floating) else None
+        return x if dt is None or dt == np.float64 else x.astype(dt)
+
+
+class _TorchOps:
+    """The same operations with torch ops only (float64 on the input's device, no host round trip)."""
+
+    def __init__(self, torch: Any, device: Any) -> None:
+        self.t = torch
+        self.device = device
+
+    def asarray(self, x: Any) -> Any:
+        if self.t.is_tensor(x):
+            x = x.detach()
+        return self.t.as_tensor(x, dtype=self.t.float64, device=self.device)
+
+    def where(self, c: Any, x: Any, y: Any) -> Any:
+        return self.t.where(c, x, y)
+
+    def maximum(self, x: Any, y: Any) -> Any:
+        return self.t.maximum(x, y) if self.t.is_tensor(y) else self.t.clamp(x, min=y)
+
+    def minimum(self, x: Any, y: Any) -> Any:
+        return self.t.minimum(x, y) if self.t.is_tensor(y) else self.t.clamp(x, max=y)
+
+    def argsort(self, x: Any) -> Any:
+        return self.t.argsort(x, dim=-1)
+
+    def gather(self, x: Any, idx: Any) -> Any:
+        return self.t.gather(x, -1, idx.expand(*x.shape[:-1], idx.shape[-1]))
+
+    def cat(self, xs: list) -> Any:
+        return self.t.cat(xs, dim=-1)
+
+    def zeros(self, shape: tuple, like: Any) -> Any:
+        return self.t.zeros(shape, dtype=like.dtype, device=like.device)
+
+    def argmax(self, x: Any) -> Any:
+        # first True along the last axis (torch.argmax does not promise the first of equal maxima)
+        ar = self.t.arange(x.shape[-1], 0, -1, device=x.device)
+        return self.t.argmax(x.to(self.t.int64) * ar, dim=-1)
+
+    def amax(self, x: Any) -> Any:
+        return self.t.amax(x, dim=-1)
+
+    def amin(self, x: Any) -> Any:
+        return self.t.amin(x, dim=-1)
+
+    def cumsum(self, x: Any) -> Any:
+        return self.t.cumsum(x, dim=-1)
+
+    def arange_int(self, n: int, like: Any) -> Any:
+        return self.t.arange(n, device=like.device)
+
+    def tofloat(self, x: Any) -> Any:
+        return x.to(self.t.float64)
+
+    def isfinite_all(self, x: Any) -> bool:
+        return bool(self.t.isfinite(x).all())
+
+    def any(self, x: Any) -> bool:
+        return bool(x.any())
+
+    def out(self, x: Any, like: Any) -> Any:
+        dt = like.dtype if self.t.is_tensor(like) and like.is_floating_point() else self.t.float64
+        return x.to(dt)
+
+
+def _is_torch(x: Any) -> bool:
+    return type(x).__module__.split(".")[0] == "torch"
+
+
+_NP = _NumpyOps()
+
+
+def _ops_for(k_rl: Any) -> Any:
+    if _is_torch(k_rl):
+        import torch
+
+        return _TorchOps(torch, k_rl.device)
+    return _NP
+
+
+# --------------------------------------------------------------------------------------------------
+# validation
+# --------------------------------------------------------------------------------------------------
+def _prepare(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps):
+    """Convert to float64 arrays of the backend of ``k_rl``, check shapes/values, broadcast."""
+    xp = _ops_for(k_rl)
+    arrs = {}
+    for name, val in (("k_rl", k_rl), ("a", a), ("b", b), ("f_min", f_min), ("f_max", f_max),
+                      ("k_min", k_min), ("k_max", k_max), ("h", h)):
+        try:
+            arrs[name] = xp.asarray(val)
+        except (TypeError, ValueError, RuntimeError) as exc:
+            raise ValueError(f"{name} could not be converted to a float array: {exc}") from None
+    kr = arrs["k_rl"]
+    if kr.ndim != 3:
+        raise ValueError(f"k_rl must have shape (N, F, G), got {tuple(kr.shape)}")
+    shape3 = tuple(kr.shape)
+    shape2 = shape3[:2]
+    if shape3[1] == 0 or shape3[2] == 0:
+        raise ValueError(f"k_rl must have F >= 1 fingers and G >= 1 gains, got shape {shape3}")
+    if tuple(arrs["a"].shape) != shape3:
+        raise ValueError(f"a must have shape {shape3} like k_rl, got {tuple(arrs['a'].shape)}")
+    if tuple(arrs["b"].shape) != shape2:
+        raise ValueError(f"b must have shape {shape2} (N, F), got {tuple(arrs['b'].shape)}")
+    for name, target in (("f_min", shape2), ("f_max", shape2), ("k_min", shape3), ("k_max", shape3),
+                         ("h", shape3)):
+        shp = tuple(arrs[name].shape)
+        try:
+            ok = np.broadcast_shapes(shp, target) == target
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ValueError(f"{name} with shape {shp} is not broadcastable to {target}")
+    for name, arr in arrs.items():
+        if not xp.isfinite_all(arr):
+            raise ValueError(f"{name} contains NaN or inf")
+    try:
+        if _is_torch(c_eps):
+            if c_eps.numel() != 1:
+                raise TypeError
+            c = float(c_eps.item())
+        else:
+            if np.ndim(c_eps) != 0:
+                raise TypeError
+            c = float(c_eps)
+    except (TypeError, ValueError):
+        raise ValueError(f"c_eps must be a positive scalar, got {c_eps!r}") from None
+    if not np.isfinite(c) or c <= 0.0:
+        raise ValueError(f"c_eps must be a positive finite scalar, got {c}")
+    if xp.any(arrs["h"] <= 0):
+        raise ValueError("h must be > 0 everywhere")
+    if xp.any(arrs["f_min"] > arrs["f_max"]):
+        raise ValueError("f_min must be <= f_max everywhere")
+    if xp.any(arrs["k_min"] > arrs["k_max"]):
+        raise ValueError("k_min must be <= k_max everywhere")
+    return xp, arrs, c
+
+
+# --------------------------------------------------------------------------------------------------
+# exact solver
+# --------------------------------------------------------------------------------------------------
+def _solve_exact(xp, kr, a, b, fmin, fmax, lo, hi, h, c):
+    N, F, G = kr.shape
+    K = 2 * G + 1
+    # ---- per finger: active side, breakpoints tau, increments R(tau), inverse slopes -------------
+    kc = xp.minimum(xp.maximum(kr, lo), hi)
+    p0 = (a * kc).sum(-1) + b                         # (N, F) force at clip(k_rl)
+    dlo = fmin - p0
+    dhi = p0 - fmax
+    d = xp.maximum(dlo, dhi)                          # violation (> 0) of the active side
+    sigma = xp.tofloat(dlo > 0) - xp.tofloat(dhi > 0)
+    ap = a * sigma[..., None]                         # a with the active side flipped to "lower"
+    s = ap / (2.0 * h)                                # (N, F, G) direction of k per unit lambda
+    w = ap * s                                        # slope weights a^2/(2h) (0 if inactive)
+    pos = s > 0
+    s_safe = xp.where(s == 0, np.inf, s)
+    alpha = xp.maximum((xp.where(pos, lo, hi) - kr) / s_safe, 0.0)   # gain j starts moving
+    beta = xp.maximum((xp.where(pos, hi, lo) - kr) / s_safe, 0.0)    # gain j saturates
+    z1 = xp.zeros((N, F, 1), kr)
+    # Events of R: gain j starts (+w_j) at alpha_j and stops (-w_j) at beta_j.  The running sum is the
+    # slope S of R after each event; a true S is 0 or >= the smallest weight w_min, while its rounding
+    # error is ~ K ulp sum(w), so thresholding at w_min / 2 makes flat pieces exactly flat.
+    ev = xp.cat([z1, alpha, beta])
+    order = xp.argsort(ev) + (xp.arange_int(N * F, kr) * K).reshape(N, F, 1)   # flat indices
+    tau = ev.reshape(-1)[order]                                 # (N, F, K) breakpoints in lambda
+    S = xp.cumsum(xp.cat([z1, w, -w]).reshape(-1)[order])       # slope of R after tau_k
+    wmin = xp.amin(xp.where(w > 0, w, np.inf))[..., None]
+    S = xp.where(S > 0.5 * wmin, xp.maximum(S, wmin), 0.0)
+    R = xp.cat([z1, xp.cumsum(S[..., :-1] * (tau[..., 1:] - tau[..., :-1]))])  # R(tau_k), sums of >= 0
+    inv_s = xp.where(S > 0, 1.0 / xp.where(S > 0, S, 1.0), 0.0)  # d lambda / d R on piece k
+    e = d[..., None] - R                              # knot k of finger i in eps (non-increasing in k)
+    eps0 = xp.maximum(xp.amax(e[..., -1]), 0.0)       # smallest feasible eps, (N,)
+
+    # ---- outer problem: g(eps) = sum_i lambda_i(eps) at all knots ---------------------------------
+    # Sort all knots plus eps0.  cnt_i(r) = number of finger i's knots after sorted position r; on
+    # [e_(r), e_(r+1)] finger i sits on piece cnt_i(r) - 1 (cnt 0: inactive, lambda 0), where
+    # lambda_i = tau_P + (e_P - eps) / S_P.  Tables get a leading "inactive" entry: index i(K+1) + cnt,
+    # flattened over (N, F, K + 1).
+    M = F * K + 1
+    E = xp.cat([e.reshape(N, F * K), eps0[:, None]])
+    order = xp.argsort(E)
+    Es = xp.gather(E, order)
+    member = (order // K)[:, None, :] == xp.arange_int(F, kr)[:, None]     # (N, F, M)
+    L = F * (K + 1)
+    base = (K + xp.arange_int(F, kr) * (K + 1))[:, None] + (xp.arange_int(N, kr) * L)[:, None, None]
+    ixf = base - xp.cumsum(member)                    # flat table index of the piece after position r
+    Tt = xp.cat([z1, tau]).reshape(-1)
+    Et = xp.cat([z1, e]).reshape(-1)
+    It = xp.cat([z1, inv_s]).reshape(-1)
+    Qt = Tt + Et * It                                 # lambda_i = Q_P - eps * I_P on piece P
+    g = Qt[ixf].sum(1) - Es * It[ixf].sum(1)          # g at every knot (right limit at the last tie)
+    ok = (Es >= eps0[:, None]) & (g <= c)
+    ok[:, M - 1] = True
+    r = xp.argmax(ok)[:, None]                        # first knot where g <= c
+    e_r = xp.gather(Es, r)[:, 0]
+    e_prev = xp.gather(Es, xp.maximum(r - 1, 0))[:, 0]
+    lowb = xp.where(r[:, 0] > 0, xp.maximum(e_prev, eps0), eps0)
+    # pieces on [e_(r-1), e_(r)]: finger i's knots at positions >= r, solved in the accurate form
+    r3 = r[:, None, :]
+    ixr = (xp.gather(ixf, r3) + xp.gather(member, r3))[..., 0]   # (N, F) flat indices
+    tP = Tt[ixr]
+    eP = Et[ixr]
+    iP = It[ixr]
+    gl = (tP + (eP - e_r[:, None]) * iP).sum(-1)     # g just left of e_(r)
+    D = iP.sum(-1)
+    step = xp.where(D > 0, (c - gl) / xp.where(D > 0, D, 1.0), np.inf)
+    eps = xp.where(gl >= c, e_r, xp.minimum(xp.maximum(e_r - step, lowb), e_r))
+
+    # ---- inner problem at eps*: lambda on the same pieces, then the clipped gains -------------------
+    lam = xp.maximum(tP + (eP - eps[:, None]) * iP, 0.0)
+    k = xp.minimum(xp.maximum(kr + lam[..., None] * s, lo), hi)
+    return k, eps
+
+
+def solve_cbf_qp(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, method: str = "exact"):
+    """Solve the CBF gain-filter QP exactly for every environment.
+
+    Args:
+        k_rl: (N, F, G) gains proposed by the policy.
+        a: (N, F, G) force coefficients, ``p_i = sum_j a[n,i,j] k[n,i,j] + b[n,i]``.
+        b: (N, F) force offsets.
+        f_min, f_max: broadcastable to (N, F), the force band (``f_min <= f_max``).
+        k_min, k_max: broadcastable to (N, F, G), the gain box (``k_min <= k_max``).
+        h: broadcastable to (N, F, G), positive diagonal weights of the gain deviation.
+        c_eps: positive scalar slack cost.
+        method: ``"exact"`` (vectorised closed form) or ``"reference"`` (DAQP loop).
+
+    Returns:
+        ``(k, eps)``: k of shape (N, F, G) and eps of shape (N,), numpy arrays or torch tensors like
+        ``k_rl`` (torch: same device, ``k_rl``'s floating dtype).
+
+    Raises:
+        ValueError: bad shapes, non-finite values, ``f_min > f_max``, ``k_min > k_max``, ``h <= 0``,
+        ``c_eps <= 0`` or an unknown method (the message names the argument).
+    """
+    if method == "reference":
+        return solve_cbf_qp_reference(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps)
+    if method != "exact":
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    xp, v, c = _prepare(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps)
+    if v["k_rl"].shape[0] == 0:
+        return xp.out(v["k_rl"] * 1.0, k_rl), xp.out(v["b"][:, 0] * 0.0, k_rl)
+    k, eps = _solve_exact(xp, v["k_rl"], v["a"], v["b"], v["f_min"], v["f_max"], v["k_min"],
+                          v["k_max"], v["h"], c)
+    return xp.out(k, k_rl), xp.out(eps, k_rl)
+
+
+# --------------------------------------------------------------------------------------------------
+# DAQP reference
+# --------------------------------------------------------------------------------------------------
+def solve_cbf_qp_reference(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps):
+    """Solve the same QP instance by instance with DAQP (automatic proximal regularisation of the
+    singular ``eps`` direction with a tight proximal tolerance; see ``_DAQP_SETTINGS``).
+
+    Shapes, types and errors as :func:`solve_cbf_qp`; a Python loop over N, meant for tests and
+    benchmarks.  Raises RuntimeError if DAQP does not report an optimal solution.
+    """
+    import daqp
+
+    xp, v, c = _prepare(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps)
+    nv = {n: _NP.asarray(x) for n, x in v.items()}
+    N, F, G = nv["k_rl"].shape
+    kr, av, bv = nv["k_rl"], nv["a"], nv["b"]
+    fmin = np.broadcast_to(nv["f_min"], (N, F))
+    fmax = np.broadcast_to(nv["f_max"], (N, F))
+    lo = np.broadcast_to(nv["k_min"], (N, F, G))
+    hi = np.broadcast_to(nv["k_max"], (N, F, G))
+    hh = np.broadcast_to(nv["h"], (N, F, G))
+    nk = F * G
+    nx = nk + 1
+    H = np.zeros((nx, nx))
+    diag = np.arange(nk)
+    f = np.zeros(nx)
+    f[nk] = c
+    A = np.zeros((2 * F, nx))
+    rows = np.arange(F)
+    A[2 * rows, nk] = 1.0
+    A[2 * rows + 1, nk] = -1.0
+    bu = np.empty(nx + 2 * F)
+    bl = np.empty(nx + 2 * F)
+    bu[nk] = _BIG
+    bl[nk] = 0.0
+    bu[nx::2] = _BIG
+    bl[nx + 1::2] = -_BIG
+    sense = np.zeros(nx + 2 * F, dtype=np.int32)
+    k_out = np.empty((N, F, G))
+    e_out = np.empty(N)
+    for n in range(N):
+        hn = hh[n].reshape(-1)
+        H[diag, diag] = 2.0 * hn
+        f[:nk] = -2.0 * hn * kr[n].reshape(-1)
+        for i in range(F):
+            A[2 * i, i * G:(i + 1) * G] = av[n, i]
+            A[2 * i + 1, i * G:(i + 1) * G] = av[n, i]
+        bu[:nk] = hi[n].reshape(-1)
+        bl[:nk] = lo[n].reshape(-1)
+        bl[nx::2] = fmin[n] - bv[n]
+        bu[nx + 1::2] = fmax[n] - bv[n]
+        x, _fval, flag, _info = daqp.solve(H, f, A, bu, bl, sense, **_DAQP_SETTINGS)
+        if flag < 1:
+            x, _fval, flag, _info = daqp.solve(H, f, A, bu, bl, sense, **_DAQP_FALLBACK)
+        if flag < 1:
+            raise RuntimeError(f"DAQP failed on instance {n} with exit flag {flag}")
+        k_out[n] = np.clip(x[:nk].reshape(F, G), lo[n], hi[n])
+        e_out[n] = max(x[nk], 0.0)
+    if xp is _NP:
+        return xp.out(k_out, k_rl), xp.out(e_out, k_rl)
+    return xp.out(xp.asarray(k_out), k_rl), xp.out(xp.asarray(e_out), k_rl)
