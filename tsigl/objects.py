@@ -9,15 +9,15 @@ workspace of this hand (about 40 mm between thumb and fingers; the thumb's reach
 ============== =============================== ====== ===========================================
 name           YCB source (real size)          scale  model
 ============== =============================== ====== ===========================================
-tuna_can       007 tuna fish can, ⌀86 × 34 mm   0.5    cylinder ⌀43 × 17 mm, 40 g
-spam_can       010 potted meat can, 50×97×82 mm 0.45   box 22.5 × 43.7 × 36.9 mm, 50 g
+tuna_can       007 tuna fish can, ⌀86 × 34 mm   0.5    cylinder ⌀43 × 17 mm, 21 g
+spam_can       010 potted meat can, 50×97×82 mm 0.45   box 22.5 × 43.7 × 36.9 mm, 31 g
 triangular_    (no YCB id) equilateral prism    –      convex mesh, side 45 mm, length 30 mm, 35 g
 prism
-mustard_bottle 006 mustard bottle, 58×95×190 mm 0.4    convex elliptic cylinder 23 × 38 × 76 mm, 60 g
+mustard_bottle 006 mustard bottle, 58×95×190 mm 0.4    convex elliptic cylinder 23 × 38 × 76 mm, 39 g
 ============== =============================== ====== ===========================================
 
-Masses are ours (the paper gives none): light enough for FTODG's fingertip grasp at the default
-``f_d``, heavy enough that a loose grasp drops them. The cone, prism and bottle are convex meshes
+Masses of the YCB objects scale with volume: the YCB mass (171 g, 340 g, 603 g) times scale³. The
+prism's 35 g is ours (a wooden prism of that size). The paper gives no masses. The cone, prism and bottle are convex meshes
 generated here, in code.
 """
 
@@ -135,11 +135,11 @@ def _primitive(name: str, p: dict[str, float]) -> ObjectSpec:
 
 def _evaluation() -> dict[str, ObjectSpec]:
     return {
-        "tuna_can": ObjectSpec("tuna_can", "cylinder", (0.0215, 0.0085), 0.040),
-        "spam_can": ObjectSpec("spam_can", "box", (0.01125, 0.02183, 0.01845), 0.050),
+        "tuna_can": ObjectSpec("tuna_can", "cylinder", (0.0215, 0.0085), 0.171 * 0.5**3),
+        "spam_can": ObjectSpec("spam_can", "box", (0.01125, 0.02183, 0.01845), 0.340 * 0.45**3),
         "triangular_prism": ObjectSpec("triangular_prism", "mesh", (0.045, 0.015), 0.035,
                                        vertices=prism_vertices(0.045, 0.015)),
-        "mustard_bottle": ObjectSpec("mustard_bottle", "mesh", (0.019, 0.0116, 0.038), 0.060,
+        "mustard_bottle": ObjectSpec("mustard_bottle", "mesh", (0.019, 0.0116, 0.038), 0.603 * 0.4**3,
                                      vertices=elliptic_cylinder_vertices(0.019, 0.0116, 0.038)),
     }
 

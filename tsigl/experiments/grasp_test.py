@@ -25,7 +25,7 @@ from tsigl.hand.model import HandConfig
 from tsigl.objects import resolve_objects
 from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
-from tsigl.tasks.grasps import load_or_make_grasps
+from tsigl.tasks.grasps import in_reach, load_or_make_grasps
 
 DIRECTIONS = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 
@@ -124,6 +124,8 @@ def pulse_test(obj: str, cfg: GraspTestConfig) -> dict:
     n = len(dirs)
     sim = _sim(obj, cfg, n)
     _, p0 = _rel(sim, cfg.fingers)
+    half = load_or_make_grasps(obj, cfg.fingers, hand=cfg.hand).objects[0].half_extents.max()
+    held = np.ones(n, dtype=bool)
     steps = 5
     n_chunks = int(round((cfg.pulse_end + cfg.return_after) / (steps * sim.dt)))
     times, disp = [], []
@@ -133,16 +135,23 @@ def pulse_test(obj: str, cfg: GraspTestConfig) -> dict:
         sim.set_object_force(dirs * (cfg.pulse_n if on else 0.0))
         sim.step(steps)
         _, p = _rel(sim, cfg.fingers)
+        r = sim.readout(cfg.fingers)
+        held &= in_reach(r.tips, r.obj_pos, half)
         times.append(t + steps * sim.dt)
         disp.append(np.linalg.norm(p - p0, axis=1) * 1e3)
     sim.close()
     disp = np.array(disp)  # (T, 6) mm
     peak = disp.max(axis=0)
     ret = disp[-1]
+    dropped = [k for k, h in zip(DIRECTIONS, held) if not h]
+    # a dropped object has no return error to speak of: report the drop, and the figures of the rest
+    ok = held if held.any() else np.ones(n, dtype=bool)
     return {
         "pulse_n": cfg.pulse_n,
-        "peak_displacement_mm": round(float(peak.max()), 2),
-        "return_error_mm": round(float(ret.max()), 2),
+        "dropped_in_pulse": dropped,
+        "peak_displacement_mm": round(float(peak[ok].max()), 2),
+        "return_error_mm": None if dropped else round(float(ret.max()), 2),
+        "return_error_held_directions_mm": round(float(ret[ok].max()), 2),
         "peak_by_direction_mm": {k: round(float(v), 2) for k, v in zip(DIRECTIONS, peak)},
         "return_error_by_direction_mm": {k: round(float(v), 2) for k, v in zip(DIRECTIONS, ret)},
         "trace": {"t": [round(x, 4) for x in times], "displacement_mm": {k: disp[:, i].round(3).tolist()

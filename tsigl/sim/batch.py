@@ -13,9 +13,9 @@ from __future__ import annotations
 import copy
 import math
 import os
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Callable
 
 import mujoco
 import numpy as np
@@ -144,9 +144,11 @@ class BatchSim:
         self.qpos = np.zeros((self.n, self.nq))
         self.qvel = np.zeros((self.n, self.nv))
         self.time = np.zeros(self.n)
-        self._site_xpos = np.zeros((self.n, len(C.FINGERS), 3))
-        self._xaxis = np.zeros((self.n, len(self._jnt_ids), 3))
-        self._xanchor = np.zeros((self.n, len(self._jnt_ids), 3))
+        self._site_span = int(self._tip_site_ids.max()) + 1
+        self._jnt_span = int(self._jnt_ids.max()) + 1
+        self._site_raw = np.zeros((self.n, self._site_span, 3))
+        self._xaxis_raw = np.zeros((self.n, self._jnt_span, 3))
+        self._xanchor_raw = np.zeros((self.n, self._jnt_span, 3))
         self.randomize(np.arange(self.n))
         self._step1_done = True
         for i in range(self.n):
@@ -276,13 +278,15 @@ class BatchSim:
 
     # ---- stepping -------------------------------------------------------------------------------
     def _gather(self, i: int) -> None:
+        # Runs once per env per physics step with the GIL held: contiguous slices (views, no fancy-index
+        # temporaries) keep it short; readout() reorders them in one batched pass.
         d = self.datas[i]
         self.qpos[i] = d.qpos
         self.qvel[i] = d.qvel
         self.time[i] = d.time
-        self._site_xpos[i] = d.site_xpos[self._tip_site_ids]
-        self._xaxis[i] = d.xaxis[self._jnt_ids]
-        self._xanchor[i] = d.xanchor[self._jnt_ids]
+        self._site_raw[i] = d.site_xpos[: self._site_span]
+        self._xaxis_raw[i] = d.xaxis[: self._jnt_span]
+        self._xanchor_raw[i] = d.xanchor[: self._jnt_span]
 
     def _run_chunk(self, chunk: range, nsteps: int, split: bool) -> None:
         for i in chunk:
@@ -360,9 +364,10 @@ class BatchSim:
         jidx = self.finger_joint_index[fi]  # (F, n)
         mask = jidx >= 0
         safe = np.where(mask, jidx, 0)
-        tips = self._site_xpos[:, fi]  # (N, F, 3)
-        axis = self._xaxis[:, safe]  # (N, F, n, 3)
-        anchor = self._xanchor[:, safe]
+        tips = self._site_raw[:, self._tip_site_ids[fi]]  # (N, F, 3)
+        jnt = self._jnt_ids[safe]  # model joint ids (F, n)
+        axis = self._xaxis_raw[:, jnt]  # (N, F, n, 3)
+        anchor = self._xanchor_raw[:, jnt]
         # hinge joint: dX_tip/dq = axis x (X_tip - anchor), exactly what mj_jacSite computes
         cols = np.cross(axis, tips[:, :, None, :] - anchor) * mask[None, :, :, None]
         J = np.swapaxes(cols, -1, -2)  # (N, F, 3, n)

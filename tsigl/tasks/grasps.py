@@ -309,7 +309,12 @@ def cache_dir() -> Path:
 
 
 def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
-    blob = json.dumps([object_name, dataclasses.asdict(cfg), dataclasses.asdict(hand), 3], sort_keys=True)
+    obj = get_object(object_name)
+    from tsigl.objects import CONTACT_SOLIMP, CONTACT_SOLREF
+
+    # everything the generated states depend on; a change to any of them regenerates the cache
+    blob = json.dumps([object_name, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
+                       dataclasses.asdict(cfg), dataclasses.asdict(hand), 4], sort_keys=True, default=str)
     return f"{object_name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
 
 
