@@ -42,7 +42,7 @@ def bench_physics(
     envs: int = typer.Option(96, help="Number of parallel environments."),
     steps: int = typer.Option(200, help="Physics steps per environment per repeat."),
     threads: int = typer.Option(0, help="Threads (0: all cores)."),
-    repeats: int = typer.Option(3, help="Repeats; the best is reported."),
+    repeats: int = typer.Option(5, help="Interleaved repeats; the best of each is reported."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Batched simulator vs mujoco.rollout on the same scene and states (target ratio >= 0.8)."""
@@ -57,7 +57,7 @@ def bench_control(
     envs: int = typer.Option(96, help="Number of parallel environments."),
     steps: int = typer.Option(200, help="Physics steps per environment per repeat."),
     threads: int = typer.Option(0, help="Threads (0: all cores)."),
-    repeats: int = typer.Option(3, help="Repeats; the best is reported."),
+    repeats: int = typer.Option(5, help="Interleaved repeats; the best of each is reported."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Physics with FTODG at every physics step vs mujoco.rollout (target ratio >= 0.6)."""
@@ -89,7 +89,7 @@ def grasp_test(
     plot: str = typer.Option("", help="Write the displacement traces to this PNG."),
     feedforward: bool = typer.Option(False, help="Add our weight feed-forward term (not in the paper)."),
     f_d: float = typer.Option(400.0, help="Stable-grasp stiffness f_d, N/m."),
-    joint_stiffness: float = typer.Option(0.25, help="Passive joint springs, N·m/rad."),
+    joint_stiffness: float = typer.Option(0.4, help="Passive joint springs, N·m/rad."),
     trace: bool = typer.Option(False, help="Include the displacement traces in the JSON."),
 ) -> None:
     """Skill 1: ramp a force until slip (max_force_n) and apply a 4.6 N pulse (return_error_mm)."""
@@ -109,6 +109,49 @@ def grasp_test(
         for name, v in (res.items() if "object" not in res else [(res["object"], res)]):
             typer.echo(f"{name}: max_force_n={v['max_force_n']} return_error_mm={v['return_error_mm']} "
                        f"peak_displacement_mm={v['peak_displacement_mm']}")
+
+
+@app.command("train")
+def train_cmd(
+    task: str = typer.Option("skill2-reposition", help="Task name (see tsigl.tasks.registry)."),
+    method: str = typer.Option("tsigl", help="Method: tsigl (CBF filter on)."),
+    envs: int = typer.Option(96, help="Parallel environments."),
+    steps: int = typer.Option(8000, help="Control steps per environment (rounded up to whole rollouts)."),
+    seed: int = typer.Option(0, help="Seed."),
+    out: str = typer.Option("runs/skill2", help="Run folder (config.json, metrics.jsonl, tb/, checkpoints)."),
+    resume: bool = typer.Option(False, help="Continue from the newest checkpoint in --out."),
+) -> None:
+    """Train a policy with PPO (rsl_rl); checkpoints allow --resume after an interruption."""
+    from tsigl.rl.train import train
+
+    _positive("envs", envs), _positive("steps", steps)
+    res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume)
+    typer.echo(json.dumps(res, default=str))
+
+
+@app.command("eval")
+def eval_cmd(
+    run: str = typer.Option("", help="Run folder of a trained policy."),
+    policy: str = typer.Option("trained", help="'trained' (needs --run) or 'ftodg' (fixed gains)."),
+    task: str = typer.Option("", help="Task name (default: the run's task)."),
+    objects: str = typer.Option("eval", help="Objects: names, 'eval' or 'train'."),
+    envs: int = typer.Option(96, help="Environments per object."),
+    max_steps: int = typer.Option(0, help="Cap on control steps per object (0: until every env reset once)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Mean consecutive successes at the first reset of each env, per object, and drops."""
+    from pathlib import Path
+
+    from tsigl.rl.evaluate import evaluate
+
+    if run and not (Path(run) / "config.json").exists():
+        raise FileNotFoundError(f"no trained run at {run!r} (config.json missing)")
+    if policy == "ftodg" and run:
+        raise UserError("--policy ftodg runs fixed gains; do not pass --run with it")
+    _positive("envs", envs)
+    res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
+                   max_steps=max_steps or None)
+    _emit(res, as_json) if as_json else typer.echo(json.dumps(res, indent=2, default=str))
 
 
 @app.command("demo")

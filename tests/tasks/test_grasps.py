@@ -46,11 +46,12 @@ def test_jacobian_transpose_maps_tip_force_to_joint_torque():
 def test_cached_grasps_touch_without_penetration_and_hold_for_3s(fingers):
     """Every cached grasp of every object: all tips touch, <1 mm penetration, held 3 s under gravity."""
     sets = {name: load_or_make_grasps(name, fingers) for name in ALL_OBJECTS}
-    models, qpos, names, half = [], [], [], []
+    models, qpos, names, half, springs = [], [], [], [], []
     for name, g in sets.items():
         assert len(g) >= 1, name
         models += g.models()
         qpos.append(g.qpos)
+        springs.append(g.hand_q())
         names += [name] * len(g)
         half += [o.half_extents.max() for o in g.objects]
     qpos = np.concatenate(qpos)
@@ -58,7 +59,7 @@ def test_cached_grasps_touch_without_penetration_and_hold_for_3s(fingers):
     sim = BatchSim(models, SimConfig(n_envs=n, seed=0, joint_stiffness=0.25, randomization=RandomizationConfig()))
     idx = np.arange(n)
     sim.set_state(idx, qpos)
-    sim.set_spring_reference(idx, qpos[:, sim.hand_qpos_adr])
+    sim.set_spring_reference(idx, np.concatenate(springs))
     for i in range(n):
         touching, deepest = contact_report(sim, i, fingers)
         assert touching == set(fingers), (names[i], touching)

@@ -17,7 +17,7 @@ from tsigl.control.ftodg import FTODGConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
 
 
-def run(n_envs: int = 96, nstep: int = 200, threads: int | None = None, repeats: int = 3) -> dict:
+def run(n_envs: int = 96, nstep: int = 200, threads: int | None = None, repeats: int = 5) -> dict:
     if n_envs < 1 or nstep < 1 or repeats < 1:
         raise ValueError("envs, steps and repeats must be positive")
     threads = threads or os.cpu_count() or 1
@@ -41,7 +41,6 @@ def run(n_envs: int = 96, nstep: int = 200, threads: int | None = None, repeats:
     sim.step(nstep)
     sim.control_fn = None
     sim.set_state(idx, qpos0, qvel0)
-    rollout_sps = measure_rollout(sim, state0, nstep, threads, repeats, control=recorded)
 
     def timed() -> float:
         sim.set_state(idx, qpos0, qvel0)
@@ -53,7 +52,11 @@ def run(n_envs: int = 96, nstep: int = 200, threads: int | None = None, repeats:
         return dt
 
     timed()
-    best = min(timed() for _ in range(repeats))
+    # interleaved, best of each: load from other processes then hits both alike
+    rollout_sps, best = 0.0, float("inf")
+    for _ in range(repeats):
+        rollout_sps = max(rollout_sps, measure_rollout(sim, state0, nstep, threads, 1, control=recorded))
+        best = min(best, timed())
     # the controller alone, to say what limits the ratio
     t0 = time.perf_counter()
     for _ in range(50):
@@ -70,6 +73,7 @@ def run(n_envs: int = 96, nstep: int = 200, threads: int | None = None, repeats:
         "control_sps": round(control_sps, 1),
         "ratio": round(control_sps / rollout_sps, 3),
         "controller_us_per_physics_step": round(ctrl_us, 1),
+        # fraction of one physics step of all envs spent in the (serial) batched controller
         "controller_share_of_step": round(ctrl_us * 1e-6 / (best / nstep), 3),
         "target_ratio": 0.6,
     }

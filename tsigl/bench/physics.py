@@ -76,17 +76,23 @@ def physics_scene(n_envs: int, threads: int | None, seed: int = 0):
     return sim, "cached th/ff/mf grasp of the cylinder"
 
 
-def run(n_envs: int = 96, nstep: int = 200, threads: int | None = None, repeats: int = 3,
-        substeps: int = 10) -> dict:
-    """Measure both in one run and return the JSON-ready figures."""
+def run(n_envs: int = 96, nstep: int = 200, threads: int | None = None, repeats: int = 5,
+        substeps: int = 25) -> dict:
+    """Measure both in one run and return the JSON-ready figures.
+
+    ``substeps`` physics steps are run per call, the tasks' control period (25 x 2 ms = 50 ms, 20 Hz).
+    """
     if n_envs < 1 or nstep < 1 or repeats < 1 or substeps < 1:
         raise ValueError("envs, steps, repeats and substeps must be positive")
     threads = threads or os.cpu_count() or 1
     sim, scene = physics_scene(n_envs, threads)
     qpos0, qvel0 = sim.get_state()
     state0 = sim.full_state()
-    rollout_sps = measure_rollout(sim, state0, nstep, threads, repeats)
-    batch_sps = measure_batchsim(sim, qpos0, qvel0, nstep, repeats, substeps)
+    # interleaved, best of each: load from other processes then hits both alike
+    rollout_sps = batch_sps = 0.0
+    for _ in range(repeats):
+        rollout_sps = max(rollout_sps, measure_rollout(sim, state0, nstep, threads, 1))
+        batch_sps = max(batch_sps, measure_batchsim(sim, qpos0, qvel0, nstep, 1, substeps))
     sim.close()
     return {
         "envs": n_envs,

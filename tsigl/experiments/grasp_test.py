@@ -39,9 +39,9 @@ class GraspTestConfig:
     cuboid: 400 withstands ~8 N, the paper's figure, with torques still inside the motor limits."""
     damping: float = 0.05
     """FTODG joint damping C, N·m·s/rad."""
-    joint_stiffness: float = 0.25
-    """Passive joint springs at the grasp posture, N·m/rad (the paper's joint stiffness). 0.05 left
-    8 mm of return error after the pulse; 0.25 brings it under 5 mm."""
+    joint_stiffness: float = 0.4
+    """Passive joint springs at the grasp posture, N·m/rad (the paper's joint stiffness). On the cuboid,
+    0.05 left 8 mm of return error after the pulse, 0.25 about 5.2 mm, 0.3 4.7 mm, 0.4 4.1 mm."""
     weight_feedforward: bool = False
     """Our addition (not the paper's): carry the object's weight with J_iᵀ(−m g/|I|)."""
     slip_mm: float = 5.0

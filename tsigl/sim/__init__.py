@@ -3,4 +3,4 @@
 from tsigl.sim.batch import BatchSim, HandReadout, RandomizationConfig, SimConfig
 from tsigl.sim.noise import DelayLine
 
-__all__ = ["BatchSim", "HandReadout", "RandomizationConfig", "SimConfig", "DelayLine"]
+__all__ = ["BatchSim", "DelayLine", "HandReadout", "RandomizationConfig", "SimConfig"]

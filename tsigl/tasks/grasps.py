@@ -104,19 +104,24 @@ class GraspConfig:
 
 @dataclass
 class GraspSet:
-    """Cached grasps of one object: ``qpos`` (K, nq) and the object variant of each."""
+    """Cached grasps of one object: settled states ``qpos`` (K, nq), spring rest postures and objects.
+
+    ``spring_ref`` (K, 22) is the hand posture at the end of the zero-gravity closing: with the joint
+    springs resting there, the small sag under gravity to ``qpos`` is what carries the object's weight.
+    """
 
     object_name: str
     fingers: tuple[str, ...]
     qpos: np.ndarray
     objects: list[ObjectSpec]
+    spring_ref: np.ndarray
 
     def __len__(self) -> int:
         return len(self.qpos)
 
-    def hand_q(self, sim: BatchSim) -> np.ndarray:
-        """Hand joint positions (K, 22) of each grasp."""
-        return self.qpos[:, sim.hand_qpos_adr]
+    def hand_q(self, sim: BatchSim | None = None) -> np.ndarray:
+        """Rest posture (K, 22) of the passive joint springs for each grasp (pass to set_spring_reference)."""
+        return self.spring_ref
 
     def models(self, hand: HandConfig = HandConfig()) -> list[mujoco.MjModel]:
         """One compiled scene per grasp (its own object variant)."""
@@ -285,6 +290,7 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
         m.jnt_stiffness[sim._jnt_ids] = cfg.joint_stiffness
     sim.set_spring_reference(np.arange(n_try), closed[:, sim.hand_qpos_adr])
     moved = hold_test(sim, ctrl, SETTLE_TIME)
+    sim.control_fn = None
     keep = []
     reasons = []
     for i in range(n_try):
@@ -299,7 +305,9 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
     if not keep:
         raise RuntimeError(f"no stable grasp found for {object_name} with fingers {cfg.fingers}")
     keep = keep[: cfg.count]
-    return GraspSet(object_name, cfg.fingers, closed[keep], [objects[i] for i in keep])
+    # the settled state is the one whose contacts were just verified
+    return GraspSet(object_name, cfg.fingers, sim.qpos[keep].copy(), [objects[i] for i in keep],
+                    closed[keep][:, sim.hand_qpos_adr])
 
 
 # ---- cache --------------------------------------------------------------------------------------------
@@ -314,7 +322,7 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
 
     # everything the generated states depend on; a change to any of them regenerates the cache
     blob = json.dumps([object_name, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
-                       dataclasses.asdict(cfg), dataclasses.asdict(hand), 4], sort_keys=True, default=str)
+                       dataclasses.asdict(cfg), dataclasses.asdict(hand), 6], sort_keys=True, default=str)
     return f"{object_name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
 
 
@@ -332,7 +340,7 @@ def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff"
             verts = None if base.vertices is None else np.asarray(s.pop("vertices"))
             s.pop("vertices", None)
             objects.append(ObjectSpec(**{**s, "size": tuple(s["size"])}, vertices=verts))
-        return GraspSet(object_name, cfg.fingers, z["qpos"], objects)
+        return GraspSet(object_name, cfg.fingers, z["qpos"], objects, z["spring_ref"])
     grasps = make_grasps(object_name, cfg, hand)
     path.parent.mkdir(parents=True, exist_ok=True)
     specs = []
@@ -341,7 +349,7 @@ def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff"
         d["vertices"] = None if o.vertices is None else o.vertices.tolist()
         specs.append(d)
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, qpos=grasps.qpos, objects=json.dumps(specs))
+    np.savez(tmp, qpos=grasps.qpos, spring_ref=grasps.spring_ref, objects=json.dumps(specs))
     os.replace(tmp, path)
     return grasps
 

@@ -1,0 +1,89 @@
+"""RL adapters: gymnasium check_env, the rsl_rl VecEnv contract, tiny training runs, resume, evaluation."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+
+import tsigl.rl.gym_env  # noqa: F401  (registers the ids)
+from tsigl.rl.evaluate import evaluate
+from tsigl.rl.train import PPOConfig, train
+from tsigl.rl.vecenv import TsiglVecEnv
+from tsigl.tasks.registry import make_task
+
+SMALL = PPOConfig(hidden_dims=(32, 32), save_interval=2)
+
+
+@pytest.mark.parametrize("gid", ["tsigl/Skill2Reposition-v0", "tsigl/Skill3ReorientEasy-v0"])
+def test_check_env(gid):
+    env = gym.make(gid)
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+def test_vector_env_autoreset_final_obs():
+    ve = gym.make_vec("tsigl/Skill2Reposition-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                      goal_time=0.2, hold_time=0.1, threads=2)
+    obs, _ = ve.reset(seed=0)
+    assert obs.shape == (3, ve.unwrapped.task.obs_dim)
+    seen_done = False
+    for _ in range(5):
+        obs, rew, term, trunc, info = ve.step(np.zeros((3, 9), np.float32))
+        if (term | trunc).any():
+            seen_done = True
+            assert "final_obs" in info
+    assert seen_done
+    ve.close()
+
+
+def test_vecenv_time_outs_separate_from_terminations():
+    task = make_task("skill2-reposition", n_envs=4, threads=2, goal_time=0.2, hold_time=0.2, delta=1e-6)
+    env = TsiglVecEnv(task)
+    obs = env.get_observations()
+    assert obs["policy"].shape == (4, task.obs_dim)
+    outs = [env.step(torch.zeros(4, 9)) for _ in range(4)]
+    dones = torch.stack([o[2] for o in outs])
+    tos = torch.stack([o[3]["time_outs"] for o in outs])
+    assert dones[:3].sum() == 0 and dones[3].all()  # 0.2 s = 4 control steps without a success
+    assert torch.equal(tos[3].bool(), dones[3].bool())
+    assert "/reward/error" in outs[0][3]["log"] and "/successes_at_reset" in outs[3][3]["log"]
+    env.close()
+
+
+def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
+    out = tmp_path / "run"
+    # 4 iterations planned, interrupted after 3; checkpoint at iteration 1 (save_interval 2)
+    r = train("skill2-reposition", envs=8, steps=64, seed=0, out=out, ppo=SMALL, progress=False,
+              max_iterations=3, threads=2)
+    assert r["iteration"] == 2
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["task_config"]["use_cbf"] is True and cfg["rsl_rl"]["num_steps_per_env"] == 16
+    assert cfg["rsl_rl"]["algorithm"]["desired_kl"] == 0.016
+    lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [m["iteration"] for m in lines] == [0, 1, 2]
+    for key in ("consecutive_successes_ema", "drops_total", "cbf_changed_fraction", "cbf_eps_positive",
+                "reward/error", "reward/success", "steps_per_s"):
+        assert key in lines[-1]
+    assert (out / "model_1.pt").exists() and not (out / "model_3.pt").exists()
+    assert any((out / "tb").iterdir())
+    r = train("skill2-reposition", envs=8, steps=64, seed=0, out=out, ppo=SMALL, progress=False, resume=True,
+              threads=2)
+    assert r["iteration"] == 3
+    lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [m["iteration"] for m in lines] == [0, 1, 2, 3]  # iteration 2 redone from model_1
+    assert (out / "model_3.pt").exists()
+    res = evaluate(out, "trained", None, "tuna_can", envs=4, max_steps=5, threads=2)
+    obj = res["objects"]["tuna_can"]
+    assert res["method"] == "tsigl" and obj["mean_consecutive_successes"] >= 0 and obj["drops"] == 0
+
+
+def test_evaluate_ftodg_baseline_and_errors():
+    res = evaluate(None, "ftodg", "skill2-reposition", "tuna_can", envs=4, max_steps=3, threads=2)
+    assert set(res["objects"]) == {"tuna_can"}
+    with pytest.raises(ValueError, match="valid policies"):
+        evaluate(None, "random", "skill2-reposition")
+    with pytest.raises(ValueError, match="run_dir"):
+        evaluate(None, "trained", "skill2-reposition")

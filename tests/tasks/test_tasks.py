@@ -1,0 +1,124 @@
+"""Skill tasks: registry, config validation, env contract, success/drop logic and the CBF in the loop."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from tsigl.tasks.base import SuccessTracker, TaskConfig
+from tsigl.tasks.registry import REGISTRY, make_task, task_config
+
+N = 4
+
+
+def _make(name, **kw):
+    return make_task(name, n_envs=N, threads=2, **kw)
+
+
+def test_registry_errors():
+    with pytest.raises(ValueError, match="skill2-reposition"):
+        make_task("nope")
+    with pytest.raises(ValueError, match="valid fields"):
+        task_config("skill2-reposition", bogus=1)
+    with pytest.raises(ValueError, match="valid methods: tsigl"):
+        task_config("skill2-reposition", method="soft9")
+    with pytest.raises(ValueError, match="integer multiple"):
+        TaskConfig(control_dt=0.005, physics_dt=0.002)
+    with pytest.raises(ValueError, match="skill"):
+        TaskConfig(skill="fly")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        TaskConfig().delta = 1.0
+
+
+def test_skill_presets():
+    assert task_config("skill2-reposition").delta == 0.0025
+    assert task_config("skill3-reorient").delta == 0.1 and task_config("skill3-reorient").goal_time == 4.0
+    easy = task_config("skill3-reorient-easy")
+    assert easy.delta == 0.4 and easy.goal_time == 5.0 and easy.fingers == ("th", "ff", "mf", "rf")
+    assert task_config("skill2-reposition").num_actions == 9
+    assert task_config("skill3-reorient").num_actions == 24
+    assert task_config("skill2-reposition").substeps == 25
+
+
+def _rollout(name, seed, steps=4):
+    task = _make(name, seed=seed)
+    obs0 = task.reset()
+    rng = np.random.default_rng(0)
+    out = [obs0]
+    for _ in range(steps):
+        r = task.step(rng.uniform(-1, 1, (N, task.num_actions)))
+        assert r.obs.shape == (N, task.obs_dim) and r.obs.dtype == np.float32
+        assert r.reward.shape == (N,) and r.terminated.shape == (N,) and r.truncated.shape == (N,)
+        assert np.isfinite(r.obs).all() and np.isfinite(r.reward).all()
+        assert all(k in r.info for k in ("reward/error", "reward/success", "reward/drop", "reward/maintain"))
+        out.append(r.obs)
+    task.close()
+    return np.stack(out)
+
+
+@pytest.mark.parametrize("name", list(REGISTRY))
+def test_env_contract_and_determinism(name):
+    a = _rollout(name, seed=3)
+    b = _rollout(name, seed=3)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a[-1], a[0])
+
+
+def test_success_tracker_exact_hold():
+    t = SuccessTracker(1, hold_steps=30, goal_steps=80)  # 1.5 s at 20 Hz, T = 4 s
+    got = [t.update(np.array([True]))[0][0] for _ in range(30)]
+    assert sum(got) == 1 and got[-1]  # exactly one success, at 1.5 s
+    assert t.successes[0] == 1 and t.goal_timer[0] == 0 and t.held[0] == 0
+    t2 = SuccessTracker(1, hold_steps=30, goal_steps=80)
+    got = [t2.update(np.array([True]))[0][0] for _ in range(28)]  # 1.4 s in tolerance
+    got.append(t2.update(np.array([False]))[0][0])  # leaves
+    got += [t2.update(np.array([True]))[0][0] for _ in range(5)]
+    assert sum(got) == 0 and t2.successes[0] == 0
+
+
+def test_success_tracker_timeout_restarts_at_success():
+    t = SuccessTracker(2, hold_steps=3, goal_steps=5)
+    outs = [t.update(np.array([True, False])) for _ in range(5)]
+    succ = np.array([o[0] for o in outs])
+    tout = np.array([o[1] for o in outs])
+    assert succ[:, 0].tolist() == [False, False, True, False, False]
+    assert not tout[:, 0].any()  # timer restarted at the success (step 3)
+    assert tout[:, 1].tolist() == [False, False, False, False, True]
+
+
+def test_drop_detected_when_object_teleported():
+    task = _make("skill2-reposition", randomize=False)
+    task.reset()
+    r = task.step(np.zeros((N, 9)))
+    assert not r.info["drop"].any()
+    q, v = task.sim.get_state()
+    adr = task.sim.obj_qpos_adr
+    q[1, adr:adr + 3] += [0.0, 0.0, 0.3]
+    task.sim.set_state([1], q[[1]], v[[1]])
+    r = task.step(np.zeros((N, 9)))
+    assert r.info["drop"].tolist() == [False, True, False, False]
+    assert r.terminated[1] and not r.truncated[1]
+    assert task.drops_total == 1
+    task.close()
+
+
+def test_cbf_bounds_huge_gains_in_the_loop():
+    f_min, f_max = 5.0, 14.0
+    task = _make("skill2-reposition", f_min=f_min, f_max=f_max, randomize=False, action_noise_std=0.0,
+                 action_filter=1.0, action_latency_max=0)
+    task.reset()
+    ones = np.ones((N, 9))
+    k_rl = task.gains_from_actions(ones)
+    assert np.all(k_rl == 2000.0)
+    state, terms = task._terms()
+    res = task.cbf(k_rl, state, terms)
+    p_before = np.einsum("nfg,nfg->nf", res.a, k_rl) + res.b
+    p_after = np.einsum("nfg,nfg->nf", res.a, res.K) + res.b
+    assert (p_before > f_max + 1e-6).any()  # the huge gains would leave the band
+    eps = res.eps[:, None]
+    assert np.all(p_after <= f_max + eps + 1e-6) and np.all(p_after >= f_min - eps - 1e-6)
+    r = task.step(ones)
+    assert r.info["cbf_changed"].any()
+    np.testing.assert_allclose(task.K, res.K)  # the filtered gains are what FTODG runs
+    assert task.controller.P is task.K
+    task.close()

@@ -1,0 +1,1 @@
+"""RL adapters: rsl_rl VecEnv, gymnasium envs, PPO training and evaluation."""

@@ -1,0 +1,78 @@
+"""Deployment evaluation (SPEC §6): mean consecutive successes at the first reset of each of N envs.
+
+``evaluate(run_dir, policy, task, objects, envs)``: ``policy="trained"`` runs the run's newest checkpoint
+deterministically (the run's task and method unless ``task`` is given); ``policy="ftodg"`` is the
+fixed-gain FTODG baseline: every action 0, i.e. mid-range gains K_max/2 (1000 N/m for P_i, 5 N for
+O_n,i / O_t,i), still through the task's CBF filter when its method uses one. Each object gets its own
+N-env task (all envs hold that object); the run stops when every env has reset once or after
+``max_steps`` control steps (unfinished envs then count their current successes).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from tsigl.objects import resolve_objects
+from tsigl.rl.vecenv import TsiglVecEnv
+from tsigl.tasks.base import FTODG_BASELINE_ACTION
+from tsigl.tasks.registry import make_task, task_config
+
+POLICIES: tuple[str, ...] = ("trained", "ftodg")
+
+
+def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: str | None = None,
+             objects: str | tuple[str, ...] = "eval", envs: int = 96, seed: int = 1000,
+             max_steps: int | None = None, **task_overrides: Any) -> dict[str, Any]:
+    """Per object: mean consecutive successes at the first reset of each env, drops, and episodes."""
+    if policy not in POLICIES:
+        raise ValueError(f"unknown policy {policy!r}; valid policies: {', '.join(POLICIES)}")
+    method = "tsigl"
+    if run_dir is not None:
+        cfg = json.loads((Path(run_dir) / "config.json").read_text())
+        task = task or cfg["task"]
+        method = cfg["method"]
+    elif policy == "trained":
+        raise ValueError("policy 'trained' needs a run_dir")
+    if task is None:
+        raise ValueError("give a task (or a run_dir whose config names one)")
+    results: dict[str, Any] = {"task": task, "policy": policy, "method": method, "envs": envs, "objects": {}}
+    for obj in resolve_objects(objects):
+        tcfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), **task_overrides)
+        env = TsiglVecEnv(make_task(task, config=tcfg))
+        pol = None
+        if policy == "trained":
+            from tsigl.rl.train import load_policy
+
+            pol = load_policy(run_dir, env)
+        limit = max_steps or tcfg.goal_steps * tcfg.max_successes + 10
+        first = np.full(envs, -1.0)
+        drops = 0
+        obs = env.get_observations()
+        for _ in range(limit):
+            with torch.inference_mode():
+                if pol is None:
+                    a = torch.full((envs, env.num_actions), FTODG_BASELINE_ACTION)
+                else:
+                    a = pol(obs)
+            obs, _, dones, extras = env.step(a)
+            done = dones.numpy().astype(bool)
+            new = done & (first < 0)
+            if new.any():
+                at_reset = np.full(envs, -1.0)
+                at_reset[done] = extras["log"]["/successes_at_reset"].numpy()
+                first[new] = at_reset[new]
+            drops = env.stats.drops_total
+            if (first >= 0).all():
+                break
+        unfinished = first < 0
+        first[unfinished] = env.task.tracker.successes[unfinished]
+        results["objects"][obj] = {"mean_consecutive_successes": float(first.mean()),
+                                   "std": float(first.std()), "drops": int(drops),
+                                   "unfinished_envs": int(unfinished.sum())}
+        env.close()
+    return results

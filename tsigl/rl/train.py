@@ -1,0 +1,217 @@
+"""PPO training with rsl_rl (SPEC §5's Isaac Lab Shadow Hand settings).
+
+``train(task, method, envs, steps, seed, out, resume)``; ``steps`` is the number of control steps *per
+env* (rounded up to whole rollouts of :attr:`PPOConfig.num_steps_per_env`); the total env steps are
+``envs × steps``. Writes to ``out``:
+
+- ``config.json``: task name, method, resolved TaskConfig, PPO dict, envs, steps, seed, iterations;
+- ``metrics.jsonl``: one line per iteration: env steps, success EMA (factor 0.1 at resets), cumulative
+  drops, CBF changed fraction and ε > 0 count, mean reward terms ``reward/<name>``, losses, steps/s;
+- ``tb/``: TensorBoard scalars of the same;
+- ``model_<it>.pt`` every ``save_interval`` iterations and at the end (rsl_rl checkpoint + our counters).
+
+``resume=True`` loads the newest checkpoint in ``out`` and continues from the next iteration, dropping
+the metric lines written after it (at most one save interval is lost).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+# The simulator owns the cores during rollouts; torch threads spinning beside it slow both.
+torch.set_num_threads(1)
+
+from tsigl.rl.vecenv import TsiglVecEnv
+from tsigl.tasks.registry import make_task, task_config
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO + GAE (rsl_rl), Isaac Lab Shadow Hand values (SPEC §5)."""
+
+    num_steps_per_env: int = 16
+    """Rollout length per env, control steps."""
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    learning_rate: float = 5e-4
+    schedule: str = "adaptive"
+    desired_kl: float = 0.016
+    clip_param: float = 0.2
+    entropy_coef: float = 0.005
+    value_loss_coef: float = 1.0
+    gamma: float = 0.99
+    lam: float = 0.95
+    max_grad_norm: float = 1.0
+    hidden_dims: tuple[int, ...] = (512, 512, 256, 128)
+    activation: str = "elu"
+    obs_normalization: bool = True
+    init_std: float = 1.0
+    save_interval: int = 50
+    """Checkpoint every this many iterations."""
+
+    def to_rsl_rl(self) -> dict[str, Any]:
+        model = {"class_name": "MLPModel", "hidden_dims": list(self.hidden_dims), "activation": self.activation,
+                 "obs_normalization": self.obs_normalization}
+        return {
+            "num_steps_per_env": self.num_steps_per_env,
+            "save_interval": self.save_interval,
+            "obs_groups": {"actor": ["policy"], "critic": ["policy"]},
+            "check_for_nan": True,
+            "algorithm": {
+                "class_name": "PPO", "num_learning_epochs": self.num_learning_epochs,
+                "num_mini_batches": self.num_mini_batches, "learning_rate": self.learning_rate,
+                "schedule": self.schedule, "desired_kl": self.desired_kl, "clip_param": self.clip_param,
+                "entropy_coef": self.entropy_coef, "value_loss_coef": self.value_loss_coef, "gamma": self.gamma,
+                "lam": self.lam, "max_grad_norm": self.max_grad_norm, "use_clipped_value_loss": True,
+            },
+            "actor": {**model, "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": self.init_std}},
+            "critic": dict(model),
+        }
+
+
+def _checkpoints(out: Path) -> list[tuple[int, Path]]:
+    found = []
+    for p in out.glob("model_*.pt"):
+        m = re.fullmatch(r"model_(\d+)\.pt", p.name)
+        if m:
+            found.append((int(m.group(1)), p))
+    return sorted(found)
+
+
+def latest_checkpoint(out: str | Path) -> Path | None:
+    cks = _checkpoints(Path(out))
+    return cks[-1][1] if cks else None
+
+
+def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
+    from rsl_rl.runners import OnPolicyRunner
+
+    return OnPolicyRunner(env, ppo.to_rsl_rl(), log_dir=None, device="cpu")
+
+
+def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96, steps: int = 8000,
+          seed: int = 0, out: str | Path = "runs/skill2", resume: bool = False, ppo: PPOConfig | None = None,
+          progress: bool = True, max_iterations: int | None = None, **task_overrides: Any) -> dict[str, Any]:
+    """Train ``method`` on ``task`` and return the last iteration's metrics (plus ``out``, ``iterations``).
+
+    ``max_iterations`` stops early after that many iterations in this call (for tests of resume).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    ppo = ppo or PPOConfig()
+    tcfg = task_config(task, method=method, n_envs=envs, seed=seed, **task_overrides)
+    iterations = max(1, math.ceil(steps / ppo.num_steps_per_env))
+    config = {"task": task, "method": method, "envs": envs, "steps_per_env": steps, "seed": seed,
+              "iterations": iterations, "task_config": tcfg.to_dict(), "ppo": dataclasses.asdict(ppo),
+              "rsl_rl": ppo.to_rsl_rl()}
+    cfg_path = out / "config.json"
+    if resume and cfg_path.exists():
+        old = json.loads(cfg_path.read_text())
+        if old["task"] != task or old["method"] != method or old["envs"] != envs:
+            raise ValueError(f"cannot resume {out}: it holds task {old['task']}/{old['method']} with "
+                             f"{old['envs']} envs, not {task}/{method} with {envs}")
+    cfg_path.write_text(json.dumps(config, indent=2, default=list))
+
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    env = TsiglVecEnv(make_task(task, config=tcfg))
+    runner = make_runner(env, ppo)
+    alg = runner.alg
+    start_it = 0
+    metrics_path = out / "metrics.jsonl"
+    ck = latest_checkpoint(out) if resume else None
+    if ck is not None:
+        infos = runner.load(str(ck))
+        start_it = runner.current_learning_iteration + 1
+        if infos:
+            env.stats.success_ema = infos.get("success_ema", 0.0)
+            env.stats.drops_total = infos.get("drops_total", 0)
+        if metrics_path.exists():  # drop lines of iterations after the checkpoint
+            lines = [ln for ln in metrics_path.read_text().splitlines()
+                     if ln.strip() and json.loads(ln)["iteration"] < start_it]
+            metrics_path.write_text("".join(ln + "\n" for ln in lines))
+    elif metrics_path.exists():
+        metrics_path.unlink()
+
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(out / "tb"), flush_secs=10)
+    end_it = iterations if max_iterations is None else min(iterations, start_it + max_iterations)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        per_it = ppo.num_steps_per_env * envs
+        bar = tqdm(total=iterations * per_it, initial=start_it * per_it, unit="step", dynamic_ncols=True)
+    obs = env.get_observations()
+    alg.train_mode()
+    last: dict[str, Any] = {}
+    try:
+        for it in range(start_it, end_it):
+            t0 = time.time()
+            env.stats.clear()
+            with torch.inference_mode():
+                for _ in range(ppo.num_steps_per_env):
+                    actions = alg.act(obs)
+                    obs, rewards, dones, extras = env.step(actions)
+                    alg.process_env_step(obs, rewards, dones, extras)
+                alg.compute_returns(obs)
+            t1 = time.time()
+            losses = alg.update()
+            t2 = time.time()
+            runner.current_learning_iteration = it
+            m = {"iteration": it, "env_steps": (it + 1) * ppo.num_steps_per_env * envs,
+                 "steps_per_env": (it + 1) * ppo.num_steps_per_env, **env.stats.summary(),
+                 **{f"loss/{k}": float(v) for k, v in losses.items()},
+                 "learning_rate": float(alg.learning_rate), "action_std": float(alg.get_policy().output_std.detach().mean()),
+                 "collect_time": t1 - t0, "learn_time": t2 - t1,
+                 "steps_per_s": ppo.num_steps_per_env * envs / (t2 - t0)}
+            m = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in m.items()}
+            with metrics_path.open("a") as f:
+                f.write(json.dumps(m) + "\n")
+            for k, v in m.items():
+                if isinstance(v, (int, float)) and k != "iteration":
+                    writer.add_scalar(k, v, it)
+            if (it + 1) % ppo.save_interval == 0 or it == iterations - 1:
+                _save(runner, env, out, it)
+            if bar is not None:
+                bar.update(ppo.num_steps_per_env * envs)
+                bar.set_postfix(succ_ema=f"{env.stats.success_ema:.2f}", drops=env.stats.drops_total)
+            last = m
+    finally:
+        writer.close()
+        if bar is not None:
+            bar.close()
+        env.close()
+    return {**last, "out": str(out), "iterations": iterations}
+
+
+def _save(runner, env: TsiglVecEnv, out: Path, it: int) -> None:
+    path = out / f"model_{it}.pt"
+    tmp = out / f".model_{it}.pt.tmp"
+    runner.current_learning_iteration = it
+    runner.save(str(tmp), infos={"success_ema": env.stats.success_ema, "drops_total": env.stats.drops_total})
+    tmp.replace(path)
+
+
+def load_policy(run_dir: str | Path, env: TsiglVecEnv, checkpoint: str | Path | None = None):
+    """The deterministic policy (TensorDict obs -> actions) of a run's newest (or given) checkpoint."""
+    run_dir = Path(run_dir)
+    cfg = json.loads((run_dir / "config.json").read_text())
+    ppo = PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg["ppo"].items()})
+    runner = make_runner(env, ppo)
+    ck = Path(checkpoint) if checkpoint else latest_checkpoint(run_dir)
+    if ck is None:
+        raise FileNotFoundError(f"no model_*.pt checkpoint in {run_dir}")
+    runner.load(str(ck))
+    return runner.get_inference_policy()

@@ -1,0 +1,117 @@
+"""rsl_rl ``VecEnv`` adapter around a batched :class:`tsigl.tasks.base.Task`.
+
+Observations are a TensorDict ``{"policy": (N, D)}``, used by actor and critic alike (SPEC §5,
+``obs_groups = {"actor": ["policy"], "critic": ["policy"]}``). ``dones = terminated | truncated``;
+``extras["time_outs"]`` marks the truncations (per-goal time-outs) so PPO bootstraps them.
+``extras["log"]`` carries per-step metrics (``/reward/<name>``, ``/successes_at_reset``, drops, CBF);
+:attr:`stats` accumulates them between :meth:`pop_stats` calls for the training loop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from tsigl.tasks.base import Task
+
+
+class EpisodeStats:
+    """Counters over a rollout: success EMA (factor 0.1 at resets, Isaac Lab), drops, CBF activity."""
+
+    def __init__(self, ema_factor: float = 0.1):
+        self.ema_factor = ema_factor
+        self.success_ema = 0.0
+        self.drops_total = 0
+        self.clear()
+
+    def clear(self) -> None:
+        self.steps = 0
+        self.cbf_changed = 0
+        self.eps_positive = 0
+        self.drops = 0
+        self.episodes = 0
+        self.successes_at_reset: list[float] = []
+        self.reward_sums: dict[str, float] = {}
+
+    def update(self, info: dict, done: np.ndarray) -> None:
+        n = len(done)
+        self.steps += n
+        self.cbf_changed += int(np.sum(info["cbf_changed"]))
+        self.eps_positive += int(np.sum(info["cbf_eps"] > 1e-9))
+        d = int(np.sum(info["drop"]))
+        self.drops += d
+        self.drops_total += d
+        for k, v in info.items():
+            if k.startswith("reward/"):
+                self.reward_sums[k] = self.reward_sums.get(k, 0.0) + float(np.sum(v))
+        if done.any():
+            s = info["final_successes"][done]
+            self.episodes += int(done.sum())
+            self.successes_at_reset.extend(s.tolist())
+            f = self.ema_factor
+            self.success_ema = (1 - f) * self.success_ema + f * float(np.mean(s))
+
+    def summary(self) -> dict[str, float]:
+        steps = max(self.steps, 1)
+        out = {
+            "consecutive_successes_ema": self.success_ema,
+            "successes_at_reset_mean": float(np.mean(self.successes_at_reset)) if self.successes_at_reset else float("nan"),
+            "episodes": self.episodes,
+            "drops": self.drops,
+            "drops_total": self.drops_total,
+            "cbf_changed_fraction": self.cbf_changed / steps,
+            "cbf_eps_positive": self.eps_positive,
+        }
+        out.update({k: v / steps for k, v in self.reward_sums.items()})
+        return out
+
+
+class TsiglVecEnv(VecEnv):
+    """rsl_rl view of a :class:`Task` (autoreset on). Actions (N, d) torch; everything on CPU."""
+
+    def __init__(self, task: Task, device: str = "cpu"):
+        if not task.autoreset:
+            raise ValueError("TsiglVecEnv needs a Task with autoreset=True")
+        self.task = task
+        self.num_envs = task.n
+        self.num_actions = task.num_actions
+        self.device = device
+        cfg = task.config
+        self.max_episode_length = cfg.goal_steps * cfg.max_successes
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
+        self.cfg = cfg.to_dict()
+        self.stats = EpisodeStats()
+        self._obs = self._wrap(task.reset())
+
+    def _wrap(self, obs: np.ndarray) -> TensorDict:
+        return TensorDict({"policy": torch.as_tensor(obs, dtype=torch.float32, device=self.device)},
+                          batch_size=[self.num_envs], device=self.device)
+
+    def get_observations(self) -> TensorDict:
+        return self._obs
+
+    def reset(self) -> TensorDict:
+        self._obs = self._wrap(self.task.reset())
+        self.episode_length_buf.zero_()
+        return self._obs
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        res = self.task.step(actions.detach().cpu().numpy().astype(np.float64))
+        done = res.terminated | res.truncated
+        self.stats.update(res.info, done)
+        self.episode_length_buf += 1
+        self.episode_length_buf[torch.as_tensor(done)] = 0
+        self._obs = self._wrap(res.obs)
+        log = {f"/{k}": torch.as_tensor(float(np.mean(v))) for k, v in res.info.items() if k.startswith("reward/")}
+        log["/cbf_changed_fraction"] = torch.as_tensor(float(np.mean(res.info["cbf_changed"])))
+        log["/drops"] = torch.as_tensor(float(np.sum(res.info["drop"])))
+        if done.any():
+            log["/successes_at_reset"] = torch.as_tensor(res.info["final_successes"][done], dtype=torch.float32)
+        extras = {"time_outs": torch.as_tensor(res.truncated & ~res.terminated, device=self.device), "log": log}
+        return (self._obs, torch.as_tensor(res.reward, dtype=torch.float32, device=self.device),
+                torch.as_tensor(done, device=self.device).long(), extras)
+
+    def close(self) -> None:
+        self.task.close()

@@ -1,0 +1,565 @@
+"""Batched skill tasks: N grasped objects, goals, success/drop/time-out logic, observations and rewards.
+
+One control step (DESIGN.md's data flow)::
+
+    a ∈ [-1,1]^d ─► action DelayLine (latency + noise) ─► moving average ─► scale to K_RL ∈ [0, K_max]
+      ─► CBF filter (tsigl) ─► FTODG gains, held for ``substeps`` physics steps ─► readout ─► obs, reward, done
+
+Every array has the environment as its leading axis; per-env Python runs only in resets.
+
+Episode logic (SPEC §5): a goal counts as reached when the error stays within δ for ``hold_time``
+(:class:`SuccessTracker`), then a new goal is drawn and the per-goal timer ``goal_time`` restarts. An
+episode ends at ``max_successes`` consecutive successes (terminated), at a drop (terminated) or when a
+goal's timer runs out (truncated, a time-out: PPO bootstraps it).
+
+Drop: the object is out of reach of a finger, i.e. some fingertip is farther than the object's largest
+half extent plus ``drop_margin`` (2 cm) from the object's centre.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tsigl.control.cbf import CBFConfig, CBFFilter, grasp_force_rows, split_reorient_gains
+from tsigl.control.ftodg import FTODGConfig, ftodg_terms
+from tsigl.hand import constants as C
+from tsigl.objects import EVALUATION_OBJECTS, TRAINING_OBJECTS, resolve_objects
+from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
+from tsigl.sim.noise import DelayLine
+from tsigl.tasks.controller import ControllerConfig, FTODGController
+from tsigl.tasks.grasps import GRASP_CENTRE, load_or_make_grasps
+
+SKILLS: tuple[str, ...] = ("grasp", "reposition", "reorient")
+
+#: Method name -> the TaskConfig fields it sets. Issue #6 adds the soft-constraint and end-to-end variants.
+METHODS: dict[str, dict[str, Any]] = {
+    "tsigl": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0},
+}
+
+#: Fixed gains of the "ftodg" baseline policy: action 0 = mid-range gains K_max / 2.
+FTODG_BASELINE_ACTION: float = 0.0
+
+
+def _rot_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues: unit axes (M, 3), angles (M,) rad -> rotation matrices (M, 3, 3)."""
+    x, y, z = axis[:, 0], axis[:, 1], axis[:, 2]
+    zero = np.zeros_like(x)
+    K = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
+    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+    return np.eye(3)[None] + s * K + (1 - c) * (K @ K)
+
+
+def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
+    """Angle (N,) rad of the rotation between (N, 3, 3) matrices ``R_a`` and ``R_b``."""
+    tr = np.einsum("nij,nij->n", R_a, R_b)
+    return np.arccos(np.clip((tr - 1.0) / 2.0, -1.0, 1.0))
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """One skill task over N environments. Defaults: skill 2 (VF reposition). Use ``dataclasses.replace``."""
+
+    skill: str = "reposition"
+    """"grasp" (skill 1, hold still, no RL gains), "reposition" (skill 2) or "reorient" (skill 3)."""
+    fingers: tuple[str, ...] = ("th", "ff", "mf")
+    """Fingers in the grasp: (th, ff, mf) for skills 1-2, (th, ff, mf, rf) for skill 3."""
+    n_envs: int = 96
+    """Number of parallel environments."""
+    seed: int = 0
+    """Seed of goals, grasp assignment, physics randomization, noise and latency."""
+    threads: int | None = None
+    """Simulator worker threads; None = every core."""
+    physics_dt: float = 0.002
+    """Physics step, s (written into every model's ``opt.timestep``)."""
+    control_dt: float = 0.05
+    """Control period, s (20 Hz); must be an integer multiple of ``physics_dt``."""
+    delta: float = 0.0025
+    """Success tolerance δ: m on ‖X_d − X_VF‖ (skills 1-2) or rad on the object's rotation error (3)."""
+    goal_time: float = 4.0
+    """T, time allowed per goal, s (the timer restarts at every success)."""
+    hold_time: float = 1.5
+    """Time the error must stay within δ for a success, s."""
+    max_successes: int = 50
+    """Consecutive successes that end an episode (terminated)."""
+    goal_pos_range: tuple[float, float, float] = (0.008, 0.008, 0.004)
+    """Half-widths of the uniform goal offset of X_d from the X_VF at reset, m (x, y in the VF plane, z
+    along the palm normal). Our choice: FTODG at high gains reaches most of these in T."""
+    goal_rot_max: float = 0.3
+    """Largest goal rotation from the object's orientation at reset, rad, about a uniform random axis
+    (angle uniform in [0, goal_rot_max])."""
+    drop_margin: float = 0.02
+    """A drop: some tip farther than (object's largest half extent + this) from the object centre, m."""
+    f_d: float = 400.0
+    """FTODG stable-grasp stiffness f_d, N/m."""
+    damping: float = 0.05
+    """FTODG joint damping C, N·m·s/rad."""
+    joint_stiffness: float = 0.25
+    """Passive joint springs, N·m/rad, with rest posture = the grasp's hand posture at every reset."""
+    k_max: float | None = None
+    """K_max of every gain (N/m for P, N for O); None = 2000 N/m for reposition, 10 N for reorient.
+    Measured (8 envs, no CBF, all gains at K_max for 3 s): P = 300 N/m closed ~40 % of a 1 cm goal
+    error, 1000 N/m ~70 %, 3000 N/m ~75 % with drops; O = 5-15 N reached 0.1 rad on some goals only."""
+    action_filter: float = 0.5
+    """Weight α of the new action in the moving average a_f ← α a + (1 − α) a_f (1 = no filter)."""
+    method: str = "tsigl"
+    """Training method, one of :data:`METHODS`; sets ``use_cbf``, ``r_drop``, ``band_penalty``."""
+    use_cbf: bool = True
+    """Filter the gains with the CBF QP (16)."""
+    f_min: float = 4.0
+    """CBF lower projected grasp force, N. Measured stable grasp at f_d = 400: 7-16 N per finger."""
+    f_max: float = 25.0
+    """CBF upper projected grasp force, N."""
+    r_drop: float = 0.0
+    """Reward at a drop (0 for TSIGL; negative for the soft baselines)."""
+    band_penalty: float = 0.0
+    """Soft-constraint penalty per N of predicted force outside [f_min, f_max] (0 for TSIGL)."""
+    objects: str | tuple[str, ...] = "train"
+    """Objects of the envs: "train" (cube, cuboid, cylinder, cone), "eval" or names."""
+    randomize: bool = True
+    """Physics randomization at every reset (friction, joint properties, object mass)."""
+    obs_noise_std: float = 0.01
+    """Gaussian noise on the (scaled, ~unit-range) observations."""
+    obs_latency_max: int = 1
+    """Largest observation latency, control steps (each env draws one in [0, max] at reset)."""
+    action_noise_std: float = 0.02
+    """Gaussian noise on the actions, in action units ([-1, 1])."""
+    action_latency_max: int = 1
+    """Largest action latency, control steps."""
+    rew_pos_error: float = -50.0
+    """λ_k for k = x, y, z, per m of |e_k| (skills 1-2)."""
+    rew_rot_error: float = -2.0
+    """λ_k for k = n, t, per rad of error (skill 3)."""
+    rew_maintain: float = 0.1
+    """r_maintain,k per step while |e_k| ≤ δ (per component)."""
+    rew_success: float = 25.0
+    """Bonus at each success."""
+
+    def __post_init__(self) -> None:
+        if self.skill not in SKILLS:
+            raise ValueError(f"unknown skill {self.skill!r}; valid skills: {', '.join(SKILLS)}")
+        object.__setattr__(self, "fingers", C.check_fingers(tuple(self.fingers)))
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; valid methods: {', '.join(METHODS)}")
+        if not isinstance(self.n_envs, int) or self.n_envs < 1:
+            raise ValueError(f"n_envs must be a positive integer, got {self.n_envs}")
+        for name in ("physics_dt", "control_dt", "delta", "goal_time", "hold_time", "f_d", "drop_margin"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
+        ratio = self.control_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(f"control_dt {self.control_dt} s must be an integer multiple of physics_dt "
+                             f"{self.physics_dt} s")
+        if self.hold_time > self.goal_time:
+            raise ValueError(f"hold_time {self.hold_time} s exceeds goal_time {self.goal_time} s")
+        if not isinstance(self.max_successes, int) or self.max_successes < 1:
+            raise ValueError(f"max_successes must be a positive integer, got {self.max_successes}")
+        object.__setattr__(self, "goal_pos_range", tuple(float(v) for v in self.goal_pos_range))
+        if len(self.goal_pos_range) != 3 or min(self.goal_pos_range) < 0:
+            raise ValueError(f"goal_pos_range must be 3 values >= 0, got {self.goal_pos_range}")
+        for name in ("goal_rot_max", "damping", "joint_stiffness", "obs_noise_std", "action_noise_std"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.k_max is not None and not self.k_max > 0:
+            raise ValueError(f"k_max must be > 0, got {self.k_max}")
+        if not 0 < self.action_filter <= 1:
+            raise ValueError(f"action_filter must lie in (0, 1], got {self.action_filter}")
+        if not 0 <= self.f_min < self.f_max:
+            raise ValueError(f"need 0 <= f_min < f_max, got {self.f_min}, {self.f_max}")
+        for name in ("obs_latency_max", "action_latency_max"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
+                raise ValueError(f"{name} must be an integer >= 0")
+        if self.skill == "reorient" and len(self.fingers) < 4:
+            raise ValueError("skill 'reorient' uses four fingers (th, ff, mf, rf)")
+        if isinstance(self.objects, list):
+            object.__setattr__(self, "objects", tuple(self.objects))
+        resolve_objects(self.objects)  # validates
+
+    # ---- derived -------------------------------------------------------------------------------
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(self.control_dt / self.physics_dt))
+
+    @property
+    def hold_steps(self) -> int:
+        return int(round(self.hold_time / self.control_dt))
+
+    @property
+    def goal_steps(self) -> int:
+        return int(round(self.goal_time / self.control_dt))
+
+    @property
+    def object_names(self) -> tuple[str, ...]:
+        return resolve_objects(self.objects)
+
+    @property
+    def gains_per_finger(self) -> int:
+        return {"grasp": 0, "reposition": 3, "reorient": 6}[self.skill]
+
+    @property
+    def num_actions(self) -> int:
+        """Action dimension; skill 1 has one dummy action (ignored) so RL libraries accept it."""
+        return max(1, self.gains_per_finger * len(self.fingers))
+
+    @property
+    def k_upper(self) -> float:
+        if self.k_max is not None:
+            return float(self.k_max)
+        return {"grasp": 0.0, "reposition": 2000.0, "reorient": 10.0}[self.skill]
+
+    @property
+    def ftodg(self) -> FTODGConfig:
+        return FTODGConfig(fingers=self.fingers, f_d=self.f_d, damping=self.damping,
+                           sense_object_orientation=self.skill == "reorient")
+
+    @property
+    def cbf(self) -> CBFConfig | None:
+        if self.skill == "grasp":
+            return None
+        return CBFConfig(skill=self.skill, f_min=self.f_min, f_max=self.f_max, k_max=self.k_upper)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def with_method(cfg: TaskConfig, method: str) -> TaskConfig:
+    """``cfg`` with ``method`` and the fields it implies (see :data:`METHODS`)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    return dataclasses.replace(cfg, method=method, **METHODS[method])
+
+
+class SuccessTracker:
+    """Per-env goal bookkeeping (pure logic, no physics).
+
+    ``update(within)`` with a (N,) bool "error within δ this step" returns ``(success, timeout)``:
+    success when the error has been within δ for ``hold_steps`` consecutive steps (the hold counter
+    and the goal timer then restart); timeout when a goal's timer reaches ``goal_steps`` without one.
+    ``successes`` counts consecutive successes of the current episode.
+    """
+
+    def __init__(self, n_envs: int, hold_steps: int, goal_steps: int):
+        if hold_steps < 1 or goal_steps < 1:
+            raise ValueError(f"hold_steps and goal_steps must be >= 1, got {hold_steps}, {goal_steps}")
+        self.hold_steps, self.goal_steps = hold_steps, goal_steps
+        self.held = np.zeros(n_envs, dtype=int)
+        self.goal_timer = np.zeros(n_envs, dtype=int)
+        self.successes = np.zeros(n_envs, dtype=int)
+
+    def reset(self, idx: np.ndarray) -> None:
+        self.held[idx] = 0
+        self.goal_timer[idx] = 0
+        self.successes[idx] = 0
+
+    def update(self, within: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        within = np.asarray(within, dtype=bool)
+        self.held = np.where(within, self.held + 1, 0)
+        self.goal_timer += 1
+        success = self.held >= self.hold_steps
+        self.successes += success
+        self.held[success] = 0
+        self.goal_timer[success] = 0
+        timeout = ~success & (self.goal_timer >= self.goal_steps)
+        return success, timeout
+
+
+@dataclass
+class StepResult:
+    """What :meth:`Task.step` returns: obs (N, D) float32, reward (N,), terminated/truncated (N,) bool,
+    and info (per-step metrics: ``reward/<name>`` (N,), ``successes_at_reset``, drop and CBF counts)."""
+
+    obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class Task:
+    """A batched skill task. ``reset()`` -> obs (N, D); ``step(actions (N, d))`` -> :class:`StepResult`.
+
+    With ``autoreset`` (the default, for RL), envs that finish are reset inside ``step`` and the returned
+    obs is that of the new episode; ``info["final_successes"]`` holds the finished episodes' counts.
+    """
+
+    def __init__(self, config: TaskConfig, autoreset: bool = True):
+        if not isinstance(config, TaskConfig):
+            raise TypeError(f"config must be a TaskConfig, got {type(config).__name__}")
+        self.config = cfg = config
+        self.autoreset = autoreset
+        self.n = cfg.n_envs
+        self.fingers = cfg.fingers
+        self.F = len(cfg.fingers)
+        self._build_sim()
+        self.controller = FTODGController(self.sim, ControllerConfig(ftodg=cfg.ftodg))
+        self.sim.control_fn = self.controller
+        self.cbf = CBFFilter(cfg.cbf, cfg.ftodg) if (cfg.cbf is not None and cfg.use_cbf) else None
+        self.tracker = SuccessTracker(self.n, cfg.hold_steps, cfg.goal_steps)
+        self.num_actions = cfg.num_actions
+        r = self.sim.readout(self.fingers)
+        self._jmask = r.joint_mask  # (F, n)
+        fi = self.sim.finger_indices(self.fingers)
+        jidx = self.sim.finger_joint_index[fi][self._jmask]
+        self._jlo, self._jhi = self.sim.jnt_range[jidx, 0], self.sim.jnt_range[jidx, 1]
+        self.x_d = np.zeros((self.n, 3))
+        self.R_d = np.tile(np.eye(3), (self.n, 1, 1))
+        self.anchor_pos = np.zeros((self.n, 3))
+        self.anchor_rot = np.tile(np.eye(3), (self.n, 1, 1))
+        self.a_filt = -np.ones((self.n, self.num_actions))
+        self.K = np.zeros((self.n, self.F, max(cfg.gains_per_finger, 1)))
+        self.err = np.zeros((self.n, 3))
+        self.err_prev = np.zeros((self.n, 3))
+        self.episode_length = np.zeros(self.n, dtype=int)
+        self.drops_total = 0
+        self.obs_dim = self._raw_obs().shape[1]
+        self.seed(cfg.seed)
+
+    # ---- construction --------------------------------------------------------------------------
+    def _build_sim(self) -> None:
+        cfg = self.config
+        pool = []  # (object name, grasp qpos, model, half extent max, spring rest posture)
+        for name in cfg.object_names:
+            gs = load_or_make_grasps(name, cfg.fingers)
+            for k, model in enumerate(gs.models()):
+                pool.append((name, gs.qpos[k], model, float(np.max(gs.objects[k].half_extents)), gs.spring_ref[k]))
+        # every env gets a fixed (object, grasp) from the pool, objects evenly spread
+        order = np.random.default_rng(cfg.seed).permutation(len(pool))
+        by_obj: dict[str, list[int]] = {}
+        for j in order:
+            by_obj.setdefault(pool[j][0], []).append(int(j))
+        names = list(cfg.object_names)
+        assign = [by_obj[names[i % len(names)]][(i // len(names)) % len(by_obj[names[i % len(names)]])]
+                  for i in range(self.n)]
+        self.env_object = np.array([pool[j][0] for j in assign])
+        self.grasp_qpos = np.stack([pool[j][1] for j in assign])
+        self.obj_reach = np.array([pool[j][3] for j in assign]) + cfg.drop_margin
+        models = []
+        for j in assign:
+            m = pool[j][2]
+            m.opt.timestep = cfg.physics_dt
+            models.append(m)
+        rand = RandomizationConfig(enabled=cfg.randomize)
+        self.sim = BatchSim(models, SimConfig(n_envs=self.n, threads=cfg.threads, seed=cfg.seed,
+                                              joint_stiffness=cfg.joint_stiffness, randomization=rand))
+        self.grasp_hand_q = np.stack([pool[j][4] for j in assign])
+
+    def seed(self, seed: int) -> None:
+        """Reseed every random stream (goals, physics, noise, latency)."""
+        cfg = self.config
+        root = np.random.SeedSequence(seed)
+        g_goal, g_sim, g_obs, g_act, g_lat = (np.random.default_rng(s) for s in root.spawn(5))
+        self.rng = g_goal
+        self.sim.rng = g_sim
+        self._lat_rng = g_lat
+        self.obs_line = DelayLine(self.n, self.obs_dim, cfg.obs_latency_max, cfg.obs_noise_std, g_obs)
+        self.act_line = DelayLine(self.n, self.num_actions, cfg.action_latency_max, cfg.action_noise_std, g_act)
+
+    # ---- goals and errors ----------------------------------------------------------------------
+    def _sample_goals(self, idx: np.ndarray) -> None:
+        cfg, m = self.config, len(idx)
+        if cfg.skill == "reorient":
+            axis = self.rng.normal(size=(m, 3))
+            axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+            angle = self.rng.uniform(0.0, cfg.goal_rot_max, m)
+            self.R_d[idx] = _rot_axis_angle(axis, angle) @ self.anchor_rot[idx]
+            self.x_d[idx] = self.anchor_pos[idx]
+        else:
+            rng_ = np.array(cfg.goal_pos_range) if cfg.skill == "reposition" else np.zeros(3)
+            self.x_d[idx] = self.anchor_pos[idx] + self.rng.uniform(-1, 1, (m, 3)) * rng_
+
+    def _terms(self):
+        state = self.controller.hand_state()
+        R_d = self.R_d if self.config.skill == "reorient" else None
+        return state, ftodg_terms(state, self.config.ftodg, self.x_d, R_d)
+
+    def _errors(self, state, terms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(error vector (N, 3) for obs, per-component |e_k| (N, K), scalar distance (N,)) of the goal."""
+        if self.config.skill == "reorient":
+            angle = rotation_angle(self.R_d, state.obj_rot)
+            # ω = 2 sin(θ) ω̂ -> per-component angles for the n / t reward terms
+            comp = 2 * np.arcsin(np.clip(np.stack([terms.e_n, terms.e_t], 1) / 2, 0, 1))
+            return terms.omega, comp, angle
+        e = terms.e_pos
+        return e, np.abs(e), np.linalg.norm(e, axis=1)
+
+    # ---- reset ---------------------------------------------------------------------------------
+    def reset(self, idx: np.ndarray | None = None, seed: int | None = None) -> np.ndarray:
+        """Reset envs ``idx`` (all by default; ``seed`` reseeds first) and return the obs of all envs."""
+        if seed is not None:
+            self.seed(seed)
+        idx = np.arange(self.n) if idx is None else np.atleast_1d(np.asarray(idx, dtype=int))
+        if idx.size:
+            self._reset_envs(idx)
+        raw = self._raw_obs()
+        if idx.size:
+            self.obs_line.reset(idx, raw[idx])
+        self._obs = self.obs_line.push(raw) if idx.size == self.n else self._obs
+        if idx.size != self.n:
+            self._obs = self._obs.copy()
+            self._obs[idx] = raw[idx]
+        return self._obs.astype(np.float32)
+
+    def _reset_envs(self, idx: np.ndarray) -> None:
+        cfg = self.config
+        self.sim.set_state(idx, self.grasp_qpos[idx], randomize=True)
+        self.sim.set_spring_reference(idx, self.grasp_hand_q[idx])
+        state = self.controller.hand_state()
+        terms = ftodg_terms(state, cfg.ftodg)
+        self.anchor_pos[idx] = terms.x_vf[idx]
+        self.anchor_rot[idx] = state.obj_rot[idx]
+        self._sample_goals(idx)
+        self.tracker.reset(idx)
+        self.episode_length[idx] = 0
+        self.a_filt[idx] = -1.0
+        self.K[idx] = 0.0
+        self.act_line.reset(idx, -np.ones((len(idx), self.num_actions)))
+        lat = self._lat_rng.integers(0, cfg.obs_latency_max + 1, len(idx))
+        self.obs_line.latency[idx] = lat
+        self.act_line.latency[idx] = self._lat_rng.integers(0, cfg.action_latency_max + 1, len(idx))
+        self._apply_gains()
+        state, terms = self._terms()
+        e, _, _ = self._errors(state, terms)
+        self.err[idx] = e[idx]
+        self.err_prev[idx] = e[idx]
+
+    # ---- gains ---------------------------------------------------------------------------------
+    def _apply_gains(self) -> None:
+        c = self.controller
+        c.x_d = self.x_d
+        c.R_d = self.R_d if self.config.skill == "reorient" else None
+        if self.config.skill == "reposition":
+            c.P = self.K
+        elif self.config.skill == "reorient":
+            c.O_n, c.O_t = split_reorient_gains(self.K)
+
+    def gains_from_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Actions (N, d) in [-1, 1] -> K_RL (N, F, G) in [0, K_max] (no filter)."""
+        G = self.config.gains_per_finger
+        k = (np.clip(actions, -1, 1) + 1.0) / 2.0 * self.config.k_upper
+        return k.reshape(self.n, self.F, G)
+
+    # ---- observation ---------------------------------------------------------------------------
+    def _raw_obs(self) -> np.ndarray:
+        r = self.sim.readout(self.fingers)
+        q = r.q[:, self._jmask]
+        qd = r.qd[:, self._jmask]
+        tipv = np.einsum("nfkj,nfj->nfk", r.J, r.qd)
+        cfg = self.config
+        err_scale = 1.0 / (0.01 if cfg.skill != "reorient" else 0.5)
+        parts = [
+            2 * (q - self._jlo) / (self._jhi - self._jlo) - 1,
+            qd / 5.0,
+            ((r.tips - GRASP_CENTRE) / 0.05).reshape(self.n, -1),
+            (tipv / 0.1).reshape(self.n, -1),
+            self.err * err_scale,
+            (self.err - self.err_prev) / cfg.control_dt * err_scale * 0.1,
+        ]
+        if cfg.skill == "reorient":
+            parts += [self.R_d[:, :, :2].reshape(self.n, 6), r.obj_rot[:, :, :2].reshape(self.n, 6)]
+        else:
+            parts.append((self.x_d - GRASP_CENTRE) / 0.05)
+        k_up = cfg.k_upper if cfg.k_upper > 0 else 1.0
+        parts.append((2 * self.K.reshape(self.n, -1) / k_up - 1) if cfg.gains_per_finger else np.zeros((self.n, 1)))
+        return np.concatenate(parts, axis=1)
+
+    # ---- step ----------------------------------------------------------------------------------
+    def step(self, actions: np.ndarray) -> StepResult:
+        cfg = self.config
+        actions = np.asarray(actions, dtype=float)
+        if actions.shape != (self.n, self.num_actions):
+            raise ValueError(f"actions must have shape {(self.n, self.num_actions)}, got {actions.shape}")
+        if not np.isfinite(actions).all():
+            raise ValueError("actions contain NaN or inf")
+        a = np.clip(self.act_line.push(np.clip(actions, -1, 1)), -1, 1)
+        self.a_filt = cfg.action_filter * a + (1 - cfg.action_filter) * self.a_filt
+        info: dict[str, Any] = {}
+        band_violation = np.zeros(self.n)
+        cbf_changed = np.zeros(self.n, dtype=bool)
+        eps = np.zeros(self.n)
+        if cfg.gains_per_finger:
+            k_rl = self.gains_from_actions(self.a_filt)
+            state, terms = self._terms()
+            if self.cbf is not None:
+                res = self.cbf(k_rl, state, terms)
+                self.K = res.K
+                cbf_changed, eps = res.changed, res.eps
+                h_min, h_max = res.h_min_before, res.h_max_before
+            else:
+                self.K = k_rl
+                a_rows, b_rows = grasp_force_rows(state, terms, cfg.ftodg, cfg.skill)
+                p = np.einsum("nfg,nfg->nf", a_rows, k_rl) + b_rows
+                h_min, h_max = p - cfg.f_min, cfg.f_max - p
+            band_violation = (np.maximum(0, -h_min) + np.maximum(0, -h_max)).sum(1)
+        self._apply_gains()
+        self.sim.step(cfg.substeps)
+        self.episode_length += 1
+
+        state, terms = self._terms()
+        self.err_prev = self.err
+        e, comp, dist = self._errors(state, terms)
+        self.err = e
+        within = dist <= cfg.delta
+        success, timeout = self.tracker.update(within)
+        if success.any():
+            self._sample_goals(np.flatnonzero(success))
+        reach = np.linalg.norm(state.tips - state.obj_pos[:, None, :], axis=-1).max(1)
+        drop = reach > self.obj_reach
+        capped = self.tracker.successes >= cfg.max_successes
+        terminated = drop | capped
+        truncated = timeout & ~terminated
+
+        # reward: a dict of named terms (already multiplied by their scales)
+        lam = cfg.rew_rot_error if cfg.skill == "reorient" else cfg.rew_pos_error
+        rew = {
+            "error": lam * comp.sum(1),
+            "maintain": cfg.rew_maintain * (comp <= cfg.delta).sum(1),
+            "success": cfg.rew_success * success,
+            "drop": cfg.r_drop * drop,
+            "band": -cfg.band_penalty * band_violation,
+        }
+        reward = sum(rew.values())
+        done = terminated | truncated
+        self.drops_total += int(drop.sum())
+        info.update({f"reward/{k}": v for k, v in rew.items()})
+        info.update(
+            success=success, drop=drop, timeout=truncated, error=dist, cbf_changed=cbf_changed,
+            cbf_eps=eps, band_violation=band_violation, successes=self.tracker.successes.copy(),
+            final_successes=np.where(done, self.tracker.successes, -1),
+        )
+        # the obs of this step (before resets), through latency and noise
+        raw = self._raw_obs()
+        obs = self.obs_line.push(raw)
+        if self.autoreset and done.any():
+            idx = np.flatnonzero(done)
+            info["terminal_obs"] = obs.astype(np.float32)
+            self._reset_envs(idx)
+            raw = self._raw_obs()
+            self.obs_line.reset(idx, raw[idx])
+            obs = obs.copy()
+            obs[idx] = raw[idx]
+        self._obs = obs
+        return StepResult(obs.astype(np.float32), reward.astype(np.float64), terminated, truncated, info)
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+__all__ = [
+    "EVALUATION_OBJECTS",
+    "FTODG_BASELINE_ACTION",
+    "METHODS",
+    "SKILLS",
+    "TRAINING_OBJECTS",
+    "StepResult",
+    "SuccessTracker",
+    "Task",
+    "TaskConfig",
+    "rotation_angle",
+    "with_method",
+]
