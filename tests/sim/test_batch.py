@@ -93,7 +93,7 @@ def test_jacobian_matches_finite_differences(scene):
     q[0, sim.hand_qpos_adr] = rng.uniform(sim.jnt_range[:, 0], sim.jnt_range[:, 1])
     sim.set_state([0], q)
     r = sim.readout(("th", "ff", "mf", "rf", "lf"))
-    m, d = sim.models[0], sim.datas[0]
+    m, d = sim.models[0], sim.data(0)
     h = 1e-6
     for fi, f in enumerate(r.fingers):
         for k in range(r.J.shape[-1]):

@@ -31,7 +31,7 @@ def test_jacobian_transpose_maps_tip_force_to_joint_torque():
     q[0, sim.hand_qpos_adr] = rng.uniform(sim.jnt_range[:, 0], sim.jnt_range[:, 1])
     sim.set_state([0], q)
     r = sim.readout(C.FINGERS)
-    d = sim.datas[0]
+    d = sim.data(0)
     for fi, f in enumerate(C.FINGERS):
         force = rng.normal(size=3)
         qfrc = np.zeros(m.nv)

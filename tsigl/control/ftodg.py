@@ -513,6 +513,17 @@ class HandState:
                 raise ValueError(f"obj_rot must have shape (N, 3, 3) = ({N}, 3, 3), got {R.shape}")
             object.__setattr__(self, "obj_rot", R)
 
+    @classmethod
+    def trusted(cls, tips, J, qd, joint_mask, obj_pos=None, obj_rot=None) -> HandState:
+        """Build without validation, for readouts that are correct by construction (the simulator's,
+        float64 with the right shapes) in loops that run at every physics step, where the checks would
+        cost as much as the controller. User-facing code should use the validating constructor."""
+        self = object.__new__(cls)
+        for name, value in (("tips", tips), ("J", J), ("qd", qd), ("joint_mask", joint_mask),
+                            ("obj_pos", obj_pos), ("obj_rot", obj_rot)):
+            object.__setattr__(self, name, value)
+        return self
+
     @property
     def num_envs(self) -> int:
         """N."""

@@ -1,11 +1,11 @@
-"""N Shadow Hands in parallel: per-env MjModel/MjData, threaded stepping, randomized physics.
+"""N Shadow Hands in parallel: per-env MjModel, one C++-threaded batch, randomized physics.
 
 Each environment owns a copy of the compiled model, so its physics (fingertip friction, joint
-friction/stiffness/damping, object mass) can be randomized independently. Stepping is split as
-``mj_step2`` (integrate with the current control) followed by ``mj_step1`` (positions and velocities
-of the new state), so after every physics step the kinematics match the state: a controller called
-between steps (:attr:`BatchSim.control_fn`) sees fresh tip positions and Jacobians. MuJoCo releases
-the GIL inside these calls, so threads over contiguous chunks of environments run in parallel.
+friction/stiffness/damping, object mass) can be randomized independently. The envs are the
+simulations of one persistent :class:`mujoco.batch.Batch`: a physics step of all of them is a single
+call into MuJoCo's thread pool, which ends by computing positions and velocities of the new state
+(``mjSTAGE_VEL``). A controller called between steps (:attr:`BatchSim.control_fn`) therefore sees
+current tip positions and Jacobians, read as batched (N, ...) arrays with no Python loop over envs.
 """
 
 from __future__ import annotations
@@ -14,13 +14,16 @@ import copy
 import math
 import os
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+from mujoco import batch as mjbatch
 
 from tsigl.hand import constants as C
+
+_STAGE_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)
+_STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 
 
 @dataclass(frozen=True)
@@ -100,12 +103,33 @@ class HandReadout:
 
 def quat_to_mat(quat: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) from unit quaternions (..., 4) in MuJoCo's w, x, y, z order."""
-    w, x, y, z = np.moveaxis(np.asarray(quat, dtype=float), -1, 0)
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-    ], -2)
+    quat = np.asarray(quat, dtype=float)
+    w, x, y, z = (quat[..., k] for k in range(4))
+    out = np.empty(quat.shape[:-1] + (3, 3))
+    xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
+    out[..., 0, 0] = 1 - 2 * (yy + zz)
+    out[..., 0, 1] = 2 * (xy - wz)
+    out[..., 0, 2] = 2 * (xz + wy)
+    out[..., 1, 0] = 2 * (xy + wz)
+    out[..., 1, 1] = 1 - 2 * (xx + zz)
+    out[..., 1, 2] = 2 * (yz - wx)
+    out[..., 2, 0] = 2 * (xz - wy)
+    out[..., 2, 1] = 2 * (yz + wx)
+    out[..., 2, 2] = 1 - 2 * (xx + yy)
+    return out
+
+
+@dataclass(frozen=True)
+class _ReadoutPlan:
+    """Precomputed gather indices of one finger set (see :meth:`BatchSim.readout`)."""
+
+    fingers: tuple[str, ...]
+    tip_sites: np.ndarray  # (F,) site ids
+    jnt: np.ndarray  # (F, n) model joint ids, padding -> the zero row
+    mask: np.ndarray  # (F, n) real joints
+    qadr: np.ndarray  # (F, n) qpos addresses (padding -> any valid address, masked)
+    dadr: np.ndarray  # (F, n) dof addresses
+    actuators: np.ndarray  # (real joints,) actuator ids in mask order
 
 
 class BatchSim:
@@ -113,6 +137,9 @@ class BatchSim:
 
     ``control_fn(sim) -> (N, nu)`` torques, if set, is called before every physics step; otherwise
     :meth:`step` holds the given control over all its substeps.
+
+    ``qpos``, ``qvel``, ``ctrl`` and ``time`` are live (N, ...) views of the batch's state rows; use
+    :meth:`set_state` to change the state, so that the derived quantities follow.
     """
 
     def __init__(self, model: mujoco.MjModel | list[mujoco.MjModel], config: SimConfig = SimConfig()):
@@ -130,30 +157,34 @@ class BatchSim:
         self.base_model = model
         #: the un-randomized model of each env (envs may hold different objects)
         self.base_models = models
+        #: each env's own model; edits take effect at the next step/set_state call
         self.models = [copy.deepcopy(m) for m in models]
-        self.datas = [mujoco.MjData(m) for m in self.models]
         self.nq, self.nv, self.nu = model.nq, model.nv, model.nu
         self.dt = model.opt.timestep
         self.rng = np.random.default_rng(config.seed)
         self.control_fn: Callable[[BatchSim], np.ndarray] | None = None
-        self._pool = ThreadPoolExecutor(config.n_threads) if config.n_threads > 1 else None
-        bounds = np.linspace(0, self.n, config.n_threads + 1).astype(int)
-        self._chunks = [range(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        # One persistent MjData per env, stepped by MuJoCo's C++ thread pool: a physics step of all envs
+        # is one call per group, so no Python runs per env and the GIL is not handed back and forth.
+        self._groups = _layout_groups(models, config.n_threads)
+        self._group_of = np.zeros(self.n, dtype=int)
+        for k, g in enumerate(self._groups):
+            self._group_of[g.ids] = k
         self._index_model(model)
-        self.ctrl = np.zeros((self.n, self.nu))
         self.qpos = np.zeros((self.n, self.nq))
         self.qvel = np.zeros((self.n, self.nv))
+        self.ctrl = np.zeros((self.n, self.nu))
         self.time = np.zeros(self.n)
-        self._site_span = int(self._tip_site_ids.max()) + 1
-        self._jnt_span = int(self._jnt_ids.max()) + 1
-        self._site_raw = np.zeros((self.n, self._site_span, 3))
-        self._xaxis_raw = np.zeros((self.n, self._jnt_span, 3))
-        self._xanchor_raw = np.zeros((self.n, self._jnt_span, 3))
+        self._site_xpos = np.zeros((self.n, model.nsite, 3))
+        # one extra all-zero row (index njnt) that padded finger joints gather from
+        self._zero_row = model.njnt
+        self._xaxis = np.zeros((self.n, model.njnt + 1, 3))
+        self._xanchor = np.zeros((self.n, model.njnt + 1, 3))
+        self._plans: dict[tuple[str, ...], _ReadoutPlan] = {}
         self.randomize(np.arange(self.n))
-        self._step1_done = True
-        for i in range(self.n):
-            mujoco.mj_step1(self.models[i], self.datas[i])
-            self._gather(i)
+        for g in self._groups:
+            g.batch.set_models([self.models[i] for i in g.ids])
+            g.batch.reset()
+            self._pull(g)
 
     # ---- model indexing -------------------------------------------------------------------------
     def _index_model(self, m: mujoco.MjModel) -> None:
@@ -246,14 +277,15 @@ class BatchSim:
             raise ValueError("set_state got NaN or inf in qpos/qvel")
         if randomize:
             self.randomize(idx)
-        for row, i in enumerate(idx):
-            m, d = self.models[i], self.datas[i]
-            mujoco.mj_resetData(m, d)
-            d.qpos[:] = qpos[row]
-            d.qvel[:] = qvel[row]
-            self.ctrl[i] = 0.0
-            mujoco.mj_forward(m, d)  # includes mj_step1's work, so either stepping path may follow
-            self._gather(i)
+        self._sync_models()
+        for g, rows, local in self._split(idx):
+            g.batch.reset(local, stage=_STAGE_NONE)
+            g.qpos[local] = qpos[rows]
+            g.qvel[local] = qvel[rows]
+            g.ctrl[local] = 0.0
+            g.batch.forward(local)
+            self._pull(g)
+        self.ctrl[idx] = 0.0
 
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of qpos (N, nq) and qvel (N, nv)."""
@@ -265,63 +297,53 @@ class BatchSim:
         size = mujoco.mj_stateSize(self.base_model, spec)
         out = np.zeros((self.n, size))
         for i in range(self.n):
-            mujoco.mj_getState(self.models[i], self.datas[i], out[i], spec)
+            mujoco.mj_getState(self.models[i], self.data(i), out[i], spec)
         return out
+
+    def data(self, i: int) -> mujoco.MjData:
+        """A copy of env ``i``'s MjData after its last step: state, kinematics, contacts."""
+        i = int(self._check_idx(i)[0])
+        g = self._groups[self._group_of[i]]
+        return g.batch.get_data(int(np.searchsorted(g.ids, i)))
 
     def set_object_force(self, force: np.ndarray) -> None:
         """External force (N, 3) in newtons on the object's centre of mass, held until changed."""
         force = np.asarray(force, dtype=float)
         if force.shape != (self.n, 3) or not np.isfinite(force).all():
             raise ValueError(f"object force must be finite with shape ({self.n}, 3), got {force.shape}")
-        for i in range(self.n):
-            self.datas[i].xfrc_applied[self.obj_body, :3] = force[i]
+        for g in self._groups:
+            g.xfrc[:, self.obj_body, :3] = force[g.ids]
 
     # ---- stepping -------------------------------------------------------------------------------
-    def _gather(self, i: int) -> None:
-        # Runs once per env per physics step with the GIL held: contiguous slices (views, no fancy-index
-        # temporaries) keep it short; readout() reorders them in one batched pass.
-        d = self.datas[i]
-        self.qpos[i] = d.qpos
-        self.qvel[i] = d.qvel
-        self.time[i] = d.time
-        self._site_raw[i] = d.site_xpos[: self._site_span]
-        self._xaxis_raw[i] = d.xaxis[: self._jnt_span]
-        self._xanchor_raw[i] = d.xanchor[: self._jnt_span]
+    def _sync_models(self) -> None:
+        # the batch reads each env's MjModel; setting them again picks up edits made since (~40 µs)
+        for g in self._groups:
+            g.batch.set_models([self.models[i] for i in g.ids])
 
-    def _run_chunk(self, chunk: range, nsteps: int, split: bool) -> None:
-        for i in chunk:
-            m, d = self.models[i], self.datas[i]
-            d.ctrl[:] = self.ctrl[i]
-            if split:
-                # step1 already ran on this state: finish the step, then prepare the next one
-                mujoco.mj_step2(m, d)
-                mujoco.mj_step1(m, d)
-            else:
-                if self._step1_done:
-                    mujoco.mj_step2(m, d)
-                    nsteps_left = nsteps - 1
-                else:
-                    nsteps_left = nsteps
-                if nsteps_left:
-                    mujoco.mj_step(m, d, nsteps_left)
-                # mj_step leaves kinematics one step stale; the readouts need the current state
-                mujoco.mj_kinematics(m, d)
-            self._gather(i)
+    def _split(self, idx: np.ndarray):
+        """(group, rows of idx, the group's local indices) for every group that ``idx`` touches."""
+        which = self._group_of[idx]
+        for k in np.unique(which):
+            rows = np.flatnonzero(which == k)
+            g = self._groups[k]
+            yield g, rows, np.searchsorted(g.ids, idx[rows])
 
-    def _dispatch(self, nsteps: int, split: bool) -> None:
-        """Run ``nsteps`` physics steps in every env. ``split``: one step, ending with mj_step1 for a hook."""
-        if self._pool is None:
-            self._run_chunk(range(self.n), nsteps, split)
-        else:
-            for fut in [self._pool.submit(self._run_chunk, c, nsteps, split) for c in self._chunks]:
-                fut.result()
-        self._step1_done = split
+    def _pull(self, g: _Group) -> None:
+        """Copy a group's state and the kinematics the readouts use into the (N, ...) arrays."""
+        self.qpos[g.ids] = g.qpos
+        self.qvel[g.ids] = g.qvel
+        self.time[g.ids] = g.time
+        self._site_xpos[g.ids] = g.site_xpos
+        self._xaxis[g.ids, : self._zero_row] = g.xaxis
+        self._xanchor[g.ids, : self._zero_row] = g.xanchor
 
-    def _ensure_step1(self) -> None:
-        if not self._step1_done:
-            for i in range(self.n):
-                mujoco.mj_step1(self.models[i], self.datas[i])
-            self._step1_done = True
+    def _advance(self, nsteps: int) -> None:
+        for g in self._groups:
+            g.ctrl[:] = self.ctrl[g.ids]
+            # stage VEL: kinematics of the new state, for readouts and hooks; a persistent batch starts
+            # its next step from these stages, so this costs nothing extra.
+            g.batch.step(nstep=nsteps, stage=_STAGE_VEL)
+            self._pull(g)
 
     def step(self, nsteps: int = 1, ctrl: np.ndarray | None = None) -> None:
         """Advance every env by ``nsteps`` physics steps.
@@ -332,18 +354,17 @@ class BatchSim:
         """
         if not isinstance(nsteps, (int, np.integer)) or nsteps < 1:
             raise ValueError(f"nsteps must be a positive integer, got {nsteps}")
+        self._sync_models()
         if self.control_fn is not None:
             if ctrl is not None:
                 raise ValueError("pass ctrl or set control_fn, not both")
-            # mj_step + mj_kinematics per physics step: the hook reads kinematics of the current state.
-            # (mj_step releases the GIL; separate mj_step2/mj_step1 calls measured 1.8x slower on 2 threads.)
             for _ in range(nsteps):
                 self.set_ctrl(self.control_fn(self))
-                self._dispatch(1, split=False)
+                self._advance(1)
             return
         if ctrl is not None:
             self.set_ctrl(ctrl)
-        self._dispatch(int(nsteps), split=False)
+        self._advance(int(nsteps))
 
     def set_ctrl(self, ctrl: np.ndarray) -> None:
         """Motor torques (N, nu) in N·m, clipped to the motor limits; NaN is an error."""
@@ -352,56 +373,85 @@ class BatchSim:
             raise ValueError(f"ctrl must have shape ({self.n}, {self.nu}), got {ctrl.shape}")
         if not np.isfinite(ctrl).all():
             raise ValueError("ctrl contains NaN or inf")
-        np.clip(ctrl, -self.torque_limit, self.torque_limit, out=self.ctrl)
+        self.ctrl[:] = np.clip(ctrl, -self.torque_limit, self.torque_limit)
 
     # ---- readouts -------------------------------------------------------------------------------
     def finger_indices(self, fingers: tuple[str, ...]) -> np.ndarray:
         fingers = C.check_fingers(fingers)
         return np.array([C.FINGERS.index(f) for f in fingers])
 
+    def _plan(self, fingers: tuple[str, ...]) -> _ReadoutPlan:
+        """Gather indices of a finger set, computed once: readouts run at every physics step."""
+        plan = self._plans.get(fingers)
+        if plan is None:
+            fi = self.finger_indices(fingers)
+            jidx = self.finger_joint_index[fi]  # (F, n)
+            mask = jidx >= 0
+            safe = np.where(mask, jidx, 0)
+            # padded joints point at the extra all-zero row of the kinematics arrays: their Jacobian
+            # columns come out exactly zero with no mask multiply
+            jnt = np.where(mask, self._jnt_ids[safe], self._zero_row)
+            plan = _ReadoutPlan(tuple(fingers), self._tip_site_ids[fi], jnt, mask, self.hand_qpos_adr[safe],
+                                self.hand_dof_adr[safe], self.actuator_ids[jidx[mask]])
+            self._plans[plan.fingers] = plan
+        return plan
+
     def readout(self, fingers: tuple[str, ...] = C.FINGERS) -> HandReadout:
         """Tip positions, Jacobians, joint states and object pose of the current state of all envs."""
-        fi = self.finger_indices(fingers)
-        jidx = self.finger_joint_index[fi]  # (F, n)
-        mask = jidx >= 0
-        safe = np.where(mask, jidx, 0)
-        tips = self._site_raw[:, self._tip_site_ids[fi]]  # (N, F, 3)
-        jnt = self._jnt_ids[safe]  # model joint ids (F, n)
-        axis = self._xaxis_raw[:, jnt]  # (N, F, n, 3)
-        anchor = self._xanchor_raw[:, jnt]
+        p = self._plan(tuple(fingers))
+        tips = self._site_xpos[:, p.tip_sites]  # (N, F, 3)
+        axis = self._xaxis[:, p.jnt]  # (N, F, n, 3)
+        r = tips[:, :, None, :] - self._xanchor[:, p.jnt]
         # hinge joint: dX_tip/dq = axis x (X_tip - anchor), exactly what mj_jacSite computes
-        cols = np.cross(axis, tips[:, :, None, :] - anchor) * mask[None, :, :, None]
-        J = np.swapaxes(cols, -1, -2)  # (N, F, 3, n)
-        hand_q = self.qpos[:, self.hand_qpos_adr]
-        hand_qd = self.qvel[:, self.hand_dof_adr]
-        q = hand_q[:, safe] * mask
-        qd = hand_qd[:, safe] * mask
+        J = np.empty(axis.shape[:3] + (3,))
+        a0, a1, a2 = axis[..., 0], axis[..., 1], axis[..., 2]
+        r0, r1, r2 = r[..., 0], r[..., 1], r[..., 2]
+        np.subtract(a1 * r2, a2 * r1, out=J[..., 0])
+        np.subtract(a2 * r0, a0 * r2, out=J[..., 1])
+        np.subtract(a0 * r1, a1 * r0, out=J[..., 2])
+        J = np.swapaxes(J, -1, -2)  # (N, F, 3, n)
+        q = self.qpos[:, p.qadr] * p.mask
+        qd = self.qvel[:, p.dadr] * p.mask
         if self.obj_body >= 0:
             obj_pos = self.qpos[:, self.obj_qpos_adr:self.obj_qpos_adr + 3].copy()
             obj_quat = self.qpos[:, self.obj_qpos_adr + 3:self.obj_qpos_adr + 7].copy()
         else:
             obj_pos, obj_quat = np.zeros((self.n, 3)), np.tile([1.0, 0, 0, 0], (self.n, 1))
-        return HandReadout(tuple(fingers), q, qd, tips.copy(), J, mask, obj_pos, obj_quat, quat_to_mat(obj_quat))
+        return HandReadout(p.fingers, q, qd, tips, J, p.mask, obj_pos, obj_quat, quat_to_mat(obj_quat))
 
     def torques_to_ctrl(self, fingers: tuple[str, ...], u: np.ndarray) -> np.ndarray:
         """Scatter per-finger torques (N, F, n) into the actuator vector (N, nu); other joints get 0."""
-        fi = self.finger_indices(fingers)
-        jidx = self.finger_joint_index[fi]
-        mask = jidx >= 0
+        p = self._plan(tuple(fingers))
         out = np.zeros((self.n, self.nu))
-        out[:, self.actuator_ids[jidx[mask]]] = u[:, mask]
+        out[:, p.actuators] = u[:, p.mask]
         return out
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
+        """Release the thread pools and the per-env data."""
+        self._groups = []
 
-    def __del__(self) -> None:  # pragma: no cover - best effort
-        try:
-            self.close()
-        except Exception:
-            pass
+
+class _Group:
+    """Envs whose models give MjData one layout, simulated by one persistent :class:`mujoco.batch.Batch`."""
+
+    def __init__(self, ids: np.ndarray, model: mujoco.MjModel, threads: int):
+        self.ids = ids
+        self.batch = b = mjbatch.Batch(model, len(ids), nthread=min(threads, len(ids)), persistent=True)
+        self.qpos, self.qvel, self.ctrl, self.time = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("time")
+        self.xfrc = b.bind("xfrc_applied")
+        self.site_xpos, self.xaxis, self.xanchor = b.bind("site_xpos"), b.bind("xaxis"), b.bind("xanchor")
+
+
+def _layout_groups(models: list[mujoco.MjModel], threads: int) -> list[_Group]:
+    """Group envs by MjData layout: a batch needs one layout, and mesh objects change it."""
+    keys: dict[tuple[int, int], list[int]] = {}
+    seen: dict[int, tuple[int, int]] = {}
+    for i, m in enumerate(models):
+        if id(m) not in seen:
+            d = mujoco.MjData(m)
+            seen[id(m)] = (d.nbuffer, d.narena)
+        keys.setdefault(seen[id(m)], []).append(i)
+    return [_Group(np.array(ids), models[ids[0]], threads) for ids in keys.values()]
 
 
 def _has(getter, name: str) -> bool:

@@ -69,7 +69,9 @@ class FTODGController:
 
     def hand_state(self) -> HandState:
         r = self.sim.readout(self.fingers)
-        return HandState(tips=r.tips, J=r.J, qd=r.qd, joint_mask=r.joint_mask, obj_pos=r.obj_pos, obj_rot=r.obj_rot)
+        # the simulator's readouts are well-formed by construction; NaN from the physics is caught by
+        # BatchSim.set_ctrl, which rejects non-finite torques
+        return HandState.trusted(r.tips, r.J, r.qd, r.joint_mask, r.obj_pos, r.obj_rot)
 
     def __call__(self, sim: BatchSim) -> np.ndarray:
         state = self.hand_state()

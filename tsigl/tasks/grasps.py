@@ -13,6 +13,10 @@ How a grasp is produced (once per object, size variant and finger set; cached on
    settles for ``SETTLE_TIME``.
 5. A candidate is kept if every chosen fingertip touches the object, no hand geom penetrates it by more
    than ``MAX_PENETRATION``, and the object moved less than ``MAX_SETTLE_MOTION``.
+6. Robustness: each survivor is held for ``ROBUST_TIME`` under FTODG at the tasks' settings (f_d 400,
+   C 0.05, springs 0.25) in ``ROBUST_DRAWS`` copies with randomized physics, and kept only if the
+   object stays within reach in all of them. Marginal grasps, which hold at nominal physics but lose
+   the object at low friction, would otherwise show up as drops during training.
 
 Resets then draw one cached grasp at random (varied centre, yaw and, for primitives, size), which is
 the randomization of "position and posture" around them.
@@ -57,6 +61,11 @@ CLOSE_TIME = 0.4
 SETTLE_TIME = 0.8
 MAX_PENETRATION = 0.001
 MAX_SETTLE_MOTION = 0.012
+ROBUST_TIME = 3.0
+ROBUST_DRAWS = 4
+#: FTODG and spring settings of the robustness hold: those of the tasks (TaskConfig defaults)
+ROBUST_FTODG = {"f_d": 400.0, "damping": 0.05}
+ROBUST_JOINT_STIFFNESS = 0.25
 #: Orientation of each object in the grasp (w, x, y, z) before the random yaw: flat faces to the fingers.
 #: The prism turns a flat face (not an edge) to the thumb; the spam can turns its thin side to it.
 BASE_QUAT: dict[str, tuple[float, float, float, float]] = {
@@ -237,7 +246,7 @@ def _penetrating_fingers(model: mujoco.MjModel, data: mujoco.MjData) -> set[str]
 
 def contact_report(sim: BatchSim, i: int, fingers: tuple[str, ...]) -> tuple[set[str], float]:
     """Fingers whose distal geom touches the object in env ``i``, and the deepest hand-object penetration (m)."""
-    m, d = sim.models[i], sim.datas[i]
+    m, d = sim.models[i], sim.data(i)
     obj = sim.obj_geom
     distal = {m.geom(C.DISTAL_GEOMS[f]).id: f for f in fingers}
     touching, deepest = set(), 0.0
@@ -264,7 +273,7 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
     """Generate ``cfg.count`` verified grasps of ``object_name`` (see the module docstring)."""
     get_object(object_name)  # validates the name
     rng = np.random.default_rng(cfg.seed)
-    n_try = 2 * cfg.count
+    n_try = 3 * cfg.count
     objects = [get_object(object_name)] + [sample_object(object_name, rng) for _ in range(n_try - 1)]
     built, objs = [], []
     for o in objects:
@@ -301,13 +310,41 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
             reasons.append(f"touching={sorted(touching)} penetration={deepest * 1e3:.2f}mm moved={moved[i] * 1e3:.1f}mm")
     if os.environ.get("TSIGL_DEBUG_GRASPS"):
         print(object_name, cfg.fingers, "rejected:", *reasons, sep="\n  ")
+    settled = sim.qpos.copy()
     sim.close()
+    if keep:
+        robust = _robust(models, settled, closed[:, sim.hand_qpos_adr], keep, objects, cfg)
+        if os.environ.get("TSIGL_DEBUG_GRASPS"):
+            print(object_name, cfg.fingers, "not robust:", sorted(set(keep) - set(robust)))
+        keep = robust
     if not keep:
         raise RuntimeError(f"no stable grasp found for {object_name} with fingers {cfg.fingers}")
     keep = keep[: cfg.count]
     # the settled state is the one whose contacts were just verified
-    return GraspSet(object_name, cfg.fingers, sim.qpos[keep].copy(), [objects[i] for i in keep],
+    return GraspSet(object_name, cfg.fingers, settled[keep], [objects[i] for i in keep],
                     closed[keep][:, sim.hand_qpos_adr])
+
+
+def _robust(models: list[mujoco.MjModel], qpos: np.ndarray, spring_ref: np.ndarray, keep: list[int],
+            objects: list[ObjectSpec], cfg: GraspConfig) -> list[int]:
+    """The candidates of ``keep`` that hold their object for ROBUST_TIME in every randomized draw."""
+    rows = [i for i in keep for _ in range(ROBUST_DRAWS)]
+    sim = BatchSim([models[i] for i in rows], SimConfig(n_envs=len(rows), seed=cfg.seed + 1,
+                                                        joint_stiffness=ROBUST_JOINT_STIFFNESS))
+    idx = np.arange(len(rows))
+    sim.set_state(idx, qpos[rows])
+    sim.set_spring_reference(idx, spring_ref[rows])
+    ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=cfg.fingers, **ROBUST_FTODG)))
+    sim.control_fn = ctrl
+    half = np.array([objects[i].half_extents.max() for i in rows])
+    held = np.ones(len(rows), dtype=bool)
+    for _ in range(int(round(ROBUST_TIME / 0.1))):
+        sim.step(max(1, int(round(0.1 / sim.dt))))
+        r = sim.readout(cfg.fingers)
+        held &= in_reach(r.tips, r.obj_pos, half)
+    sim.close()
+    ok = held.reshape(len(keep), ROBUST_DRAWS).all(axis=1)
+    return [i for i, good in zip(keep, ok) if good]
 
 
 # ---- cache --------------------------------------------------------------------------------------------
@@ -322,7 +359,8 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
 
     # everything the generated states depend on; a change to any of them regenerates the cache
     blob = json.dumps([object_name, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
-                       dataclasses.asdict(cfg), dataclasses.asdict(hand), 6], sort_keys=True, default=str)
+                       dataclasses.asdict(cfg), dataclasses.asdict(hand), ROBUST_TIME,
+                       ROBUST_DRAWS, ROBUST_FTODG, ROBUST_JOINT_STIFFNESS, 7], sort_keys=True, default=str)
     return f"{object_name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
 
 
