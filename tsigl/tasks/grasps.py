@@ -13,10 +13,12 @@ How a grasp is produced (once per object, size variant and finger set; cached on
    settles for ``SETTLE_TIME``.
 5. A candidate is kept if every chosen fingertip touches the object, no hand geom penetrates it by more
    than ``MAX_PENETRATION``, and the object moved less than ``MAX_SETTLE_MOTION``.
-6. Robustness: each survivor is held for ``ROBUST_TIME`` under FTODG at the tasks' settings (f_d 400,
-   C 0.05, springs 0.25) in ``ROBUST_DRAWS`` copies with randomized physics, and kept only if the
-   object stays within reach in all of them. Marginal grasps, which hold at nominal physics but lose
-   the object at low friction, would otherwise show up as drops during training.
+6. Robustness: each survivor runs for ``ROBUST_TIME`` under FTODG at the tasks' settings (f_d 400,
+   C 0.05, springs 0.25) in ``ROBUST_DRAWS`` copies with randomized physics; after ``ROBUST_GOAL_AT``
+   each copy gets a random goal at the fixed-gain baseline's mid-range gains (a VF offset with P for
+   three fingers, a rotation with O_n, O_t for four). It is kept only if the object stays within reach
+   in all of them. Marginal grasps (a finger near an edge, low friction) would otherwise show up as
+   drops during training that no gain filter can prevent.
 
 Resets then draw one cached grasp at random (varied centre, yaw and, for primitives, size), which is
 the randomization of "position and posture" around them.
@@ -62,7 +64,13 @@ SETTLE_TIME = 0.8
 MAX_PENETRATION = 0.001
 MAX_SETTLE_MOTION = 0.012
 ROBUST_TIME = 3.0
+ROBUST_GOAL_AT = 1.0
 ROBUST_DRAWS = 4
+#: the excitation: goal ranges of the skill tasks and the baseline's mid-range gains (K_max / 2)
+ROBUST_GOAL_POS = (0.008, 0.008, 0.004)
+ROBUST_GOAL_ROT = 0.3
+ROBUST_P = 1000.0
+ROBUST_O = 5.0
 #: FTODG and spring settings of the robustness hold: those of the tasks (TaskConfig defaults)
 ROBUST_FTODG = {"f_d": 400.0, "damping": 0.05}
 ROBUST_JOINT_STIFFNESS = 0.25
@@ -325,6 +333,27 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
                     closed[keep][:, sim.hand_qpos_adr])
 
 
+def _set_excitation(ctrl: FTODGController, rng: np.random.Generator, reorient: bool) -> None:
+    """Random goals around the current grasp at mid-range gains, as the fixed-gain baseline would run."""
+    state = ctrl.hand_state()
+    n, F = state.tips.shape[:2]
+    x_vf = state.tips.mean(axis=1)
+    if reorient:
+        axis = rng.normal(size=(n, 3))
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        angle = rng.uniform(0.0, ROBUST_GOAL_ROT, n)
+        K = np.zeros((n, 3, 3))
+        K[:, [2, 0, 1], [1, 2, 0]] = axis
+        K[:, [1, 2, 0], [2, 0, 1]] = -axis
+        s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
+        rot = np.eye(3) + s * K + (1 - c) * (K @ K)
+        ctrl.R_d = rot @ state.obj_rot
+        ctrl.O_n = ctrl.O_t = np.full((n, F, 3), ROBUST_O)
+    else:
+        ctrl.x_d = x_vf + rng.uniform(-1, 1, (n, 3)) * np.array(ROBUST_GOAL_POS)
+        ctrl.P = np.full((n, F, 3), ROBUST_P)
+
+
 def _robust(models: list[mujoco.MjModel], qpos: np.ndarray, spring_ref: np.ndarray, keep: list[int],
             objects: list[ObjectSpec], cfg: GraspConfig) -> list[int]:
     """The candidates of ``keep`` that hold their object for ROBUST_TIME in every randomized draw."""
@@ -334,12 +363,18 @@ def _robust(models: list[mujoco.MjModel], qpos: np.ndarray, spring_ref: np.ndarr
     idx = np.arange(len(rows))
     sim.set_state(idx, qpos[rows])
     sim.set_spring_reference(idx, spring_ref[rows])
-    ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=cfg.fingers, **ROBUST_FTODG)))
+    four = len(cfg.fingers) >= 4
+    ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=cfg.fingers, sense_object_orientation=four,
+                                                                   **ROBUST_FTODG)))
     sim.control_fn = ctrl
     half = np.array([objects[i].half_extents.max() for i in rows])
     held = np.ones(len(rows), dtype=bool)
-    for _ in range(int(round(ROBUST_TIME / 0.1))):
-        sim.step(max(1, int(round(0.1 / sim.dt))))
+    rng = np.random.default_rng(cfg.seed + 2)
+    chunk = max(1, int(round(0.1 / sim.dt)))
+    for k in range(int(round(ROBUST_TIME / 0.1))):
+        if k == int(round(ROBUST_GOAL_AT / 0.1)):
+            _set_excitation(ctrl, rng, four)
+        sim.step(chunk)
         r = sim.readout(cfg.fingers)
         held &= in_reach(r.tips, r.obj_pos, half)
     sim.close()
@@ -360,7 +395,8 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
     # everything the generated states depend on; a change to any of them regenerates the cache
     blob = json.dumps([object_name, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
                        dataclasses.asdict(cfg), dataclasses.asdict(hand), ROBUST_TIME,
-                       ROBUST_DRAWS, ROBUST_FTODG, ROBUST_JOINT_STIFFNESS, 7], sort_keys=True, default=str)
+                       ROBUST_DRAWS, ROBUST_FTODG, ROBUST_JOINT_STIFFNESS, ROBUST_GOAL_AT, ROBUST_GOAL_POS,
+                       ROBUST_GOAL_ROT, ROBUST_P, ROBUST_O, 8], sort_keys=True, default=str)
     return f"{object_name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
 
 
