@@ -11,7 +11,11 @@ env* (rounded up to whole rollouts of :attr:`PPOConfig.num_steps_per_env`); the 
 - ``model_<it>.pt`` every ``save_interval`` iterations and at the end (rsl_rl checkpoint + our counters).
 
 ``resume=True`` loads the newest checkpoint in ``out`` and continues from the next iteration, dropping
-the metric lines written after it (at most one save interval is lost).
+the metric lines written after it (at most one save interval is lost). It keeps the run's PPO settings
+from its ``config.json``, so a method's PPO overrides stay in force.
+
+Methods (:data:`tsigl.tasks.base.METHODS`) set TaskConfig fields; the PPO settings a method implies are in
+:data:`METHOD_PPO`, applied over the given :class:`PPOConfig` and recorded (resolved) in ``config.json``.
 """
 
 from __future__ import annotations
@@ -31,8 +35,9 @@ import torch
 # The simulator owns the cores during rollouts; torch threads spinning beside it slow both.
 torch.set_num_threads(1)
 
-from tsigl.rl.vecenv import TsiglVecEnv
-from tsigl.tasks.registry import make_task, task_config
+from tsigl.rl.vecenv import TsiglVecEnv  # noqa: E402  (after the thread setting above)
+from tsigl.tasks.base import END_TO_END_METHODS, METHODS  # noqa: E402
+from tsigl.tasks.registry import REGISTRY, make_task, task_config  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -79,6 +84,25 @@ class PPOConfig:
         }
 
 
+#: PPO settings a method implies, over the given PPOConfig. soft3 is "soft1 with a higher γ" (paper; the
+#: value is ours): γ = 0.995 doubles the effective horizon 1/(1 − γ) from 100 to 200 control steps (5 to 10 s
+#: at 20 Hz), from about one goal's T = 4 s to two and a half, so the drop penalty and later goals weigh more.
+METHOD_PPO: dict[str, dict[str, Any]] = {
+    "soft3": {"gamma": 0.995},
+}
+
+
+def method_ppo(method: str, ppo: PPOConfig | None = None) -> PPOConfig:
+    """``ppo`` (default :class:`PPOConfig`) with the settings ``method`` implies (:data:`METHOD_PPO`)."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    return dataclasses.replace(ppo or PPOConfig(), **METHOD_PPO.get(method, {}))
+
+
+def _ppo_from_dict(d: dict[str, Any]) -> PPOConfig:
+    return PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+
+
 def _checkpoints(out: Path) -> list[tuple[int, Path]]:
     found = []
     for p in out.glob("model_*.pt"):
@@ -106,20 +130,31 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
 
     ``max_iterations`` stops early after that many iterations in this call (for tests of resume).
     """
+    # validate the method and the task before anything is written
+    tcfg = task_config(task, method=method, n_envs=envs, seed=seed, **task_overrides)
+    if tcfg.gains_per_finger == 0 and method not in END_TO_END_METHODS:
+        trainable = [t for t, (_, c) in REGISTRY.items() if c.gains_per_finger]
+        raise ValueError(f"task {task!r} has no RL gains to train (FTODG only); tasks with gains: {', '.join(trainable)}")
+    ppo_given = ppo is not None
+    ppo = method_ppo(method, ppo)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    ppo = ppo or PPOConfig()
-    tcfg = task_config(task, method=method, n_envs=envs, seed=seed, **task_overrides)
-    iterations = max(1, math.ceil(steps / ppo.num_steps_per_env))
-    config = {"task": task, "method": method, "envs": envs, "steps_per_env": steps, "seed": seed,
-              "iterations": iterations, "task_config": tcfg.to_dict(), "ppo": dataclasses.asdict(ppo),
-              "rsl_rl": ppo.to_rsl_rl()}
     cfg_path = out / "config.json"
     if resume and cfg_path.exists():
         old = json.loads(cfg_path.read_text())
         if old["task"] != task or old["method"] != method or old["envs"] != envs:
             raise ValueError(f"cannot resume {out}: it holds task {old['task']}/{old['method']} with "
                              f"{old['envs']} envs, not {task}/{method} with {envs}")
+        # the run keeps the PPO settings it started with (the method's overrides included)
+        stored = _ppo_from_dict(old["ppo"])
+        if ppo_given and stored != ppo:
+            diff = [f.name for f in dataclasses.fields(PPOConfig) if getattr(stored, f.name) != getattr(ppo, f.name)]
+            raise ValueError(f"cannot resume {out}: its PPO settings differ in {', '.join(diff)}")
+        ppo = stored
+    iterations = max(1, math.ceil(steps / ppo.num_steps_per_env))
+    config = {"task": task, "method": method, "envs": envs, "steps_per_env": steps, "seed": seed,
+              "iterations": iterations, "task_config": tcfg.to_dict(), "ppo": dataclasses.asdict(ppo),
+              "ppo_overrides": METHOD_PPO.get(method, {}), "rsl_rl": ppo.to_rsl_rl()}
     cfg_path.write_text(json.dumps(config, indent=2, default=list))
 
     torch.manual_seed(seed)
@@ -208,7 +243,7 @@ def load_policy(run_dir: str | Path, env: TsiglVecEnv, checkpoint: str | Path | 
     """The deterministic policy (TensorDict obs -> actions) of a run's newest (or given) checkpoint."""
     run_dir = Path(run_dir)
     cfg = json.loads((run_dir / "config.json").read_text())
-    ppo = PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg["ppo"].items()})
+    ppo = _ppo_from_dict(cfg["ppo"])
     runner = make_runner(env, ppo)
     ck = Path(checkpoint) if checkpoint else latest_checkpoint(run_dir)
     if ck is None:

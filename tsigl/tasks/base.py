@@ -36,9 +36,41 @@ from tsigl.tasks.grasps import GRASP_CENTRE, load_or_make_grasps
 
 SKILLS: tuple[str, ...] = ("grasp", "reposition", "reorient")
 
-#: Method name -> the TaskConfig fields it sets. Issue #6 adds the soft-constraint and end-to-end variants.
+#: r_drop of soft1 and soft3 (soft2 triples it); unpublished, our choice. A drop must cost more than giving up
+#: a goal: skill 2's largest goal error (8 + 8 + 4 mm) pays -50 × 0.02 = -1 per step, -80 over a 4 s goal, and
+#: skill 3's (0.3 rad) about -0.85 per step, so at -100 ending an episode by a drop never beats a time-out.
+SOFT_R_DROP: float = -100.0
+#: band_penalty of the soft methods, per N of predicted grasp force outside [f_min, f_max], per step; our choice.
+#: It is of the order of the goal-error terms (measured at random gains: about -0.2 per step in skill 2, -0.8 in
+#: skill 3), so that 1 N out of the band weighs like a large goal error; excursions measured at K_max were
+#: 0.1-1 N (skill 3) and up to 13 N (skill 2).
+SOFT_BAND_PENALTY: float = 1.0
+#: r_drop of the end-to-end methods: the fall penalty of Isaac Lab's OpenAI-style Shadow Hand config (-50),
+#: whose 50-success cap, randomization and noise our skill-3 tasks share.
+E2E_R_DROP: float = -50.0
+
+#: Method name -> the TaskConfig fields it sets (SPEC §6's ablations). PPO settings that a method implies
+#: (soft3's higher γ) are in :data:`tsigl.rl.train.METHOD_PPO`; the end-to-end task is :mod:`tsigl.tasks.e2e`.
 METHODS: dict[str, dict[str, Any]] = {
     "tsigl": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0},
+    # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
+    "soft1": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+    # soft2: soft1 with r_drop three times larger
+    "soft2": {"use_cbf": False, "r_drop": 3 * SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+    # soft3: soft1 with a higher discount γ (a PPO setting: tsigl.rl.train.METHOD_PPO)
+    "soft3": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+    # end-to-end: joint-position targets through a PD, no FTODG, no CBF; e2e-nograv with zero gravity
+    "e2e": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
+    "e2e-nograv": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
+}
+#: Methods whose policy outputs joint-position targets for all hand joints (:mod:`tsigl.tasks.e2e`).
+END_TO_END_METHODS: tuple[str, ...] = ("e2e", "e2e-nograv")
+#: Skills each method fits: the soft methods need RL gains, the end-to-end ones the reorientation goal.
+#: "tsigl" also fits skill 1 (FTODG with no gains, for evaluation and rendering); training needs gains.
+METHOD_SKILLS: dict[str, tuple[str, ...]] = {
+    "tsigl": SKILLS,
+    **{m: ("reposition", "reorient") for m in ("soft1", "soft2", "soft3")},
+    **{m: ("reorient",) for m in END_TO_END_METHODS},
 }
 
 #: Fixed gains of the "ftodg" baseline policy: action 0 = mid-range gains K_max / 2.
@@ -204,7 +236,10 @@ class TaskConfig:
 
     @property
     def num_actions(self) -> int:
-        """Action dimension; skill 1 has one dummy action (ignored) so RL libraries accept it."""
+        """Action dimension: the RL gains, or one joint target per hand joint for the end-to-end methods;
+        skill 1 has one dummy action (ignored) so RL libraries accept it."""
+        if self.method in END_TO_END_METHODS:
+            return len(C.HAND_JOINTS)
         return max(1, self.gains_per_finger * len(self.fingers))
 
     @property
@@ -228,10 +263,23 @@ class TaskConfig:
         return dataclasses.asdict(self)
 
 
-def with_method(cfg: TaskConfig, method: str) -> TaskConfig:
-    """``cfg`` with ``method`` and the fields it implies (see :data:`METHODS`)."""
+def methods_for_skill(skill: str) -> tuple[str, ...]:
+    """The methods that fit ``skill`` (see :data:`METHOD_SKILLS`)."""
+    return tuple(m for m in METHODS if skill in METHOD_SKILLS[m])
+
+
+def check_method(method: str, skill: str) -> None:
+    """Raise ``ValueError`` if ``method`` is unknown or does not fit ``skill``."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    if skill not in METHOD_SKILLS[method]:
+        raise ValueError(f"method {method!r} does not fit skill {skill!r}; valid methods for it: "
+                         f"{', '.join(methods_for_skill(skill))}")
+
+
+def with_method(cfg: TaskConfig, method: str) -> TaskConfig:
+    """``cfg`` with ``method`` and the fields it implies (see :data:`METHODS`); the method must fit the skill."""
+    check_method(method, cfg.skill)
     return dataclasses.replace(cfg, method=method, **METHODS[method])
 
 
@@ -551,15 +599,19 @@ class Task:
 
 
 __all__ = [
+    "END_TO_END_METHODS",
     "EVALUATION_OBJECTS",
     "FTODG_BASELINE_ACTION",
     "METHODS",
+    "METHOD_SKILLS",
     "SKILLS",
     "TRAINING_OBJECTS",
     "StepResult",
     "SuccessTracker",
     "Task",
     "TaskConfig",
+    "check_method",
+    "methods_for_skill",
     "rotation_angle",
     "with_method",
 ]

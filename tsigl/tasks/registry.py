@@ -1,4 +1,8 @@
-"""Explicit task registry: name -> (factory, default :class:`TaskConfig`)."""
+"""Explicit task registry: name -> (factory, default :class:`TaskConfig`).
+
+A method (:data:`tsigl.tasks.base.METHODS`) is applied on top of a task's config; the end-to-end methods
+swap the task's factory for :func:`tsigl.tasks.e2e.make_e2e_task`, everything else keeps the registered one.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +10,8 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
-from tsigl.tasks.base import Task, TaskConfig, with_method
+from tsigl.tasks.base import END_TO_END_METHODS, METHODS, Task, TaskConfig, methods_for_skill, with_method
+from tsigl.tasks.e2e import make_e2e_task
 from tsigl.tasks.skills import (
     SKILL1_GRASP,
     SKILL2_REPOSITION,
@@ -39,10 +44,27 @@ def default_config(name: str) -> TaskConfig:
     return _lookup(name)[1]
 
 
+def methods_for_task(name: str) -> tuple[str, ...]:
+    """The methods that fit task ``name`` (by its skill; see :data:`tsigl.tasks.base.METHOD_SKILLS`)."""
+    return methods_for_skill(default_config(name).skill)
+
+
+def check_task_method(name: str, method: str) -> None:
+    """Raise a one-line ``ValueError`` if ``method`` is unknown or does not fit task ``name``."""
+    valid = methods_for_task(name)
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    if method not in valid:
+        tasks = [t for t in REGISTRY if method in methods_for_task(t)]
+        raise ValueError(f"method {method!r} does not fit task {name!r}; valid methods for it: {', '.join(valid)}"
+                         f" ({method!r} fits {', '.join(tasks)})")
+
+
 def task_config(name: str, method: str | None = None, **overrides: Any) -> TaskConfig:
     """The default config of ``name`` with ``method`` applied, then ``overrides`` (unknown fields raise)."""
     cfg = default_config(name)
     if method is not None:
+        check_task_method(name, method)
         cfg = with_method(cfg, method)
     fields = {f.name for f in dataclasses.fields(TaskConfig)}
     bad = sorted(set(overrides) - fields)
@@ -58,4 +80,6 @@ def make_task(name: str, config: TaskConfig | None = None, autoreset: bool = Tru
         config = task_config(name, **overrides)
     elif overrides:
         raise ValueError("pass either config or overrides, not both")
+    if config.method in END_TO_END_METHODS:
+        factory = make_e2e_task
     return factory(config, autoreset=autoreset)

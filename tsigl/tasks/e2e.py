@@ -1,0 +1,307 @@
+"""End-to-end baseline of SPEC §6 ("skill 3 vs end-to-end"): the policy outputs joint-position targets.
+
+Isaac Lab / OpenAI style on the same torque-controlled hand, with no FTODG and no CBF. One control step::
+
+    a ∈ [-1,1]^22 ─► action DelayLine (latency + noise) ─► scale to the joint limits [lo, hi]
+      ─► moving average of the targets ─► joint PD torques at every physics step, clipped to the motor limits
+      ─► readout ─► obs, reward, done
+
+:class:`E2ETask` subclasses :class:`~tsigl.tasks.base.Task` and keeps its mechanism: the grasp pool, physics
+randomization, observation/action noise and latency, skill 3's goals (R_d = Rot(a, θ) R_obj at reset), the
+:class:`~tsigl.tasks.base.SuccessTracker`, the drop criterion, time-outs and autoreset. It replaces the
+action path, the observation and the reward. Two methods (:data:`tsigl.tasks.base.METHODS`) use it:
+
+- ``e2e``: the scene's gravity (+9.81 z, away from the palm);
+- ``e2e-nograv``: every env model's gravity set to zero, the paper's gravity curriculum held at 0. The
+  initial grasps were cached under gravity, so these episodes start from a grasp that sagged a little.
+
+Choices, after Isaac Lab's ``ShadowHandEnvCfg`` / ``ShadowHandOpenAIEnvCfg`` and ``inhand_manipulation_env``:
+
+- targets ``q* = lo + (a + 1)/2 (hi − lo)`` per joint (Isaac Lab's ``scale``), then the moving average
+  ``q* ← α q*_new + (1 − α) q*``, clipped to [lo, hi]. α is :attr:`TaskConfig.action_filter` (0.5), the
+  weight the TSIGL tasks use on their gains, so that the two methods differ in the action space only
+  (Isaac Lab: 1.0; its OpenAI variant: 0.3). At reset ``q*`` is the joint posture (Isaac Lab's
+  ``prev_targets = dof_pos``), and the action latency line is filled with the action of that posture.
+- PD torques ``u = clip(K_p (q* − q) − K_d q̇, ±limit)`` on all 22 joints (gains in :class:`E2EConfig`).
+  The hand keeps its passive joint springs and finger gravity compensation: they are hand physics.
+- reward terms (named, logged as ``reward/<name>``): ``dist`` −10 × ‖p_obj − p_goal‖ (m), with p_goal the
+  object's position at reset (Isaac Lab's ``in_hand_pos``); ``rot`` 1/(|θ| + 0.1) with θ the rotation
+  error; ``action`` −2e-4 × Σa²; ``success`` 250 per success (counted by the SuccessTracker, as in skill 3);
+  ``drop`` :attr:`TaskConfig.r_drop` at a drop.
+- observation (Isaac Lab's "full" obs, in the skill tasks' units so the observation noise means the same):
+  joint positions scaled to [-1, 1]; 0.2 × joint velocities; object position, quaternion, linear velocity
+  and 0.2 × angular velocity; goal position and quaternion; the relative rotation R_obj R_dᵀ as a
+  quaternion; the five fingertip positions and linear velocities; the last actions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from tsigl.hand import constants as C
+from tsigl.sim.batch import BatchSim
+from tsigl.tasks.base import END_TO_END_METHODS, StepResult, Task, TaskConfig, check_method, rotation_angle
+from tsigl.tasks.grasps import GRASP_CENTRE
+
+#: End-to-end methods run with zero gravity in every env model.
+ZERO_GRAVITY_METHODS: tuple[str, ...] = ("e2e-nograv",)
+
+#: Position and velocity scales of the observation, those of the skill tasks' observation.
+_POS_SCALE = 0.05  # m
+_LIN_VEL_SCALE = 0.1  # m/s
+
+
+@dataclass(frozen=True)
+class E2EConfig:
+    """Joint PD, reward scales and velocity scale of the end-to-end task (Isaac Lab's Shadow Hand values)."""
+
+    kp: float = 1.0
+    """PD stiffness on every hand joint, N·m/rad. Isaac Lab's Shadow Hand actuators use 1.0, as do the
+    gymnasium-robotics model's original position actuators: a 1 rad error asks for 1 N·m, about the motors'
+    0.72-0.99 N·m finger limits, so targets across a joint's range span its torque range."""
+    kd: float = 0.1
+    """PD damping, N·m·s/rad (Isaac Lab's 0.1). Joint inertia is about 1e-3 kg·m² (armature 1e-3 plus light
+    links), so K_d·dt/I ≈ 0.2 at dt = 2 ms keeps the explicit PD stable, and K_d above the critical
+    2√(K_p I) ≈ 0.06 keeps it from ringing."""
+    rew_dist: float = -10.0
+    """Per m of object-to-goal position distance (Isaac Lab ``dist_reward_scale``)."""
+    rew_rot: float = 1.0
+    """Scale of 1/(|θ| + rot_eps), θ the rotation error in rad (Isaac Lab ``rot_reward_scale``)."""
+    rot_eps: float = 0.1
+    """rad, Isaac Lab ``rot_eps``."""
+    rew_action: float = -2e-4
+    """Per unit of Σa² over the 22 actions (Isaac Lab ``action_penalty_scale``)."""
+    rew_success: float = 250.0
+    """Bonus per success (Isaac Lab ``reach_goal_bonus``)."""
+    vel_obs_scale: float = 0.2
+    """Factor on joint and object angular velocities (rad/s) in the observation (Isaac Lab ``vel_obs_scale``)."""
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kd", "rot_eps", "vel_obs_scale"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
+        for name in ("rew_dist", "rew_rot", "rew_action", "rew_success"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+
+
+def pd_torques(q: np.ndarray, qd: np.ndarray, target: np.ndarray, kp: float, kd: float,
+               limit: np.ndarray) -> np.ndarray:
+    """Joint PD ``clip(kp (target − q) − kd qd, −limit, limit)``: q, qd, target (N, J) rad, rad/s; limit (J,) N·m."""
+    return np.clip(kp * (target - q) - kd * qd, -limit, limit)
+
+
+def mat_to_quat(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) as w, x, y, z with w >= 0 of rotation matrices (..., 3, 3) (Shepperd's method)."""
+    R = np.asarray(R, dtype=float)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    # 4 w², 4 x², 4 y², 4 z²; dividing by the largest avoids the cancellation near 180° rotations
+    sq = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
+    k = np.argmax(sq, -1)
+    s = np.sqrt(np.maximum(np.take_along_axis(sq, k[..., None], -1)[..., 0], 1e-12))  # 2 |q_k|
+    d21, d02, d10 = R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]
+    s01, s02, s12 = R[..., 0, 1] + R[..., 1, 0], R[..., 0, 2] + R[..., 2, 0], R[..., 1, 2] + R[..., 2, 1]
+    cand = np.stack([
+        np.stack([s * s, d21, d02, d10], -1),
+        np.stack([d21, s * s, s01, s02], -1),
+        np.stack([d02, s01, s * s, s12], -1),
+        np.stack([d10, s02, s12, s * s], -1),
+    ], -2)  # (..., 4 cases, 4), each row = 2 s q
+    q = np.take_along_axis(cand, k[..., None, None], -2)[..., 0, :] / (2 * s[..., None])
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+class JointPDController:
+    """Control hook ``controller(sim) -> (N, nu)`` torques: a PD on all 22 hand joints towards :attr:`target`.
+
+    ``target`` (N, 22) rad, in :data:`tsigl.hand.constants.HAND_JOINTS` order, is set by the task between
+    control steps; the hook runs before every physics step, so the PD acts at the physics rate.
+    """
+
+    def __init__(self, sim: BatchSim, kp: float, kd: float):
+        self.sim, self.kp, self.kd = sim, kp, kd
+        self.target = sim.qpos[:, sim.hand_qpos_adr].copy()
+        self.last_torques = np.zeros((sim.n, len(C.HAND_JOINTS)))
+
+    def torques(self) -> np.ndarray:
+        """PD torques (N, 22) N·m of the current state, clipped to the motor limits."""
+        s = self.sim
+        return pd_torques(s.qpos[:, s.hand_qpos_adr], s.qvel[:, s.hand_dof_adr], self.target, self.kp, self.kd,
+                          s.torque_limit)
+
+    def __call__(self, sim: BatchSim) -> np.ndarray:
+        u = self.torques()
+        self.last_torques = u
+        ctrl = np.zeros((sim.n, sim.nu))
+        ctrl[:, sim.actuator_ids] = u
+        return ctrl
+
+
+class E2ETask(Task):
+    """Skill 3 (reorientation) with joint-position-target actions for all 22 hand joints; see the module doc.
+
+    Same interface and ``info`` keys as :class:`Task`; ``cbf_changed``, ``cbf_eps`` and ``band_violation``
+    are all False / zero (there is no CBF and no force band).
+    """
+
+    def __init__(self, config: TaskConfig, autoreset: bool = True, e2e: E2EConfig = E2EConfig()):
+        if not isinstance(config, TaskConfig):
+            raise TypeError(f"config must be a TaskConfig, got {type(config).__name__}")
+        if config.method not in END_TO_END_METHODS:
+            raise ValueError(f"E2ETask needs an end-to-end method ({', '.join(END_TO_END_METHODS)}), "
+                             f"got {config.method!r}")
+        check_method(config.method, config.skill)
+        if not isinstance(e2e, E2EConfig):
+            raise TypeError(f"e2e must be an E2EConfig, got {type(e2e).__name__}")
+        self.e2e = e2e
+        super().__init__(config, autoreset=autoreset)
+        # no FTODG and no CBF: the joint PD drives every motor
+        self.controller = self.pd
+        self.sim.control_fn = self.pd
+        self.cbf = None
+
+    # ---- construction --------------------------------------------------------------------------
+    def _build_sim(self) -> None:
+        super()._build_sim()
+        s = self.sim
+        if self.config.method in ZERO_GRAVITY_METHODS:
+            # the batch re-reads every env model before each step, so this holds from the first step on
+            for m in (*s.models, *s.base_models):
+                m.opt.gravity[:] = 0.0
+        self._lo, self._hi = s.jnt_range[:, 0].copy(), s.jnt_range[:, 1].copy()  # (22,) HAND_JOINTS order
+        self.pd = JointPDController(s, self.e2e.kp, self.e2e.kd)
+        self.last_action = np.zeros((self.n, len(C.HAND_JOINTS)))
+
+    # ---- actions -------------------------------------------------------------------------------
+    def targets_from_actions(self, actions: np.ndarray) -> np.ndarray:
+        """Actions (N, 22) in [-1, 1] -> joint targets (N, 22) in [lo, hi] rad (no filter)."""
+        return self._lo + (np.clip(actions, -1, 1) + 1.0) / 2.0 * (self._hi - self._lo)
+
+    def actions_from_targets(self, targets: np.ndarray) -> np.ndarray:
+        """The inverse map, joint targets (N, 22) rad -> actions (N, 22) clipped to [-1, 1]."""
+        return np.clip(2.0 * (targets - self._lo) / (self._hi - self._lo) - 1.0, -1.0, 1.0)
+
+    def _apply_gains(self) -> None:
+        """No gains: the joint targets are set in :meth:`step` and :meth:`_reset_envs`."""
+
+    # ---- reset ---------------------------------------------------------------------------------
+    def _reset_envs(self, idx: np.ndarray) -> None:
+        cfg = self.config
+        self.sim.set_state(idx, self.grasp_qpos[idx], randomize=True)
+        self.sim.set_spring_reference(idx, self.grasp_hand_q[idx])
+        r = self.sim.readout(self.fingers)
+        # the goal position is the object's position at reset (Isaac Lab's in_hand_pos); the goal rotation
+        # is drawn around the object's orientation at reset, as in skill 3
+        self.anchor_pos[idx] = r.obj_pos[idx]
+        self.anchor_rot[idx] = r.obj_rot[idx]
+        self._sample_goals(idx)
+        self.tracker.reset(idx)
+        self.episode_length[idx] = 0
+        q = np.clip(self.sim.qpos[np.ix_(idx, self.sim.hand_qpos_adr)], self._lo, self._hi)
+        self.pd.target[idx] = q
+        a0 = self.actions_from_targets(q)
+        self.last_action[idx] = a0
+        self.act_line.reset(idx, a0)  # a delayed first action holds the posture too
+        self.obs_line.latency[idx] = self._lat_rng.integers(0, cfg.obs_latency_max + 1, len(idx))
+        self.act_line.latency[idx] = self._lat_rng.integers(0, cfg.action_latency_max + 1, len(idx))
+
+    # ---- observation ---------------------------------------------------------------------------
+    def _raw_obs(self) -> np.ndarray:
+        s, e, n = self.sim, self.e2e, self.n
+        q, qd = s.qpos[:, s.hand_qpos_adr], s.qvel[:, s.hand_dof_adr]
+        r = s.readout(C.FINGERS)
+        tipv = np.einsum("nfkj,nfj->nfk", r.J, r.qd)
+        if s.obj_body >= 0:
+            v = s.qvel[:, s.obj_dof_adr:s.obj_dof_adr + 6]
+            # a free joint's qvel is the linear velocity in world axes and the angular velocity in body axes
+            lin, ang = v[:, :3], np.einsum("nij,nj->ni", r.obj_rot, v[:, 3:])
+        else:
+            lin = ang = np.zeros((n, 3))
+        parts = [
+            2 * (q - self._lo) / (self._hi - self._lo) - 1,
+            e.vel_obs_scale * qd,
+            (r.obj_pos - GRASP_CENTRE) / _POS_SCALE,
+            r.obj_quat,
+            lin / _LIN_VEL_SCALE,
+            e.vel_obs_scale * ang,
+            (self.x_d - GRASP_CENTRE) / _POS_SCALE,
+            mat_to_quat(self.R_d),
+            mat_to_quat(r.obj_rot @ np.swapaxes(self.R_d, 1, 2)),
+            ((r.tips - GRASP_CENTRE) / _POS_SCALE).reshape(n, -1),
+            (tipv / _LIN_VEL_SCALE).reshape(n, -1),
+            self.last_action,
+        ]
+        return np.concatenate(parts, axis=1)
+
+    # ---- step ----------------------------------------------------------------------------------
+    def step(self, actions: np.ndarray) -> StepResult:
+        cfg, e = self.config, self.e2e
+        actions = np.asarray(actions, dtype=float)
+        if actions.shape != (self.n, self.num_actions):
+            raise ValueError(f"actions must have shape {(self.n, self.num_actions)}, got {actions.shape}")
+        if not np.isfinite(actions).all():
+            raise ValueError("actions contain NaN or inf")
+        policy_a = np.clip(actions, -1, 1)
+        a = np.clip(self.act_line.push(policy_a), -1, 1)
+        alpha = cfg.action_filter
+        self.pd.target = np.clip(alpha * self.targets_from_actions(a) + (1 - alpha) * self.pd.target,
+                                 self._lo, self._hi)
+        self.last_action = policy_a
+        self.sim.step(cfg.substeps)
+        self.episode_length += 1
+
+        # the bookkeeping below mirrors Task.step: success on the rotation error, drop, termination
+        r = self.sim.readout(self.fingers)
+        angle = rotation_angle(self.R_d, r.obj_rot)
+        dist = np.linalg.norm(r.obj_pos - self.x_d, axis=1)
+        success, timeout = self.tracker.update(angle <= cfg.delta)
+        if success.any():
+            self._sample_goals(np.flatnonzero(success))
+        reach = np.linalg.norm(r.tips - r.obj_pos[:, None, :], axis=-1).max(1)
+        drop = reach > self.obj_reach
+        capped = self.tracker.successes >= cfg.max_successes
+        terminated = drop | capped
+        truncated = timeout & ~terminated
+
+        # Isaac Lab's in-hand reward as named terms (already multiplied by their scales)
+        rew = {
+            "dist": e.rew_dist * dist,
+            "rot": e.rew_rot / (angle + e.rot_eps),
+            "action": e.rew_action * (policy_a ** 2).sum(1),
+            "success": e.rew_success * success,
+            "drop": cfg.r_drop * drop,
+        }
+        reward = sum(rew.values())
+        done = terminated | truncated
+        self.drops_total += int(drop.sum())
+        info = {f"reward/{k}": v for k, v in rew.items()}
+        info.update(
+            success=success, drop=drop, timeout=truncated, error=angle, cbf_changed=np.zeros(self.n, dtype=bool),
+            cbf_eps=np.zeros(self.n), band_violation=np.zeros(self.n), successes=self.tracker.successes.copy(),
+            final_successes=np.where(done, self.tracker.successes, -1),
+        )
+        obs = self.obs_line.push(self._raw_obs())
+        if self.autoreset and done.any():
+            idx = np.flatnonzero(done)
+            info["terminal_obs"] = obs.astype(np.float32)
+            self._reset_envs(idx)
+            raw = self._raw_obs()
+            self.obs_line.reset(idx, raw[idx])
+            obs = obs.copy()
+            obs[idx] = raw[idx]
+        self._obs = obs
+        return StepResult(obs.astype(np.float32), reward.astype(np.float64), terminated, truncated, info)
+
+
+def make_e2e_task(config: TaskConfig, autoreset: bool = True) -> E2ETask:
+    """Factory of the end-to-end methods (the registry uses it when ``config.method`` is one of them)."""
+    return E2ETask(config, autoreset=autoreset)
+
+
+__all__ = ["ZERO_GRAVITY_METHODS", "E2EConfig", "E2ETask", "JointPDController", "make_e2e_task", "mat_to_quat",
+           "pd_torques"]
