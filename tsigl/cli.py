@@ -114,7 +114,8 @@ def grasp_test(
 @app.command("train")
 def train_cmd(
     task: str = typer.Option("skill2-reposition", help="Task name (see tsigl.tasks.registry)."),
-    method: str = typer.Option("tsigl", help="Method: tsigl (CBF filter on)."),
+    method: str = typer.Option("tsigl", help="Method: tsigl (CBF filter); soft1, soft2, soft3 (no CBF, force-band "
+                               "penalty; soft2: r_drop x3, soft3: gamma 0.995); e2e, e2e-nograv (joint targets, skill 3)."),
     envs: int = typer.Option(96, help="Parallel environments."),
     steps: int = typer.Option(8000, help="Control steps per environment (rounded up to whole rollouts)."),
     seed: int = typer.Option(0, help="Seed."),
@@ -152,6 +153,83 @@ def eval_cmd(
     res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
                    max_steps=max_steps or None)
     _emit(res, as_json) if as_json else typer.echo(json.dumps(res, indent=2, default=str))
+
+
+@app.command("render")
+def render_cmd(
+    out: str = typer.Option(..., help="Output MP4 file."),
+    run: str = typer.Option("", help="Run folder of a trained policy."),
+    policy: str = typer.Option("", help="'trained' (the default with --run) or 'ftodg' (fixed gains, needs --task)."),
+    task: str = typer.Option("", help="Task name (default: the run's task)."),
+    object_name: str = typer.Option("tuna_can", "--object", help="One object name."),
+    seconds: float = typer.Option(10.0, help="Simulated time to render, s."),
+    fps: float = typer.Option(30.0, help="Frames per second of simulated time."),
+    width: int = typer.Option(640, help="Frame width, pixels (even)."),
+    height: int = typer.Option(480, help="Frame height, pixels (even)."),
+    forces: bool = typer.Option(False, help="Draw the commanded FTODG fingertip forces as arrows."),
+    seed: int = typer.Option(1000, help="Seed of the task (goals, physics randomization, noise)."),
+) -> None:
+    """Render one env of a task, run by a trained policy or fixed FTODG gains, to an MP4 video."""
+    from tsigl.viz.render import render
+
+    res = render(out, run=run or None, policy=policy or None, task=task or None, object_name=object_name,
+                 seconds=seconds, fps=fps, width=width, height=height, forces=forces, seed=seed)
+    typer.echo(json.dumps(res))
+
+
+@app.command("experiment")
+def experiment_cmd(
+    name: str = typer.Argument(..., help="grasp-force, ablation-skill2, e2e-skill3, e2e-skill3-easy, deploy or "
+                                         "step-response."),
+    seeds: str = typer.Option(None, help="Training seeds, comma-separated (default 1,2)."),
+    steps: int = typer.Option(None, help="Control steps per env of every training run (default: the paper's "
+                                         "budget, 40000 for skill 2 and 25000 for skill 3)."),
+    envs: int = typer.Option(None, help="Parallel environments per training run (default 96)."),
+    out: str = typer.Option("", help="Experiment folder (default results/NAME)."),
+    methods: str = typer.Option("", help="Restrict a method comparison to these methods, comma-separated."),
+    objects: str = typer.Option("all", help="grasp-force: object names, 'train', 'eval' or 'all'."),
+    runs: str = typer.Option("", help="deploy / step-response: reuse trained runs, e.g. skill2=PATH,skill3=PATH."),
+    eval_envs: int = typer.Option(None, help="Environments per object in evaluations (default: --envs)."),
+    eval_max_steps: int = typer.Option(None, help="Cap on control steps per object in evaluations (default: none)."),
+    threads: int = typer.Option(None, help="Simulator threads (default: every core)."),
+    calibrate: bool = typer.Option(False, help="Time a short training run per task before estimating the time."),
+    dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan and the expected time; run nothing."),
+    progress: bool = typer.Option(True, help="Show progress bars."),
+) -> None:
+    """Run one of the paper's experiments into results/NAME (resumable: finished runs are skipped)."""
+    from tsigl.experiments import runner
+
+    exp = runner.EXPERIMENTS.get(name)
+    if exp is not None and exp.kind == "grasp":
+        given = [f"--{k}" for k, v in (("seeds", seeds), ("steps", steps), ("envs", envs)) if v is not None]
+        if given:
+            typer.echo(f"note: grasp-force trains nothing; {', '.join(given)} ignored", err=True)
+        seeds = steps = envs = None
+    kw = {"seeds": runner.parse_seeds(seeds)} if seeds is not None else {}
+    if envs is not None:
+        kw["envs"] = envs
+    cfg = runner.ExperimentConfig(
+        name, steps=steps, out=out or None, methods=tuple(m.strip() for m in methods.split(",")) if methods else None,
+        objects=objects, runs=runner.parse_runs(runs) if runs else (), eval_envs=eval_envs,
+        eval_max_steps=eval_max_steps, threads=threads, calibrate=calibrate, progress=progress, **kw)
+    if dry_run:
+        p = runner.plan(cfg)
+        typer.echo(runner.describe(p, runner.estimate(p, runner.calibrate(p, typer.echo) if calibrate else None)))
+        return
+    res = runner.run_experiment(cfg, argv=["tsigl", *sys.argv[1:]], log=typer.echo)
+    typer.echo(json.dumps({"out": str(cfg.out_dir), "trained": res["trained"], "skipped": res["skipped"],
+                           "wall_s": res["wall_s"]}))
+
+
+@app.command("report")
+def report_cmd(
+    results: str = typer.Option("results", help="Folder of experiment folders (written by `tsigl experiment`)."),
+    out: str = typer.Option("report", help="Output folder: index.html, README.md and figures/."),
+) -> None:
+    """Write report/index.html and report/README.md: every experiment's tables and figures beside the paper's."""
+    from tsigl.viz.report import build_report
+
+    typer.echo(json.dumps(build_report(results, out)))
 
 
 @app.command("demo")

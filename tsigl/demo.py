@@ -52,7 +52,8 @@ def run_demo(out: str = "runs/demo", steps: int = DEMO_STEPS, envs: int = DEMO_E
     typer.echo(f"      {'object':<18}{'FTODG succ':>12}{'TSIGL succ':>12}{'FTODG drops':>13}{'TSIGL drops':>13}")
     for obj in table["ftodg"]:
         f, t = table["ftodg"][obj], table["trained"][obj]
-        typer.echo(f"      {obj:<18}{f['mean_consecutive_successes']:>12.2f}{t['mean_consecutive_successes']:>12.2f}{f['drops']:>13}{t['drops']:>13}")
+        fs, ts = f["mean_consecutive_successes"], t["mean_consecutive_successes"]
+        typer.echo(f"      {obj:<18}{fs:>12.2f}{ts:>12.2f}{f['drops']:>13}{t['drops']:>13}")
     typer.echo("      (paper, after ~40k steps: FTODG 20.3/18.0/18.1/14.3, TSIGL 48.3/41.5/43.4/36.5)")
     summary = {"skill1": {"max_force_n": ramp["max_force_n"], "return_error_mm": pulse["return_error_mm"]},
                "train": res, "eval": table, "wall_s": round(time.time() - t0, 1)}

@@ -1,0 +1,169 @@
+"""``tsigl experiment``: tiny-budget runs write raw data, figures, tables beside the paper's, and resume."""
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+import tsigl.tasks.base as base
+from tsigl.experiments import paper, runner
+from tsigl.experiments.grasp_test import GraspTestConfig
+from tsigl.experiments.runner import ExperimentConfig, parse_runs, parse_seeds, plan, run_experiment
+from tsigl.rl.train import PPOConfig, train
+from tsigl.viz.report import build_report
+
+TINY_PPO = PPOConfig(hidden_dims=(16, 16), save_interval=1)
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def _tiny(out, **kw) -> ExperimentConfig:
+    base_kw = dict(seeds=(1,), steps=32, envs=8, out=str(out), methods=("tsigl",), threads=2, progress=False,
+                   ppo=TINY_PPO, task_overrides=(("objects", ("cube",)),))
+    return ExperimentConfig("ablation-skill2", **{**base_kw, **kw})
+
+
+def _metrics(path):
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
+    out = tmp_path / "ablation-skill2"
+    run_dir = out / "runs" / "tsigl-s1"
+    # an interrupted run: 1 of the 2 planned iterations, checkpoint model_0.pt
+    train("skill2-reposition", "tsigl", envs=8, steps=32, seed=1, out=run_dir, ppo=TINY_PPO, progress=False,
+          max_iterations=1, threads=2, objects=("cube",))
+    ck0 = (run_dir / "model_0.pt").stat().st_mtime_ns
+    logs: list[str] = []
+    res = run_experiment(_tiny(out), log=logs.append)
+    assert res["trained"] == ["tsigl-s1"] and res["skipped"] == []
+    assert any("expected wall time on this machine" in x for x in logs)
+    assert any("resuming tsigl-s1" in x and "iteration 1/2" in x for x in logs)
+    assert (run_dir / "model_0.pt").stat().st_mtime_ns == ck0  # continued, not retrained from scratch
+    rows = _metrics(run_dir / "metrics.jsonl")
+    assert [r["iteration"] for r in rows] == [0, 1]
+
+    # raw data: the per-iteration CSV mirrors metrics.jsonl; curves aggregate it
+    with (out / "data" / "runs" / "tsigl-s1.csv").open() as f:
+        csv_rows = list(csv.DictReader(f))
+    assert len(csv_rows) == 2 and float(csv_rows[-1]["env_steps"]) == 2 * 16 * 8
+    assert float(csv_rows[-1]["consecutive_successes_ema"]) == pytest.approx(rows[-1]["consecutive_successes_ema"])
+    summary = json.loads((out / "summary.json").read_text())
+    r = summary["results"]["tsigl"]
+    assert r["final_ema_per_seed"] == [rows[-1]["consecutive_successes_ema"]]
+    assert r["drops_per_seed"] == [rows[-1]["drops_total"]] and r["steps_per_env"] == 32
+    assert r["paper_successes"] == 44.0 and r["paper_drops"] == 0.0
+    assert (out / "learning_curves.png").read_bytes()[:8] == PNG
+    table = (out / "table.md").read_text()
+    row = next(ln for ln in table.splitlines() if ln.startswith("| TSIGL"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[2] == "32" and cells[3] == f"{rows[-1]['consecutive_successes_ema']:.2f}"
+    assert cells[7] == paper.ABLATION_SKILL2["tsigl"][0].text and cells[8] == "0"
+    meta = json.loads((out / "meta.json").read_text())
+    assert meta["status"] == "done" and "--steps 32 --envs 8" in meta["command"]
+    assert meta["api_overrides"]["ppo"] == {"hidden_dims": [16, 16], "save_interval": 1}
+    assert meta["versions"]["mujoco"] and meta["wall_s"] > 0
+
+    # second call: everything is finished, nothing trains, nothing is rewritten in the run
+    before = {p.name: p.stat().st_mtime_ns for p in run_dir.iterdir() if p.is_file()}
+    res2 = run_experiment(_tiny(out), log=logs.append)
+    assert res2["trained"] == [] and res2["skipped"] == ["tsigl-s1"]
+    assert {p.name: p.stat().st_mtime_ns for p in run_dir.iterdir() if p.is_file()} == before
+    assert len(json.loads((out / "meta.json").read_text())["sessions"]) == 2
+
+    # the report reads this folder: our number, the paper's and the command end up side by side
+    rep = build_report(tmp_path, tmp_path / "report")
+    assert rep["experiments"] == ["ablation-skill2"]
+    md = (tmp_path / "report" / "README.md").read_text()
+    assert meta["command"] in md and "~39 at 8k steps, 44 at ~40k steps" in md
+
+
+def test_grasp_force_one_object_writes_the_paper_value_beside_ours(tmp_path):
+    out = tmp_path / "grasp-force"
+    cfg = ExperimentConfig("grasp-force", objects="cuboid", out=str(out), progress=False,
+                           grasp=GraspTestConfig(ramp_rate=10.0, ramp_max_n=12.0))
+    run_experiment(cfg, log=lambda s: None)
+    raw = json.loads((out / "data" / "grasp" / "cuboid.json").read_text())["result"]
+    assert raw["max_force_n"] >= 4.6  # the paper's pulse force is held
+    row = next(ln for ln in (out / "table.md").read_text().splitlines() if ln.startswith("| cuboid"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == f"{raw['max_force_n']:.2f}" and cells[3] == "held up to 8.6 N"
+    assert cells[5] == f"{raw['return_error_mm']:.2f}"
+    with (out / "data" / "grasp_force.csv").open() as f:
+        assert [r["direction"] for r in csv.DictReader(f)] == ["+x", "-x", "+y", "-y", "+z", "-z"]
+    assert (out / "slip_force.png").read_bytes()[:8] == PNG and (out / "pulse.png").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["paper"]["max_force"]["value"] == 8.6
+    # cached: a second call with the same config does not rerun the test
+    mtime = (out / "data" / "grasp" / "cuboid.json").stat().st_mtime_ns
+    run_experiment(cfg, log=lambda s: None)
+    assert (out / "data" / "grasp" / "cuboid.json").stat().st_mtime_ns == mtime
+
+
+def test_estimate_uses_the_measured_speed_table(tmp_path):
+    p = plan(ExperimentConfig("ablation-skill2", out=str(tmp_path / "a")))
+    assert [j.key for j in p.runs] == [f"{m}-s{s}" for m in ("tsigl", "soft1", "soft2", "soft3") for s in (1, 2)]
+    assert all(j.steps == 40000 and j.envs == 96 for j in p.runs)
+    assert [j.ppo.gamma for j in p.runs][-1] == 0.995  # Soft 3: the higher γ
+    est = runner.estimate(p)
+    per_run = 2500 * 16 * 96 / runner.SPEED_TABLE["skill2-reposition"]["train"]
+    assert est["train_s"] == pytest.approx(8 * per_run)
+    assert "expected wall time on this machine: ~32.2 h" in runner.describe(p, est)
+    p3 = plan(ExperimentConfig("e2e-skill3", out=str(tmp_path / "b"), seeds=(1,)))
+    assert [j.steps for j in p3.runs] == [25000] * 3
+
+
+def test_deploy_reuses_given_runs(tmp_path):
+    run = tmp_path / "trained"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"task": "skill2-reposition", "method": "tsigl", "envs": 96,
+                                                 "seed": 3, "steps_per_env": 64, "ppo": {}}))
+    (run / "model_3.pt").write_bytes(b"")
+    p = plan(ExperimentConfig("deploy", seeds=(1,), out=str(tmp_path / "d"), runs=parse_runs(f"skill2={run}")))
+    assert [(j.key, j.reused) for j in p.runs] == [("skill2-tsigl-reused1", True), ("skill3-tsigl-s1", False)]
+    assert [(e["skill"], e["policy"]) for e in p.evals] == [("skill2", "ftodg"), ("skill2", "trained"),
+                                                            ("skill3", "ftodg"), ("skill3", "trained")]
+    with pytest.raises(ValueError, match="trained on 'skill2-reposition', but skill3 needs 'skill3-reorient'"):
+        plan(ExperimentConfig("deploy", out=str(tmp_path / "d"), runs=parse_runs(f"skill3={run}")))
+    with pytest.raises(FileNotFoundError, match="no trained run"):
+        plan(ExperimentConfig("deploy", out=str(tmp_path / "d"), runs=parse_runs(f"skill2={tmp_path / 'nope'}")))
+
+
+def test_bad_input_raises_one_line_errors(tmp_path, monkeypatch):
+    with pytest.raises(ValueError, match="unknown experiment 'foo'; valid experiments: grasp-force, ablation-skill2"):
+        ExperimentConfig("foo")
+    for bad in ("1,a", "", "1,1", "-2"):
+        with pytest.raises(ValueError, match="bad seed list"):
+            parse_seeds(bad)
+    assert parse_seeds(" 1, 2,3") == (1, 2, 3)
+    with pytest.raises(ValueError, match="steps must be a positive integer, got 0"):
+        ExperimentConfig("deploy", steps=0)
+    with pytest.raises(ValueError, match="envs must be a positive integer"):
+        ExperimentConfig("deploy", envs=-1)
+    with pytest.raises(ValueError, match="compares methods tsigl, e2e, e2e-nograv; got soft1"):
+        ExperimentConfig("e2e-skill3", methods=("soft1",))
+    with pytest.raises(ValueError, match="bad --runs item"):
+        parse_runs("skill9=x")
+    # a method missing from METHODS is caught at planning time, before anything is written
+    monkeypatch.delitem(base.METHODS, "soft2")
+    out = tmp_path / "abl"
+    with pytest.raises(ValueError, match="missing from tsigl.tasks.base.METHODS: soft2"):
+        run_experiment(ExperimentConfig("ablation-skill2", out=str(out)), log=lambda s: None)
+    assert not out.exists()
+    # a run folder holding a longer run than planned is refused
+    d = tmp_path / "x" / "runs" / "tsigl-s1"
+    d.mkdir(parents=True)
+    (d / "model_9.pt").write_bytes(b"")
+    with pytest.raises(ValueError, match="trained for 10 iterations, more than the 2"):
+        plan(_tiny(tmp_path / "x"))
+
+
+def test_cli_errors_are_one_line():
+    r = subprocess.run([sys.executable, "-m", "tsigl.cli", "experiment", "nope"], capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip() == ("error: unknown experiment 'nope'; valid experiments: grasp-force, ablation-skill2, "
+                                "e2e-skill3, e2e-skill3-easy, deploy, step-response")
+    r = subprocess.run([sys.executable, "-m", "tsigl.cli", "experiment", "deploy", "--seeds", "1,x", "--dry-run"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.startswith("error: bad seed list '1,x'")

@@ -1,0 +1,232 @@
+"""``tsigl report``: one page with every experiment's tables, figures, the paper's numbers and the commands.
+
+Reads the experiment folders under ``results/`` (each written by ``tsigl experiment NAME``: ``meta.json``,
+``summary.json``, ``table.md``, figures, ``data/``) and writes:
+
+- ``report/index.html``: self-contained (figures embedded as base64 PNG), opens from the disk;
+- ``report/README.md``: the same content in markdown, figures copied to ``report/figures/<folder>/``
+  and linked by relative paths;
+
+Layout: an overview table (our headline numbers beside the paper's, with the paper's source), then one
+section per experiment in the order of :data:`tsigl.experiments.runner.EXPERIMENTS`: description, the
+command that produced it (and any API-only overrides), when it ran and for how long, its tables, notes,
+figures, the paper numbers it quotes with their sources, its data files and the package versions.
+
+An experiment folder is a direct subfolder of ``results/`` holding any of the three required files; one
+that lacks the others, lists a figure or data file that is missing, or did not finish, is an error (one
+line, naming the folder and the command to rerun). ``results/`` itself may be a single experiment folder.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+REQUIRED: tuple[str, ...] = ("meta.json", "summary.json", "table.md")
+
+
+def _load_experiment(d: Path) -> dict[str, Any]:
+    present = [f for f in REQUIRED if (d / f).exists()]
+    missing = [f for f in REQUIRED if f not in present]
+    rerun = ""
+    if (d / "meta.json").exists():
+        try:
+            rerun = f"; rerun: {json.loads((d / 'meta.json').read_text())['command']}"
+        except (ValueError, KeyError):
+            pass
+    if missing:
+        raise FileNotFoundError(f"{d}: has {', '.join(present)} but no {', '.join(missing)}{rerun}")
+    meta = json.loads((d / "meta.json").read_text())
+    summary = json.loads((d / "summary.json").read_text())
+    if meta.get("status") != "done":
+        raise FileNotFoundError(f"{d}: experiment did not finish (status {meta.get('status')!r}){rerun}")
+    for key in ("experiment", "title", "tables", "figures", "command"):
+        if key not in summary:
+            raise ValueError(f"{d}/summary.json lacks {key!r}; regenerate it{rerun}")
+    for f in [x["file"] for x in summary["figures"]] + list(summary.get("data", [])):
+        if not (d / f).exists():
+            raise FileNotFoundError(f"{d}: summary.json lists {f}, which is missing{rerun}")
+    listed = {x["file"] for x in summary["figures"]}
+    extra = sorted(p.name for p in d.glob("*.png") if p.name not in listed)
+    figures = list(summary["figures"]) + [{"file": f, "caption": f} for f in extra]
+    return {"dir": d, "meta": meta, "summary": summary, "table_md": (d / "table.md").read_text(), "figures": figures}
+
+
+def find_experiments(results: str | Path) -> list[dict[str, Any]]:
+    """Every experiment folder under ``results`` (validated), in the order of the experiment registry."""
+    from tsigl.experiments.runner import EXPERIMENTS
+
+    results = Path(results)
+    if not results.is_dir():
+        raise FileNotFoundError(f"results folder {str(results)!r} does not exist; run `tsigl experiment NAME` first")
+    if any((results / f).exists() for f in REQUIRED):
+        dirs = [results]
+    else:
+        dirs = [d for d in sorted(results.iterdir()) if d.is_dir() and any((d / f).exists() for f in REQUIRED)]
+    if not dirs:
+        raise FileNotFoundError(f"no experiment folders in {str(results)!r} (each needs {', '.join(REQUIRED)}); run "
+                                f"`tsigl experiment NAME --out {results}/NAME` first")
+    exps = [_load_experiment(d) for d in dirs]
+    order = {n: i for i, n in enumerate(EXPERIMENTS)}
+    return sorted(exps, key=lambda e: (order.get(e["summary"]["experiment"], len(order)), e["dir"].name))
+
+
+def _paper_numbers(obj: Any, where: str = "") -> list[tuple[str, str, str]]:
+    """(what, the paper's wording, source) for every PaperNumber dict nested in ``obj``."""
+    out = []
+    if isinstance(obj, dict) and "source" in obj and "text" in obj:
+        out.append((where, obj["text"], obj["source"]))
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            out += _paper_numbers(v, f"{where}/{k}" if where else str(k))
+    elif isinstance(obj, list):
+        names = ("successes", "drops") if len(obj) == 2 else tuple(str(i) for i in range(len(obj)))
+        for k, v in zip(names, obj):
+            out += _paper_numbers(v, f"{where} {k}".strip())
+    return out
+
+
+def _sessions(meta: dict[str, Any]) -> list[str]:
+    out = []
+    for s in meta.get("sessions", []):
+        wall = s.get("wall_s")
+        what = f"{s.get('start', '?')} → {s.get('end', 'unfinished')}"
+        if wall is not None:
+            what += f" ({wall:.0f} s"
+            if s.get("trained") or s.get("skipped"):
+                what += f"; trained {len(s['trained'])}, skipped {len(s.get('skipped', []))} finished runs"
+            what += ")"
+        if s.get("argv"):
+            what += f": `{' '.join(s['argv'])}`"
+        out.append(what)
+    return out
+
+
+def _tables_md(md: str, levels: int = 1) -> str:
+    """table.md from its first table heading on (its title and command repeat the section's), headings demoted."""
+    lines = md.splitlines()
+    start = next((i for i, ln in enumerate(lines) if ln.startswith("## ")), 0)
+    return "\n".join(("#" * levels + ln) if ln.startswith("#") else ln for ln in lines[start:])
+
+
+def _anchor(e: dict[str, Any]) -> str:
+    return e["dir"].name
+
+
+def _readme(exps: list[dict[str, Any]], results: Path, out: Path, cmd: str) -> str:
+    L = ["# tsigl: our results beside the paper's", "",
+         f"Generated {_dt.datetime.now().astimezone().isoformat(timespec='seconds')} from `{results}` by `{cmd}`.",
+         "Every number of ours below was read from the files the listed command wrote; the paper's numbers come "
+         "from `tsigl/experiments/paper.py`, each with its place in the paper.", "", "## Overview", "",
+         "| experiment | what | ours | paper | paper source |", "|---|---|---|---|---|"]
+    for e in exps:
+        for h in e["summary"].get("headline", []):
+            L.append(f"| [{e['summary']['experiment']}](#{_anchor(e)}) | {h['what']} | {h['ours']} | {h['paper']} | "
+                     f"{h['source']} |")
+    L += ["", "## Contents", ""] + [f"- [{e['summary']['title']}](#{_anchor(e)}) (`{e['dir']}`)" for e in exps]
+    for e in exps:
+        s, m = e["summary"], e["meta"]
+        L += ["", f'<a id="{_anchor(e)}"></a>', "", f"## {s['title']} (`{s['experiment']}`)", "",
+              s.get("description", ""), "", f"Paper: {s['paper_figure']}. Folder: `{e['dir']}`.", "",
+              "Command that produced it:", "", "```bash", m["command"], "```", ""]
+        if m.get("api_overrides"):
+            L += [f"Plus settings given through the Python API: `{json.dumps(m['api_overrides'])}`", ""]
+        L += [f"Ran {m.get('start')} → {m.get('end')}, {m.get('wall_s', 0):.0f} s of wall time in "
+              f"{len(m.get('sessions', []))} session(s):", ""] + [f"- {x}" for x in _sessions(m)] + [""]
+        L += [_tables_md(e["table_md"]), ""]
+        for f in e["figures"]:
+            rel = f"figures/{e['dir'].name}/{f['file']}"
+            L += [f"![{f['caption']}]({rel})", "", f"*{f['caption']}*", ""]
+        pn = _paper_numbers(s.get("paper", {}))
+        if pn:
+            L += ["Paper numbers quoted here:", "", "| what | paper | source |", "|---|---|---|"]
+            L += [f"| {w} | {t} | {src} |" for w, t, src in pn] + [""]
+        if s.get("data"):
+            L += ["Raw data: " + ", ".join(f"`{e['dir'] / d}`" for d in s["data"]), ""]
+        v = m.get("versions", {})
+        if v:
+            L += ["Versions: " + ", ".join(f"{k} {val}" for k, val in v.items()), ""]
+    return "\n".join(L) + "\n"
+
+
+_CSS = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:.6em 0;font-size:.9em}td,th{border:1px solid #ccc;padding:.25em .5em;
+vertical-align:top}th{background:#f3f3f3}pre{background:#f6f8fa;padding:.6em;overflow-x:auto}
+img{max-width:100%;border:1px solid #eee}figure{margin:1em 0}figcaption{font-size:.85em;color:#555}
+.note{font-size:.85em;color:#444}section{border-top:2px solid #e8590c;margin-top:2em}"""
+
+
+def _html_table(columns: list[str], rows: list[list[Any]]) -> str:
+    h = "".join(f"<th>{html.escape(str(c))}</th>" for c in columns)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><tr>{h}</tr>{body}</table>"
+
+
+def _html(exps: list[dict[str, Any]], results: Path, cmd: str) -> str:
+    esc = html.escape
+    now = _dt.datetime.now().astimezone().isoformat(timespec="seconds")
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>tsigl report</title>",
+             f"<style>{_CSS}</style></head><body>", "<h1>tsigl: our results beside the paper's</h1>",
+             f"<p>Generated {esc(now)} from <code>{esc(str(results))}</code> by <code>{esc(cmd)}</code>. Every number "
+             "of ours was read from the files the listed command wrote; the paper's numbers come from "
+             "<code>tsigl/experiments/paper.py</code>, each with its place in the paper.</p>", "<h2>Overview</h2>"]
+    head_rows = [[e["summary"]["experiment"], h["what"], h["ours"], h["paper"], h["source"]]
+                 for e in exps for h in e["summary"].get("headline", [])]
+    parts.append(_html_table(["experiment", "what", "ours", "paper", "paper source"], head_rows))
+    parts.append("<h2>Contents</h2><ul>" + "".join(
+        f"<li><a href='#{esc(_anchor(e))}'>{esc(e['summary']['title'])}</a></li>" for e in exps) + "</ul>")
+    for e in exps:
+        s, m = e["summary"], e["meta"]
+        parts += [f"<section id='{esc(_anchor(e))}'><h2>{esc(s['title'])} (<code>{esc(s['experiment'])}</code>)</h2>",
+                  f"<p>{esc(s.get('description', ''))}</p>",
+                  f"<p>Paper: {esc(s['paper_figure'])}. Folder: <code>{esc(str(e['dir']))}</code>.</p>",
+                  "<p>Command that produced it:</p>", f"<pre>{esc(m['command'])}</pre>"]
+        if m.get("api_overrides"):
+            parts.append(f"<p class='note'>Plus settings given through the Python API: "
+                         f"<code>{esc(json.dumps(m['api_overrides']))}</code></p>")
+        parts.append(f"<p class='note'>Ran {esc(str(m.get('start')))} → {esc(str(m.get('end')))}, "
+                     f"{m.get('wall_s', 0):.0f} s of wall time.</p><ul class='note'>"
+                     + "".join(f"<li>{esc(x)}</li>" for x in _sessions(m)) + "</ul>")
+        for t in s["tables"]:
+            parts += [f"<h3>{esc(t['title'])}</h3>", _html_table(t["columns"], t["rows"])]
+            parts += [f"<p class='note'>{esc(n)}</p>" for n in t.get("notes", [])]
+        parts += [f"<p class='note'>{esc(n)}</p>" for n in s.get("notes", [])]
+        for f in e["figures"]:
+            b64 = base64.b64encode((e["dir"] / f["file"]).read_bytes()).decode()
+            parts.append(f"<figure><img alt='{esc(f['file'])}' src='data:image/png;base64,{b64}'>"
+                         f"<figcaption>{esc(f['caption'])} (<code>{esc(f['file'])}</code>)</figcaption></figure>")
+        pn = _paper_numbers(s.get("paper", {}))
+        if pn:
+            parts += ["<h3>Paper numbers quoted here</h3>", _html_table(["what", "paper", "source"], pn)]
+        if s.get("data"):
+            parts.append("<p class='note'>Raw data: " + ", ".join(
+                f"<code>{esc(str(e['dir'] / d))}</code>" for d in s["data"]) + "</p>")
+        v = m.get("versions", {})
+        if v:
+            parts.append("<p class='note'>Versions: " + esc(", ".join(f"{k} {val}" for k, val in v.items())) + "</p>")
+        parts.append("</section>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def build_report(results: str | Path = "results", out: str | Path = "report") -> dict[str, Any]:
+    """Write ``out/index.html`` and ``out/README.md`` from the experiment folders in ``results``."""
+    results, out = Path(results), Path(out)
+    exps = find_experiments(results)  # validates before anything is written
+    cmd = f"tsigl report --results {results} --out {out}"
+    out.mkdir(parents=True, exist_ok=True)
+    for e in exps:
+        dst = out / "figures" / e["dir"].name
+        dst.mkdir(parents=True, exist_ok=True)
+        for f in e["figures"]:
+            shutil.copyfile(e["dir"] / f["file"], dst / f["file"])
+    (out / "README.md").write_text(_readme(exps, results, out, cmd))
+    (out / "index.html").write_text(_html(exps, results, cmd))
+    return {"index": str(out / "index.html"), "readme": str(out / "README.md"),
+            "experiments": [e["summary"]["experiment"] for e in exps],
+            "figures": sum(len(e["figures"]) for e in exps)}
