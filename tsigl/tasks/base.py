@@ -571,13 +571,18 @@ class Task:
             "drop": cfg.r_drop * drop,
             "band": -cfg.band_penalty * band_violation,
         }
+        info.update(error=dist, cbf_changed=cbf_changed, cbf_eps=eps, band_violation=band_violation)
+        return self._finish_step(rew, info, success, drop, terminated, truncated)
+
+    def _finish_step(self, rew: dict[str, np.ndarray], info: dict[str, Any], success: np.ndarray, drop: np.ndarray,
+                     terminated: np.ndarray, truncated: np.ndarray) -> StepResult:
+        """Shared end of a step: sum the named reward terms, count drops, push the obs, autoreset."""
         reward = sum(rew.values())
         done = terminated | truncated
         self.drops_total += int(drop.sum())
         info.update({f"reward/{k}": v for k, v in rew.items()})
         info.update(
-            success=success, drop=drop, timeout=truncated, error=dist, cbf_changed=cbf_changed,
-            cbf_eps=eps, band_violation=band_violation, successes=self.tracker.successes.copy(),
+            success=success, drop=drop, timeout=truncated, successes=self.tracker.successes.copy(),
             final_successes=np.where(done, self.tracker.successes, -1),
         )
         # the obs of this step (before resets), through latency and noise

@@ -276,26 +276,9 @@ class E2ETask(Task):
             "success": e.rew_success * success,
             "drop": cfg.r_drop * drop,
         }
-        reward = sum(rew.values())
-        done = terminated | truncated
-        self.drops_total += int(drop.sum())
-        info = {f"reward/{k}": v for k, v in rew.items()}
-        info.update(
-            success=success, drop=drop, timeout=truncated, error=angle, cbf_changed=np.zeros(self.n, dtype=bool),
-            cbf_eps=np.zeros(self.n), band_violation=np.zeros(self.n), successes=self.tracker.successes.copy(),
-            final_successes=np.where(done, self.tracker.successes, -1),
-        )
-        obs = self.obs_line.push(self._raw_obs())
-        if self.autoreset and done.any():
-            idx = np.flatnonzero(done)
-            info["terminal_obs"] = obs.astype(np.float32)
-            self._reset_envs(idx)
-            raw = self._raw_obs()
-            self.obs_line.reset(idx, raw[idx])
-            obs = obs.copy()
-            obs[idx] = raw[idx]
-        self._obs = obs
-        return StepResult(obs.astype(np.float32), reward.astype(np.float64), terminated, truncated, info)
+        info = {"error": angle, "cbf_changed": np.zeros(self.n, dtype=bool), "cbf_eps": np.zeros(self.n),
+                "band_violation": np.zeros(self.n)}
+        return self._finish_step(rew, info, success, drop, terminated, truncated)
 
 
 def make_e2e_task(config: TaskConfig, autoreset: bool = True) -> E2ETask:
