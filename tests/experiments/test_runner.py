@@ -146,7 +146,9 @@ def test_bad_input_raises_one_line_errors(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="bad --runs item"):
         parse_runs("skill9=x")
     # a method missing from METHODS is caught at planning time, before anything is written
-    monkeypatch.delitem(base.METHODS, "soft2")
+    # (a filtered copy, not delitem: restoring a deleted key would move it to the end of the dict and
+    # change the order in which other tests' error messages list the methods)
+    monkeypatch.setattr(base, "METHODS", {k: v for k, v in base.METHODS.items() if k != "soft2"})
     out = tmp_path / "abl"
     with pytest.raises(ValueError, match="missing from tsigl.tasks.base.METHODS: soft2"):
         run_experiment(ExperimentConfig("ablation-skill2", out=str(out)), log=lambda s: None)

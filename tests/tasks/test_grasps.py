@@ -9,7 +9,18 @@ from tsigl.hand import constants as C
 from tsigl.objects import ALL_OBJECTS, build_scene
 from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
-from tsigl.tasks.grasps import MAX_PENETRATION, contact_report, in_reach, load_or_make_grasps
+from tsigl.hand.model import HandConfig
+from tsigl.tasks.grasps import (
+    FINGER_ANGLES,
+    MAX_PENETRATION,
+    PACKAGED_DIR,
+    GraspConfig,
+    _key,
+    contact_report,
+    in_reach,
+    load_or_make_grasps,
+    make_grasps,
+)
 
 FINGER_SETS = [("th", "ff", "mf"), ("th", "ff", "mf", "rf")]
 
@@ -85,3 +96,23 @@ def test_released_object_falls_out_of_reach():
     sim.step(250, ctrl=np.zeros((1, sim.nu)))
     r = sim.readout(("th", "ff", "mf"))
     assert not in_reach(r.tips, r.obj_pos, g.objects[0].half_extents.max())[0]
+
+
+def test_packaged_grasps_match_the_current_configs():
+    """Every default grasp set ships with the package under the key of the current code's settings;
+    a change to anything the states depend on must come with ``python -m tsigl.tasks.grasps``."""
+    missing = [(name, fingers) for fingers in FINGER_ANGLES for name in ALL_OBJECTS
+               if not (PACKAGED_DIR / _key(name, GraspConfig(fingers=fingers), HandConfig())).exists()]
+    assert not missing, f"stale packaged grasps, run python -m tsigl.tasks.grasps: {missing}"
+
+
+def test_generation_from_scratch_gives_touching_grasps():
+    """The generator itself (the packaged sets skip it): a small run yields verified grasps."""
+    g = make_grasps("cylinder", GraspConfig(count=2, seed=3))
+    assert 1 <= len(g) <= 2
+    sim = BatchSim(g.models(), SimConfig(n_envs=len(g), threads=1, randomization=RandomizationConfig(enabled=False)))
+    sim.set_state(np.arange(len(g)), g.qpos)
+    for i in range(len(g)):
+        touching, deepest = contact_report(sim, i, g.fingers)
+        assert touching == set(g.fingers) and deepest <= MAX_PENETRATION
+    sim.close()

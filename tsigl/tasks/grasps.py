@@ -388,6 +388,12 @@ def cache_dir() -> Path:
     return Path(os.environ.get("TSIGL_CACHE", Path.home() / ".cache" / "tsigl")) / "grasps"
 
 
+#: Grasps shipped with the package for the default configs (generating all of them takes minutes).
+#: A file is used only if its name, which hashes everything the states depend on, matches; otherwise
+#: the grasps are generated into :func:`cache_dir`. ``python -m tsigl.tasks.grasps`` refreshes them.
+PACKAGED_DIR = Path(__file__).resolve().parent.parent / "data" / "grasps"
+
+
 def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
     obj = get_object(object_name)
     from tsigl.objects import CONTACT_SOLIMP, CONTACT_SOLREF
@@ -404,7 +410,10 @@ def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff"
                         cfg: GraspConfig | None = None, hand: HandConfig = HandConfig()) -> GraspSet:
     """Cached grasps of ``object_name`` for ``fingers``, generating and saving them on first use."""
     cfg = cfg or GraspConfig(fingers=tuple(fingers))
-    path = cache_dir() / _key(object_name, cfg, hand)
+    key = _key(object_name, cfg, hand)
+    path = cache_dir() / key
+    if not path.exists() and (PACKAGED_DIR / key).exists():
+        path = PACKAGED_DIR / key
     if path.exists():
         z = np.load(path, allow_pickle=False)
         specs = json.loads(str(z["objects"]))
@@ -441,3 +450,23 @@ def in_reach(tips: np.ndarray, obj_pos: np.ndarray, half_extent: np.ndarray | fl
     """
     dist = np.linalg.norm(tips - obj_pos[:, None, :], axis=-1)
     return (dist <= np.asarray(half_extent)[..., None] + margin).all(axis=1)
+
+
+def _refresh_packaged() -> None:
+    """Regenerate the packaged grasps of every catalog object and both finger sets (default configs)."""
+    from tsigl.objects import resolve_objects
+
+    PACKAGED_DIR.mkdir(parents=True, exist_ok=True)
+    for old in PACKAGED_DIR.glob("*.npz"):
+        old.unlink()
+    for fingers in FINGER_ANGLES:
+        for name in resolve_objects("all"):
+            key = _key(name, GraspConfig(fingers=fingers), HandConfig())
+            if not (cache_dir() / key).exists():
+                load_or_make_grasps(name, fingers)
+            (PACKAGED_DIR / key).write_bytes((cache_dir() / key).read_bytes())
+            print(key)
+
+
+if __name__ == "__main__":
+    _refresh_packaged()
