@@ -37,34 +37,28 @@ def _positive(name: str, value: int) -> int:
     return value
 
 
-@bench_app.command("physics")
-def bench_physics(
-    envs: int = typer.Option(96, help="Number of parallel environments."),
-    steps: int = typer.Option(200, help="Physics steps per environment per repeat."),
-    threads: int = typer.Option(0, help="Threads (0: all cores)."),
-    repeats: int = typer.Option(5, help="Interleaved repeats; the best of each is reported."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-) -> None:
-    """Batched simulator vs mujoco.rollout on the same scene and states (target ratio >= 0.8)."""
-    from tsigl.bench import physics
+def _sim_bench(module: str, doc: str):
+    """A ``bench physics`` / ``bench control`` command: both compare against mujoco.rollout alike."""
 
-    _positive("envs", envs), _positive("steps", steps), _positive("repeats", repeats)
-    _emit(physics.run(n_envs=envs, nstep=steps, threads=threads or None, repeats=repeats), as_json)
+    def command(
+        envs: int = typer.Option(96, help="Number of parallel environments."),
+        steps: int = typer.Option(200, help="Physics steps per environment per repeat."),
+        threads: int = typer.Option(0, help="Threads (0: all cores)."),
+        repeats: int = typer.Option(5, help="Interleaved repeats; the best of each is reported."),
+        as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    ) -> None:
+        import importlib
+
+        bench = importlib.import_module(f"tsigl.bench.{module}")
+        _positive("envs", envs), _positive("steps", steps), _positive("repeats", repeats)
+        _emit(bench.run(n_envs=envs, nstep=steps, threads=threads or None, repeats=repeats), as_json)
+
+    command.__doc__ = doc
+    bench_app.command(module)(command)
 
 
-@bench_app.command("control")
-def bench_control(
-    envs: int = typer.Option(96, help="Number of parallel environments."),
-    steps: int = typer.Option(200, help="Physics steps per environment per repeat."),
-    threads: int = typer.Option(0, help="Threads (0: all cores)."),
-    repeats: int = typer.Option(5, help="Interleaved repeats; the best of each is reported."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-) -> None:
-    """Physics with FTODG at every physics step vs mujoco.rollout (target ratio >= 0.6)."""
-    from tsigl.bench import control
-
-    _positive("envs", envs), _positive("steps", steps), _positive("repeats", repeats)
-    _emit(control.run(n_envs=envs, nstep=steps, threads=threads or None, repeats=repeats), as_json)
+_sim_bench("physics", "Batched simulator vs mujoco.rollout on the same scene and states (target ratio >= 0.8).")
+_sim_bench("control", "Physics with FTODG at every physics step vs mujoco.rollout (target ratio >= 0.6).")
 
 
 @bench_app.command("cbf")

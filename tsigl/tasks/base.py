@@ -552,15 +552,7 @@ class Task:
         self.err_prev = self.err
         e, comp, dist = self._errors(state, terms)
         self.err = e
-        within = dist <= cfg.delta
-        success, timeout = self.tracker.update(within)
-        if success.any():
-            self._sample_goals(np.flatnonzero(success))
-        reach = np.linalg.norm(state.tips - state.obj_pos[:, None, :], axis=-1).max(1)
-        drop = reach > self.obj_reach
-        capped = self.tracker.successes >= cfg.max_successes
-        terminated = drop | capped
-        truncated = timeout & ~terminated
+        success, drop, terminated, truncated = self._track(dist <= cfg.delta, state.tips, state.obj_pos)
 
         # reward: a dict of named terms (already multiplied by their scales)
         lam = cfg.rew_rot_error if cfg.skill == "reorient" else cfg.rew_pos_error
@@ -573,6 +565,16 @@ class Task:
         }
         info.update(error=dist, cbf_changed=cbf_changed, cbf_eps=eps, band_violation=band_violation)
         return self._finish_step(rew, info, success, drop, terminated, truncated)
+
+    def _track(self, within: np.ndarray, tips: np.ndarray, obj_pos: np.ndarray):
+        """Goal bookkeeping of a step: successes (new goals drawn), drops, terminated and truncated (N,)."""
+        success, timeout = self.tracker.update(within)
+        if success.any():
+            self._sample_goals(np.flatnonzero(success))
+        reach = np.linalg.norm(tips - obj_pos[:, None, :], axis=-1).max(1)
+        drop = reach > self.obj_reach
+        terminated = drop | (self.tracker.successes >= self.config.max_successes)
+        return success, drop, terminated, timeout & ~terminated
 
     def _finish_step(self, rew: dict[str, np.ndarray], info: dict[str, Any], success: np.ndarray, drop: np.ndarray,
                      terminated: np.ndarray, truncated: np.ndarray) -> StepResult:

@@ -255,18 +255,11 @@ class E2ETask(Task):
         self.sim.step(cfg.substeps)
         self.episode_length += 1
 
-        # the bookkeeping below mirrors Task.step: success on the rotation error, drop, termination
+        # the same goal bookkeeping as Task.step, with success on the object's rotation error
         r = self.sim.readout(self.fingers)
         angle = rotation_angle(self.R_d, r.obj_rot)
         dist = np.linalg.norm(r.obj_pos - self.x_d, axis=1)
-        success, timeout = self.tracker.update(angle <= cfg.delta)
-        if success.any():
-            self._sample_goals(np.flatnonzero(success))
-        reach = np.linalg.norm(r.tips - r.obj_pos[:, None, :], axis=-1).max(1)
-        drop = reach > self.obj_reach
-        capped = self.tracker.successes >= cfg.max_successes
-        terminated = drop | capped
-        truncated = timeout & ~terminated
+        success, drop, terminated, truncated = self._track(angle <= cfg.delta, r.tips, r.obj_pos)
 
         # Isaac Lab's in-hand reward as named terms (already multiplied by their scales)
         rew = {
