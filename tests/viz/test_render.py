@@ -265,3 +265,13 @@ def test_cli_renders_and_reports_errors_in_one_line(tmp_path, monkeypatch, capsy
     ]:
         code, _, stderr = run_cli(monkeypatch, capsys, "render", *args, "--out", str(out))
         assert code == 2 and stderr.strip().splitlines() == [f"error: {message}"]
+
+
+def test_forces_overlay_is_refused_for_end_to_end_runs(tmp_path):
+    """e2e has no FTODG, so there are no commanded tip forces to draw: a clear error, not a traceback."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"task": "skill3-reorient", "method": "e2e"}))
+    (run / "model_0.pt").write_bytes(b"")
+    with pytest.raises(ValueError, match="has no FTODG"):
+        R.render(tmp_path / "c.mp4", run=str(run), object_name="tuna_can", seconds=0.1, forces=True)

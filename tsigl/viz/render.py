@@ -296,6 +296,10 @@ def render(out: str | Path, run: str | Path | None = None, policy: str | None = 
     from tsigl.rl.vecenv import TsiglVecEnv
 
     overrides = {"threads": 1, **task_overrides}
+    from tsigl.tasks.base import END_TO_END_METHODS
+
+    if forces and method in END_TO_END_METHODS:
+        raise ValueError(f"--forces draws FTODG's commanded tip forces; method {method!r} has no FTODG")
     tcfg = task_config(task_name, method=method, n_envs=1, seed=seed, objects=(object_name,), **overrides)
     env = TsiglVecEnv(make_task(task_name, config=tcfg))
     scene = writer = bar = None
