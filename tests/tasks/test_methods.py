@@ -18,7 +18,7 @@ from tsigl.hand import constants as C
 from tsigl.hand.model import HandConfig
 from tsigl.rl.evaluate import evaluate
 from tsigl.rl.train import METHOD_PPO, PPOConfig, method_ppo, train
-from tsigl.sim.batch import quat_to_mat
+from tsigl.rotations import quat_to_mat
 from tsigl.tasks.base import (
     E2E_R_DROP,
     END_TO_END_METHODS,
@@ -30,7 +30,8 @@ from tsigl.tasks.base import (
     rotation_angle,
     with_method,
 )
-from tsigl.tasks.e2e import E2EConfig, E2ETask, mat_to_quat, pd_torques
+from tsigl.rotations import mat_to_quat
+from tsigl.tasks.e2e import E2EConfig, E2ETask, pd_torques
 from tsigl.tasks.registry import make_task, task_config
 from tsigl.tasks.skills import SKILL2_REPOSITION
 

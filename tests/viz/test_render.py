@@ -13,7 +13,7 @@ import pytest
 
 import tsigl.rl.train as train_mod
 from tsigl.rl.train import PPOConfig, train
-from tsigl.sim.batch import quat_to_mat
+from tsigl.rotations import quat_to_mat
 from tsigl.tasks.registry import make_task
 from tsigl.viz import render as R
 

@@ -57,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from tsigl.experiments import paper
+from tsigl.rotations import axis_angle_to_mat
 
 Log = Callable[[str], None]
 
@@ -798,12 +799,6 @@ def _run_eval(ev: dict[str, Any], cfg: ExperimentConfig) -> bool:
     return True
 
 
-def _rodrigues(axis: np.ndarray, angle: float) -> np.ndarray:
-    a = np.asarray(axis, float) / np.linalg.norm(axis)
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
-
-
 def _step_settings(st: dict[str, Any], cfg: ExperimentConfig) -> dict[str, Any]:
     s = _eval_settings({"task": "skill3-reorient", "policy": st["policy"], "run": st["run"]}, cfg)
     s.update(objects=["tuna_can"], envs=cfg.step_envs, axis=list(cfg.step_axis), angle=cfg.step_angle,
@@ -828,7 +823,7 @@ def step_response(run_dir: str | Path | None, policy: str, cfg: ExperimentConfig
     from tsigl.tasks.base import FTODG_BASELINE_ACTION, Task, rotation_angle
     from tsigl.tasks.registry import task_config
 
-    R_step = _rodrigues(np.array(cfg.step_axis), cfg.step_angle)
+    R_step = axis_angle_to_mat(np.array(cfg.step_axis), cfg.step_angle)
 
     class FixedGoalTask(Task):
         """The skill-3 task with one fixed goal rotation relative to the object's pose at reset."""

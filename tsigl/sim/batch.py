@@ -21,6 +21,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from tsigl.hand import constants as C
+from tsigl.rotations import quat_to_mat
 
 _STAGE_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)
 _STAGE_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
@@ -99,24 +100,6 @@ class HandReadout:
     obj_pos: np.ndarray
     obj_quat: np.ndarray
     obj_rot: np.ndarray
-
-
-def quat_to_mat(quat: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) from unit quaternions (..., 4) in MuJoCo's w, x, y, z order."""
-    quat = np.asarray(quat, dtype=float)
-    w, x, y, z = (quat[..., k] for k in range(4))
-    out = np.empty(quat.shape[:-1] + (3, 3))
-    xx, yy, zz, xy, xz, yz, wx, wy, wz = x * x, y * y, z * z, x * y, x * z, y * z, w * x, w * y, w * z
-    out[..., 0, 0] = 1 - 2 * (yy + zz)
-    out[..., 0, 1] = 2 * (xy - wz)
-    out[..., 0, 2] = 2 * (xz + wy)
-    out[..., 1, 0] = 2 * (xy + wz)
-    out[..., 1, 1] = 1 - 2 * (xx + zz)
-    out[..., 1, 2] = 2 * (yz - wx)
-    out[..., 2, 0] = 2 * (xz - wy)
-    out[..., 2, 1] = 2 * (yz + wx)
-    out[..., 2, 2] = 1 - 2 * (xx + yy)
-    return out
 
 
 @dataclass(frozen=True)

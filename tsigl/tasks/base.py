@@ -28,6 +28,7 @@ import numpy as np
 from tsigl.control.cbf import CBFConfig, CBFFilter, grasp_force_rows, split_reorient_gains
 from tsigl.control.ftodg import FTODGConfig, ftodg_terms
 from tsigl.hand import constants as C
+from tsigl.rotations import axis_angle_to_mat
 from tsigl.objects import EVALUATION_OBJECTS, TRAINING_OBJECTS, resolve_objects
 from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.sim.noise import DelayLine
@@ -75,15 +76,6 @@ METHOD_SKILLS: dict[str, tuple[str, ...]] = {
 
 #: Fixed gains of the "ftodg" baseline policy: action 0 = mid-range gains K_max / 2.
 FTODG_BASELINE_ACTION: float = 0.0
-
-
-def _rot_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rodrigues: unit axes (M, 3), angles (M,) rad -> rotation matrices (M, 3, 3)."""
-    x, y, z = axis[:, 0], axis[:, 1], axis[:, 2]
-    zero = np.zeros_like(x)
-    K = np.stack([np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)], -2)
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3)[None] + s * K + (1 - c) * (K @ K)
 
 
 def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
@@ -415,7 +407,7 @@ class Task:
             axis = self.rng.normal(size=(m, 3))
             axis /= np.linalg.norm(axis, axis=1, keepdims=True)
             angle = self.rng.uniform(0.0, cfg.goal_rot_max, m)
-            self.R_d[idx] = _rot_axis_angle(axis, angle) @ self.anchor_rot[idx]
+            self.R_d[idx] = axis_angle_to_mat(axis, angle) @ self.anchor_rot[idx]
             self.x_d[idx] = self.anchor_pos[idx]
         else:
             rng_ = np.array(cfg.goal_pos_range) if cfg.skill == "reposition" else np.zeros(3)

@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tsigl.hand import constants as C
+from tsigl.rotations import mat_to_quat
 from tsigl.sim.batch import BatchSim
 from tsigl.tasks.base import END_TO_END_METHODS, StepResult, Task, TaskConfig, check_method, rotation_angle
 from tsigl.tasks.grasps import GRASP_CENTRE
@@ -93,27 +94,6 @@ def pd_torques(q: np.ndarray, qd: np.ndarray, target: np.ndarray, kp: float, kd:
                limit: np.ndarray) -> np.ndarray:
     """Joint PD ``clip(kp (target − q) − kd qd, −limit, limit)``: q, qd, target (N, J) rad, rad/s; limit (J,) N·m."""
     return np.clip(kp * (target - q) - kd * qd, -limit, limit)
-
-
-def mat_to_quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4) as w, x, y, z with w >= 0 of rotation matrices (..., 3, 3) (Shepperd's method)."""
-    R = np.asarray(R, dtype=float)
-    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    # 4 w², 4 x², 4 y², 4 z²; dividing by the largest avoids the cancellation near 180° rotations
-    sq = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22], -1)
-    k = np.argmax(sq, -1)
-    s = np.sqrt(np.maximum(np.take_along_axis(sq, k[..., None], -1)[..., 0], 1e-12))  # 2 |q_k|
-    d21, d02, d10 = R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]
-    s01, s02, s12 = R[..., 0, 1] + R[..., 1, 0], R[..., 0, 2] + R[..., 2, 0], R[..., 1, 2] + R[..., 2, 1]
-    cand = np.stack([
-        np.stack([s * s, d21, d02, d10], -1),
-        np.stack([d21, s * s, s01, s02], -1),
-        np.stack([d02, s01, s * s, s12], -1),
-        np.stack([d10, s02, s12, s * s], -1),
-    ], -2)  # (..., 4 cases, 4), each row = 2 s q
-    q = np.take_along_axis(cand, k[..., None, None], -2)[..., 0, :] / (2 * s[..., None])
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., :1] < 0, -q, q)
 
 
 class JointPDController:
@@ -279,5 +259,4 @@ def make_e2e_task(config: TaskConfig, autoreset: bool = True) -> E2ETask:
     return E2ETask(config, autoreset=autoreset)
 
 
-__all__ = ["ZERO_GRAVITY_METHODS", "E2EConfig", "E2ETask", "JointPDController", "make_e2e_task", "mat_to_quat",
-           "pd_torques"]
+__all__ = ["ZERO_GRAVITY_METHODS", "E2EConfig", "E2ETask", "JointPDController", "make_e2e_task", "pd_torques"]

@@ -36,9 +36,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from tsigl.control.ftodg import FTODGConfig
+from tsigl.control.ftodg import FTODGConfig, virtual_frame_position
 from tsigl.hand import constants as C
 from tsigl.hand.model import HandConfig
+from tsigl.rotations import axis_angle_to_mat
 from tsigl.objects import ObjectSpec, build_scene, get_object, sample_object
 from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
@@ -337,19 +338,13 @@ def _set_excitation(ctrl: FTODGController, rng: np.random.Generator, reorient: b
     """Random goals around the current grasp at mid-range gains, as the fixed-gain baseline would run."""
     state = ctrl.hand_state()
     n, F = state.tips.shape[:2]
-    x_vf = state.tips.mean(axis=1)
     if reorient:
         axis = rng.normal(size=(n, 3))
-        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
         angle = rng.uniform(0.0, ROBUST_GOAL_ROT, n)
-        K = np.zeros((n, 3, 3))
-        K[:, [2, 0, 1], [1, 2, 0]] = axis
-        K[:, [1, 2, 0], [2, 0, 1]] = -axis
-        s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-        rot = np.eye(3) + s * K + (1 - c) * (K @ K)
-        ctrl.R_d = rot @ state.obj_rot
+        ctrl.R_d = axis_angle_to_mat(axis, angle) @ state.obj_rot
         ctrl.O_n = ctrl.O_t = np.full((n, F, 3), ROBUST_O)
     else:
+        x_vf = virtual_frame_position(state.tips, ctrl.config.ftodg.f_d_array)
         ctrl.x_d = x_vf + rng.uniform(-1, 1, (n, 3)) * np.array(ROBUST_GOAL_POS)
         ctrl.P = np.full((n, F, 3), ROBUST_P)
 

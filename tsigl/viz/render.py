@@ -49,6 +49,7 @@ import torch
 from tsigl.control.ftodg import orientation_tip_forces, position_tip_forces
 from tsigl.hand import constants as C
 from tsigl.objects import resolve_objects
+from tsigl.rotations import mat_to_quat
 from tsigl.tasks.base import FTODG_BASELINE_ACTION
 from tsigl.tasks.registry import default_config, make_task, task_config
 
@@ -123,12 +124,6 @@ def _one_object(name: str) -> str:
     if len(names) != 1 or names[0] != name:
         raise ValueError(f"render takes one object name, got {name!r}")
     return name
-
-
-def _quat_from_mat(R: np.ndarray) -> np.ndarray:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R, dtype=float).ravel())
-    return q
 
 
 def tip_forces(task) -> np.ndarray:
@@ -222,7 +217,7 @@ class Scene:
         task = self.task
         r = task.sim.readout(task.fingers)
         if task.config.skill == "reorient":
-            return r.obj_pos[0].copy(), _quat_from_mat(task.R_d[0])
+            return r.obj_pos[0].copy(), mat_to_quat(task.R_d[0])
         x_vf = self._x_vf()
         return r.obj_pos[0] + (task.x_d[0] - x_vf), r.obj_quat[0].copy()
 
