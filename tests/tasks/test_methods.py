@@ -22,6 +22,7 @@ from tsigl.rotations import quat_to_mat
 from tsigl.tasks.base import (
     E2E_R_DROP,
     END_TO_END_METHODS,
+    FRICTION_MU,
     METHOD_SKILLS,
     METHODS,
     SOFT_BAND_PENALTY,
@@ -52,7 +53,7 @@ def _hold(task):
 
 # ---- the method table ---------------------------------------------------------------------------------
 def test_method_table_values():
-    assert set(METHODS) == {"tsigl", "soft1", "soft2", "soft3", "e2e", "e2e-nograv"}
+    assert set(METHODS) == {"tsigl", "tsigl-friction", "soft1", "soft2", "soft3", "e2e", "e2e-nograv"}
     assert set(METHOD_SKILLS) == set(METHODS) and set(METHOD_PPO) <= set(METHODS)
     fields = {f.name for f in dataclasses.fields(TaskConfig)}
     assert all(set(v) <= fields for v in METHODS.values())
@@ -67,15 +68,25 @@ def test_method_table_values():
     assert method_ppo("soft1").gamma == PPOConfig().gamma == 0.99
     assert method_ppo("soft3").gamma == 0.995 > method_ppo("soft1").gamma
     assert method_ppo("soft3", SMALL) == dataclasses.replace(SMALL, gamma=0.995)
+    # our friction-aware TSIGL: the paper's TSIGL plus the CBF's friction rows, solved by DAQP
+    fr = task_config("skill2-reposition", method="tsigl-friction")
+    assert fr.use_cbf and fr.r_drop == 0.0 and fr.friction_mu == FRICTION_MU > 0
+    assert fr.cbf.friction_mu == FRICTION_MU and fr.cbf.method == "reference"
+    assert cfgs["tsigl"].friction_mu is None and cfgs["tsigl"].cbf.friction_mu is None
+    assert all(task_config("skill2-reposition", method=m).friction_mu is None for m in ("soft1", "soft2", "soft3"))
+    with pytest.raises(ValueError, match="friction_mu needs use_cbf=True"):
+        dataclasses.replace(cfgs["soft1"], friction_mu=0.5)
     e2e = task_config("skill3-reorient", method="e2e")
     assert e2e.num_actions == len(C.HAND_JOINTS) == 22 and not e2e.use_cbf and e2e.r_drop == E2E_R_DROP
 
 
 def test_unknown_method_and_mismatch_raise():
     cases = [
-        (lambda: task_config("skill2-reposition", method="soft9"), r"unknown method 'soft9'; valid methods: tsigl, soft1"),
+        (lambda: task_config("skill2-reposition", method="soft9"),
+         r"unknown method 'soft9'; valid methods: tsigl, tsigl-friction, soft1"),
         (lambda: task_config("skill2-reposition", method="e2e"),
-         r"method 'e2e' does not fit task 'skill2-reposition'; valid methods for it: tsigl, soft1, soft2, soft3"),
+         r"method 'e2e' does not fit task 'skill2-reposition'; valid methods for it: tsigl, tsigl-friction, soft1, "
+         r"soft2, soft3"),
         (lambda: task_config("skill1-grasp", method="soft1"),
          r"does not fit task 'skill1-grasp'; valid methods for it: tsigl \("),
         (lambda: with_method(SKILL2_REPOSITION, "e2e-nograv"), r"does not fit skill 'reposition'"),
@@ -101,6 +112,7 @@ def test_train_rejects_bad_methods_before_writing(tmp_path):
 
 # ---- training -----------------------------------------------------------------------------------------
 @pytest.mark.parametrize("task,method", [("skill2-reposition", "tsigl"), ("skill2-reposition", "soft1"),
+                                         ("skill2-reposition", "tsigl-friction"),
                                          ("skill3-reorient", "soft2"), ("skill3-reorient", "e2e"),
                                          ("skill3-reorient-easy", "e2e-nograv")])
 def test_method_trains_two_iterations(tmp_path, task, method):
@@ -122,7 +134,7 @@ def test_method_trains_two_iterations(tmp_path, task, method):
         terms = ("reward/error", "reward/maintain", "reward/success", "reward/drop", "reward/band")
     for k in terms:
         assert np.isfinite(m[k])
-    if method == "tsigl":
+    if method in ("tsigl", "tsigl-friction"):
         assert m["drops_total"] == 0 and m["reward/drop"] == 0.0 and m["reward/band"] == 0.0
     else:
         assert m["cbf_changed_fraction"] == 0.0 and m["cbf_eps_positive"] == 0
@@ -187,6 +199,31 @@ def test_soft1_never_calls_the_cbf_and_tsigl_always_does(monkeypatch):
         if expected == 0:
             assert not r.info["cbf_changed"].any() and not r.info["cbf_eps"].any()
         task.close()
+
+
+def test_tsigl_friction_filters_gains_into_the_pyramid_in_the_loop(monkeypatch):
+    results = []
+    real = CBFFilter.__call__
+
+    def spy(self, *args, **kwargs):
+        results.append(real(self, *args, **kwargs))
+        return results[-1]
+
+    monkeypatch.setattr(CBFFilter, "__call__", spy)
+    task = _task("skill2-reposition", "tsigl-friction")
+    task.reset()
+    for _ in range(4):  # every gain at K_max: the filter must pull the commanded forces into the pyramid
+        r = task.step(np.ones((N, task.num_actions)))
+        assert not r.info["drop"].any()
+    assert len(results) == 4
+    for res in results:
+        assert res.friction_after is not None
+        assert np.all(res.friction_after >= -res.eps[:, None] - 1e-6)
+        assert np.all(res.h_min_after >= -res.eps[:, None] - 1e-6)
+    # the requested gains left the pyramid in some fingers, and the applied ones are the filtered ones
+    assert any(np.any(res.friction_before < -1e-3) for res in results)
+    np.testing.assert_allclose(task.K, results[-1].K)
+    task.close()
 
 
 def test_soft_band_and_drop_penalties():

@@ -22,10 +22,17 @@ Barriers (11)-(12): ``h_min,i = p_i − F_min,i``, ``h_max,i = F_max,i − p_i``
     s.t.        F_min,i − ε ≤ a_i·k_i + b_i ≤ F_max,i + ε,   K_min ≤ K ≤ K_max,   ε ≥ 0
 
 is solved by :func:`tsigl.control.cbf_qp.solve_cbf_qp`.
+
+Our addition, off by default (``CBFConfig.friction_mu``): the band bounds each finger's normal force only,
+and a grasp can slip while every band holds. With ``friction_mu = μ`` the filter also keeps the full
+commanded force (:func:`grasp_force_model`, ``F_i = F0_i + C_i k_i``) inside a 4-face friction pyramid about
+``d_i`` (:func:`friction_faces`): ``(μ d_i ± t_{1,2})·F_i ≥ −ε``, four more affine rows per finger, solved by
+DAQP since they break the exact solver's two-rows-per-finger structure.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
@@ -102,6 +109,42 @@ def static_tip_forces(J: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.matmul(force_pinv(J), u[..., None])[..., 0]
 
 
+def _force_parts(state: HandState, terms: FTODGTerms, cfg: FTODGConfig | None, skill: str):
+    """``(F0, M, v)`` of the commanded tip force ``F_i = F0_i + M_i (v_i ⊙ k_i)`` (gain j on axis j mod 3).
+
+    F0 (N, F, 3) = (J_iᵀ)⁺ u_stable,i; M (N, F, 3, 3) the projector (J_iᵀ)⁺ J_iᵀ, or None when every finger
+    has rank 3 (M = I); v (N, F, G) the gains' direction factors (e_pos, or [l_n × ω_n, l_t × ω_t]).
+    """
+    _check_skill(skill)
+    N, F = state.num_envs, state.num_fingers
+    if cfg is not None and cfg.num_fingers != F:
+        raise ValueError(f"state has {F} fingers but cfg.fingers = {cfg.fingers}")
+    if terms.u_stable.shape != state.qd.shape:
+        raise ValueError(f"terms.u_stable {terms.u_stable.shape} does not match state.qd {state.qd.shape}")
+    J, u_st = state.J, terms.u_stable
+    # rank-3 J: (J^T)^+ = A^-1 J with A = J J^T symmetric, and M = I
+    inv, bad = _inv3_sym(J)
+    F0 = np.einsum("nfkl,nfl->nfk", inv, np.einsum("nfkj,nfj->nfk", J, u_st))
+    M = None
+    if bad.any():  # (nearly) singular fingers: the SVD pseudo-inverse and its projector M
+        Jb = J[bad]
+        pinv = np.linalg.pinv(np.swapaxes(Jb, -1, -2))  # (m, 3, n)
+        F0[bad] = np.einsum("mkj,mj->mk", pinv, u_st[bad])
+        M = np.broadcast_to(np.eye(3), (N, F, 3, 3)).copy()
+        M[bad] = pinv @ np.swapaxes(Jb, -1, -2)
+    if skill == "reposition":
+        if terms.e_pos is None:
+            raise ValueError("skill 'reposition' needs terms.e_pos: pass x_d to ftodg_terms")
+        v = np.broadcast_to(terms.e_pos[:, None, :], (N, F, 3))
+    else:
+        if terms.omega is None or terms.l_t is None:
+            raise ValueError("skill 'reorient' needs terms.omega: pass R_d to ftodg_terms")
+        v = np.concatenate((cross3(terms.l_n, terms.omega_n[:, None, :]),
+                            cross3(terms.l_t, terms.omega_t[:, None, :])), axis=-1)
+    assert v.shape == (N, F, GAINS_PER_FINGER[skill])
+    return F0, M, v
+
+
 def grasp_force_rows(
     state: HandState, terms: FTODGTerms, cfg: FTODGConfig | None, skill: str
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -112,37 +155,45 @@ def grasp_force_rows(
     count (may be None); skill: "reposition" (k_i = P_i, G = 3) or "reorient" (k_i = [O_n,i, O_t,i],
     G = 6). Returns a (N, F, G) (N per gain unit) and b (N, F) N.
     """
-    _check_skill(skill)
-    N, F = state.num_envs, state.num_fingers
-    if cfg is not None and cfg.num_fingers != F:
-        raise ValueError(f"state has {F} fingers but cfg.fingers = {cfg.fingers}")
-    if terms.u_stable.shape != state.qd.shape:
-        raise ValueError(f"terms.u_stable {terms.u_stable.shape} does not match state.qd {state.qd.shape}")
-    J, u_st = state.J, terms.u_stable
+    F0, M, v = _force_parts(state, terms, cfg, skill)
     d = terms.l_n  # (N, F, 3)
-    # rank-3 J: (J^T)^+ = A^-1 J with A = J J^T symmetric, so d·((J^T)^+ u) = (A^-1 d)·(J u), M = I
-    inv, bad = _inv3_sym(J)
-    b = np.einsum("nfk,nfk->nf", np.einsum("nfkl,nfl->nfk", inv, d), np.einsum("nfkj,nfj->nfk", J, u_st))
-    c = d  # M^T d with M = (J^T)^+ J^T
-    if bad.any():  # (nearly) singular fingers: the SVD pseudo-inverse and its projector M
-        Jb = J[bad]
-        pinv = np.linalg.pinv(np.swapaxes(Jb, -1, -2))  # (m, 3, n)
-        b = b.copy()
-        b[bad] = np.einsum("mk,mkj,mj->m", d[bad], pinv, u_st[bad])
-        c = d.copy()
-        c[bad] = np.einsum("mkl,mk->ml", pinv @ np.swapaxes(Jb, -1, -2), d[bad])
-    if skill == "reposition":
-        if terms.e_pos is None:
-            raise ValueError("skill 'reposition' needs terms.e_pos: pass x_d to ftodg_terms")
-        a = c * terms.e_pos[:, None, :]
-    else:
-        if terms.omega is None or terms.l_t is None:
-            raise ValueError("skill 'reorient' needs terms.omega: pass R_d to ftodg_terms")
-        v_n = cross3(terms.l_n, terms.omega_n[:, None, :])
-        v_t = cross3(terms.l_t, terms.omega_t[:, None, :])
-        a = np.concatenate((c * v_n, c * v_t), axis=-1)
-    assert a.shape == (N, F, GAINS_PER_FINGER[skill])
-    return a, b
+    c = d if M is None else np.einsum("nfkl,nfk->nfl", M, d)  # M^T d
+    a = c[..., np.arange(v.shape[-1]) % 3] * v
+    return a, np.einsum("nfk,nfk->nf", d, F0)
+
+
+def grasp_force_model(
+    state: HandState, terms: FTODGTerms, cfg: FTODGConfig | None, skill: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The full commanded tip force as an affine function of the gains: ``F_i = F0_i + C_i k_i``, N.
+
+    Arguments as :func:`grasp_force_rows`. Returns F0 (N, F, 3) and C (N, F, 3, G); ``d_i · F_i`` is
+    :func:`grasp_force_rows`' ``p_i``.
+    """
+    F0, M, v = _force_parts(state, terms, cfg, skill)
+    axis = np.arange(v.shape[-1]) % 3
+    N, F = v.shape[:2]
+    cols = np.broadcast_to(np.eye(3)[:, axis], (N, F, 3, len(axis))) if M is None else M[..., axis]
+    return F0, cols * v[:, :, None, :]
+
+
+def friction_faces(d: np.ndarray, mu: float) -> np.ndarray:
+    """(N, F, 4, 3) inward normals ``μ d ± t`` of a 4-face friction pyramid about the unit directions d.
+
+    ``w · F ≥ 0`` for all four faces means ``|t_1·F|, |t_2·F| ≤ μ d·F``, with ``t_1, t_2`` an orthonormal
+    basis of the plane normal to ``d``; such a force lies inside the friction cone of ``√2 μ``.
+    """
+    d = np.asarray(d, dtype=float)
+    # a helper axis far from d, then Gram-Schmidt: t1 ⊥ d, t2 = d × t1
+    helper = np.zeros_like(d)
+    helper[..., 0] = 1.0
+    near_x = np.abs(d[..., 0]) > 0.9
+    helper[near_x] = (0.0, 1.0, 0.0)
+    t1 = helper - np.sum(helper * d, axis=-1, keepdims=True) * d
+    t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
+    t2 = cross3(d, t1)
+    md = mu * d
+    return np.stack((md + t1, md - t1, md + t2, md - t2), axis=-2)
 
 
 def split_reorient_gains(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -184,6 +235,13 @@ class CBFConfig:
     """Slack cost C_ε, per N of barrier violation; large enough to act as an exact penalty."""
     method: str = "exact"
     """QP solver of :func:`tsigl.control.cbf_qp.solve_cbf_qp`: "exact" (structured) or "reference"."""
+    friction_mu: float | None = None
+    """Our addition, not the paper's; None (the paper's filter) turns it off. Also keep every commanded
+    tip force inside a 4-face friction pyramid of this coefficient about the grasp direction d_i
+    (:func:`friction_faces`), ``|t·F_i| ≤ μ d_i·F_i`` with the same slack ε. The band alone bounds the
+    normal force only, and measured drops under the paper's filter came with tangential/normal ratios
+    above the tip friction. These rows break the per-finger two-row structure of the exact solver, so
+    they need ``method="reference"`` (DAQP)."""
 
     def __post_init__(self) -> None:
         _check_skill(self.skill)
@@ -215,6 +273,13 @@ class CBFConfig:
             raise ValueError(f"c_eps must be finite and > 0, got {self.c_eps}")
         if self.method not in SOLVER_METHODS:
             raise ValueError(f"unknown method {self.method!r}; valid methods: {', '.join(SOLVER_METHODS)}")
+        if self.friction_mu is not None:
+            if not (isinstance(self.friction_mu, (int, float)) and math.isfinite(self.friction_mu)
+                    and self.friction_mu > 0):
+                raise ValueError(f"friction_mu must be a finite number > 0 or None, got {self.friction_mu!r}")
+            if self.method != "reference":
+                raise ValueError("friction_mu needs method='reference' (DAQP): the exact solver covers the "
+                                 "two band rows per finger only")
 
     @property
     def num_gains(self) -> int:
@@ -259,6 +324,8 @@ class CBFResult:
     changed: np.ndarray  #: (N,) bool, any |K_CBF| > CHANGED_TOL
     a: np.ndarray  #: (N, F, G) rows of the force model
     b: np.ndarray  #: (N, F) offsets of the force model
+    friction_before: np.ndarray | None = None  #: (N, F) min over pyramid faces of w·F(K_RL), N; None if off
+    friction_after: np.ndarray | None = None  #: (N, F) the same at K (≥ −ε when the QP is solved)
 
 
 Solver = Callable[..., tuple[np.ndarray, np.ndarray]]
@@ -304,12 +371,25 @@ class CBFFilter:
         if not np.all(np.isfinite(k_rl)):
             raise ValueError("k_rl contains NaN or inf")
         f_min, f_max = cfg.force_bounds(F)
-        a, b = grasp_force_rows(state, terms, self.ftodg_config, cfg.skill)
+        extra: dict[str, np.ndarray] = {}
+        if cfg.friction_mu is None:
+            a, b = grasp_force_rows(state, terms, self.ftodg_config, cfg.skill)
+        else:
+            F0, Cm = grasp_force_model(state, terms, self.ftodg_config, cfg.skill)
+            d = terms.l_n
+            a, b = np.einsum("nfk,nfkg->nfg", d, Cm), np.einsum("nfk,nfk->nf", d, F0)
+            W = friction_faces(d, cfg.friction_mu)  # (N, F, 4, 3)
+            rows, r0 = np.einsum("nfrk,nfkg->nfrg", W, Cm), np.einsum("nfrk,nfk->nfr", W, F0)
+            extra = {"rows": rows, "lower": -r0}
         k, eps = self.solver(
-            k_rl, a, b, f_min, f_max, cfg.k_min, cfg.k_upper, cfg.weights, cfg.c_eps, method=cfg.method
+            k_rl, a, b, f_min, f_max, cfg.k_min, cfg.k_upper, cfg.weights, cfg.c_eps, method=cfg.method, **extra
         )
         k = np.asarray(k, dtype=float)
         eps = np.asarray(eps, dtype=float)
+        fric = {}
+        if extra:
+            fric = {"friction_before": (np.einsum("nfrg,nfg->nfr", rows, k_rl) + r0).min(-1),
+                    "friction_after": (np.einsum("nfrg,nfg->nfr", rows, k) + r0).min(-1)}
         p_before = np.einsum("nfg,nfg->nf", a, k_rl) + b
         p_after = np.einsum("nfg,nfg->nf", a, k) + b
         dk = k - k_rl
@@ -324,6 +404,7 @@ class CBFFilter:
             changed=np.any(np.abs(dk) > CHANGED_TOL, axis=(1, 2)),
             a=a,
             b=b,
+            **fric,
         )
 
 
@@ -336,6 +417,8 @@ __all__ = [
     "CBFFilter",
     "CBFResult",
     "force_pinv",
+    "friction_faces",
+    "grasp_force_model",
     "grasp_force_rows",
     "split_reorient_gains",
     "static_tip_forces",

@@ -364,7 +364,7 @@ def _solve_exact(xp, kr, a, b, fmin, fmax, lo, hi, h, c):
     return k, eps
 
 
-def solve_cbf_qp(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, method: str = "exact"):
+def solve_cbf_qp(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, method: str = "exact", rows=None, lower=None):
     """Solve the CBF gain-filter QP exactly for every environment.
 
     Args:
@@ -376,6 +376,9 @@ def solve_cbf_qp(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, method: str =
         h: broadcastable to (N, F, G), positive diagonal weights of the gain deviation.
         c_eps: positive scalar slack cost.
         method: ``"exact"`` (vectorised closed form) or ``"reference"`` (DAQP loop).
+        rows, lower: optional extra per-finger rows ``rows[n,i,r] · k[n,i] + eps >= lower[n,i,r]``,
+            (N, F, R, G) and (N, F, R), sharing the slack (e.g. the friction pyramid of
+            :class:`tsigl.control.cbf.CBFConfig`); only the ``"reference"`` method takes them.
 
     Returns:
         ``(k, eps)``: k of shape (N, F, G) and eps of shape (N,), numpy arrays or torch tensors like
@@ -383,12 +386,16 @@ def solve_cbf_qp(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, method: str =
 
     Raises:
         ValueError: bad shapes, non-finite values, ``f_min > f_max``, ``k_min > k_max``, ``h <= 0``,
-        ``c_eps <= 0`` or an unknown method (the message names the argument).
+        ``c_eps <= 0``, an unknown method, or extra rows for the exact method (the message names the
+        argument).
     """
     if method == "reference":
-        return solve_cbf_qp_reference(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps)
+        return solve_cbf_qp_reference(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, rows=rows, lower=lower)
     if method != "exact":
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if rows is not None or lower is not None:
+        raise ValueError("extra rows need method='reference': the exact solver covers the two band rows "
+                         "per finger only")
     xp, v, c = _prepare(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps)
     if v["k_rl"].shape[0] == 0:
         return xp.out(v["k_rl"] * 1.0, k_rl), xp.out(v["b"][:, 0] * 0.0, k_rl)
@@ -400,18 +407,41 @@ def solve_cbf_qp(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, method: str =
 # --------------------------------------------------------------------------------------------------
 # DAQP reference
 # --------------------------------------------------------------------------------------------------
-def solve_cbf_qp_reference(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps):
+def _check_rows(rows, lower, shape3):
+    """Extra rows as float64 numpy arrays (N, F, R, G) and (N, F, R), or (None, None)."""
+    if rows is None and lower is None:
+        return None, None
+    if rows is None or lower is None:
+        raise ValueError("give both rows and lower, or neither")
+    try:
+        rows, lower = np.asarray(rows, dtype=float), np.asarray(lower, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"rows/lower could not be converted to float arrays: {exc}") from None
+    N, F, G = shape3
+    if rows.ndim != 4 or rows.shape[:2] != (N, F) or rows.shape[3] != G:
+        raise ValueError(f"rows must have shape (N, F, R, G) = ({N}, {F}, R, {G}), got {rows.shape}")
+    if lower.shape != rows.shape[:3]:
+        raise ValueError(f"lower must have shape {rows.shape[:3]} (N, F, R), got {lower.shape}")
+    if not (np.isfinite(rows).all() and np.isfinite(lower).all()):
+        raise ValueError("rows or lower contain NaN or inf")
+    return rows, lower
+
+
+def solve_cbf_qp_reference(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, rows=None, lower=None):
     """Solve the same QP instance by instance with DAQP (automatic proximal regularisation of the
     singular ``eps`` direction with a tight proximal tolerance; see ``_DAQP_SETTINGS``).
 
-    Shapes, types and errors as :func:`solve_cbf_qp`; a Python loop over N, meant for tests and
-    benchmarks.  Raises RuntimeError if DAQP does not report an optimal solution.
+    Shapes, types and errors as :func:`solve_cbf_qp`, including the optional extra rows; a Python loop
+    over N, meant for tests, benchmarks and the extra rows.  Raises RuntimeError if DAQP does not
+    report an optimal solution.
     """
     import daqp
 
     xp, v, c = _prepare(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps)
     nv = {n: _NP.asarray(x) for n, x in v.items()}
     N, F, G = nv["k_rl"].shape
+    rows, lower = _check_rows(rows, lower, (N, F, G))
+    R = 0 if rows is None else rows.shape[2]
     kr, av, bv = nv["k_rl"], nv["a"], nv["b"]
     fmin = np.broadcast_to(nv["f_min"], (N, F))
     fmax = np.broadcast_to(nv["f_max"], (N, F))
@@ -424,17 +454,20 @@ def solve_cbf_qp_reference(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps):
     diag = np.arange(nk)
     f = np.zeros(nx)
     f[nk] = c
-    A = np.zeros((2 * F, nx))
-    rows = np.arange(F)
-    A[2 * rows, nk] = 1.0
-    A[2 * rows + 1, nk] = -1.0
-    bu = np.empty(nx + 2 * F)
-    bl = np.empty(nx + 2 * F)
+    nb = 2 * F  # band rows first, then the extra rows finger by finger
+    A = np.zeros((nb + F * R, nx))
+    fingers = np.arange(F)
+    A[2 * fingers, nk] = 1.0
+    A[2 * fingers + 1, nk] = -1.0
+    A[nb:, nk] = 1.0
+    bu = np.empty(nx + nb + F * R)
+    bl = np.empty(nx + nb + F * R)
     bu[nk] = _BIG
     bl[nk] = 0.0
-    bu[nx::2] = _BIG
-    bl[nx + 1::2] = -_BIG
-    sense = np.zeros(nx + 2 * F, dtype=np.int32)
+    bu[nx:nx + nb:2] = _BIG
+    bl[nx + 1:nx + nb:2] = -_BIG
+    bu[nx + nb:] = _BIG
+    sense = np.zeros(nx + nb + F * R, dtype=np.int32)
     k_out = np.empty((N, F, G))
     e_out = np.empty(N)
     for n in range(N):
@@ -444,10 +477,14 @@ def solve_cbf_qp_reference(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps):
         for i in range(F):
             A[2 * i, i * G:(i + 1) * G] = av[n, i]
             A[2 * i + 1, i * G:(i + 1) * G] = av[n, i]
+            if R:
+                A[nb + i * R:nb + (i + 1) * R, i * G:(i + 1) * G] = rows[n, i]
         bu[:nk] = hi[n].reshape(-1)
         bl[:nk] = lo[n].reshape(-1)
-        bl[nx::2] = fmin[n] - bv[n]
-        bu[nx + 1::2] = fmax[n] - bv[n]
+        bl[nx:nx + nb:2] = fmin[n] - bv[n]
+        bu[nx + 1:nx + nb:2] = fmax[n] - bv[n]
+        if R:
+            bl[nx + nb:] = lower[n].reshape(-1)
         x, _fval, flag, _info = daqp.solve(H, f, A, bu, bl, sense, **_DAQP_SETTINGS)
         if flag < 1:
             x, _fval, flag, _info = daqp.solve(H, f, A, bu, bl, sense, **_DAQP_FALLBACK)

@@ -49,11 +49,16 @@ SOFT_BAND_PENALTY: float = 1.0
 #: r_drop of the end-to-end methods: the fall penalty of Isaac Lab's OpenAI-style Shadow Hand config (-50),
 #: whose 50-success cap, randomization and noise our skill-3 tasks share.
 E2E_R_DROP: float = -50.0
+#: friction_mu of the "tsigl-friction" method (our addition): the 4-face pyramid of 0.5 lies inside a cone of
+#: √2 × 0.5 = 0.71, under the tips' randomized friction 1.0 ± 0.1 down to 3σ.
+FRICTION_MU: float = 0.5
 
 #: Method name -> the TaskConfig fields it sets (SPEC §6's ablations). PPO settings that a method implies
 #: (soft3's higher γ) are in :data:`tsigl.rl.train.METHOD_PPO`; the end-to-end task is :mod:`tsigl.tasks.e2e`.
 METHODS: dict[str, dict[str, Any]] = {
-    "tsigl": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0},
+    "tsigl": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": None},
+    # our addition, not the paper's: TSIGL whose CBF also keeps each commanded tip force in a friction pyramid
+    "tsigl-friction": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": FRICTION_MU},
     # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
     "soft1": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
     # soft2: soft1 with r_drop three times larger
@@ -64,12 +69,15 @@ METHODS: dict[str, dict[str, Any]] = {
     "e2e": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
     "e2e-nograv": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
 }
+for _fields in METHODS.values():  # only the tsigl methods turn the friction rows on
+    _fields.setdefault("friction_mu", None)
 #: Methods whose policy outputs joint-position targets for all hand joints (:mod:`tsigl.tasks.e2e`).
 END_TO_END_METHODS: tuple[str, ...] = ("e2e", "e2e-nograv")
 #: Skills each method fits: the soft methods need RL gains, the end-to-end ones the reorientation goal.
 #: "tsigl" also fits skill 1 (FTODG with no gains, for evaluation and rendering); training needs gains.
 METHOD_SKILLS: dict[str, tuple[str, ...]] = {
     "tsigl": SKILLS,
+    "tsigl-friction": ("reposition", "reorient"),
     **{m: ("reposition", "reorient") for m in ("soft1", "soft2", "soft3")},
     **{m: ("reorient",) for m in END_TO_END_METHODS},
 }
@@ -142,6 +150,9 @@ class TaskConfig:
     """Reward at a drop (0 for TSIGL; negative for the soft baselines)."""
     band_penalty: float = 0.0
     """Soft-constraint penalty per N of predicted force outside [f_min, f_max] (0 for TSIGL)."""
+    friction_mu: float | None = None
+    """Our addition: the CBF's friction-pyramid coefficient (:class:`tsigl.control.cbf.CBFConfig`), None = off
+    (the paper's filter). Set by the "tsigl-friction" method."""
     objects: str | tuple[str, ...] = "train"
     """Objects of the envs: "train" (cube, cuboid, cylinder, cone), "eval" or names."""
     randomize: bool = True
@@ -189,6 +200,11 @@ class TaskConfig:
         for name in ("goal_rot_max", "damping", "joint_stiffness", "obs_noise_std", "action_noise_std"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.friction_mu is not None and not (isinstance(self.friction_mu, (int, float))
+                                                 and math.isfinite(self.friction_mu) and self.friction_mu > 0):
+            raise ValueError(f"friction_mu must be > 0 or None, got {self.friction_mu!r}")
+        if self.friction_mu is not None and not self.use_cbf:
+            raise ValueError("friction_mu needs use_cbf=True: the friction rows are part of the CBF filter")
         if self.k_max is not None and not self.k_max > 0:
             raise ValueError(f"k_max must be > 0, got {self.k_max}")
         if not 0 < self.action_filter <= 1:
@@ -249,6 +265,9 @@ class TaskConfig:
     def cbf(self) -> CBFConfig | None:
         if self.skill == "grasp":
             return None
+        if self.friction_mu is not None:  # the friction rows are solved by DAQP (CBFConfig.friction_mu)
+            return CBFConfig(skill=self.skill, f_min=self.f_min, f_max=self.f_max, k_max=self.k_upper,
+                             friction_mu=self.friction_mu, method="reference")
         return CBFConfig(skill=self.skill, f_min=self.f_min, f_max=self.f_max, k_max=self.k_upper)
 
     def to_dict(self) -> dict[str, Any]:
