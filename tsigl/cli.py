@@ -115,12 +115,15 @@ def train_cmd(
     seed: int = typer.Option(0, help="Seed."),
     out: str = typer.Option("runs/skill2", help="Run folder (config.json, metrics.jsonl, tb/, checkpoints)."),
     resume: bool = typer.Option(False, help="Continue from the newest checkpoint in --out."),
+    ppo: list[str] = typer.Option([], help="Override a PPO setting, KEY=VALUE, repeatable (e.g. --ppo init_std=0.3); "
+                                  "defaults: SPEC §5 (Isaac Lab's Shadow Hand config), see tsigl.rl.train.PPOConfig."),
 ) -> None:
     """Train a policy with PPO (rsl_rl); checkpoints allow --resume after an interruption."""
-    from tsigl.rl.train import train
+    from tsigl.rl.train import ppo_overrides, train
 
     _positive("envs", envs), _positive("steps", steps)
-    res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume)
+    ppo_cfg = ppo_overrides(ppo, method) if ppo else None
+    res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume, ppo=ppo_cfg)
     typer.echo(json.dumps(res, default=str))
 
 

@@ -1,6 +1,8 @@
 """RL adapters: gymnasium check_env, the rsl_rl VecEnv contract, tiny training runs, resume, evaluation."""
 
 import json
+import subprocess
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -87,3 +89,33 @@ def test_evaluate_ftodg_baseline_and_errors():
         evaluate(None, "random", "skill2-reposition")
     with pytest.raises(ValueError, match="run_dir"):
         evaluate(None, "trained", "skill2-reposition")
+
+
+def test_ppo_overrides_parse_validate_and_reach_the_runner(tmp_path):
+    from tsigl.rl.train import ppo_overrides
+
+    p = ppo_overrides(["init_std=0.3", "hidden_dims=32,16", "num_mini_batches=2", "schedule=fixed",
+                       "obs_normalization=false"])
+    assert p.init_std == 0.3 and p.hidden_dims == (32, 16) and p.num_mini_batches == 2
+    assert p.schedule == "fixed" and p.obs_normalization is False and p.learning_rate == PPOConfig().learning_rate
+    cases = [(["init_std"], "write KEY=VALUE"), (["foo=1"], "unknown PPO setting 'foo'; valid settings: num_steps"),
+             (["init_std=x"], "bad value 'x' for PPO setting init_std"), (["init_std=-1"], "init_std must be a finite"),
+             (["gamma=1.5"], r"gamma must lie in \(0, 1\]"), (["num_mini_batches=0"], "integer >= 1"),
+             (["schedule=cosine"], "schedule must be 'adaptive' or 'fixed'"),
+             (["init_std=1", "init_std=2"], "given twice")]
+    for pairs, msg in cases:
+        with pytest.raises(ValueError, match=msg):
+            ppo_overrides(pairs)
+    with pytest.raises(ValueError, match="method 'soft3' sets gamma = 0.995"):
+        ppo_overrides(["gamma=0.9"], method="soft3")
+    # the CLI: one line on stderr, no traceback; a valid override lands in config.json
+    r = subprocess.run([sys.executable, "-m", "tsigl.cli", "train", "--ppo", "nope=1", "--out", str(tmp_path / "x")],
+                       capture_output=True, text=True)
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert r.stderr.strip().startswith("error: unknown PPO setting 'nope'")
+    out = tmp_path / "run"
+    train("skill2-reposition", envs=8, steps=16, seed=0, out=out, progress=False, threads=2,
+          ppo=ppo_overrides(["init_std=0.3", "hidden_dims=32,32"]))
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["ppo"]["init_std"] == 0.3 and cfg["rsl_rl"]["actor"]["distribution_cfg"]["init_std"] == 0.3
+    assert cfg["rsl_rl"]["actor"]["hidden_dims"] == [32, 32]

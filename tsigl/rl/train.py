@@ -64,6 +64,27 @@ class PPOConfig:
     save_interval: int = 50
     """Checkpoint every this many iterations."""
 
+    def __post_init__(self) -> None:
+        for name in ("num_steps_per_env", "num_learning_epochs", "num_mini_batches", "save_interval"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise ValueError(f"PPO {name} must be an integer >= 1, got {v!r}")
+        for name in ("learning_rate", "desired_kl", "clip_param", "max_grad_norm", "init_std", "value_loss_coef"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"PPO {name} must be a finite number > 0, got {v!r}")
+        if not (isinstance(self.entropy_coef, (int, float)) and math.isfinite(self.entropy_coef)
+                and self.entropy_coef >= 0):
+            raise ValueError(f"PPO entropy_coef must be >= 0, got {self.entropy_coef!r}")
+        for name in ("gamma", "lam"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0 < v <= 1):
+                raise ValueError(f"PPO {name} must lie in (0, 1], got {v!r}")
+        if self.schedule not in ("adaptive", "fixed"):
+            raise ValueError(f"PPO schedule must be 'adaptive' or 'fixed', got {self.schedule!r}")
+        if not self.hidden_dims or not all(isinstance(h, int) and h >= 1 for h in self.hidden_dims):
+            raise ValueError(f"PPO hidden_dims must be positive integers, got {self.hidden_dims!r}")
+
     def to_rsl_rl(self) -> dict[str, Any]:
         model = {"class_name": "MLPModel", "hidden_dims": list(self.hidden_dims), "activation": self.activation,
                  "obs_normalization": self.obs_normalization}
@@ -90,6 +111,42 @@ class PPOConfig:
 METHOD_PPO: dict[str, dict[str, Any]] = {
     "soft3": {"gamma": 0.995},
 }
+
+
+def ppo_overrides(pairs: list[str] | tuple[str, ...], method: str = "tsigl") -> PPOConfig:
+    """The default :class:`PPOConfig` with ``KEY=VALUE`` overrides (the CLI's ``--ppo``), e.g.
+    ``["init_std=0.3", "hidden_dims=256,128"]``. Unknown keys, unparsable values, keys set twice and keys
+    that ``method`` fixes (:data:`METHOD_PPO`) are one-line ValueErrors."""
+    fields = {f.name: f for f in dataclasses.fields(PPOConfig)}
+    values: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, text = str(pair).partition("=")
+        key = key.strip()
+        if not sep or not text.strip():
+            raise ValueError(f"bad PPO override {pair!r}: write KEY=VALUE, e.g. init_std=0.3")
+        if key not in fields:
+            raise ValueError(f"unknown PPO setting {key!r}; valid settings: {', '.join(fields)}")
+        if key in values:
+            raise ValueError(f"PPO setting {key!r} given twice")
+        if key in METHOD_PPO.get(method, {}):
+            raise ValueError(f"method {method!r} sets {key} = {METHOD_PPO[method][key]}; --ppo cannot change it")
+        default = fields[key].default
+        try:
+            if isinstance(default, bool):
+                if text.strip().lower() not in ("true", "false", "1", "0"):
+                    raise ValueError
+                values[key] = text.strip().lower() in ("true", "1")
+            elif isinstance(default, int):
+                values[key] = int(text)
+            elif isinstance(default, float):
+                values[key] = float(text)
+            elif isinstance(default, tuple):
+                values[key] = tuple(int(x) for x in text.split(","))
+            else:
+                values[key] = text.strip()
+        except ValueError:
+            raise ValueError(f"bad value {text!r} for PPO setting {key} (default {default!r})") from None
+    return PPOConfig(**values)
 
 
 def method_ppo(method: str, ppo: PPOConfig | None = None) -> PPOConfig:
