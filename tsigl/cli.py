@@ -177,7 +177,7 @@ def render_cmd(
 @app.command("experiment")
 def experiment_cmd(
     name: str = typer.Argument(..., help="grasp-force, ablation-skill2, e2e-skill3, e2e-skill3-easy, "
-                                         "friction-skill2, deploy or step-response."),
+                                         "safety-skill2, deploy or step-response."),
     seeds: str = typer.Option(None, help="Training seeds, comma-separated (default 1,2)."),
     steps: int = typer.Option(None, help="Control steps per env of every training run (default: the paper's "
                                          "budget, 40000 for skill 2 and 25000 for skill 3)."),

@@ -53,7 +53,7 @@ def _hold(task):
 
 # ---- the method table ---------------------------------------------------------------------------------
 def test_method_table_values():
-    assert set(METHODS) == {"tsigl", "tsigl-friction", "soft1", "soft2", "soft3", "e2e", "e2e-nograv"}
+    assert set(METHODS) == {"tsigl", "tsigl-friction", "tsigl-safe", "soft1", "soft2", "soft3", "e2e", "e2e-nograv"}
     assert set(METHOD_SKILLS) == set(METHODS) and set(METHOD_PPO) <= set(METHODS)
     fields = {f.name for f in dataclasses.fields(TaskConfig)}
     assert all(set(v) <= fields for v in METHODS.values())
@@ -71,7 +71,9 @@ def test_method_table_values():
     # our friction-aware TSIGL: the paper's TSIGL plus the CBF's friction rows, solved by DAQP
     fr = task_config("skill2-reposition", method="tsigl-friction")
     assert fr.use_cbf and fr.r_drop == 0.0 and fr.friction_mu == FRICTION_MU > 0
-    assert fr.cbf.friction_mu == FRICTION_MU and fr.cbf.method == "reference"
+    assert fr.cbf.friction_mu == FRICTION_MU and fr.cbf.method == "reference" and fr.cbf_rate == "control"
+    safe = task_config("skill2-reposition", method="tsigl-safe")
+    assert safe.friction_mu == FRICTION_MU and safe.cbf_rate == "physics" and cfgs["tsigl"].cbf_rate == "control"
     assert cfgs["tsigl"].friction_mu is None and cfgs["tsigl"].cbf.friction_mu is None
     assert all(task_config("skill2-reposition", method=m).friction_mu is None for m in ("soft1", "soft2", "soft3"))
     with pytest.raises(ValueError, match="friction_mu needs use_cbf=True"):
@@ -83,10 +85,10 @@ def test_method_table_values():
 def test_unknown_method_and_mismatch_raise():
     cases = [
         (lambda: task_config("skill2-reposition", method="soft9"),
-         r"unknown method 'soft9'; valid methods: tsigl, tsigl-friction, soft1"),
+         r"unknown method 'soft9'; valid methods: tsigl, tsigl-friction, tsigl-safe, soft1"),
         (lambda: task_config("skill2-reposition", method="e2e"),
-         r"method 'e2e' does not fit task 'skill2-reposition'; valid methods for it: tsigl, tsigl-friction, soft1, "
-         r"soft2, soft3"),
+         r"method 'e2e' does not fit task 'skill2-reposition'; valid methods for it: tsigl, tsigl-friction, tsigl-safe, "
+         r"soft1, soft2, soft3"),
         (lambda: task_config("skill1-grasp", method="soft1"),
          r"does not fit task 'skill1-grasp'; valid methods for it: tsigl \("),
         (lambda: with_method(SKILL2_REPOSITION, "e2e-nograv"), r"does not fit skill 'reposition'"),
@@ -112,7 +114,7 @@ def test_train_rejects_bad_methods_before_writing(tmp_path):
 
 # ---- training -----------------------------------------------------------------------------------------
 @pytest.mark.parametrize("task,method", [("skill2-reposition", "tsigl"), ("skill2-reposition", "soft1"),
-                                         ("skill2-reposition", "tsigl-friction"),
+                                         ("skill2-reposition", "tsigl-friction"), ("skill3-reorient", "tsigl-safe"),
                                          ("skill3-reorient", "soft2"), ("skill3-reorient", "e2e"),
                                          ("skill3-reorient-easy", "e2e-nograv")])
 def test_method_trains_two_iterations(tmp_path, task, method):
@@ -134,7 +136,7 @@ def test_method_trains_two_iterations(tmp_path, task, method):
         terms = ("reward/error", "reward/maintain", "reward/success", "reward/drop", "reward/band")
     for k in terms:
         assert np.isfinite(m[k])
-    if method in ("tsigl", "tsigl-friction"):
+    if method in ("tsigl", "tsigl-friction", "tsigl-safe"):
         assert m["drops_total"] == 0 and m["reward/drop"] == 0.0 and m["reward/band"] == 0.0
     else:
         assert m["cbf_changed_fraction"] == 0.0 and m["cbf_eps_positive"] == 0
@@ -224,6 +226,49 @@ def test_tsigl_friction_filters_gains_into_the_pyramid_in_the_loop(monkeypatch):
     assert any(np.any(res.friction_before < -1e-3) for res in results)
     np.testing.assert_allclose(task.K, results[-1].K)
     task.close()
+
+
+def _substep_forces(task, steps, actions_fn):
+    """Per physics step: (projected grasp force (N, F) applied by FTODG, the CBF's ε of that step)."""
+    from tsigl.control.cbf import static_tip_forces
+
+    out, ctrl = [], task.sim.control_fn
+
+    def hook(sim):
+        u = ctrl(sim)
+        st, res = task.controller.hand_state(), task.controller.last
+        p = np.einsum("nfk,nfk->nf", static_tip_forces(st.J, res.u), res.terms.l_n)
+        out.append((p, task._substep_eps.copy()))
+        return u
+
+    task.sim.control_fn = hook
+    task.reset()
+    for t in range(steps):
+        task.step(actions_fn(t))
+    return out
+
+
+def test_cbf_at_the_physics_rate_holds_the_band_between_policy_steps():
+    rng = np.random.default_rng(3)
+    acts = [rng.choice([-1.0, 1.0], (8, 9)) for _ in range(12)]  # bang-bang gains: fast force changes
+    lo, hi = 4.0, 25.0
+    per_rate = {}
+    for rate in ("control", "physics"):
+        task = _task("skill2-reposition", "tsigl", n=8, cbf_rate=rate, goal_pos_range=(0.02, 0.02, 0.01), **QUIET)
+        assert (task.controller.gain_filter is not None) == (rate == "physics")
+        rec = _substep_forces(task, 12, lambda t: acts[t])
+        assert len(rec) == 12 * task.config.substeps
+        p = np.stack([r[0] for r in rec])
+        eps = np.stack([r[1] for r in rec])[:, :, None]
+        per_rate[rate] = (np.minimum(p - (lo - eps), (hi + eps) - p)).min()
+        task.close()
+    # at the physics rate every physics step is inside the band (up to ε); once per control step is not
+    assert per_rate["physics"] >= -1e-6
+    assert per_rate["control"] < -0.1
+    with pytest.raises(ValueError, match="cbf_rate must be 'control' or 'physics'"):
+        task_config("skill2-reposition", cbf_rate="always")
+    with pytest.raises(ValueError, match="cbf_rate='physics' needs use_cbf=True"):
+        task_config("skill2-reposition", method="soft1", cbf_rate="physics")
 
 
 def test_soft_band_and_drop_penalties():

@@ -104,13 +104,15 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment("e2e-skill3-easy", "training", "Simplified Skill 3: TSIGL vs end-to-end learning", "§4.2.3, Fig. 7(c)",
                task="skill3-reorient-easy", methods=("tsigl", "e2e", "e2e-nograv"), default_steps=25000,
                description="The simplified reorientation task (δ 0.4 rad, T 5 s)."),
-    Experiment("friction-skill2", "training", "Skill 2: the paper's CBF vs a friction-aware CBF (our addition)",
-               "not in the paper", task="skill2-reposition", methods=("tsigl", "tsigl-friction"),
+    Experiment("safety-skill2", "training", "Skill 2: the paper's CBF vs our safer filters (not in the paper)",
+               "not in the paper", task="skill2-reposition", methods=("tsigl", "tsigl-friction", "tsigl-safe"),
                default_steps=40000,
-               description="Our extension: the same Skill 2 training with the CBF's force band alone (the "
-                           "paper) and with friction-pyramid rows added (each commanded tip force within "
-                           "μ = 0.5 of the grasp direction, solved by DAQP). Drops under the paper's filter "
-                           "came with tangential/normal force ratios above the tip friction."),
+               description="Our extensions, same Skill 2 training: the paper's force band alone (tsigl); with "
+                           "friction-pyramid rows added, each commanded tip force within μ = 0.5 of the grasp "
+                           "direction, solved by DAQP (tsigl-friction); and that filter applied at every "
+                           "physics step instead of once per policy step (tsigl-safe). Drops under the paper's "
+                           "filter came with tangential/normal force ratios above the tip friction, and with "
+                           "forces leaving the band between two policy steps."),
     Experiment("deploy", "deploy", "Deployment: trained TSIGL vs fixed-gain FTODG", "§4.2.4, Fig. 8",
                methods=("tsigl",), default_steps=None,
                description="Mean consecutive successes at the first reset of each env, per evaluation "
@@ -125,6 +127,7 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
 METHOD_LABELS: dict[str, str] = {
     "tsigl": "TSIGL",
     "tsigl-friction": "TSIGL + friction rows (ours)",
+    "tsigl-safe": "TSIGL + friction rows at the physics rate (ours)",
     "soft1": "Soft 1 (penalty)",
     "soft2": "Soft 2 (penalty, r_drop x3)",
     "soft3": "Soft 3 (penalty, higher γ)",

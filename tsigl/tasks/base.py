@@ -59,6 +59,9 @@ METHODS: dict[str, dict[str, Any]] = {
     "tsigl": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": None},
     # our addition, not the paper's: TSIGL whose CBF also keeps each commanded tip force in a friction pyramid
     "tsigl-friction": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": FRICTION_MU},
+    # ours: tsigl-friction with the filter also applied at every physics step, not only at the policy's rate
+    "tsigl-safe": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": FRICTION_MU,
+                   "cbf_rate": "physics"},
     # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
     "soft1": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
     # soft2: soft1 with r_drop three times larger
@@ -69,8 +72,9 @@ METHODS: dict[str, dict[str, Any]] = {
     "e2e": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
     "e2e-nograv": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
 }
-for _fields in METHODS.values():  # only the tsigl methods turn the friction rows on
+for _fields in METHODS.values():  # only our tsigl variants turn the friction rows and the physics rate on
     _fields.setdefault("friction_mu", None)
+    _fields.setdefault("cbf_rate", "control")
 #: Methods whose policy outputs joint-position targets for all hand joints (:mod:`tsigl.tasks.e2e`).
 END_TO_END_METHODS: tuple[str, ...] = ("e2e", "e2e-nograv")
 #: Skills each method fits: the soft methods need RL gains, the end-to-end ones the reorientation goal.
@@ -78,6 +82,7 @@ END_TO_END_METHODS: tuple[str, ...] = ("e2e", "e2e-nograv")
 METHOD_SKILLS: dict[str, tuple[str, ...]] = {
     "tsigl": SKILLS,
     "tsigl-friction": ("reposition", "reorient"),
+    "tsigl-safe": ("reposition", "reorient"),
     **{m: ("reposition", "reorient") for m in ("soft1", "soft2", "soft3")},
     **{m: ("reorient",) for m in END_TO_END_METHODS},
 }
@@ -150,6 +155,10 @@ class TaskConfig:
     """Reward at a drop (0 for TSIGL; negative for the soft baselines)."""
     band_penalty: float = 0.0
     """Soft-constraint penalty per N of predicted force outside [f_min, f_max] (0 for TSIGL)."""
+    cbf_rate: str = "control"
+    """When the CBF filters the gains: "control" (the paper: once per control step, right after the policy)
+    or "physics" (our addition: also at every physics step, for the state of that step, so the band and
+    friction rows hold between policy steps too; the policy's gains K_RL stay fixed over the period)."""
     friction_mu: float | None = None
     """Our addition: the CBF's friction-pyramid coefficient (:class:`tsigl.control.cbf.CBFConfig`), None = off
     (the paper's filter). Set by the "tsigl-friction" method."""
@@ -203,6 +212,10 @@ class TaskConfig:
         if self.friction_mu is not None and not (isinstance(self.friction_mu, (int, float))
                                                  and math.isfinite(self.friction_mu) and self.friction_mu > 0):
             raise ValueError(f"friction_mu must be > 0 or None, got {self.friction_mu!r}")
+        if self.cbf_rate not in ("control", "physics"):
+            raise ValueError(f"cbf_rate must be 'control' or 'physics', got {self.cbf_rate!r}")
+        if self.cbf_rate == "physics" and not self.use_cbf:
+            raise ValueError("cbf_rate='physics' needs use_cbf=True")
         if self.friction_mu is not None and not self.use_cbf:
             raise ValueError("friction_mu needs use_cbf=True: the friction rows are part of the CBF filter")
         if self.k_max is not None and not self.k_max > 0:
@@ -372,6 +385,10 @@ class Task:
         self.anchor_rot = np.tile(np.eye(3), (self.n, 1, 1))
         self.a_filt = -np.ones((self.n, self.num_actions))
         self.K = np.zeros((self.n, self.F, max(cfg.gains_per_finger, 1)))
+        self._k_rl = self.K.copy()  # the policy's gains of the current control period (unfiltered)
+        self._substep_eps = np.zeros(self.n)
+        if self.cbf is not None and cfg.cbf_rate == "physics":
+            self.controller.gain_filter = self._filter_at_physics_step
         self.err = np.zeros((self.n, 3))
         self.err_prev = np.zeros((self.n, 3))
         self.episode_length = np.zeros(self.n, dtype=int)
@@ -488,14 +505,21 @@ class Task:
         self.err_prev[idx] = e[idx]
 
     # ---- gains ---------------------------------------------------------------------------------
-    def _apply_gains(self) -> None:
+    def _apply_gains(self, K: np.ndarray | None = None) -> None:
         c = self.controller
         c.x_d = self.x_d
         c.R_d = self.R_d if self.config.skill == "reorient" else None
+        K = self.K if K is None else K
         if self.config.skill == "reposition":
-            c.P = self.K
+            c.P = K
         elif self.config.skill == "reorient":
-            c.O_n, c.O_t = split_reorient_gains(self.K)
+            c.O_n, c.O_t = split_reorient_gains(K)
+
+    def _filter_at_physics_step(self, state, terms) -> None:
+        """The controller's gain_filter with ``cbf_rate="physics"``: re-filter K_RL for this physics step."""
+        res = self.cbf(self._k_rl, state, terms)
+        np.maximum(self._substep_eps, res.eps, out=self._substep_eps)
+        self._apply_gains(res.K)
 
     def gains_from_actions(self, actions: np.ndarray) -> np.ndarray:
         """Actions (N, d) in [-1, 1] -> K_RL (N, F, G) in [0, K_max] (no filter)."""
@@ -542,7 +566,7 @@ class Task:
         cbf_changed = np.zeros(self.n, dtype=bool)
         eps = np.zeros(self.n)
         if cfg.gains_per_finger:
-            k_rl = self.gains_from_actions(self.a_filt)
+            k_rl = self._k_rl = self.gains_from_actions(self.a_filt)
             state, terms = self._terms()
             if self.cbf is not None:
                 res = self.cbf(k_rl, state, terms)
@@ -556,7 +580,10 @@ class Task:
                 h_min, h_max = p - cfg.f_min, cfg.f_max - p
             band_violation = (np.maximum(0, -h_min) + np.maximum(0, -h_max)).sum(1)
         self._apply_gains()
+        self._substep_eps[:] = 0.0
         self.sim.step(cfg.substeps)
+        if self.controller.gain_filter is not None:  # ε > 0 at any physics step of the period counts
+            eps = np.maximum(eps, self._substep_eps)
         self.episode_length += 1
 
         state, terms = self._terms()

@@ -8,11 +8,12 @@ Fingers not in the grasp are held curled, out of the way, by a joint PD.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from tsigl.control.ftodg import FTODGConfig, HandState, ftodg_apply, ftodg_terms
+from tsigl.control.ftodg import FTODGConfig, FTODGTerms, HandState, ftodg_apply, ftodg_terms
 from tsigl.hand import constants as C
 from tsigl.sim.batch import BatchSim
 
@@ -55,6 +56,9 @@ class FTODGController:
         self.sim, self.config = sim, config
         self.fingers = config.ftodg.fingers
         self.P = self.O_n = self.O_t = self.x_d = self.R_d = None
+        #: optional ``gain_filter(state, terms)`` called at every physics step before FTODG, to re-filter
+        #: the gains for the current state (the task's CBF at the physics rate); it sets P / O_n / O_t
+        self.gain_filter: Callable[[HandState, FTODGTerms], None] | None = None
         self.last = None  # FTODGResult of the latest physics step, for logging and the CBF rows
         idle = [f for f in C.FINGERS if f not in self.fingers]
         self._idle_act = np.array([sim.actuator_ids[C.HAND_JOINTS.index(j)] for f in idle for j in C.FINGER_JOINTS[f]],
@@ -76,6 +80,8 @@ class FTODGController:
     def __call__(self, sim: BatchSim) -> np.ndarray:
         state = self.hand_state()
         terms = ftodg_terms(state, self.config.ftodg, self.x_d, self.R_d)
+        if self.gain_filter is not None:
+            self.gain_filter(state, terms)
         res = ftodg_apply(state, terms, self.P, self.O_n, self.O_t)
         self.last = res
         u = res.u
