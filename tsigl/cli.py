@@ -135,9 +135,11 @@ def eval_cmd(
     objects: str = typer.Option("eval", help="Objects: names, 'eval' or 'train'."),
     envs: int = typer.Option(96, help="Environments per object."),
     max_steps: int = typer.Option(0, help="Cap on control steps per object (0: until every env reset once)."),
+    ftodg_action: float = typer.Option(0.0, help="--policy ftodg: the fixed action in [-1, 1] (0: mid-range gains, "
+                                       "the paper's baseline; 1: K_max)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
-    """Mean consecutive successes at the first reset of each env, per object, and drops."""
+    """Mean consecutive successes at the first reset of each env, per object, drops and per-goal success rate."""
     from pathlib import Path
 
     from tsigl.rl.evaluate import evaluate
@@ -148,7 +150,7 @@ def eval_cmd(
         raise UserError("--policy ftodg runs fixed gains; do not pass --run with it")
     _positive("envs", envs)
     res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
-                   max_steps=max_steps or None)
+                   max_steps=max_steps or None, ftodg_action=ftodg_action)
     _emit(res, as_json) if as_json else typer.echo(json.dumps(res, indent=2, default=str))
 
 

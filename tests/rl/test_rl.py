@@ -89,6 +89,29 @@ def test_evaluate_ftodg_baseline_and_errors():
         evaluate(None, "random", "skill2-reposition")
     with pytest.raises(ValueError, match="run_dir"):
         evaluate(None, "trained", "skill2-reposition")
+    with pytest.raises(ValueError, match=r"ftodg_action must lie in \[-1, 1\]"):
+        evaluate(None, "ftodg", "skill2-reposition", ftodg_action=2.0)
+    with pytest.raises(ValueError, match="ftodg_action applies to policy 'ftodg' only"):
+        evaluate(None, "trained", "skill2-reposition", ftodg_action=1.0)
+
+
+def test_episode_stats_goal_success_rate_by_hand():
+    from tsigl.rl.vecenv import EpisodeStats
+
+    st = EpisodeStats()
+    assert np.isnan(st.goal_success_rate)
+    z = np.zeros(4, dtype=bool)
+
+    def info(success=z, timeout=z, drop=z):
+        return {"success": success, "timeout": timeout, "drop": drop, "cbf_changed": z, "cbf_eps": np.zeros(4),
+                "final_successes": np.zeros(4)}
+
+    st.update(info(success=np.array([1, 1, 0, 1], bool)), z)
+    st.update(info(timeout=np.array([0, 1, 0, 0], bool)), np.array([0, 1, 0, 0], bool))
+    st.update(info(drop=np.array([0, 0, 1, 0], bool), success=np.array([1, 0, 0, 0], bool)), np.array([0, 0, 1, 0], bool))
+    # 4 reached, 1 timed out, 1 dropped
+    assert st.goals_reached == 4 and st.goals_timed_out == 1 and st.drops == 1
+    assert st.goal_success_rate == pytest.approx(4 / 6) and st.summary()["goal_success_rate"] == pytest.approx(4 / 6)
 
 
 def test_ppo_overrides_parse_validate_and_reach_the_runner(tmp_path):

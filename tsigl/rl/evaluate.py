@@ -5,7 +5,8 @@ deterministically (the run's task and method unless ``task`` is given); ``policy
 fixed-gain FTODG baseline: every action 0, i.e. mid-range gains K_max/2 (1000 N/m for P_i, 5 N for
 O_n,i / O_t,i), still through the task's CBF filter when its method uses one. Each object gets its own
 N-env task (all envs hold that object); the run stops when every env has reset once or after
-``max_steps`` control steps (unfinished envs then count their current successes).
+``max_steps`` control steps (unfinished envs then count their current successes). ``goal_success_rate``
+counts every goal that ended before the stop, after first resets too.
 """
 
 from __future__ import annotations
@@ -27,10 +28,17 @@ POLICIES: tuple[str, ...] = ("trained", "ftodg")
 
 def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: str | None = None,
              objects: str | tuple[str, ...] = "eval", envs: int = 96, seed: int = 1000,
-             max_steps: int | None = None, **task_overrides: Any) -> dict[str, Any]:
-    """Per object: mean consecutive successes at the first reset of each env, drops, and episodes."""
+             max_steps: int | None = None, ftodg_action: float = FTODG_BASELINE_ACTION,
+             **task_overrides: Any) -> dict[str, Any]:
+    """Per object: mean consecutive successes at the first reset of each env, drops, and the per-goal
+    success rate over every goal that ended in the run. ``ftodg_action`` in [-1, 1] is the fixed action of
+    the "ftodg" policy (0: mid-range gains, the paper's baseline; 1: K_max)."""
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; valid policies: {', '.join(POLICIES)}")
+    if not (isinstance(ftodg_action, (int, float)) and -1.0 <= ftodg_action <= 1.0):
+        raise ValueError(f"ftodg_action must lie in [-1, 1], got {ftodg_action!r}")
+    if ftodg_action != FTODG_BASELINE_ACTION and policy != "ftodg":
+        raise ValueError("ftodg_action applies to policy 'ftodg' only")
     method = "tsigl"
     if run_dir is not None:
         cfg = json.loads((Path(run_dir) / "config.json").read_text())
@@ -41,6 +49,8 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
     if task is None:
         raise ValueError("give a task (or a run_dir whose config names one)")
     results: dict[str, Any] = {"task": task, "policy": policy, "method": method, "envs": envs, "objects": {}}
+    if policy == "ftodg":
+        results["ftodg_action"] = float(ftodg_action)
     for obj in resolve_objects(objects):
         tcfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), **task_overrides)
         env = TsiglVecEnv(make_task(task, config=tcfg))
@@ -56,7 +66,7 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         for _ in range(limit):
             with torch.inference_mode():
                 if pol is None:
-                    a = torch.full((envs, env.num_actions), FTODG_BASELINE_ACTION)
+                    a = torch.full((envs, env.num_actions), float(ftodg_action))
                 else:
                     a = pol(obs)
             obs, _, dones, extras = env.step(a)
@@ -73,6 +83,8 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         first[unfinished] = env.task.tracker.successes[unfinished]
         results["objects"][obj] = {"mean_consecutive_successes": float(first.mean()),
                                    "std": float(first.std()), "drops": int(drops),
+                                   "goal_success_rate": env.stats.goal_success_rate,
+                                   "goals_ended": env.stats.goals_reached + env.stats.goals_timed_out + int(drops),
                                    "unfinished_envs": int(unfinished.sum())}
         env.close()
     return results

@@ -18,7 +18,8 @@ from tsigl.tasks.base import Task
 
 
 class EpisodeStats:
-    """Counters over a rollout: success EMA (factor 0.1 at resets, Isaac Lab), drops, CBF activity."""
+    """Counters over a rollout: success EMA (factor 0.1 at resets, Isaac Lab), drops, per-goal outcomes,
+    CBF activity."""
 
     def __init__(self, ema_factor: float = 0.1):
         self.ema_factor = ema_factor
@@ -31,6 +32,8 @@ class EpisodeStats:
         self.cbf_changed = 0
         self.eps_positive = 0
         self.drops = 0
+        self.goals_reached = 0
+        self.goals_timed_out = 0
         self.episodes = 0
         self.successes_at_reset: list[float] = []
         self.reward_sums: dict[str, float] = {}
@@ -42,6 +45,8 @@ class EpisodeStats:
         self.eps_positive += int(np.sum(info["cbf_eps"] > 1e-9))
         d = int(np.sum(info["drop"]))
         self.drops += d
+        self.goals_reached += int(np.sum(info["success"]))
+        self.goals_timed_out += int(np.sum(info["timeout"]))
         self.drops_total += d
         for k, v in info.items():
             if k.startswith("reward/"):
@@ -53,6 +58,13 @@ class EpisodeStats:
             f = self.ema_factor
             self.success_ema = (1 - f) * self.success_ema + f * float(np.mean(s))
 
+    @property
+    def goal_success_rate(self) -> float:
+        """Goals reached / goals ended (reached, timed out or dropped); NaN before any goal ended. The
+        consecutive-success count is about q / (1 − q) for a per-goal success rate q, so q near 1 matters."""
+        ended = self.goals_reached + self.goals_timed_out + self.drops
+        return self.goals_reached / ended if ended else float("nan")
+
     def summary(self) -> dict[str, float]:
         steps = max(self.steps, 1)
         out = {
@@ -63,6 +75,7 @@ class EpisodeStats:
             "drops_total": self.drops_total,
             "cbf_changed_fraction": self.cbf_changed / steps,
             "cbf_eps_positive": self.eps_positive,
+            "goal_success_rate": self.goal_success_rate,
         }
         out.update({k: v / steps for k, v in self.reward_sums.items()})
         return out

@@ -123,9 +123,16 @@ class TaskConfig:
     """Time the error must stay within δ for a success, s."""
     max_successes: int = 50
     """Consecutive successes that end an episode (terminated)."""
-    goal_pos_range: tuple[float, float, float] = (0.008, 0.008, 0.004)
+    goal_pos_range: tuple[float, float, float] = (0.004, 0.004, 0.002)
     """Half-widths of the uniform goal offset of X_d from the X_VF at reset, m (x, y in the VF plane, z
-    along the palm normal). Our choice: FTODG at high gains reaches most of these in T."""
+    along the palm normal); unpublished, our choice. The consecutive-success count is about q / (1 − q) for
+    a per-goal success rate q, so the range must lie where the grasp reaches goals nearly always. Measured
+    with fixed-gain FTODG on the training objects (``tsigl eval --policy ftodg --task skill2-reposition
+    --objects train --envs 32 --max-steps 400 --ftodg-action A --json``, ``goal_success_rate``), mid gains
+    (A = 0) / K_max (A = 1): (8, 8, 4) mm 65 % / 83 % (the rest stall ~2.5 mm short, mostly along y and z:
+    the fingers' reach, not the joint springs or the CBF); (5, 5, 2.5) mm 87 % / 96 %; (4, 4, 2) mm 93 % /
+    98 %. At (4, 4, 2) mm the fixed mid gains give about 13 consecutive successes, near the paper's FTODG
+    baseline (14-20), and K_max about 50, so the range leaves room for learned gains."""
     goal_rot_max: float = 0.3
     """Largest goal rotation from the object's orientation at reset, rad, about a uniform random axis
     (angle uniform in [0, goal_rot_max])."""
