@@ -105,6 +105,18 @@ def grasp_test(
                        f"peak_displacement_mm={v['peak_displacement_mm']}")
 
 
+def _task_settings(pairs: list[str]) -> dict:
+    """``--set KEY=VALUE`` pairs -> TaskConfig overrides; the fields other options or the method own are refused."""
+    from tsigl.overrides import parse_overrides
+    from tsigl.tasks.base import METHODS, TaskConfig
+
+    fixed = {"skill": "it is the task's", "method": "use --method", "n_envs": "use --envs",
+             "seed": "set by train's --seed; evaluation uses its own",
+             "objects": "use --objects (eval) or the task's objects"}
+    fixed.update({k: "the method sets it (--method)" for m in METHODS.values() for k in m})
+    return parse_overrides(TaskConfig, pairs, "task", fixed)
+
+
 @app.command("train")
 def train_cmd(
     task: str = typer.Option("skill2-reposition", help="Task name (see tsigl.tasks.registry)."),
@@ -117,13 +129,16 @@ def train_cmd(
     resume: bool = typer.Option(False, help="Continue from the newest checkpoint in --out."),
     ppo: list[str] = typer.Option([], help="Override a PPO setting, KEY=VALUE, repeatable (e.g. --ppo init_std=0.3); "
                                   "defaults: SPEC §5 (Isaac Lab's Shadow Hand config), see tsigl.rl.train.PPOConfig."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. --set "
+                                   "goal_pos_range=0.008,0.008,0.004); see tsigl.tasks.base.TaskConfig."),
 ) -> None:
     """Train a policy with PPO (rsl_rl); checkpoints allow --resume after an interruption."""
     from tsigl.rl.train import ppo_overrides, train
 
     _positive("envs", envs), _positive("steps", steps)
     ppo_cfg = ppo_overrides(ppo, method) if ppo else None
-    res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume, ppo=ppo_cfg)
+    res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume, ppo=ppo_cfg,
+                **_task_settings(set_))
     typer.echo(json.dumps(res, default=str))
 
 
@@ -137,6 +152,8 @@ def eval_cmd(
     max_steps: int = typer.Option(0, help="Cap on control steps per object (0: until every env reset once)."),
     ftodg_action: float = typer.Option(0.0, help="--policy ftodg: the fixed action in [-1, 1] (0: mid-range gains, "
                                        "the paper's baseline; 1: K_max)."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
+                                   "tsigl.tasks.base.TaskConfig."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Mean consecutive successes at the first reset of each env, per object, drops and per-goal success rate."""
@@ -150,7 +167,7 @@ def eval_cmd(
         raise UserError("--policy ftodg runs fixed gains; do not pass --run with it")
     _positive("envs", envs)
     res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
-                   max_steps=max_steps or None, ftodg_action=ftodg_action)
+                   max_steps=max_steps or None, ftodg_action=ftodg_action, **_task_settings(set_))
     _emit(res, as_json) if as_json else typer.echo(json.dumps(res, indent=2, default=str))
 
 

@@ -129,7 +129,7 @@ def test_ppo_overrides_parse_validate_and_reach_the_runner(tmp_path):
     for pairs, msg in cases:
         with pytest.raises(ValueError, match=msg):
             ppo_overrides(pairs)
-    with pytest.raises(ValueError, match="method 'soft3' sets gamma = 0.995"):
+    with pytest.raises(ValueError, match="cannot be overridden here: method .soft3. sets gamma = 0.995"):
         ppo_overrides(["gamma=0.9"], method="soft3")
     # the CLI: one line on stderr, no traceback; a valid override lands in config.json
     r = subprocess.run([sys.executable, "-m", "tsigl.cli", "train", "--ppo", "nope=1", "--out", str(tmp_path / "x")],
@@ -142,3 +142,35 @@ def test_ppo_overrides_parse_validate_and_reach_the_runner(tmp_path):
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["ppo"]["init_std"] == 0.3 and cfg["rsl_rl"]["actor"]["distribution_cfg"]["init_std"] == 0.3
     assert cfg["rsl_rl"]["actor"]["hidden_dims"] == [32, 32]
+
+
+def test_task_settings_from_the_cli_and_resume_refuses_a_changed_task(tmp_path):
+    from tsigl.cli import _task_settings
+
+    assert _task_settings(["goal_pos_range=0.008,0.008,0.004", "k_max=none", "f_min=3"]) == {
+        "goal_pos_range": (0.008, 0.008, 0.004), "k_max": None, "f_min": 3.0}
+    for pairs, msg in [(["use_cbf=false"], "task setting 'use_cbf' cannot be overridden here: the method sets it"),
+                       (["n_envs=4"], "use --envs"), (["seed=1"], "set by train's --seed"),
+                       (["nope=1"], "unknown task setting 'nope'"),
+                       (["f_min=abc"], "bad value 'abc' for task setting f_min")]:
+        with pytest.raises(ValueError, match=msg):
+            _task_settings(pairs)
+    out = tmp_path / "run"
+    small = PPOConfig(hidden_dims=(32, 32), save_interval=1)
+    train("skill2-reposition", envs=8, steps=16, seed=0, out=out, ppo=small, progress=False, threads=2,
+          goal_pos_range=(0.008, 0.008, 0.004))
+    assert json.loads((out / "config.json").read_text())["task_config"]["goal_pos_range"] == [0.008, 0.008, 0.004]
+    # resuming with today's default goal range would continue another task: refused, naming the field
+    with pytest.raises(ValueError, match=r"its task settings differ: goal_pos_range \[0.008, 0.008, 0.004\] -> "
+                                         r"\[0.004, 0.004, 0.002\]"):
+        train("skill2-reposition", envs=8, steps=32, seed=0, out=out, ppo=small, progress=False, resume=True,
+              threads=2)
+    r = train("skill2-reposition", envs=8, steps=32, seed=0, out=out, ppo=small, progress=False, resume=True,
+              threads=1, goal_pos_range=(0.008, 0.008, 0.004))  # same task; threads may differ
+    assert r["iteration"] == 1
+    # the CLI: a bad --set is one line on stderr
+    res = subprocess.run([sys.executable, "-m", "tsigl.cli", "eval", "--policy", "ftodg", "--task", "skill2-reposition",
+                          "--set", "seed=3"], capture_output=True, text=True)
+    assert res.returncode != 0 and "Traceback" not in res.stderr
+    assert res.stderr.strip() == ("error: task setting 'seed' cannot be overridden here: set by train's --seed; "
+                                  "evaluation uses its own")

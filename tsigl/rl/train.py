@@ -117,36 +117,10 @@ def ppo_overrides(pairs: list[str] | tuple[str, ...], method: str = "tsigl") -> 
     """The default :class:`PPOConfig` with ``KEY=VALUE`` overrides (the CLI's ``--ppo``), e.g.
     ``["init_std=0.3", "hidden_dims=256,128"]``. Unknown keys, unparsable values, keys set twice and keys
     that ``method`` fixes (:data:`METHOD_PPO`) are one-line ValueErrors."""
-    fields = {f.name: f for f in dataclasses.fields(PPOConfig)}
-    values: dict[str, Any] = {}
-    for pair in pairs:
-        key, sep, text = str(pair).partition("=")
-        key = key.strip()
-        if not sep or not text.strip():
-            raise ValueError(f"bad PPO override {pair!r}: write KEY=VALUE, e.g. init_std=0.3")
-        if key not in fields:
-            raise ValueError(f"unknown PPO setting {key!r}; valid settings: {', '.join(fields)}")
-        if key in values:
-            raise ValueError(f"PPO setting {key!r} given twice")
-        if key in METHOD_PPO.get(method, {}):
-            raise ValueError(f"method {method!r} sets {key} = {METHOD_PPO[method][key]}; --ppo cannot change it")
-        default = fields[key].default
-        try:
-            if isinstance(default, bool):
-                if text.strip().lower() not in ("true", "false", "1", "0"):
-                    raise ValueError
-                values[key] = text.strip().lower() in ("true", "1")
-            elif isinstance(default, int):
-                values[key] = int(text)
-            elif isinstance(default, float):
-                values[key] = float(text)
-            elif isinstance(default, tuple):
-                values[key] = tuple(int(x) for x in text.split(","))
-            else:
-                values[key] = text.strip()
-        except ValueError:
-            raise ValueError(f"bad value {text!r} for PPO setting {key} (default {default!r})") from None
-    return PPOConfig(**values)
+    from tsigl.overrides import parse_overrides
+
+    fixed = {k: f"method {method!r} sets {k} = {v}" for k, v in METHOD_PPO.get(method, {}).items()}
+    return PPOConfig(**parse_overrides(PPOConfig, pairs, "PPO", fixed))
 
 
 def method_ppo(method: str, ppo: PPOConfig | None = None) -> PPOConfig:
@@ -202,6 +176,15 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
         if old["task"] != task or old["method"] != method or old["envs"] != envs:
             raise ValueError(f"cannot resume {out}: it holds task {old['task']}/{old['method']} with "
                              f"{old['envs']} envs, not {task}/{method} with {envs}")
+        # the task must be the one the run started with: a changed default or override would silently
+        # continue a different task (threads only changes speed)
+        new_task = json.loads(json.dumps(tcfg.to_dict(), default=list))
+        diff = sorted(k for k in set(old["task_config"]) | set(new_task) if k != "threads"
+                      and old["task_config"].get(k) != new_task.get(k))
+        if diff:
+            shown = ", ".join(f"{k} {old['task_config'].get(k)!r} -> {new_task.get(k)!r}" for k in diff)
+            raise ValueError(f"cannot resume {out}: its task settings differ: {shown}; pass the run's values "
+                             f"(tsigl train --set KEY=VALUE) or start a new run")
         # the run keeps the PPO settings it started with (the method's overrides included)
         stored = _ppo_from_dict(old["ppo"])
         if ppo_given and stored != ppo:
