@@ -212,7 +212,8 @@ def test_tsigl_friction_filters_gains_into_the_pyramid_in_the_loop(monkeypatch):
         return results[-1]
 
     monkeypatch.setattr(CBFFilter, "__call__", spy)
-    task = _task("skill2-reposition", "tsigl-friction")
+    # goals far enough (2 cm) that K_max asks for tangential forces beyond the pyramid
+    task = _task("skill2-reposition", "tsigl-friction", goal_pos_range=(0.02, 0.02, 0.01))
     task.reset()
     for _ in range(4):  # every gain at K_max: the filter must pull the commanded forces into the pyramid
         r = task.step(np.ones((N, task.num_actions)))
