@@ -129,10 +129,11 @@ class TaskConfig:
     a per-goal success rate q, so the range must lie where the grasp reaches goals nearly always. Measured
     with fixed-gain FTODG on the training objects (``tsigl eval --policy ftodg --task skill2-reposition
     --objects train --envs 32 --max-steps 400 --ftodg-action A --json``, ``goal_success_rate``), mid gains
-    (A = 0) / K_max (A = 1): (8, 8, 4) mm 65 % / 83 % (the rest stall ~2.5 mm short, mostly along y and z:
-    the fingers' reach, not the joint springs or the CBF); (5, 5, 2.5) mm 87 % / 96 %; (4, 4, 2) mm 93 % /
-    98 %. At (4, 4, 2) mm the fixed mid gains give about 13 consecutive successes, near the paper's FTODG
-    baseline (14-20), and K_max about 50, so the range leaves room for learned gains."""
+    (A = 0) / K_max (A = 1), with ``--set goal_pos_range=...``: (8, 8, 4) mm 71 % / 84 % (the rest stall
+    ~2.5 mm short, mostly along y and z: the fingers' reach, not the joint springs or the CBF); (5, 5, 2.5)
+    mm 90 % / 96 %; (4, 4, 2) mm 95 % / 99 %. At (4, 4, 2) mm the fixed mid gains give about q/(1-q) = 20
+    consecutive successes, as the paper's FTODG baseline (14-20), and K_max more than 50, so the range
+    leaves room for learned gains."""
     goal_rot_max: float = 0.3
     """Largest goal rotation from the object's orientation at reset, rad, about a uniform random axis
     (angle uniform in [0, goal_rot_max])."""
