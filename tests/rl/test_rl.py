@@ -80,6 +80,11 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     res = evaluate(out, "trained", None, "tuna_can", envs=4, max_steps=5, threads=2)
     obj = res["objects"]["tuna_can"]
     assert res["method"] == "tsigl" and obj["mean_consecutive_successes"] >= 0 and obj["drops"] == 0
+    # the CLI's --json output is one JSON document on stdout (rsl_rl's model printout goes to stderr)
+    r = subprocess.run([sys.executable, "-m", "tsigl.cli", "eval", "--run", str(out), "--objects", "tuna_can",
+                        "--envs", "2", "--max-steps", "2", "--json"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["objects"]["tuna_can"]["drops"] == 0
 
 
 def test_evaluate_ftodg_baseline_and_errors():

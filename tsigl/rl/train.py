@@ -149,9 +149,14 @@ def latest_checkpoint(out: str | Path) -> Path | None:
 
 
 def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
+    import contextlib
+    import sys
+
     from rsl_rl.runners import OnPolicyRunner
 
-    return OnPolicyRunner(env, ppo.to_rsl_rl(), log_dir=None, device="cpu")
+    # rsl_rl prints the model architecture to stdout; keep stdout for our results (``tsigl eval --json``)
+    with contextlib.redirect_stdout(sys.stderr):
+        return OnPolicyRunner(env, ppo.to_rsl_rl(), log_dir=None, device="cpu")
 
 
 def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96, steps: int = 8000,
