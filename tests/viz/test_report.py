@@ -104,10 +104,21 @@ def test_report_fails_clearly_on_missing_files(results, tmp_path):
         build_report(results, tmp_path / "r2")
 
 
-def test_report_fails_on_unfinished_empty_or_missing_results(results, tmp_path):
-    meta = json.loads((results / "grasp-force" / "meta.json").read_text())
-    (results / "grasp-force" / "meta.json").write_text(json.dumps({**meta, "status": "running"}))
-    with pytest.raises(FileNotFoundError, match="did not finish"):
+def test_report_lists_unfinished_and_fails_on_empty_or_missing_results(results, tmp_path):
+    # an experiment still running (meta.json only, as the runner leaves it mid-way) is listed, not reported
+    gf = results / "grasp-force"
+    meta = json.loads((gf / "meta.json").read_text())
+    (gf / "meta.json").write_text(json.dumps({**meta, "status": "running"}))
+    (gf / "summary.json").unlink()
+    rep = build_report(results, tmp_path / "r0")
+    assert rep["experiments"] == ["ablation-skill2"] and rep["unfinished"] == [str(gf)]
+    md = (tmp_path / "r0" / "README.md").read_text()
+    assert f"- `{gf}` (status running): `{CMD_GF}`" in md and "## Skill 1" not in md
+    assert html.escape(CMD_GF) in (tmp_path / "r0" / "index.html").read_text()
+    # nothing finished at all: an error naming the resume commands
+    am = json.loads((results / "ablation-skill2" / "meta.json").read_text())
+    (results / "ablation-skill2" / "meta.json").write_text(json.dumps({**am, "status": "running"}))
+    with pytest.raises(FileNotFoundError, match=r"no finished experiment in .*resume: tsigl experiment"):
         build_report(results, tmp_path / "r")
     empty = tmp_path / "empty"
     empty.mkdir()

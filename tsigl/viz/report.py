@@ -30,6 +30,24 @@ from typing import Any
 REQUIRED: tuple[str, ...] = ("meta.json", "summary.json", "table.md")
 
 
+class Unfinished(Exception):
+    """An experiment folder whose run is still going (or was interrupted): reported, not an error."""
+
+    def __init__(self, d: Path, status: str, command: str):
+        super().__init__(f"{d}: not finished (status {status!r}); resume: {command}")
+        self.dir, self.status, self.command = d, status, command
+
+
+def _unfinished(d: Path) -> Unfinished | None:
+    """The folder's :class:`Unfinished` if its meta.json says it has not finished, else None."""
+    try:
+        meta = json.loads((d / "meta.json").read_text())
+    except (OSError, ValueError):
+        return None
+    status = meta.get("status")
+    return None if status == "done" or "command" not in meta else Unfinished(d, str(status), meta["command"])
+
+
 def _load_experiment(d: Path) -> dict[str, Any]:
     present = [f for f in REQUIRED if (d / f).exists()]
     missing = [f for f in REQUIRED if f not in present]
@@ -71,9 +89,22 @@ def find_experiments(results: str | Path) -> list[dict[str, Any]]:
     if not dirs:
         raise FileNotFoundError(f"no experiment folders in {str(results)!r} (each needs {', '.join(REQUIRED)}); run "
                                 f"`tsigl experiment NAME --out {results}/NAME` first")
-    exps = [_load_experiment(d) for d in dirs]
-    order = {n: i for i, n in enumerate(EXPERIMENTS)}
+    if all(_unfinished(d) is not None for d in dirs):
+        raise FileNotFoundError(f"no finished experiment in {str(results)!r}: "
+                                + "; ".join(str(_unfinished(d)) for d in dirs))
+    return _sorted(EXPERIMENTS, [_load_experiment(d) for d in dirs if _unfinished(d) is None])
+
+
+def _sorted(registry, exps: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    order = {n: i for i, n in enumerate(registry)}
     return sorted(exps, key=lambda e: (order.get(e["summary"]["experiment"], len(order)), e["dir"].name))
+
+
+def unfinished_experiments(results: str | Path) -> list[Unfinished]:
+    """Experiment folders under ``results`` whose run has not finished (skipped by the report, listed in it)."""
+    results = Path(results)
+    dirs = [results] if (results / "meta.json").exists() else sorted(d for d in results.iterdir() if d.is_dir())
+    return [u for u in (_unfinished(d) for d in dirs if (d / "meta.json").exists()) if u is not None]
 
 
 def _paper_numbers(obj: Any, where: str = "") -> list[tuple[str, str, str]]:
@@ -129,6 +160,10 @@ def _readme(exps: list[dict[str, Any]], results: Path, out: Path, cmd: str) -> s
             L.append(f"| [{e['summary']['experiment']}](#{_anchor(e)}) | {h['what']} | {h['ours']} | {h['paper']} | "
                      f"{h['source']} |")
     L += ["", "## Contents", ""] + [f"- [{e['summary']['title']}](#{_anchor(e)}) (`{e['dir']}`)" for e in exps]
+    unf = unfinished_experiments(results)
+    if unf:
+        L += ["", "Not finished, so not in this report (the command resumes each):", ""]
+        L += [f"- `{u.dir}` (status {u.status}): `{u.command}`" for u in unf]
     for e in exps:
         s, m = e["summary"], e["meta"]
         L += ["", f'<a id="{_anchor(e)}"></a>', "", f"## {s['title']} (`{s['experiment']}`)", "",
@@ -180,6 +215,11 @@ def _html(exps: list[dict[str, Any]], results: Path, cmd: str) -> str:
     parts.append(_html_table(["experiment", "what", "ours", "paper", "paper source"], head_rows))
     parts.append("<h2>Contents</h2><ul>" + "".join(
         f"<li><a href='#{esc(_anchor(e))}'>{esc(e['summary']['title'])}</a></li>" for e in exps) + "</ul>")
+    unf = unfinished_experiments(results)
+    if unf:
+        parts.append("<p>Not finished, so not in this report (the command resumes each):</p><ul>" + "".join(
+            f"<li><code>{esc(str(u.dir))}</code> (status {esc(u.status)}): <code>{esc(u.command)}</code></li>"
+            for u in unf) + "</ul>")
     for e in exps:
         s, m = e["summary"], e["meta"]
         parts += [f"<section id='{esc(_anchor(e))}'><h2>{esc(s['title'])} (<code>{esc(s['experiment'])}</code>)</h2>",
@@ -229,4 +269,5 @@ def build_report(results: str | Path = "results", out: str | Path = "report") ->
     (out / "index.html").write_text(_html(exps, results, cmd))
     return {"index": str(out / "index.html"), "readme": str(out / "README.md"),
             "experiments": [e["summary"]["experiment"] for e in exps],
+            "unfinished": [str(u.dir) for u in unfinished_experiments(results)],
             "figures": sum(len(e["figures"]) for e in exps)}
