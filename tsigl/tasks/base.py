@@ -152,7 +152,8 @@ class TaskConfig:
     action_filter: float = 0.5
     """Weight α of the new action in the moving average a_f ← α a + (1 − α) a_f (1 = no filter)."""
     method: str = "tsigl"
-    """Training method, one of :data:`METHODS`; sets ``use_cbf``, ``r_drop``, ``band_penalty``."""
+    """Training method, one of :data:`METHODS`; sets ``use_cbf``, ``r_drop``, ``band_penalty``, ``friction_mu``
+    and ``cbf_rate``."""
     use_cbf: bool = True
     """Filter the gains with the CBF QP (16)."""
     f_min: float = 4.0
