@@ -58,6 +58,21 @@ def _sim_bench(module: str, doc: str):
 
 
 _sim_bench("physics", "Batched simulator vs mujoco.rollout on the same scene and states (target ratio >= 0.8).")
+
+
+@bench_app.command("filters")
+def bench_filters(
+    envs: int = typer.Option(96, help="Number of parallel environments per method."),
+    steps: int = typer.Option(10, help="Control steps per method per round."),
+    threads: int = typer.Option(0, help="Threads (0: all cores)."),
+    repeats: int = typer.Option(3, help="Interleaved rounds; the best of each method is reported."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Skill-2 control steps under each gain filter (tsigl, tsigl-friction, tsigl-safe, soft1), as ratios to tsigl."""
+    from tsigl.bench.filters import run
+
+    _positive("envs", envs), _positive("steps", steps), _positive("repeats", repeats)
+    _emit(run(n_envs=envs, nstep=steps, threads=threads or None, repeats=repeats), as_json)
 _sim_bench("control", "Physics with FTODG at every physics step vs mujoco.rollout (target ratio >= 0.6).")
 
 

@@ -443,3 +443,14 @@ def test_e2e_same_seed_same_trajectory():
     a, b = roll(), roll()
     np.testing.assert_array_equal(a, b)
     assert not np.allclose(a[-1], a[0])
+
+
+def test_bench_filters_reports_every_method_against_tsigl():
+    from tsigl.bench.filters import run
+
+    r = run(n_envs=2, nstep=1, threads=1, repeats=1, methods=("tsigl", "tsigl-friction"))
+    assert r["baseline"] == "tsigl" and r["tsigl_ratio"] == 1.0
+    assert r["tsigl_sps"] > 0 and r["tsigl-friction_sps"] > 0
+    assert r["tsigl-friction_ratio"] == pytest.approx(r["tsigl-friction_sps"] / r["tsigl_sps"], rel=0.01)
+    with pytest.raises(ValueError, match="at least one method"):
+        run(methods=())
