@@ -37,14 +37,18 @@ def _positive(name: str, value: int) -> int:
     return value
 
 
-def _sim_bench(module: str, doc: str):
-    """A ``bench physics`` / ``bench control`` command: both compare against mujoco.rollout alike."""
+def _sim_bench(module: str, doc: str, steps: tuple[int, str] = (200, "Physics steps per environment per repeat."),
+               repeats: int = 5):
+    """A ``bench NAME`` command over ``tsigl.bench.NAME.run(n_envs, nstep, threads, repeats)``: the same options
+    for every simulator benchmark (physics and control against mujoco.rollout, filters against tsigl)."""
+    steps_default, steps_help = steps
+    repeats_default = repeats
 
     def command(
         envs: int = typer.Option(96, help="Number of parallel environments."),
-        steps: int = typer.Option(200, help="Physics steps per environment per repeat."),
+        steps: int = typer.Option(steps_default, help=steps_help),
         threads: int = typer.Option(0, help="Threads (0: all cores)."),
-        repeats: int = typer.Option(5, help="Interleaved repeats; the best of each is reported."),
+        repeats: int = typer.Option(repeats_default, help="Interleaved repeats; the best of each is reported."),
         as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     ) -> None:
         import importlib
@@ -58,22 +62,9 @@ def _sim_bench(module: str, doc: str):
 
 
 _sim_bench("physics", "Batched simulator vs mujoco.rollout on the same scene and states (target ratio >= 0.8).")
-
-
-@bench_app.command("filters")
-def bench_filters(
-    envs: int = typer.Option(96, help="Number of parallel environments per method."),
-    steps: int = typer.Option(10, help="Control steps per method per round."),
-    threads: int = typer.Option(0, help="Threads (0: all cores)."),
-    repeats: int = typer.Option(3, help="Interleaved rounds; the best of each method is reported."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-) -> None:
-    """Skill-2 control steps under each gain filter (tsigl, tsigl-friction, tsigl-safe, soft1), as ratios to tsigl."""
-    from tsigl.bench.filters import run
-
-    _positive("envs", envs), _positive("steps", steps), _positive("repeats", repeats)
-    _emit(run(n_envs=envs, nstep=steps, threads=threads or None, repeats=repeats), as_json)
 _sim_bench("control", "Physics with FTODG at every physics step vs mujoco.rollout (target ratio >= 0.6).")
+_sim_bench("filters", "Skill-2 control steps under each gain filter (tsigl, tsigl-friction, tsigl-safe, soft1), as "
+           "ratios to tsigl.", steps=(10, "Control steps per method per round."), repeats=3)
 
 
 @bench_app.command("cbf")
