@@ -61,7 +61,7 @@ def parse_overrides(cls: type, pairs: list[str] | tuple[str, ...], label: str,
         key = key.strip()
         if not sep or not text.strip():
             raise ValueError(f"bad {label} override {pair!r}: write KEY=VALUE, e.g. {names[0]}=...")
-        if key not in hints or key not in names:
+        if key not in names:
             valid = ", ".join(n for n in names if n not in fixed)
             raise ValueError(f"unknown {label} setting {key!r}; valid settings: {valid}")
         if key in fixed:

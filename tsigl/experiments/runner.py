@@ -398,7 +398,7 @@ def _check_run_dir(job: RunJob) -> None:
 
 
 def _reused_job(skill: str, path: str, k: int, cfg: ExperimentConfig) -> RunJob:
-    from tsigl.rl.train import PPOConfig, latest_checkpoint
+    from tsigl.rl.train import latest_checkpoint, ppo_from_dict
 
     d = Path(path)
     cfg_path = d / "config.json"
@@ -410,7 +410,7 @@ def _reused_job(skill: str, path: str, k: int, cfg: ExperimentConfig) -> RunJob:
     task = DEPLOY_TASKS[skill][0]
     if rc.get("task") != task:
         raise ValueError(f"run {path!r} was trained on {rc.get('task')!r}, but {skill} needs {task!r}")
-    ppo = PPOConfig(**{k_: tuple(v) if isinstance(v, list) else v for k_, v in rc["ppo"].items()})
+    ppo = ppo_from_dict(rc["ppo"])
     return RunJob(f"{skill}-{rc['method']}-reused{k}", task, rc["method"], int(rc.get("seed", 0)),
                   int(rc.get("steps_per_env", 0)), int(rc["envs"]), ppo, d, reused=True, skill=skill)
 

@@ -84,7 +84,7 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         results["objects"][obj] = {"mean_consecutive_successes": float(first.mean()),
                                    "std": float(first.std()), "drops": int(drops),
                                    "goal_success_rate": env.stats.goal_success_rate,
-                                   "goals_ended": env.stats.goals_reached + env.stats.goals_timed_out + int(drops),
+                                   "goals_ended": env.stats.goals_ended,
                                    "unfinished_envs": int(unfinished.sum())}
         env.close()
     return results

@@ -36,7 +36,7 @@ import torch
 torch.set_num_threads(1)
 
 from tsigl.rl.vecenv import TsiglVecEnv  # noqa: E402  (after the thread setting above)
-from tsigl.tasks.base import END_TO_END_METHODS, METHODS  # noqa: E402
+from tsigl.tasks.base import END_TO_END_METHODS, check_method  # noqa: E402
 from tsigl.tasks.registry import REGISTRY, make_task, task_config  # noqa: E402
 
 
@@ -125,12 +125,12 @@ def ppo_overrides(pairs: list[str] | tuple[str, ...], method: str = "tsigl") -> 
 
 def method_ppo(method: str, ppo: PPOConfig | None = None) -> PPOConfig:
     """``ppo`` (default :class:`PPOConfig`) with the settings ``method`` implies (:data:`METHOD_PPO`)."""
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    check_method(method)
     return dataclasses.replace(ppo or PPOConfig(), **METHOD_PPO.get(method, {}))
 
 
-def _ppo_from_dict(d: dict[str, Any]) -> PPOConfig:
+def ppo_from_dict(d: dict[str, Any]) -> PPOConfig:
+    """The :class:`PPOConfig` stored in a run's ``config.json`` (JSON lists back to tuples)."""
     return PPOConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
@@ -191,7 +191,7 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
             raise ValueError(f"cannot resume {out}: its task settings differ: {shown}; pass the run's values "
                              f"(tsigl train --set KEY=VALUE) or start a new run")
         # the run keeps the PPO settings it started with (the method's overrides included)
-        stored = _ppo_from_dict(old["ppo"])
+        stored = ppo_from_dict(old["ppo"])
         if ppo_given and stored != ppo:
             diff = [f.name for f in dataclasses.fields(PPOConfig) if getattr(stored, f.name) != getattr(ppo, f.name)]
             raise ValueError(f"cannot resume {out}: its PPO settings differ in {', '.join(diff)}")
@@ -288,7 +288,7 @@ def load_policy(run_dir: str | Path, env: TsiglVecEnv, checkpoint: str | Path | 
     """The deterministic policy (TensorDict obs -> actions) of a run's newest (or given) checkpoint."""
     run_dir = Path(run_dir)
     cfg = json.loads((run_dir / "config.json").read_text())
-    ppo = _ppo_from_dict(cfg["ppo"])
+    ppo = ppo_from_dict(cfg["ppo"])
     runner = make_runner(env, ppo)
     ck = Path(checkpoint) if checkpoint else latest_checkpoint(run_dir)
     if ck is None:

@@ -59,11 +59,15 @@ class EpisodeStats:
             self.success_ema = (1 - f) * self.success_ema + f * float(np.mean(s))
 
     @property
+    def goals_ended(self) -> int:
+        """Goals that ended since :meth:`clear`: reached, timed out or dropped."""
+        return self.goals_reached + self.goals_timed_out + self.drops
+
+    @property
     def goal_success_rate(self) -> float:
-        """Goals reached / goals ended (reached, timed out or dropped); NaN before any goal ended. The
-        consecutive-success count is about q / (1 − q) for a per-goal success rate q, so q near 1 matters."""
-        ended = self.goals_reached + self.goals_timed_out + self.drops
-        return self.goals_reached / ended if ended else float("nan")
+        """Goals reached / :attr:`goals_ended`; NaN before any goal ended. The consecutive-success count is
+        about q / (1 − q) for a per-goal success rate q, so q near 1 matters."""
+        return self.goals_reached / self.goals_ended if self.goals_ended else float("nan")
 
     def summary(self) -> dict[str, float]:
         steps = max(self.steps, 1)

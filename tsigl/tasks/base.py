@@ -301,11 +301,11 @@ def methods_for_skill(skill: str) -> tuple[str, ...]:
     return tuple(m for m in METHODS if skill in METHOD_SKILLS[m])
 
 
-def check_method(method: str, skill: str) -> None:
-    """Raise ``ValueError`` if ``method`` is unknown or does not fit ``skill``."""
+def check_method(method: str, skill: str | None = None) -> None:
+    """Raise ``ValueError`` if ``method`` is unknown or (given ``skill``) does not fit ``skill``."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
-    if skill not in METHOD_SKILLS[method]:
+    if skill is not None and skill not in METHOD_SKILLS[method]:
         raise ValueError(f"method {method!r} does not fit skill {skill!r}; valid methods for it: "
                          f"{', '.join(methods_for_skill(skill))}")
 

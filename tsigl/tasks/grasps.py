@@ -67,7 +67,9 @@ MAX_SETTLE_MOTION = 0.012
 ROBUST_TIME = 3.0
 ROBUST_GOAL_AT = 1.0
 ROBUST_DRAWS = 4
-#: the excitation: goal ranges of the skill tasks and the baseline's mid-range gains (K_max / 2)
+#: the excitation: goal ranges and the baseline's mid-range gains (K_max / 2). ROBUST_GOAL_POS is the skill-2
+#: range the packaged grasps were made with; the task's default is now half of it (TaskConfig.goal_pos_range),
+#: so the excitation is harsher than the goals. Changing it changes every grasp file's hash key.
 ROBUST_GOAL_POS = (0.008, 0.008, 0.004)
 ROBUST_GOAL_ROT = 0.3
 ROBUST_P = 1000.0

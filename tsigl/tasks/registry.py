@@ -10,7 +10,7 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
-from tsigl.tasks.base import END_TO_END_METHODS, METHODS, Task, TaskConfig, methods_for_skill, with_method
+from tsigl.tasks.base import END_TO_END_METHODS, Task, TaskConfig, check_method, methods_for_skill, with_method
 from tsigl.tasks.e2e import make_e2e_task
 from tsigl.tasks.skills import (
     SKILL1_GRASP,
@@ -51,9 +51,8 @@ def methods_for_task(name: str) -> tuple[str, ...]:
 
 def check_task_method(name: str, method: str) -> None:
     """Raise a one-line ``ValueError`` if ``method`` is unknown or does not fit task ``name``."""
+    check_method(method)
     valid = methods_for_task(name)
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
     if method not in valid:
         tasks = [t for t in REGISTRY if method in methods_for_task(t)]
         raise ValueError(f"method {method!r} does not fit task {name!r}; valid methods for it: {', '.join(valid)}"
