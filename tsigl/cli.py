@@ -218,6 +218,8 @@ def experiment_cmd(
     calibrate: bool = typer.Option(False, help="Time a short training run per task before estimating the time."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan and the expected time; run nothing."),
     progress: bool = typer.Option(True, help="Show progress bars."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting in every run and evaluation, "
+                                   "KEY=VALUE, repeatable; see tsigl.tasks.base.TaskConfig."),
 ) -> None:
     """Run one of the paper's experiments into results/NAME (resumable: finished runs are skipped)."""
     from tsigl.experiments import runner
@@ -234,7 +236,8 @@ def experiment_cmd(
     cfg = runner.ExperimentConfig(
         name, steps=steps, out=out or None, methods=tuple(m.strip() for m in methods.split(",")) if methods else None,
         objects=objects, runs=runner.parse_runs(runs) if runs else (), eval_envs=eval_envs,
-        eval_max_steps=eval_max_steps, threads=threads, calibrate=calibrate, progress=progress, **kw)
+        eval_max_steps=eval_max_steps, threads=threads, calibrate=calibrate, progress=progress,
+        task_overrides=tuple(_task_settings(set_).items()), **kw)
     if dry_run:
         p = runner.plan(cfg)
         typer.echo(runner.describe(p, runner.estimate(p, runner.calibrate(p, typer.echo) if calibrate else None)))

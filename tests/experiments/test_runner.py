@@ -169,3 +169,28 @@ def test_cli_errors_are_one_line():
     r = subprocess.run([sys.executable, "-m", "tsigl.cli", "experiment", "deploy", "--seeds", "1,x", "--dry-run"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.startswith("error: bad seed list '1,x'")
+    r = subprocess.run([sys.executable, "-m", "tsigl.cli", "experiment", "deploy", "--set", "nope=1", "--dry-run"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.startswith("error: unknown task setting 'nope'; valid settings:")
+
+
+def test_a_finished_run_under_other_task_settings_is_refused_not_reused(tmp_path):
+    """A run folder made under another goal range must not pass as this experiment's finished run."""
+    from tsigl.tasks.registry import task_config
+
+    d = tmp_path / "old" / "runs" / "tsigl-s1"
+    d.mkdir(parents=True)
+    tcfg = task_config("skill2-reposition", method="tsigl", n_envs=8, seed=1, objects=("cube",), threads=2)
+    stored = json.loads(json.dumps(tcfg.to_dict(), default=list))
+    stored["goal_pos_range"] = [0.008, 0.008, 0.004]  # the pre-calibration default
+    del stored["cbf_rate"]  # a field added later: absent means its default
+    (d / "config.json").write_text(json.dumps({"task": "skill2-reposition", "method": "tsigl", "envs": 8,
+                                               "seed": 1, "task_config": stored}))
+    (d / "model_1.pt").write_bytes(b"")  # "finished": the planned 2 iterations
+    with pytest.raises(ValueError, match=r"tsigl-s1 holds another run: its task settings differ: goal_pos_range "
+                                         r"\[0.008, 0.008, 0.004\] -> \[0.004, 0.004, 0.002\]; pass"):
+        plan(_tiny(tmp_path / "old"))
+    # with the run's own value passed, it is the same run again (cbf_rate's absence is no difference)
+    old_range = (("objects", ("cube",)), ("goal_pos_range", (0.008, 0.008, 0.004)))
+    p = plan(_tiny(tmp_path / "old", task_overrides=old_range))
+    assert [j.key for j in p.runs] == ["tsigl-s1"]

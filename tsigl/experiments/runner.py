@@ -382,8 +382,15 @@ def _existing_iterations(d: Path) -> int:
     return 0 if ck is None else int(ck.stem.split("_")[1]) + 1
 
 
-def _check_run_dir(job: RunJob) -> None:
-    """A run folder left by an earlier call must hold the same run; raise before any work if not."""
+def _check_run_dir(job: RunJob, cfg: ExperimentConfig) -> None:
+    """A run folder left by an earlier call must hold the same run; raise before any work if not.
+
+    The task settings are compared as ``tsigl train --resume`` compares them, so a folder trained under
+    other defaults (an older goal range, say) is refused rather than silently reused as finished.
+    """
+    from tsigl.rl.train import check_same_task
+    from tsigl.tasks.registry import task_config
+
     cfg_path = job.dir / "config.json"
     if cfg_path.exists():
         old = json.loads(cfg_path.read_text())
@@ -391,6 +398,8 @@ def _check_run_dir(job: RunJob) -> None:
         theirs = {k: old.get(k) for k in mine}
         if theirs != mine:
             raise ValueError(f"{job.dir} holds another run ({theirs}), not {mine}; use another --out")
+        tcfg = task_config(job.task, method=job.method, n_envs=job.envs, seed=job.seed, **_task_overrides(cfg))
+        check_same_task(old, tcfg, f"{job.dir} holds another run")
     done = _existing_iterations(job.dir)
     if done > job.iterations:
         raise ValueError(f"{job.dir} is trained for {done} iterations, more than the {job.iterations} that "
@@ -464,7 +473,7 @@ def plan(cfg: ExperimentConfig) -> Plan:
                 p.steps.append({"policy": "trained", "run": job, "file": out / "data" / "step" / f"{job.key}.json"})
     for job in p.runs:
         if not job.reused:
-            _check_run_dir(job)
+            _check_run_dir(job, cfg)
     return p
 
 

@@ -36,7 +36,7 @@ import torch
 torch.set_num_threads(1)
 
 from tsigl.rl.vecenv import TsiglVecEnv  # noqa: E402  (after the thread setting above)
-from tsigl.tasks.base import END_TO_END_METHODS, check_method  # noqa: E402
+from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method  # noqa: E402
 from tsigl.tasks.registry import REGISTRY, make_task, task_config  # noqa: E402
 
 
@@ -159,6 +159,30 @@ def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
         return OnPolicyRunner(env, ppo.to_rsl_rl(), log_dir=None, device="cpu")
 
 
+def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str]:
+    """``"field old -> new"`` for each task setting where a run's ``config.json`` differs from ``tcfg``.
+
+    ``threads`` is ignored: it changes speed, not the task. A field the run's file lacks (it was added to
+    TaskConfig later) matches its class default, since a new field's default keeps the old behaviour.
+    """
+    old_task = dict(old_config.get("task_config", {}))
+    new_task = json.loads(json.dumps(tcfg.to_dict(), default=list))
+    for f in dataclasses.fields(TaskConfig):
+        if f.name not in old_task and f.default is not dataclasses.MISSING:
+            old_task[f.name] = json.loads(json.dumps(f.default, default=list))
+    diff = sorted(k for k in set(old_task) | set(new_task) if k != "threads" and old_task.get(k) != new_task.get(k))
+    shown = {k: (repr(old_task[k]) if k in old_task else "(absent)") for k in diff}
+    return [f"{k} {shown[k]} -> {new_task[k]!r}" if k in new_task else f"{k} {shown[k]} -> (absent)" for k in diff]
+
+
+def check_same_task(old_config: dict[str, Any], tcfg: TaskConfig, what: str) -> None:
+    """Raise ``ValueError("{what}: its task settings differ: …")`` if the run's stored task is not ``tcfg``."""
+    diff = task_settings_diff(old_config, tcfg)
+    if diff:
+        raise ValueError(f"{what}: its task settings differ: {', '.join(diff)}; pass the run's values "
+                         f"(--set KEY=VALUE) or start a new run")
+
+
 def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96, steps: int = 8000,
           seed: int = 0, out: str | Path = "runs/skill2", resume: bool = False, ppo: PPOConfig | None = None,
           progress: bool = True, max_iterations: int | None = None, **task_overrides: Any) -> dict[str, Any]:
@@ -182,14 +206,8 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
             raise ValueError(f"cannot resume {out}: it holds task {old['task']}/{old['method']} with "
                              f"{old['envs']} envs, not {task}/{method} with {envs}")
         # the task must be the one the run started with: a changed default or override would silently
-        # continue a different task (threads only changes speed)
-        new_task = json.loads(json.dumps(tcfg.to_dict(), default=list))
-        diff = sorted(k for k in set(old["task_config"]) | set(new_task) if k != "threads"
-                      and old["task_config"].get(k) != new_task.get(k))
-        if diff:
-            shown = ", ".join(f"{k} {old['task_config'].get(k)!r} -> {new_task.get(k)!r}" for k in diff)
-            raise ValueError(f"cannot resume {out}: its task settings differ: {shown}; pass the run's values "
-                             f"(tsigl train --set KEY=VALUE) or start a new run")
+        # continue a different task
+        check_same_task(old, tcfg, f"cannot resume {out}")
         # the run keeps the PPO settings it started with (the method's overrides included)
         stored = ppo_from_dict(old["ppo"])
         if ppo_given and stored != ppo:
