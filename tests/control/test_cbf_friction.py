@@ -156,3 +156,40 @@ def test_friction_config_and_row_errors():
         solve_cbf_qp(*args, method="reference", rows=np.zeros((2, 3, 4, 3)), lower=np.zeros((2, 3)))
     with pytest.raises(ValueError, match="rows or lower contain NaN"):
         solve_cbf_qp(*args, method="reference", rows=np.full((2, 3, 4, 3), np.nan), lower=np.zeros((2, 3, 4)))
+
+
+@pytest.mark.parametrize("mu,method", [(None, "exact"), (None, "reference"), (0.5, "reference")])
+def test_filter_solves_only_infeasible_envs_with_the_answer_of_solving_all(mu, method):
+    """Envs whose K_RL meets every row pass unchanged without a solve; the rest match a solve of all."""
+    rng, st, cfg, terms = setup("reposition", n_env=40, seed=7, goal_offset=0.03, qd_scale=0.1)
+    ccfg = CBFConfig(skill="reposition", f_min=1.0, f_max=8.0, friction_mu=mu, method=method)
+    k_rl = rng.uniform(0, 1, (40, st.num_fingers, ccfg.num_gains)) * ccfg.k_upper
+    k_rl[:20] *= 1e-3  # near-zero gains: the static force alone, inside the band for many envs
+    seen = []
+
+    def counting_solver(*args, **kw):
+        seen.append(args[0].shape[0])
+        return solve_cbf_qp(*args, **kw)
+
+    res = CBFFilter(ccfg, cfg, solver=counting_solver)(k_rl, st, terms)
+    # the same instances solved all at once, with no shortcut
+    f_min, f_max = ccfg.force_bounds(st.num_fingers)
+    if mu is None:
+        a, b = cbf.grasp_force_rows(st, terms, cfg, "reposition")
+        extra = {}
+    else:
+        F0, Cm = cbf.grasp_force_model(st, terms, cfg, "reposition")
+        a, b = np.einsum("nfk,nfkg->nfg", terms.l_n, Cm), np.einsum("nfk,nfk->nf", terms.l_n, F0)
+        W = cbf.friction_faces(terms.l_n, mu)
+        extra = {"rows": np.einsum("nfrk,nfkg->nfrg", W, Cm), "lower": -np.einsum("nfrk,nfk->nfr", W, F0)}
+    k_all, eps_all = solve_cbf_qp(k_rl, a, b, f_min, f_max, ccfg.k_min, ccfg.k_upper, ccfg.weights, ccfg.c_eps,
+                                  method=method, **extra)
+    np.testing.assert_allclose(res.K, k_all, atol=1e-6 * ccfg.k_upper.max())
+    np.testing.assert_allclose(res.eps, eps_all, atol=1e-6)
+    feasible = (res.h_min_before >= 0).all(1) & (res.h_max_before >= 0).all(1)
+    if mu is not None:
+        feasible &= (res.friction_before >= 0).all(1)
+    assert 0 < feasible.sum() < 40  # both kinds are present
+    assert seen == [40 - feasible.sum()]
+    np.testing.assert_array_equal(res.K[feasible], k_rl[feasible])
+    assert not res.changed[feasible].any() and np.all(res.eps[feasible] == 0)

@@ -381,16 +381,26 @@ class CBFFilter:
             W = friction_faces(d, cfg.friction_mu)  # (N, F, 4, 3)
             rows, r0 = np.einsum("nfrk,nfkg->nfrg", W, Cm), np.einsum("nfrk,nfk->nfr", W, F0)
             extra = {"rows": rows, "lower": -r0}
-        k, eps = self.solver(
-            k_rl, a, b, f_min, f_max, cfg.k_min, cfg.k_upper, cfg.weights, cfg.c_eps, method=cfg.method, **extra
-        )
-        k = np.asarray(k, dtype=float)
-        eps = np.asarray(eps, dtype=float)
+        p_before = np.einsum("nfg,nfg->nf", a, k_rl) + b
+        fric_before = (np.einsum("nfrg,nfg->nfr", rows, k_rl) + r0).min(-1) if extra else None
+        # Where K_RL already satisfies every row with ε = 0 it is the QP's unique minimiser (the cost is
+        # 0 there and > 0 anywhere else), so only the other environments go to the solver. Policies
+        # rarely leave the band, which makes the DAQP path (extra rows, the physics-rate filter) cheap.
+        infeasible = ((k_rl < cfg.k_min) | (k_rl > cfg.k_upper)).any(axis=(1, 2))
+        infeasible |= ((p_before < f_min) | (p_before > f_max)).any(axis=1)
+        if extra:
+            infeasible |= (fric_before < 0).any(axis=1)
+        k, eps = k_rl.copy(), np.zeros(N)
+        if infeasible.any():
+            idx = np.flatnonzero(infeasible)
+            sub = {name: v[idx] for name, v in extra.items()}
+            k_s, eps_s = self.solver(k_rl[idx], a[idx], b[idx], f_min, f_max, cfg.k_min, cfg.k_upper, cfg.weights,
+                                     cfg.c_eps, method=cfg.method, **sub)
+            k[idx], eps[idx] = np.asarray(k_s, dtype=float), np.asarray(eps_s, dtype=float)
         fric = {}
         if extra:
-            fric = {"friction_before": (np.einsum("nfrg,nfg->nfr", rows, k_rl) + r0).min(-1),
+            fric = {"friction_before": fric_before,
                     "friction_after": (np.einsum("nfrg,nfg->nfr", rows, k) + r0).min(-1)}
-        p_before = np.einsum("nfg,nfg->nf", a, k_rl) + b
         p_after = np.einsum("nfg,nfg->nf", a, k) + b
         dk = k - k_rl
         return CBFResult(
