@@ -179,3 +179,22 @@ def test_task_settings_from_the_cli_and_resume_refuses_a_changed_task(tmp_path):
     assert res.returncode != 0 and "Traceback" not in res.stderr
     assert res.stderr.strip() == ("error: task setting 'seed' cannot be overridden here: set by train's --seed; "
                                   "evaluation uses its own")
+
+
+def test_episode_stats_split_goal_outcomes_by_goal_size():
+    from tsigl.rl.vecenv import EpisodeStats
+
+    st = EpisodeStats()
+    f, t = False, True
+    # 5 envs; sizes 0.1 (bin 0), 0.3 (bin 1), 0.3, 0.9 (bin 3), 1.0 (bin 3: the top edge)
+    size = np.array([0.1, 0.3, 0.3, 0.9, 1.0])
+    base = {"cbf_changed": np.zeros(5, bool), "cbf_eps": np.zeros(5), "final_successes": np.zeros(5)}
+    st.update(base | {"success": np.array([t, t, f, f, t]), "timeout": np.array([f, f, t, t, f]),
+                      "drop": np.array([f, f, f, f, f]), "goal_size": size}, np.zeros(5, bool))
+    st.update(base | {"success": np.array([f, f, f, f, f]), "timeout": np.array([f, f, f, f, f]),
+                      "drop": np.array([f, t, f, t, f]), "goal_size": size}, np.zeros(5, bool))
+    bins = st.goal_success_by_size
+    assert [b["size"] for b in bins] == [[0.0, 0.25], [0.25, 0.5], [0.5, 0.75], [0.75, 1.0]]
+    assert [b["goals"] for b in bins] == [1, 3, 0, 3]
+    assert [b["rate"] for b in bins] == [1.0, pytest.approx(1 / 3), None, pytest.approx(1 / 3)]
+    assert sum(b["goals"] for b in bins) == st.goals_ended

@@ -122,3 +122,34 @@ def test_cbf_bounds_huge_gains_in_the_loop():
     np.testing.assert_allclose(task.K, res.K)  # the filtered gains are what FTODG runs
     assert task.controller.P is task.K
     task.close()
+
+
+@pytest.mark.parametrize("name", ["skill3-reorient-easy", "skill2-reposition"])
+def test_goal_size_is_the_ended_goals_fraction_of_the_range(name):
+    """info["goal_size"] reports the goal that just ended (before a new one is drawn), as a fraction of the
+    goal range: angle / goal_rot_max for reorientation, max |offset_k| / range_k for repositioning."""
+    from tsigl.tasks.base import rotation_angle
+
+    # every goal is within δ at once and one control step of holding reaches it
+    task = _make(name, randomize=False, delta=3.2 if "reorient" in name else 1.0, hold_time=0.05)
+    cfg = task.config
+
+    def size_now():
+        if cfg.skill == "reorient":
+            return rotation_angle(task.R_d, task.anchor_rot) / cfg.goal_rot_max
+        return (np.abs(task.x_d - task.anchor_pos) / np.array(cfg.goal_pos_range)).max(1)
+
+    task.reset()
+    before = size_now()
+    assert np.allclose(task.goal_size, before, atol=1e-9) and 0 < before.min() and before.max() <= 1
+    r = task.step(np.zeros((N, task.num_actions)))
+    for _ in range(3):
+        if r.info["success"].all():
+            break
+        before = size_now()
+        r = task.step(np.zeros((N, task.num_actions)))
+    assert r.info["success"].all()
+    np.testing.assert_allclose(r.info["goal_size"], before, atol=1e-9)  # the goal that was reached
+    np.testing.assert_allclose(task.goal_size, size_now(), atol=1e-9)  # the new goal
+    assert not np.allclose(task.goal_size, before)
+    task.close()

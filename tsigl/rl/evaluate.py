@@ -6,7 +6,9 @@ fixed-gain FTODG baseline: every action 0, i.e. mid-range gains K_max/2 (1000 N/
 O_n,i / O_t,i), still through the task's CBF filter when its method uses one. Each object gets its own
 N-env task (all envs hold that object); the run stops when every env has reset once or after
 ``max_steps`` control steps (unfinished envs then count their current successes). ``goal_success_rate``
-counts every goal that ended before the stop, after first resets too.
+counts every goal that ended before the stop, after first resets too; ``goal_success_by_size`` splits it
+by the goal's size as a fraction of the task's goal range (4 bins; reorient: the angle / goal_rot_max,
+reposition: the largest |offset_k| / goal_pos_range_k).
 """
 
 from __future__ import annotations
@@ -85,6 +87,7 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
                                    "std": float(first.std()), "drops": int(drops),
                                    "goal_success_rate": env.stats.goal_success_rate,
                                    "goals_ended": env.stats.goals_ended,
+                                   "goal_success_by_size": env.stats.goal_success_by_size,
                                    "unfinished_envs": int(unfinished.sum())}
         env.close()
     return results

@@ -9,6 +9,8 @@ Observations are a TensorDict ``{"policy": (N, D)}``, used by actor and critic a
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 from rsl_rl.env import VecEnv
@@ -20,6 +22,9 @@ from tsigl.tasks.base import Task
 class EpisodeStats:
     """Counters over a rollout: success EMA (factor 0.1 at resets, Isaac Lab), drops, per-goal outcomes,
     CBF activity."""
+
+    #: bins of the goal size (a fraction of the goal range, Task.goal_size) in :attr:`goal_success_by_size`
+    SIZE_BINS: int = 4
 
     def __init__(self, ema_factor: float = 0.1):
         self.ema_factor = ema_factor
@@ -34,6 +39,8 @@ class EpisodeStats:
         self.drops = 0
         self.goals_reached = 0
         self.goals_timed_out = 0
+        self.reached_by_size = np.zeros(self.SIZE_BINS, dtype=int)
+        self.ended_by_size = np.zeros(self.SIZE_BINS, dtype=int)
         self.episodes = 0
         self.successes_at_reset: list[float] = []
         self.reward_sums: dict[str, float] = {}
@@ -48,6 +55,12 @@ class EpisodeStats:
         self.goals_reached += int(np.sum(info["success"]))
         self.goals_timed_out += int(np.sum(info["timeout"]))
         self.drops_total += d
+        if "goal_size" in info:
+            b = np.minimum((np.asarray(info["goal_size"]) * self.SIZE_BINS).astype(int), self.SIZE_BINS - 1)
+            for flags, counts in ((info["success"], (self.reached_by_size, self.ended_by_size)),
+                                  (info["timeout"], (self.ended_by_size,)), (info["drop"], (self.ended_by_size,))):
+                for c in counts:
+                    np.add.at(c, b[np.asarray(flags, dtype=bool)], 1)
         for k, v in info.items():
             if k.startswith("reward/"):
                 self.reward_sums[k] = self.reward_sums.get(k, 0.0) + float(np.sum(v))
@@ -68,6 +81,15 @@ class EpisodeStats:
         """Goals reached / :attr:`goals_ended`; NaN before any goal ended. The consecutive-success count is
         about q / (1 − q) for a per-goal success rate q, so q near 1 matters."""
         return self.goals_reached / self.goals_ended if self.goals_ended else float("nan")
+
+    @property
+    def goal_success_by_size(self) -> list[dict[str, Any]]:
+        """Per bin of the goal's size (fraction of the task's goal range): the goals that ended and the
+        fraction reached. Shows where in the range a controller stops reaching its goals."""
+        k = self.SIZE_BINS
+        return [{"size": [i / k, (i + 1) / k], "goals": int(self.ended_by_size[i]),
+                 "rate": float(self.reached_by_size[i] / self.ended_by_size[i]) if self.ended_by_size[i] else None}
+                for i in range(k)]
 
     def summary(self) -> dict[str, float]:
         steps = max(self.steps, 1)

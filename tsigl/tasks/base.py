@@ -392,6 +392,10 @@ class Task:
         self.R_d = np.tile(np.eye(3), (self.n, 1, 1))
         self.anchor_pos = np.zeros((self.n, 3))
         self.anchor_rot = np.tile(np.eye(3), (self.n, 1, 1))
+        #: size of each env's current goal as a fraction of the task's goal range, in [0, 1]: angle /
+        #: goal_rot_max (reorient) or max_k |offset_k| / goal_pos_range_k (reposition); 0 for skill 1
+        self.goal_size = np.zeros(self.n)
+        self._ended_goal_size = self.goal_size.copy()
         self.a_filt = -np.ones((self.n, self.num_actions))
         self.K = np.zeros((self.n, self.F, max(cfg.gains_per_finger, 1)))
         self._k_rl = self.K.copy()  # the policy's gains of the current control period (unfiltered)
@@ -451,12 +455,15 @@ class Task:
         if cfg.skill == "reorient":
             axis = self.rng.normal(size=(m, 3))
             axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-            angle = self.rng.uniform(0.0, cfg.goal_rot_max, m)
-            self.R_d[idx] = axis_angle_to_mat(axis, angle) @ self.anchor_rot[idx]
+            frac = self.rng.uniform(0.0, 1.0, m)
+            self.R_d[idx] = axis_angle_to_mat(axis, frac * cfg.goal_rot_max) @ self.anchor_rot[idx]
             self.x_d[idx] = self.anchor_pos[idx]
+            self.goal_size[idx] = frac
         else:
             rng_ = np.array(cfg.goal_pos_range) if cfg.skill == "reposition" else np.zeros(3)
-            self.x_d[idx] = self.anchor_pos[idx] + self.rng.uniform(-1, 1, (m, 3)) * rng_
+            u = self.rng.uniform(-1, 1, (m, 3))
+            self.x_d[idx] = self.anchor_pos[idx] + u * rng_
+            self.goal_size[idx] = np.abs(u).max(1) if cfg.skill == "reposition" else 0.0
 
     def _terms(self):
         state = self.controller.hand_state()
@@ -616,6 +623,7 @@ class Task:
     def _track(self, within: np.ndarray, tips: np.ndarray, obj_pos: np.ndarray):
         """Goal bookkeeping of a step: successes (new goals drawn), drops, terminated and truncated (N,)."""
         success, timeout = self.tracker.update(within)
+        self._ended_goal_size = self.goal_size.copy()  # before new goals replace the reached ones
         if success.any():
             self._sample_goals(np.flatnonzero(success))
         reach = np.linalg.norm(tips - obj_pos[:, None, :], axis=-1).max(1)
@@ -631,7 +639,8 @@ class Task:
         self.drops_total += int(drop.sum())
         info.update({f"reward/{k}": v for k, v in rew.items()})
         info.update(
-            success=success, drop=drop, timeout=truncated, successes=self.tracker.successes.copy(),
+            success=success, drop=drop, timeout=truncated, goal_size=self._ended_goal_size,
+            successes=self.tracker.successes.copy(),
             final_successes=np.where(done, self.tracker.successes, -1),
         )
         # the obs of this step (before resets), through latency and noise
