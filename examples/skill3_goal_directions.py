@@ -5,7 +5,9 @@ reorientation forces exert about the object (does the control law push the right
 how close the fingers' joints are to their limits (can the fingers go on?). Goals never time out here.
 
     MUJOCO_GL=egl .venv/bin/python examples/skill3_goal_directions.py [--object tuna_can] [--angle 0.2]
-        [--action 1.0]
+        [--action 1.0] [--set KEY=VALUE ...]
+
+``--set`` overrides a task setting (tsigl.tasks.base.TaskConfig), e.g. ``--set joint_stiffness=0``.
 
 ``--action`` is the fixed policy action in [-1, 1] (1: every gain at K_max, 0: mid gains).
 """
@@ -19,7 +21,8 @@ import numpy as np
 from tsigl.control.ftodg import orientation_tip_forces
 from tsigl.objects import resolve_objects
 from tsigl.rotations import axis_angle_to_mat
-from tsigl.tasks.base import rotation_angle
+from tsigl.overrides import parse_overrides
+from tsigl.tasks.base import TaskConfig, rotation_angle
 from tsigl.tasks.registry import make_task, task_config
 
 AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=float)
@@ -31,16 +34,19 @@ def main() -> None:
     ap.add_argument("--angle", type=float, default=0.2, help="goal rotation, rad")
     ap.add_argument("--action", type=float, default=1.0, help="fixed action in [-1, 1]")
     ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="task setting override")
     args = ap.parse_args()
     if not (-1 <= args.action <= 1 and 0 < args.angle <= np.pi and args.seconds > 0):
         ap.error("need --action in [-1, 1], --angle in (0, pi], --seconds > 0")
     try:
         objects = resolve_objects(args.object)
+        overrides = parse_overrides(TaskConfig, args.set, "task", {"objects": "use --object"})
     except ValueError as exc:
         ap.error(str(exc))
     n = len(AXES)
     cfg = task_config("skill3-reorient", n_envs=n, seed=1, objects=objects, randomize=False,
-                      obs_noise_std=0.0, action_noise_std=0.0, goal_time=1e6, threads=1)
+                      obs_noise_std=0.0, action_noise_std=0.0, goal_time=1e6, threads=1,
+                      **overrides)
     task = make_task("skill3-reorient", config=cfg)
     task.reset()
     task.R_d[:] = axis_angle_to_mat(AXES, np.full(n, args.angle)) @ task.anchor_rot

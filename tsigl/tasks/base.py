@@ -136,7 +136,13 @@ class TaskConfig:
     leaves room for learned gains."""
     goal_rot_max: float = 0.3
     """Largest goal rotation from the object's orientation at reset, rad, about a uniform random axis
-    (angle uniform in [0, goal_rot_max])."""
+    (angle uniform in [0, goal_rot_max]). The skill-3 presets set 0.12, calibrated with fixed-gain FTODG on
+    the training objects (``tsigl eval --policy ftodg --task skill3-reorient --objects train --envs 16
+    --max-steps 400 --ftodg-action A --set goal_rot_max=R --json``, ``goal_success_rate``), mid gains
+    (A = 0) / K_max (A = 1), with the skill-3 springs of 0.1: 0.12 rad 95 % / 99 %, 0.15 rad 88 % / 96 %
+    (no drops in either). At 0.3 rad (this default, used before) with the springs at 0.25 and the grasps
+    of before (thumb on its joint limits) it was about 30 % / 40 %: goals past 0.15 rad were almost never
+    reached."""
     drop_margin: float = 0.02
     """A drop: some tip farther than (object's largest half extent + this) from the object centre, m."""
     f_d: float = 400.0
@@ -144,7 +150,9 @@ class TaskConfig:
     damping: float = 0.05
     """FTODG joint damping C, N·m·s/rad."""
     joint_stiffness: float = 0.25
-    """Passive joint springs, N·m/rad, with rest posture = the grasp's hand posture at every reset."""
+    """Passive joint springs, N·m/rad, with rest posture = the grasp's hand posture at every reset. The
+    skill-3 presets set 0.1 (on the same goals, K_max reached 59 % of goals up to 0.3 rad at 0.25, 72 % at
+    0.1 and 76 % at 0: the springs resist tilting the object)."""
     k_max: float | None = None
     """K_max of every gain (N/m for P, N for O); None = 2000 N/m for reposition, 10 N for reorient.
     Measured (8 envs, no CBF, all gains at K_max for 3 s): P = 300 N/m closed ~40 % of a 1 cm goal

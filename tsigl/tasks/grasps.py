@@ -2,8 +2,8 @@
 
 How a grasp is produced (once per object, size variant and finger set; cached on disk):
 
-1. The object is placed at the grasp centre (``GRASP_CENTRE`` plus a few mm of random offset and a
-   random yaw). For each finger, a ray cast from outside towards the centre, along that finger's
+1. The object is placed at the grasp centre (``GRASP_CENTRE`` plus the finger set's ``CENTRE_OFFSET``,
+   a few mm of random offset and a random yaw). For each finger, a ray cast from outside towards the centre, along that finger's
    approach direction in the VF plane, finds the object's surface.
 2. Damped-least-squares inverse kinematics puts each tip site ``PAD_OFFSET + CLEARANCE`` outside that
    surface point (the site sits on the distal capsule's axis, the pad is ~7 mm from it), starting from
@@ -45,6 +45,14 @@ from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
 
 GRASP_CENTRE = np.array([0.975, 0.82, 0.20])
+#: Offset of each finger set's grasp centre from GRASP_CENTRE, m. At GRASP_CENTRE the four-finger
+#: pre-shape leaves the thumb at its limits (THJ4, THJ2 and THJ0 on a limit for the cube, the IK 8.8 mm
+#: short); 1 cm along +y puts every thumb joint at least 18 % of its range from a limit. In the task the
+#: thumb could then tilt the object about x and y, which it could not before (see the README, skill 3).
+CENTRE_OFFSET: dict[tuple[str, ...], tuple[float, float, float]] = {
+    ("th", "ff", "mf"): (0.0, 0.0, 0.0),
+    ("th", "ff", "mf", "rf"): (0.0, 0.01, 0.0),
+}
 #: Approach direction of each finger in the VF plane (degrees from +x, the plane is parallel to the palm).
 FINGER_ANGLES: dict[tuple[str, ...], dict[str, float]] = {
     ("th", "ff", "mf"): {"th": 90.0, "ff": 213.0, "mf": 327.0},
@@ -208,7 +216,7 @@ def solve_ik(model: mujoco.MjModel, data: mujoco.MjData, targets: dict[str, np.n
 
 def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.random.Generator):
     """Place one object variant and pre-shape the fingers around it; returns (model, qpos0)."""
-    centre = GRASP_CENTRE.copy()
+    centre = GRASP_CENTRE + np.array(CENTRE_OFFSET[cfg.fingers])
     centre[:2] += rng.uniform(-cfg.centre_jitter, cfg.centre_jitter, 2)
     quat = _quat_mul(_rotz(rng.uniform(-cfg.yaw_jitter, cfg.yaw_jitter)), BASE_QUAT.get(obj.name, (1, 0, 0, 0)))
     model = build_scene(obj, hand, pos=centre, quat=quat)
@@ -399,7 +407,10 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
     blob = json.dumps([object_name, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
                        dataclasses.asdict(cfg), dataclasses.asdict(hand), ROBUST_TIME,
                        ROBUST_DRAWS, ROBUST_FTODG, ROBUST_JOINT_STIFFNESS, ROBUST_GOAL_AT, ROBUST_GOAL_POS,
-                       ROBUST_GOAL_ROT, ROBUST_P, ROBUST_O, 8], sort_keys=True, default=str)
+                       ROBUST_GOAL_ROT, ROBUST_P, ROBUST_O, 8]
+                      # a zero offset adds nothing, so the keys of grasps made before offsets existed hold
+                      + ([CENTRE_OFFSET[cfg.fingers]] if any(CENTRE_OFFSET[cfg.fingers]) else []),
+                      sort_keys=True, default=str)
     return f"{object_name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
 
 

@@ -7,9 +7,16 @@
 | skill3-reorient | th, ff, mf, rf | O_n,i, O_t,i, 24 | + object orientation | 0.1 rad | 4 s |
 | skill3-reorient-easy | as skill 3 | 24 | as skill 3 | 0.4 rad | 5 s |
 
-Goals (our choice, unpublished): skill 2 draws X_d = X_VF at reset + U(±8 mm, ±8 mm, ±4 mm) (x, y in the
+Goals (our choice, unpublished): skill 2 draws X_d = X_VF at reset + U(±4 mm, ±4 mm, ±2 mm) (x, y in the
 VF plane, z along the palm normal); skill 3 draws R_d = Rot(a, θ) R_obj at reset with a uniform random
-axis a and θ ~ U(0, 0.3 rad); skill 1's goal is X_VF at reset (hold still).
+axis a and θ ~ U(0, 0.12 rad); skill 1's goal is X_VF at reset (hold still).
+
+Both ranges are calibrated the same way: fixed mid-range gains (the paper's FTODG baseline) reach about
+95 % of the goals, which gives q/(1 − q) ≈ 20 consecutive successes as the paper's FTODG baseline does,
+and K_max about 99 %, so learned gains have room (TaskConfig.goal_pos_range, TaskConfig.goal_rot_max).
+Skill 3 also lowers the passive joint springs to 0.1 N·m/rad: at 0.25 they resisted tilts of the object
+enough to stall FTODG short of δ (TaskConfig.joint_stiffness). With δ = 0.4 rad above the whole goal range,
+the simplified skill 3 asks mainly that the object be held within 0.4 rad of each goal for 1.5 s.
 """
 
 from __future__ import annotations
@@ -18,8 +25,13 @@ from tsigl.tasks.base import Task, TaskConfig
 
 SKILL1_GRASP = TaskConfig(skill="grasp", fingers=("th", "ff", "mf"), delta=0.005, goal_time=4.0)
 SKILL2_REPOSITION = TaskConfig(skill="reposition", fingers=("th", "ff", "mf"), delta=0.0025, goal_time=4.0)
-SKILL3_REORIENT = TaskConfig(skill="reorient", fingers=("th", "ff", "mf", "rf"), delta=0.1, goal_time=4.0)
-SKILL3_REORIENT_EASY = TaskConfig(skill="reorient", fingers=("th", "ff", "mf", "rf"), delta=0.4, goal_time=5.0)
+#: skill 3's calibrated goal range (rad) and joint springs (N·m/rad); see the module docstring
+SKILL3_GOAL_ROT_MAX = 0.12
+SKILL3_JOINT_STIFFNESS = 0.1
+SKILL3_REORIENT = TaskConfig(skill="reorient", fingers=("th", "ff", "mf", "rf"), delta=0.1, goal_time=4.0,
+                             goal_rot_max=SKILL3_GOAL_ROT_MAX, joint_stiffness=SKILL3_JOINT_STIFFNESS)
+SKILL3_REORIENT_EASY = TaskConfig(skill="reorient", fingers=("th", "ff", "mf", "rf"), delta=0.4, goal_time=5.0,
+                                  goal_rot_max=SKILL3_GOAL_ROT_MAX, joint_stiffness=SKILL3_JOINT_STIFFNESS)
 
 
 def make_skill_task(config: TaskConfig, autoreset: bool = True) -> Task:
