@@ -18,7 +18,7 @@ from pathlib import Path
 
 import torch
 
-from tsigl.rl.train import latest_checkpoint, make_runner, ppo_from_dict
+from tsigl.rl.train import collect_rollout, latest_checkpoint, make_runner, ppo_from_dict
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.registry import make_task, task_config
 
@@ -34,6 +34,7 @@ def main() -> None:
     ck = Path(args.checkpoint) if args.checkpoint else latest_checkpoint(run)
     if ck is None or not ck.exists():
         ap.error(f"no checkpoint {ck or 'model_*.pt in ' + str(run)}")
+    torch.manual_seed(0)  # the minibatch order, and with it the printout, is the same on every call
     c = json.loads((run / "config.json").read_text())
     ppo = ppo_from_dict(c["ppo"])
     env = TsiglVecEnv(make_task(c["task"], config=task_config(c["task"], method=c["method"], n_envs=96, seed=77)))
@@ -41,13 +42,7 @@ def main() -> None:
     runner.load(str(ck))
     alg = runner.alg
     alg.train_mode()
-    obs = env.get_observations()
-    with torch.inference_mode():
-        for _ in range(ppo.num_steps_per_env):
-            a = alg.act(obs)
-            obs, r, d, ex = env.step(a)
-            alg.process_env_step(obs, r, d, ex)
-        alg.compute_returns(obs)
+    collect_rollout(alg, env, env.get_observations(), ppo.num_steps_per_env)
     start = [copy.deepcopy(m.state_dict()) for m in (alg.actor, alg.critic, alg.optimizer)]
     batch_obs = alg.storage.observations.flatten(0, 1)
     with torch.no_grad():

@@ -258,12 +258,7 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
         for it in range(start_it, end_it):
             t0 = time.time()
             env.stats.clear()
-            with torch.inference_mode():
-                for _ in range(ppo.num_steps_per_env):
-                    actions = alg.act(obs)
-                    obs, rewards, dones, extras = env.step(actions)
-                    alg.process_env_step(obs, rewards, dones, extras)
-                alg.compute_returns(obs)
+            obs = collect_rollout(alg, env, obs, ppo.num_steps_per_env)
             t1 = time.time()
             losses = alg.update()
             t2 = time.time()
@@ -292,6 +287,18 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
             bar.close()
         env.close()
     return {**last, "out": str(out), "iterations": iterations}
+
+
+def collect_rollout(alg, env: TsiglVecEnv, obs, steps: int):
+    """One rollout of ``steps`` per env into the rsl_rl PPO ``alg``'s storage, then its returns; returns
+    the last observation."""
+    with torch.inference_mode():
+        for _ in range(steps):
+            actions = alg.act(obs)
+            obs, rewards, dones, extras = env.step(actions)
+            alg.process_env_step(obs, rewards, dones, extras)
+        alg.compute_returns(obs)
+    return obs
 
 
 def _save(runner, env: TsiglVecEnv, out: Path, it: int) -> None:

@@ -3,8 +3,8 @@
 How a grasp is produced (once per object, size variant and finger set; cached on disk):
 
 1. The object is placed at the grasp centre (``GRASP_CENTRE`` plus the finger set's ``CENTRE_OFFSET``,
-   a few mm of random offset and a random yaw). For each finger, a ray cast from outside towards the centre, along that finger's
-   approach direction in the VF plane, finds the object's surface.
+   a few mm of random offset and a random yaw). For each finger, a ray cast from outside towards the
+   centre, along that finger's approach direction in the VF plane, finds the object's surface.
 2. Damped-least-squares inverse kinematics puts each tip site ``PAD_OFFSET + CLEARANCE`` outside that
    surface point (the site sits on the distal capsule's axis, the pad is ~7 mm from it), starting from
    a pre-shape found for a 2 cm cylinder (SPEC §8). The fingers start clear of the object.
