@@ -171,8 +171,11 @@ def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str
         if f.name not in old_task and f.default is not dataclasses.MISSING:
             old_task[f.name] = json.loads(json.dumps(f.default, default=list))
     diff = sorted(k for k in set(old_task) | set(new_task) if k != "threads" and old_task.get(k) != new_task.get(k))
-    shown = {k: (repr(old_task[k]) if k in old_task else "(absent)") for k in diff}
-    return [f"{k} {shown[k]} -> {new_task[k]!r}" if k in new_task else f"{k} {shown[k]} -> (absent)" for k in diff]
+
+    def shown(d: dict[str, Any], k: str) -> str:
+        return repr(d[k]) if k in d else "(absent)"
+
+    return [f"{k} {shown(old_task, k)} -> {shown(new_task, k)}" for k in diff]
 
 
 def check_same_task(old_config: dict[str, Any], tcfg: TaskConfig, what: str) -> None:

@@ -56,11 +56,11 @@ class EpisodeStats:
         self.goals_timed_out += int(np.sum(info["timeout"]))
         self.drops_total += d
         if "goal_size" in info:
-            b = np.minimum((np.asarray(info["goal_size"]) * self.SIZE_BINS).astype(int), self.SIZE_BINS - 1)
-            for flags, counts in ((info["success"], (self.reached_by_size, self.ended_by_size)),
-                                  (info["timeout"], (self.ended_by_size,)), (info["drop"], (self.ended_by_size,))):
-                for c in counts:
-                    np.add.at(c, b[np.asarray(flags, dtype=bool)], 1)
+            k = self.SIZE_BINS
+            b = np.minimum((np.asarray(info["goal_size"]) * k).astype(int), k - 1)
+            self.reached_by_size += np.bincount(b[info["success"]], minlength=k)
+            for ended in (info["success"], info["timeout"], info["drop"]):  # counted as goals_ended counts
+                self.ended_by_size += np.bincount(b[ended], minlength=k)
         for k, v in info.items():
             if k.startswith("reward/"):
                 self.reward_sums[k] = self.reward_sums.get(k, 0.0) + float(np.sum(v))
