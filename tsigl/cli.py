@@ -159,6 +159,8 @@ def eval_cmd(
     max_steps: int = typer.Option(0, help="Cap on control steps per object (0: until every env reset once)."),
     ftodg_action: float = typer.Option(0.0, help="--policy ftodg: the fixed action in [-1, 1] (0: mid-range gains, "
                                        "the paper's baseline; 1: K_max)."),
+    checkpoint: str = typer.Option("", help="--run: this model_N.pt instead of the newest."),
+    stochastic: bool = typer.Option(False, help="--run: sample actions from the policy's Gaussian, as in training."),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
                                    "tsigl.tasks.base.TaskConfig."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -174,7 +176,8 @@ def eval_cmd(
         raise UserError("--policy ftodg runs fixed gains; do not pass --run with it")
     _positive("envs", envs)
     res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
-                   max_steps=max_steps or None, ftodg_action=ftodg_action, **_task_settings(set_))
+                   max_steps=max_steps or None, ftodg_action=ftodg_action, checkpoint=checkpoint or None,
+                   stochastic=stochastic, **_task_settings(set_))
     _emit(res, as_json) if as_json else typer.echo(json.dumps(res, indent=2, default=str))
 
 

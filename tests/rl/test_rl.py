@@ -87,6 +87,41 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     assert json.loads(r.stdout)["objects"]["tuna_can"]["drops"] == 0
 
 
+def _first_actions(monkeypatch, run, **kw):
+    """The action tensor of the first control step of ``evaluate(run, ...)`` on 4 envs."""
+    seen = []
+    real_step = TsiglVecEnv.step
+
+    def step(self, actions):
+        seen.append(actions.clone())
+        return real_step(self, actions)
+
+    monkeypatch.setattr(TsiglVecEnv, "step", step)
+    res = evaluate(run, "trained", None, "tuna_can", envs=4, max_steps=1, threads=2, **kw)
+    monkeypatch.setattr(TsiglVecEnv, "step", real_step)
+    return res, seen[0]
+
+
+def test_evaluate_checkpoint_and_stochastic_actions(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    train("skill2-reposition", envs=8, steps=64, seed=0, out=out, ppo=SMALL, progress=False, threads=2)
+    res, newest = _first_actions(monkeypatch, out)
+    assert res["checkpoint"].endswith("model_3.pt") and res["stochastic"] is False
+    res, older = _first_actions(monkeypatch, out, checkpoint=out / "model_1.pt")
+    assert res["checkpoint"].endswith("model_1.pt") and not torch.allclose(newest, older)
+    rng = torch.get_rng_state()
+    res, noisy = _first_actions(monkeypatch, out, stochastic=True)
+    _, again = _first_actions(monkeypatch, out, stochastic=True)
+    assert res["stochastic"] is True and torch.equal(noisy, again)  # seeded
+    assert torch.equal(torch.get_rng_state(), rng)  # the caller's RNG is left alone
+    # the samples scatter about the mean with the policy's std (1.0 after 4 tiny iterations)
+    assert 0.6 < float((noisy - newest).std()) < 1.4
+    with pytest.raises(FileNotFoundError, match="no checkpoint file"):
+        evaluate(out, "trained", None, "tuna_can", envs=2, checkpoint=out / "model_9.pt")
+    with pytest.raises(ValueError, match="apply to policy 'trained' only"):
+        evaluate(None, "ftodg", "skill2-reposition", stochastic=True)
+
+
 def test_evaluate_ftodg_baseline_and_errors():
     res = evaluate(None, "ftodg", "skill2-reposition", "tuna_can", envs=4, max_steps=3, threads=2)
     assert set(res["objects"]) == {"tuna_can"}

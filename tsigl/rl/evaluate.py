@@ -9,6 +9,10 @@ N-env task (all envs hold that object); the run stops when every env has reset o
 counts every goal that ended before the stop, after first resets too; ``goal_success_by_size`` splits it
 by the goal's size as a fraction of the task's goal range (4 bins; reorient: the angle / goal_rot_max,
 reposition: the largest |offset_k| / goal_pos_range_k).
+
+``checkpoint`` picks one of the run's checkpoints instead of the newest. ``stochastic=True`` samples the
+trained policy's actions from its Gaussian, as training does (seeded by ``seed``): the gap between that
+and the deterministic figure is what the exploration noise costs the training-time success curve.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ POLICIES: tuple[str, ...] = ("trained", "ftodg")
 def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: str | None = None,
              objects: str | tuple[str, ...] = "eval", envs: int = 96, seed: int = 1000,
              max_steps: int | None = None, ftodg_action: float = FTODG_BASELINE_ACTION,
+             checkpoint: str | Path | None = None, stochastic: bool = False,
              **task_overrides: Any) -> dict[str, Any]:
     """Per object: mean consecutive successes at the first reset of each env, drops, and the per-goal
     success rate over every goal that ended in the run. ``ftodg_action`` in [-1, 1] is the fixed action of
@@ -41,6 +46,10 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         raise ValueError(f"ftodg_action must lie in [-1, 1], got {ftodg_action!r}")
     if ftodg_action != FTODG_BASELINE_ACTION and policy != "ftodg":
         raise ValueError("ftodg_action applies to policy 'ftodg' only")
+    if (checkpoint is not None or stochastic) and policy != "trained":
+        raise ValueError("checkpoint and stochastic apply to policy 'trained' only")
+    if checkpoint is not None and not Path(checkpoint).is_file():
+        raise FileNotFoundError(f"no checkpoint file at {str(checkpoint)!r}")
     method = "tsigl"
     if run_dir is not None:
         cfg = json.loads((Path(run_dir) / "config.json").read_text())
@@ -53,41 +62,60 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
     results: dict[str, Any] = {"task": task, "policy": policy, "method": method, "envs": envs, "objects": {}}
     if policy == "ftodg":
         results["ftodg_action"] = float(ftodg_action)
-    for obj in resolve_objects(objects):
-        tcfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), **task_overrides)
-        env = TsiglVecEnv(make_task(task, config=tcfg))
-        pol = None
-        if policy == "trained":
-            from tsigl.rl.train import load_policy
+    else:
+        from tsigl.rl.train import latest_checkpoint
 
-            pol = load_policy(run_dir, env)
-        limit = max_steps or tcfg.goal_steps * tcfg.max_successes + 10
-        first = np.full(envs, -1.0)
-        drops = 0
-        obs = env.get_observations()
-        for _ in range(limit):
-            with torch.inference_mode():
+        ck = Path(checkpoint) if checkpoint is not None else latest_checkpoint(run_dir)
+        if ck is None:
+            raise FileNotFoundError(f"no model_*.pt checkpoint in {run_dir}")
+        results["checkpoint"] = str(ck)
+        results["stochastic"] = bool(stochastic)
+    # the caller's torch RNG is left as it was (building the policy draws from it too)
+    with torch.random.fork_rng():
+        for obj in resolve_objects(objects):
+            tcfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), **task_overrides)
+            env = TsiglVecEnv(make_task(task, config=tcfg))
+            pol = None
+            if policy == "trained":
+                from tsigl.rl.train import load_policy
+
+                pol = load_policy(run_dir, env, checkpoint=ck)
+
+            def act(obs, pol=pol, n_actions=env.num_actions):
                 if pol is None:
-                    a = torch.full((envs, env.num_actions), float(ftodg_action))
-                else:
-                    a = pol(obs)
-            obs, _, dones, extras = env.step(a)
-            done = dones.numpy().astype(bool)
-            new = done & (first < 0)
-            if new.any():
-                at_reset = np.full(envs, -1.0)
-                at_reset[done] = extras["log"]["/successes_at_reset"].numpy()
-                first[new] = at_reset[new]
+                    return torch.full((envs, n_actions), float(ftodg_action))
+                return pol(obs, stochastic_output=stochastic)
+
+            torch.manual_seed(seed)  # the stochastic samples are seeded like the task
+            first = _run_to_first_resets(env, act, max_steps or tcfg.goal_steps * tcfg.max_successes + 10)
             drops = env.stats.drops_total
-            if (first >= 0).all():
-                break
-        unfinished = first < 0
-        first[unfinished] = env.task.tracker.successes[unfinished]
-        results["objects"][obj] = {"mean_consecutive_successes": float(first.mean()),
-                                   "std": float(first.std()), "drops": int(drops),
-                                   "goal_success_rate": env.stats.goal_success_rate,
-                                   "goals_ended": env.stats.goals_ended,
-                                   "goal_success_by_size": env.stats.goal_success_by_size,
-                                   "unfinished_envs": int(unfinished.sum())}
-        env.close()
+            unfinished = first < 0
+            first[unfinished] = env.task.tracker.successes[unfinished]
+            results["objects"][obj] = {"mean_consecutive_successes": float(first.mean()),
+                                       "std": float(first.std()), "drops": int(drops),
+                                       "goal_success_rate": env.stats.goal_success_rate,
+                                       "goals_ended": env.stats.goals_ended,
+                                       "goal_success_by_size": env.stats.goal_success_by_size,
+                                       "unfinished_envs": int(unfinished.sum())}
+            env.close()
     return results
+
+
+def _run_to_first_resets(env: TsiglVecEnv, act, limit: int) -> np.ndarray:
+    """Step ``env`` with ``act(obs)`` until every env has reset once or ``limit`` steps; the successes at
+    each env's first reset (-1 where it has not reset)."""
+    first = np.full(env.num_envs, -1.0)
+    obs = env.get_observations()
+    for _ in range(limit):
+        with torch.inference_mode():
+            a = act(obs)
+        obs, _, dones, extras = env.step(a)
+        done = dones.numpy().astype(bool)
+        new = done & (first < 0)
+        if new.any():
+            at_reset = np.full(env.num_envs, -1.0)
+            at_reset[done] = extras["log"]["/successes_at_reset"].numpy()
+            first[new] = at_reset[new]
+        if (first >= 0).all():
+            break
+    return first
