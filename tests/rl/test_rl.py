@@ -216,6 +216,26 @@ def test_task_settings_from_the_cli_and_resume_refuses_a_changed_task(tmp_path):
                                   "evaluation uses its own")
 
 
+def test_task_settings_diff_compares_the_grasp_files():
+    from tsigl.rl.train import grasp_files, task_settings_diff
+    from tsigl.tasks.grasps import PACKAGED_DIR
+    from tsigl.tasks.registry import task_config
+
+    tcfg = task_config("skill2-reposition", n_envs=4, objects=("cube", "cone"))
+    files = grasp_files(tcfg)
+    stored = json.loads(json.dumps(tcfg.to_dict(), default=list))  # as config.json holds it
+    assert set(files) == {"cube", "cone"} and all((PACKAGED_DIR / f).is_file() for f in files.values())
+    same = {"task_config": stored, "grasp_files": dict(files)}
+    assert task_settings_diff(same, tcfg) == []
+    old = {"task_config": stored, "grasp_files": {**files, "cube": "cube-th-ff-mf-0000000000.npz"}}
+    assert task_settings_diff(old, tcfg) == [f"grasp file of cube 'cube-th-ff-mf-0000000000.npz' -> {files['cube']!r}"]
+    # runs from before grasp files were recorded are compared on their settings alone
+    assert task_settings_diff({"task_config": stored}, tcfg) == []
+    # skill 3's four-finger grasps are other files
+    four = grasp_files(task_config("skill3-reorient", n_envs=4, objects=("cube",)))
+    assert four["cube"] != files["cube"] and four["cube"].startswith("cube-th-ff-mf-rf-")
+
+
 def test_episode_stats_split_goal_outcomes_by_goal_size():
     from tsigl.rl.vecenv import EpisodeStats
 

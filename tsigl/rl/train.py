@@ -164,6 +164,8 @@ def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str
 
     ``threads`` is ignored: it changes speed, not the task. A field the run's file lacks (it was added to
     TaskConfig later) matches its class default, since a new field's default keeps the old behaviour.
+    The grasp files each object starts from are compared too (``"grasp file of OBJ old -> new"``), where
+    the run recorded them: a grasp change under the same settings is another task.
     """
     old_task = dict(old_config.get("task_config", {}))
     new_task = json.loads(json.dumps(tcfg.to_dict(), default=list))
@@ -175,7 +177,21 @@ def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str
     def shown(d: dict[str, Any], k: str) -> str:
         return repr(d[k]) if k in d else "(absent)"
 
-    return [f"{k} {shown(old_task, k)} -> {shown(new_task, k)}" for k in diff]
+    lines = [f"{k} {shown(old_task, k)} -> {shown(new_task, k)}" for k in diff]
+    # runs written before grasp files were recorded cannot be checked for them
+    old_grasps = old_config.get("grasp_files")
+    if old_grasps is not None:
+        new_grasps = grasp_files(tcfg)
+        lines += [f"grasp file of {o} {shown(old_grasps, o)} -> {shown(new_grasps, o)}"
+                  for o in sorted(set(old_grasps) | set(new_grasps)) if old_grasps.get(o) != new_grasps.get(o)]
+    return lines
+
+
+def grasp_files(tcfg: TaskConfig) -> dict[str, str]:
+    """Per object of the task, the name of the grasp file it starts from (a hash of what made it)."""
+    from tsigl.tasks.grasps import grasp_file
+
+    return {o: grasp_file(o, tcfg.fingers) for o in tcfg.object_names}
 
 
 def check_same_task(old_config: dict[str, Any], tcfg: TaskConfig, what: str) -> None:
@@ -219,8 +235,8 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
         ppo = stored
     iterations = max(1, math.ceil(steps / ppo.num_steps_per_env))
     config = {"task": task, "method": method, "envs": envs, "steps_per_env": steps, "seed": seed,
-              "iterations": iterations, "task_config": tcfg.to_dict(), "ppo": dataclasses.asdict(ppo),
-              "ppo_overrides": METHOD_PPO.get(method, {}), "rsl_rl": ppo.to_rsl_rl()}
+              "iterations": iterations, "task_config": tcfg.to_dict(), "grasp_files": grasp_files(tcfg),
+              "ppo": dataclasses.asdict(ppo), "ppo_overrides": METHOD_PPO.get(method, {}), "rsl_rl": ppo.to_rsl_rl()}
     cfg_path.write_text(json.dumps(config, indent=2, default=list))
 
     torch.manual_seed(seed)

@@ -414,6 +414,12 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
     return f"{object_name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
 
 
+def grasp_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf")) -> str:
+    """The file name of the default grasps of ``object_name`` for ``fingers``; it hashes everything the
+    grasp states depend on, so two runs with the same names started from the same grasps."""
+    return _key(object_name, GraspConfig(fingers=tuple(fingers)), HandConfig())
+
+
 def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
                         cfg: GraspConfig | None = None, hand: HandConfig = HandConfig()) -> GraspSet:
     """Cached grasps of ``object_name`` for ``fingers``, generating and saving them on first use."""
