@@ -161,6 +161,8 @@ def eval_cmd(
                                        "the paper's baseline; 1: K_max)."),
     checkpoint: str = typer.Option("", help="--run: this model_N.pt instead of the newest."),
     stochastic: bool = typer.Option(False, help="--run: sample actions from the policy's Gaussian, as in training."),
+    method: str = typer.Option("", help="Deploy under this method's filter (default: the run's method, or tsigl), "
+                               "e.g. tsigl-friction for a TSIGL policy with the friction rows."),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
                                    "tsigl.tasks.base.TaskConfig."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -177,7 +179,7 @@ def eval_cmd(
     _positive("envs", envs)
     res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
                    max_steps=max_steps or None, ftodg_action=ftodg_action, checkpoint=checkpoint or None,
-                   stochastic=stochastic, **_task_settings(set_))
+                   stochastic=stochastic, method=method or None, **_task_settings(set_))
     _emit(res, as_json) if as_json else typer.echo(json.dumps(res, indent=2, default=str))
 
 

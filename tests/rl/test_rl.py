@@ -88,18 +88,24 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
 
 
 def _first_actions(monkeypatch, run, **kw):
-    """The action tensor of the first control step of ``evaluate(run, ...)`` on 4 envs."""
+    """The action tensor of the first control step of ``evaluate(run, ...)`` on 4 envs (and the task config
+    it ran under, as ``res["_config"]``)."""
     seen = []
     real_step = TsiglVecEnv.step
 
     def step(self, actions):
-        seen.append(actions.clone())
+        seen.append((actions.clone(), self.task.config))
         return real_step(self, actions)
 
     monkeypatch.setattr(TsiglVecEnv, "step", step)
     res = evaluate(run, "trained", None, "tuna_can", envs=4, max_steps=1, threads=2, **kw)
     monkeypatch.setattr(TsiglVecEnv, "step", real_step)
-    return res, seen[0]
+    res["_config"] = seen[0][1]
+    return res, seen[0][0]
+
+
+def _stored_friction_mu(run):
+    return json.loads((run / "config.json").read_text())["task_config"]["friction_mu"]
 
 
 def test_evaluate_checkpoint_and_stochastic_actions(tmp_path, monkeypatch):
@@ -116,6 +122,14 @@ def test_evaluate_checkpoint_and_stochastic_actions(tmp_path, monkeypatch):
     assert torch.equal(torch.get_rng_state(), rng)  # the caller's RNG is left alone
     # the samples scatter about the mean with the policy's std (1.0 after 4 tiny iterations)
     assert 0.6 < float((noisy - newest).std()) < 1.4
+    # deployed under the friction filter: same policy, same first action, the filter's rows switched on
+    res, fric = _first_actions(monkeypatch, out, method="tsigl-friction")
+    assert res["method"] == "tsigl-friction" and res["trained_method"] == "tsigl" and torch.equal(fric, newest)
+    assert res["_config"].friction_mu is not None and _stored_friction_mu(out) is None
+    with pytest.raises(ValueError, match="does not act as the run's method 'tsigl'"):
+        evaluate(out, "trained", "skill3-reorient", "tuna_can", envs=2, method="e2e")
+    with pytest.raises(ValueError, match="unknown method 'nope'"):
+        evaluate(out, "trained", None, "tuna_can", envs=2, method="nope")
     with pytest.raises(FileNotFoundError, match="no checkpoint file"):
         evaluate(out, "trained", None, "tuna_can", envs=2, checkpoint=out / "model_9.pt")
     with pytest.raises(ValueError, match="apply to policy 'trained' only"):

@@ -26,8 +26,8 @@ import torch
 
 from tsigl.objects import resolve_objects
 from tsigl.rl.vecenv import TsiglVecEnv
-from tsigl.tasks.base import FTODG_BASELINE_ACTION
-from tsigl.tasks.registry import make_task, task_config
+from tsigl.tasks.base import END_TO_END_METHODS, FTODG_BASELINE_ACTION
+from tsigl.tasks.registry import check_task_method, make_task, task_config
 
 POLICIES: tuple[str, ...] = ("trained", "ftodg")
 
@@ -35,11 +35,13 @@ POLICIES: tuple[str, ...] = ("trained", "ftodg")
 def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: str | None = None,
              objects: str | tuple[str, ...] = "eval", envs: int = 96, seed: int = 1000,
              max_steps: int | None = None, ftodg_action: float = FTODG_BASELINE_ACTION,
-             checkpoint: str | Path | None = None, stochastic: bool = False,
+             checkpoint: str | Path | None = None, stochastic: bool = False, method: str | None = None,
              **task_overrides: Any) -> dict[str, Any]:
     """Per object: mean consecutive successes at the first reset of each env, drops, and the per-goal
     success rate over every goal that ended in the run. ``ftodg_action`` in [-1, 1] is the fixed action of
-    the "ftodg" policy (0: mid-range gains, the paper's baseline; 1: K_max)."""
+    the "ftodg" policy (0: mid-range gains, the paper's baseline; 1: K_max). ``method`` deploys the policy
+    under another method's filter (e.g. a TSIGL policy with the friction rows of "tsigl-friction"); it
+    must act the same way as the run's method: gains for gains, joint targets for joint targets."""
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; valid policies: {', '.join(POLICIES)}")
     if not (isinstance(ftodg_action, (int, float)) and -1.0 <= ftodg_action <= 1.0):
@@ -50,16 +52,25 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         raise ValueError("checkpoint and stochastic apply to policy 'trained' only")
     if checkpoint is not None and not Path(checkpoint).is_file():
         raise FileNotFoundError(f"no checkpoint file at {str(checkpoint)!r}")
-    method = "tsigl"
+    trained_method = "tsigl"
     if run_dir is not None:
         cfg = json.loads((Path(run_dir) / "config.json").read_text())
         task = task or cfg["task"]
-        method = cfg["method"]
+        trained_method = cfg["method"]
     elif policy == "trained":
         raise ValueError("policy 'trained' needs a run_dir")
     if task is None:
         raise ValueError("give a task (or a run_dir whose config names one)")
+    if method is None:
+        method = trained_method
+    else:
+        check_task_method(task, method)
+        if (method in END_TO_END_METHODS) != (trained_method in END_TO_END_METHODS):
+            raise ValueError(f"method {method!r} does not act as the run's method {trained_method!r} does "
+                             f"(FTODG gains vs joint targets)")
     results: dict[str, Any] = {"task": task, "policy": policy, "method": method, "envs": envs, "objects": {}}
+    if method != trained_method and policy == "trained":
+        results["trained_method"] = trained_method
     if policy == "ftodg":
         results["ftodg_action"] = float(ftodg_action)
     else:
