@@ -7,8 +7,8 @@ experiment                   what it runs                                       
 ``ablation-skill2``          tsigl vs soft1, soft2, soft3 trained on skill2-reposition §4.2.2, Fig. 5
 ``e2e-skill3``               tsigl vs e2e, e2e-nograv trained on skill3-reorient       §4.2.3, Fig. 7b
 ``e2e-skill3-easy``          the same on skill3-reorient-easy (δ 0.4 rad, T 5 s)       §4.2.3, Fig. 7c
-``deploy``                   trained TSIGL vs fixed-gain FTODG, skills 2 and 3, on the  §4.2.4, Fig. 8
-                             four evaluation objects
+``deploy``                   trained TSIGL vs fixed-gain FTODG (mid gains and K_max),   §4.2.4, Fig. 8
+                             skills 2 and 3, on the four evaluation objects
 ``step-response``            one orientation step on the tuna can, TSIGL vs FTODG      §4.2.4, Fig. 9
 ============================ ========================================================= ===============
 
@@ -117,7 +117,8 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                methods=("tsigl",), default_steps=None,
                description="Mean consecutive successes at the first reset of each env, per evaluation "
                            "object, for Skill 2 (skill2-reposition) and Skill 3 (skill3-reorient). FTODG: "
-                           "every action 0, i.e. mid-range gains, through the same CBF filter."),
+                           "every action 0, i.e. mid-range gains, through the same CBF filter; FTODG at K_max "
+                           "(ours): every action 1, a policy with nothing learnt."),
     Experiment("step-response", "step", "Step response: one orientation step on the tuna can", "§4.2.4, Fig. 9",
                methods=("tsigl",), default_steps=DEPLOY_TASKS["skill3"][1],
                description="The object's orientation error after one fixed goal rotation, trained Skill 3 "
@@ -464,6 +465,9 @@ def plan(cfg: ExperimentConfig) -> Plan:
                 task = DEPLOY_TASKS[skill][0]
                 p.evals.append({"skill": skill, "task": task, "policy": "ftodg", "run": None,
                                 "file": out / "data" / "eval" / f"{skill}-ftodg.json"})
+                # every gain at K_max: a policy with nothing learnt, the bar a learnt policy must clear
+                p.evals.append({"skill": skill, "task": task, "policy": "ftodg", "run": None, "ftodg_action": 1.0,
+                                "file": out / "data" / "eval" / f"{skill}-ftodg-kmax.json"})
                 for job in by_skill[skill]:
                     p.evals.append({"skill": skill, "task": task, "policy": "trained", "run": job,
                                     "file": out / "data" / "eval" / f"{job.key}.json"})
@@ -798,7 +802,16 @@ def _eval_settings(ev: dict[str, Any], cfg: ExperimentConfig) -> dict[str, Any]:
     return {"task": ev["task"], "policy": ev["policy"], "run": None if run is None else str(run.dir),
             "checkpoint": None if ck is None else ck.name, "checkpoint_mtime": None if ck is None else ck.stat().st_mtime,
             "objects": list(paper.DEPLOY_OBJECTS), "envs": cfg.eval_envs or cfg.envs,
-            "max_steps": cfg.eval_max_steps, "seed": cfg.eval_seed, "task_overrides": _task_overrides(cfg, objects=False)}
+            "max_steps": cfg.eval_max_steps, "seed": cfg.eval_seed, "task_overrides": _task_overrides(cfg, objects=False),
+            # only where it is not the default, so the files of mid-gain evaluations made before stay valid
+            **({"ftodg_action": ev["ftodg_action"]} if ev.get("ftodg_action") else {})}
+
+
+def _eval_label(ev: dict[str, Any]) -> str:
+    """"ftodg", "ftodg-kmax" or the trained run's key."""
+    if ev["run"] is not None:
+        return ev["run"].key
+    return "ftodg-kmax" if ev.get("ftodg_action") else "ftodg"
 
 
 def _eval_cached(ev: dict[str, Any], cfg: ExperimentConfig) -> bool:
@@ -814,7 +827,8 @@ def _run_eval(ev: dict[str, Any], cfg: ExperimentConfig) -> bool:
     s = _eval_settings(ev, cfg)
     t0 = time.time()
     res = evaluate(s["run"], policy=ev["policy"], task=ev["task"], objects=tuple(s["objects"]), envs=s["envs"],
-                   seed=s["seed"], max_steps=s["max_steps"], **_task_overrides(cfg, objects=False))
+                   seed=s["seed"], max_steps=s["max_steps"], ftodg_action=s.get("ftodg_action", 0.0),
+                   **_task_overrides(cfg, objects=False))
     _write_json(ev["file"], {"settings": s, "result": res, "wall_s": time.time() - t0})
     return True
 
@@ -1021,7 +1035,7 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
             step_done(job.key)
         for ev in p.evals:
             _run_eval(ev, cfg)
-            step_done(f"eval {ev['skill']} {ev['run'].key if ev['run'] else 'ftodg'}")
+            step_done(f"eval {ev['skill']} {_eval_label(ev)}")
         for st in p.steps:
             _run_step(st, cfg)
             step_done(f"step {st['run'].key if st['run'] else 'ftodg'}")
@@ -1084,27 +1098,33 @@ def _summarize_deploy(p: Plan) -> dict[str, Any]:
     results: dict[str, Any] = {}
     csv_rows, tables, head, bars, figures, data = [], [], [], {}, [], ["data/deploy.csv"]
     for skill in ("skill2", "skill3"):
-        evs = [e for e in p.evals if e["skill"] == skill]
-        ft = json.loads(evs[0]["file"].read_text())["result"]["objects"]
-        tr = {e["run"].key: json.loads(e["file"].read_text())["result"]["objects"] for e in evs[1:]}
-        data += [f"data/eval/{e['file'].name}" for e in evs]
+        evs = {_eval_label(e): e for e in p.evals if e["skill"] == skill}
+        res = {k: json.loads(e["file"].read_text())["result"]["objects"] for k, e in evs.items()}
+        ft, km = res.pop("ftodg"), res.pop("ftodg-kmax")
+        tr = res
+        data += [f"data/eval/{e['file'].name}" for e in evs.values()]
         rows, bars[skill], results[skill] = [], {}, {}
         for obj in paper.DEPLOY_OBJECTS:
             f = ft[obj]
             ts = [tr[k][obj]["mean_consecutive_successes"] for k in tr]
+            k_max = km[obj]
             csv_rows.append({"skill": skill, "policy": "ftodg", "run": "", "object": obj, **f})
+            csv_rows.append({"skill": skill, "policy": "ftodg-kmax", "run": "", "object": obj, **k_max})
             for k in tr:
                 csv_rows.append({"skill": skill, "policy": "tsigl", "run": k, "object": obj, **tr[k][obj]})
             pf, pt = paper.DEPLOY[(skill, "ftodg", obj)], paper.DEPLOY[(skill, "tsigl", obj)]
             t_mean = float(np.mean(ts))
             gain = 100 * (t_mean / f["mean_consecutive_successes"] - 1) if f["mean_consecutive_successes"] > 0 else None
-            rows.append([obj, _fmt(f["mean_consecutive_successes"], 1), pf.cell(), _mean_std(ts, 1), pt.cell(),
+            rows.append([obj, _fmt(f["mean_consecutive_successes"], 1), pf.cell(),
+                         _fmt(k_max["mean_consecutive_successes"], 1), _mean_std(ts, 1), pt.cell(),
                          "—" if gain is None else f"{gain:+.0f} %", f"{100 * (pt.value / pf.value - 1):+.0f} %",
-                         f"{f['drops']} / {', '.join(str(tr[k][obj]['drops']) for k in tr)}"])
+                         f"{f['drops']} / {k_max['drops']} / {', '.join(str(tr[k][obj]['drops']) for k in tr)}"])
             bars[skill][obj] = {"ftodg": (f["mean_consecutive_successes"], f["std"]),
                                 "tsigl": (t_mean, float(np.std(ts)) if len(ts) > 1 else tr[next(iter(tr))][obj]["std"]),
                                 "paper_ftodg": pf.value, "paper_tsigl": pt.value}
-            results[skill][obj] = {"ftodg": f["mean_consecutive_successes"], "tsigl_per_run": ts, "tsigl_mean": t_mean,
+            results[skill][obj] = {"ftodg": f["mean_consecutive_successes"],
+                                   "ftodg_kmax": k_max["mean_consecutive_successes"],
+                                   "tsigl_per_run": ts, "tsigl_mean": t_mean,
                                    "gain_percent": gain, "paper_ftodg": pf.value, "paper_tsigl": pt.value}
             head.append({"what": f"{skill.replace('skill', 'Skill ')} {obj}: FTODG / TSIGL",
                          "ours": f"{_fmt(f['mean_consecutive_successes'])} / {_fmt(t_mean)}",
@@ -1113,10 +1133,12 @@ def _summarize_deploy(p: Plan) -> dict[str, Any]:
         tables.append({
             "title": f"{skill.replace('skill', 'Skill ')} ({DEPLOY_TASKS[skill][0]}): mean consecutive successes at "
                      f"the first reset of each env",
-            "columns": ["object", "FTODG (ours)", "FTODG (paper)", "TSIGL (ours)", "TSIGL (paper)", "gain (ours)",
-                        "gain (paper)", "drops FTODG / TSIGL runs (ours)"],
+            "columns": ["object", "FTODG (ours)", "FTODG (paper)", "FTODG at K_max (ours)", "TSIGL (ours)",
+                        "TSIGL (paper)", "gain (ours)", "gain (paper)", "drops FTODG / K_max / TSIGL runs (ours)"],
             "rows": rows,
-            "notes": [f"TSIGL: mean ± std over {len(tr)} trained run(s) ({', '.join(tr)}); "
+            "notes": ["FTODG: fixed mid-range gains (the paper's baseline); FTODG at K_max: every gain at its "
+                      "largest value, a policy with nothing learnt. Gains are TSIGL over mid-gain FTODG.",
+                      f"TSIGL: mean ± std over {len(tr)} trained run(s) ({', '.join(tr)}); "
                       f"{cfg.eval_envs or cfg.envs} envs per object, evaluation seed {cfg.eval_seed}"
                       + (f", at most {cfg.eval_max_steps} control steps" if cfg.eval_max_steps else "") + ".",
                       f"Paper: Fig. 8 table; {paper.DEPLOY_GAIN[skill].text} ({paper.DEPLOY_GAIN[skill].source})."]})
