@@ -67,8 +67,11 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
     assert [m["iteration"] for m in lines] == [0, 1, 2]
     for key in ("consecutive_successes_ema", "drops_total", "cbf_changed_fraction", "cbf_eps_positive",
-                "reward/error", "reward/success", "steps_per_s"):
+                "reward/error", "reward/success", "steps_per_s", "consecutive_successes_ema/cube",
+                "consecutive_successes_ema/cone"):
         assert key in lines[-1]
+    saved = torch.load(out / "model_1.pt", weights_only=False)["infos"]["success_ema_by_object"]
+    assert set(saved) == {"cube", "cuboid", "cylinder", "cone"}  # restored on resume
     assert (out / "model_1.pt").exists() and not (out / "model_3.pt").exists()
     assert any((out / "tb").iterdir())
     r = train("skill2-reposition", envs=8, steps=64, seed=0, out=out, ppo=SMALL, progress=False, resume=True,
@@ -248,6 +251,25 @@ def test_task_settings_diff_compares_the_grasp_files():
     # skill 3's four-finger grasps are other files
     four = grasp_files(task_config("skill3-reorient", n_envs=4, objects=("cube",)))
     assert four["cube"] != files["cube"] and four["cube"].startswith("cube-th-ff-mf-rf-")
+
+
+def test_episode_stats_keep_one_success_ema_per_object():
+    from tsigl.rl.vecenv import EpisodeStats
+
+    st = EpisodeStats(groups=np.array(["a", "a", "b"]))
+    z = np.zeros(3, dtype=bool)
+
+    def step(done, successes):
+        st.update({"success": z, "timeout": z, "drop": z, "cbf_changed": z, "cbf_eps": np.zeros(3),
+                   "final_successes": np.array(successes, float)}, np.array(done, bool))
+
+    step([1, 0, 1], [10, 0, 40])  # a: 0.1 * 10, b: 0.1 * 40, all: 0.1 * mean(10, 40)
+    step([0, 1, 0], [0, 30, 0])   # only a moves
+    assert st.group_ema["a"] == pytest.approx(0.9 * 1.0 + 3.0)
+    assert st.group_ema["b"] == pytest.approx(4.0)
+    assert st.success_ema == pytest.approx(0.9 * 2.5 + 3.0)
+    assert st.summary()["consecutive_successes_ema/b"] == pytest.approx(4.0)
+    assert not any(k.startswith("consecutive_successes_ema/") for k in EpisodeStats().summary())
 
 
 def test_episode_stats_split_goal_outcomes_by_goal_size():

@@ -4,9 +4,11 @@
 env* (rounded up to whole rollouts of :attr:`PPOConfig.num_steps_per_env`); the total env steps are
 ``envs × steps``. Writes to ``out``:
 
-- ``config.json``: task name, method, resolved TaskConfig, PPO dict, envs, steps, seed, iterations;
-- ``metrics.jsonl``: one line per iteration: env steps, success EMA (factor 0.1 at resets), cumulative
-  drops, CBF changed fraction and ε > 0 count, mean reward terms ``reward/<name>``, losses, steps/s;
+- ``config.json``: task name, method, resolved TaskConfig, each object's grasp file, PPO dict, envs,
+  steps, seed, iterations;
+- ``metrics.jsonl``: one line per iteration: env steps, success EMA (factor 0.1 at resets) overall and per
+  object (``consecutive_successes_ema/<object>``), cumulative drops, CBF changed fraction and ε > 0 count,
+  mean reward terms ``reward/<name>``, losses, steps/s;
 - ``tb/``: TensorBoard scalars of the same;
 - ``model_<it>.pt`` every ``save_interval`` iterations and at the end (rsl_rl checkpoint + our counters).
 
@@ -253,6 +255,8 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
         if infos:
             env.stats.success_ema = infos.get("success_ema", 0.0)
             env.stats.drops_total = infos.get("drops_total", 0)
+            env.stats.group_ema.update({g: v for g, v in infos.get("success_ema_by_object", {}).items()
+                                        if g in env.stats.group_ema})
         if metrics_path.exists():  # drop lines of iterations after the checkpoint
             lines = [ln for ln in metrics_path.read_text().splitlines()
                      if ln.strip() and json.loads(ln)["iteration"] < start_it]
@@ -324,7 +328,8 @@ def _save(runner, env: TsiglVecEnv, out: Path, it: int) -> None:
     path = out / f"model_{it}.pt"
     tmp = out / f".model_{it}.pt.tmp"
     runner.current_learning_iteration = it
-    runner.save(str(tmp), infos={"success_ema": env.stats.success_ema, "drops_total": env.stats.drops_total})
+    runner.save(str(tmp), infos={"success_ema": env.stats.success_ema, "drops_total": env.stats.drops_total,
+                                 "success_ema_by_object": dict(env.stats.group_ema)})
     tmp.replace(path)
 
 

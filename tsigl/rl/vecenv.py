@@ -21,14 +21,21 @@ from tsigl.tasks.base import Task
 
 class EpisodeStats:
     """Counters over a rollout: success EMA (factor 0.1 at resets, Isaac Lab), drops, per-goal outcomes,
-    CBF activity."""
+    CBF activity.
+
+    Given ``groups`` (each env's object name), it keeps one EMA per object as well. The overall EMA moves
+    at every step where some env resets, so envs that fail early, and reset often, weigh more in it; the
+    per-object EMAs show which object holds it down.
+    """
 
     #: bins of the goal size (a fraction of the goal range, Task.goal_size) in :attr:`goal_success_by_size`
     SIZE_BINS: int = 4
 
-    def __init__(self, ema_factor: float = 0.1):
+    def __init__(self, ema_factor: float = 0.1, groups: np.ndarray | None = None):
         self.ema_factor = ema_factor
         self.success_ema = 0.0
+        self.groups = None if groups is None else np.asarray(groups)
+        self.group_ema: dict[str, float] = {} if groups is None else {str(g): 0.0 for g in np.unique(groups)}
         self.drops_total = 0
         self.clear()
 
@@ -70,6 +77,10 @@ class EpisodeStats:
             self.successes_at_reset.extend(s.tolist())
             f = self.ema_factor
             self.success_ema = (1 - f) * self.success_ema + f * float(np.mean(s))
+            if self.groups is not None:
+                for g in np.unique(self.groups[done]):
+                    sg = info["final_successes"][done & (self.groups == g)]
+                    self.group_ema[str(g)] = (1 - f) * self.group_ema[str(g)] + f * float(np.mean(sg))
 
     @property
     def goals_ended(self) -> int:
@@ -103,6 +114,7 @@ class EpisodeStats:
             "cbf_eps_positive": self.eps_positive,
             "goal_success_rate": self.goal_success_rate,
         }
+        out.update({f"consecutive_successes_ema/{g}": v for g, v in self.group_ema.items()})
         out.update({k: v / steps for k, v in self.reward_sums.items()})
         return out
 
@@ -121,7 +133,7 @@ class TsiglVecEnv(VecEnv):
         self.max_episode_length = cfg.goal_steps * cfg.max_successes
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
         self.cfg = cfg.to_dict()
-        self.stats = EpisodeStats()
+        self.stats = EpisodeStats(groups=getattr(task, "env_object", None))
         self._obs = self._wrap(task.reset())
 
     def _wrap(self, obs: np.ndarray) -> TensorDict:
