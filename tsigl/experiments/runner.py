@@ -804,14 +804,22 @@ def _eval_settings(ev: dict[str, Any], cfg: ExperimentConfig) -> dict[str, Any]:
             "objects": list(paper.DEPLOY_OBJECTS), "envs": cfg.eval_envs or cfg.envs,
             "max_steps": cfg.eval_max_steps, "seed": cfg.eval_seed, "task_overrides": _task_overrides(cfg, objects=False),
             # only where it is not the default, so the files of mid-gain evaluations made before stay valid
-            **({"ftodg_action": ev["ftodg_action"]} if ev.get("ftodg_action") else {})}
+            **({} if (a := _other_ftodg_action(ev)) is None else {"ftodg_action": a})}
+
+
+def _other_ftodg_action(ev: dict[str, Any]) -> float | None:
+    """The fixed action of an "ftodg" evaluation where it is not the mid-gain baseline's; None for that."""
+    from tsigl.tasks.base import FTODG_BASELINE_ACTION
+
+    a = ev.get("ftodg_action", FTODG_BASELINE_ACTION)
+    return None if a == FTODG_BASELINE_ACTION else a
 
 
 def _eval_label(ev: dict[str, Any]) -> str:
     """"ftodg", "ftodg-kmax" or the trained run's key."""
     if ev["run"] is not None:
         return ev["run"].key
-    return "ftodg-kmax" if ev.get("ftodg_action") else "ftodg"
+    return "ftodg" if _other_ftodg_action(ev) is None else "ftodg-kmax"
 
 
 def _eval_cached(ev: dict[str, Any], cfg: ExperimentConfig) -> bool:
@@ -827,7 +835,8 @@ def _run_eval(ev: dict[str, Any], cfg: ExperimentConfig) -> bool:
     s = _eval_settings(ev, cfg)
     t0 = time.time()
     res = evaluate(s["run"], policy=ev["policy"], task=ev["task"], objects=tuple(s["objects"]), envs=s["envs"],
-                   seed=s["seed"], max_steps=s["max_steps"], ftodg_action=s.get("ftodg_action", 0.0),
+                   seed=s["seed"], max_steps=s["max_steps"],
+                   **({"ftodg_action": s["ftodg_action"]} if "ftodg_action" in s else {}),
                    **_task_overrides(cfg, objects=False))
     _write_json(ev["file"], {"settings": s, "result": res, "wall_s": time.time() - t0})
     return True
