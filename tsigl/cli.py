@@ -166,6 +166,8 @@ def eval_cmd(
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
                                    "tsigl.tasks.base.TaskConfig."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    progress: bool = typer.Option(True, help="Show a progress bar of the envs that reached their first reset "
+                                  "(stderr)."),
 ) -> None:
     """Mean consecutive successes at the first reset of each env, per object, drops and per-goal success rate."""
     from pathlib import Path
@@ -179,7 +181,7 @@ def eval_cmd(
     _positive("envs", envs)
     res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
                    max_steps=max_steps or None, ftodg_action=ftodg_action, checkpoint=checkpoint or None,
-                   stochastic=stochastic, method=method or None, **_task_settings(set_))
+                   stochastic=stochastic, method=method or None, progress=progress, **_task_settings(set_))
     _emit(res, as_json) if as_json else typer.echo(json.dumps(res, indent=2, default=str))
 
 

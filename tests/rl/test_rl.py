@@ -152,6 +152,39 @@ def test_evaluate_ftodg_baseline_and_errors():
         evaluate(None, "trained", "skill2-reposition", ftodg_action=1.0)
 
 
+def test_first_resets_counted_once_per_env_and_reported_to_the_bar():
+    from tsigl.rl.evaluate import _run_to_first_resets
+
+    class ScriptedEnv:  # dones and successes at reset scripted per step; env 0 resets twice
+        num_envs = 3
+        dones = [[1, 0, 0], [1, 1, 0], [0, 0, 0], [0, 0, 1], [1, 1, 1]]
+        succ = [[7], [2, 9], [], [4], [0, 0, 0]]
+
+        def __init__(self):
+            self.t = 0
+
+        def get_observations(self):
+            return torch.zeros(3, 1)
+
+        def step(self, a):
+            d, s = self.dones[self.t], self.succ[self.t]
+            self.t += 1
+            return torch.zeros(3, 1), None, torch.tensor(d), {"log": {"/successes_at_reset": torch.tensor(s)}}
+
+    env, told = ScriptedEnv(), []
+    first = _run_to_first_resets(env, lambda obs: torch.zeros(3, 1), limit=10, on_reset=told.append)
+    assert first.tolist() == [7, 9, 4] and told == [1, 1, 1] and env.t == 4  # stops once all have reset
+    env = ScriptedEnv()
+    assert _run_to_first_resets(env, lambda obs: torch.zeros(3, 1), limit=2).tolist() == [7, 9, -1]
+
+
+def test_evaluate_progress_bar_counts_every_env(capsys):
+    evaluate(None, "ftodg", "skill2-reposition", ("tuna_can", "spam_can"), envs=2, max_steps=2, threads=2,
+             progress=True)
+    err = capsys.readouterr().err
+    assert "4/4" in err and "eval spam_can" in err  # the capped, unfinished envs complete the bar
+
+
 def test_episode_stats_goal_success_rate_by_hand():
     from tsigl.rl.vecenv import EpisodeStats
 

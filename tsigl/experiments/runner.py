@@ -835,7 +835,7 @@ def _run_eval(ev: dict[str, Any], cfg: ExperimentConfig) -> bool:
     s = _eval_settings(ev, cfg)
     t0 = time.time()
     res = evaluate(s["run"], policy=ev["policy"], task=ev["task"], objects=tuple(s["objects"]), envs=s["envs"],
-                   seed=s["seed"], max_steps=s["max_steps"],
+                   seed=s["seed"], max_steps=s["max_steps"], progress=cfg.progress,
                    **({"ftodg_action": s["ftodg_action"]} if "ftodg_action" in s else {}),
                    **_task_overrides(cfg, objects=False))
     _write_json(ev["file"], {"settings": s, "result": res, "wall_s": time.time() - t0})

@@ -36,12 +36,13 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
              objects: str | tuple[str, ...] = "eval", envs: int = 96, seed: int = 1000,
              max_steps: int | None = None, ftodg_action: float = FTODG_BASELINE_ACTION,
              checkpoint: str | Path | None = None, stochastic: bool = False, method: str | None = None,
-             **task_overrides: Any) -> dict[str, Any]:
+             progress: bool = False, **task_overrides: Any) -> dict[str, Any]:
     """Per object: mean consecutive successes at the first reset of each env, drops, and the per-goal
     success rate over every goal that ended in the run. ``ftodg_action`` in [-1, 1] is the fixed action of
     the "ftodg" policy (0: mid-range gains, the paper's baseline; 1: K_max). ``method`` deploys the policy
     under another method's filter (e.g. a TSIGL policy with the friction rows of "tsigl-friction"); it
-    must act the same way as the run's method: gains for gains, joint targets for joint targets."""
+    must act the same way as the run's method: gains for gains, joint targets for joint targets.
+    ``progress`` shows a bar (stderr) of the envs that have reached their first reset, over all objects."""
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; valid policies: {', '.join(POLICIES)}")
     if not (isinstance(ftodg_action, (int, float)) and -1.0 <= ftodg_action <= 1.0):
@@ -81,9 +82,14 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
             raise FileNotFoundError(f"no model_*.pt checkpoint in {run_dir}")
         results["checkpoint"] = str(ck)
         results["stochastic"] = bool(stochastic)
+    objs = resolve_objects(objects)
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(objs) * envs, unit="env", dynamic_ncols=True, disable=not progress)
     # the caller's torch RNG is left as it was (building the policy draws from it too)
-    with torch.random.fork_rng():
-        for obj in resolve_objects(objects):
+    with torch.random.fork_rng(), bar:
+        for obj in objs:
+            bar.set_description(f"eval {obj}")
             tcfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), **task_overrides)
             env = TsiglVecEnv(make_task(task, config=tcfg))
             pol = None
@@ -98,9 +104,11 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
                 return pol(obs, stochastic_output=stochastic)
 
             torch.manual_seed(seed)  # the stochastic samples are seeded like the task
-            first = _run_to_first_resets(env, act, max_steps or tcfg.goal_steps * tcfg.max_successes + 10)
+            first = _run_to_first_resets(env, act, max_steps or tcfg.goal_steps * tcfg.max_successes + 10,
+                                         on_reset=bar.update)
             drops = env.stats.drops_total
             unfinished = first < 0
+            bar.update(int(unfinished.sum()))  # stopped by max_steps: these envs are done too
             first[unfinished] = env.task.tracker.successes[unfinished]
             results["objects"][obj] = {"mean_consecutive_successes": float(first.mean()),
                                        "std": float(first.std()), "drops": int(drops),
@@ -112,9 +120,10 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
     return results
 
 
-def _run_to_first_resets(env: TsiglVecEnv, act, limit: int) -> np.ndarray:
+def _run_to_first_resets(env: TsiglVecEnv, act, limit: int, on_reset=None) -> np.ndarray:
     """Step ``env`` with ``act(obs)`` until every env has reset once or ``limit`` steps; the successes at
-    each env's first reset (-1 where it has not reset)."""
+    each env's first reset (-1 where it has not reset). ``on_reset(n)`` is told how many envs reset for
+    the first time at each step where some did."""
     first = np.full(env.num_envs, -1.0)
     obs = env.get_observations()
     for _ in range(limit):
@@ -127,6 +136,8 @@ def _run_to_first_resets(env: TsiglVecEnv, act, limit: int) -> np.ndarray:
             at_reset = np.full(env.num_envs, -1.0)
             at_reset[done] = extras["log"]["/successes_at_reset"].numpy()
             first[new] = at_reset[new]
+            if on_reset is not None:
+                on_reset(int(new.sum()))
         if (first >= 0).all():
             break
     return first
