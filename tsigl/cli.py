@@ -160,7 +160,7 @@ def eval_cmd(
     ftodg_action: float = typer.Option(0.0, help="--policy ftodg: the fixed action in [-1, 1] (0: mid-range gains, "
                                        "the paper's baseline; 1: K_max)."),
     checkpoint: str = typer.Option("", help="--run: this model_N.pt instead of the newest."),
-    stochastic: bool = typer.Option(False, help="--run: sample actions from the policy's Gaussian, as in training."),
+    stochastic: bool = typer.Option(False, help="--run: sample actions from the policy's distribution, as in training."),
     method: str = typer.Option("", help="Deploy under this method's filter (default: the run's method, or tsigl), "
                                "e.g. tsigl-friction for a TSIGL policy with the friction rows."),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "

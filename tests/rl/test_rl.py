@@ -12,7 +12,7 @@ from gymnasium.utils.env_checker import check_env
 
 import tsigl.rl.gym_env  # noqa: F401  (registers the ids)
 from tsigl.rl.evaluate import evaluate
-from tsigl.rl.train import PPOConfig, train
+from tsigl.rl.train import PPOConfig, make_runner, ppo_from_dict, train
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.registry import make_task
 
@@ -215,7 +215,9 @@ def test_ppo_overrides_parse_validate_and_reach_the_runner(tmp_path):
              (["init_std=x"], "bad value 'x' for PPO setting init_std"), (["init_std=-1"], "init_std must be a finite"),
              (["gamma=1.5"], r"gamma must lie in \(0, 1\]"), (["num_mini_batches=0"], "integer >= 1"),
              (["schedule=cosine"], "schedule must be 'adaptive' or 'fixed'"),
-             (["init_std=1", "init_std=2"], "given twice")]
+             (["init_std=1", "init_std=2"], "given twice"),
+             (["distribution=cauchy"], "distribution must be one of 'gaussian', 'beta', got 'cauchy'"),
+             (["distribution=beta", "init_std=0.3"], "init_std applies to distribution 'gaussian' only")]
     for pairs, msg in cases:
         with pytest.raises(ValueError, match=msg):
             ppo_overrides(pairs)
@@ -232,6 +234,34 @@ def test_ppo_overrides_parse_validate_and_reach_the_runner(tmp_path):
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["ppo"]["init_std"] == 0.3 and cfg["rsl_rl"]["actor"]["distribution_cfg"]["init_std"] == 0.3
     assert cfg["rsl_rl"]["actor"]["hidden_dims"] == [32, 32]
+
+
+def test_beta_policy_trains_samples_inside_the_bounds_and_deploys(tmp_path):
+    from tsigl.rl.train import ppo_overrides
+
+    out = tmp_path / "beta"
+    ppo = ppo_overrides(["distribution=beta", "hidden_dims=32,32", "save_interval=1"])
+    train("skill2-reposition", envs=8, steps=32, seed=0, out=out, progress=False, threads=2, ppo=ppo)
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["ppo"]["distribution"] == "beta"
+    assert cfg["rsl_rl"]["actor"]["distribution_cfg"] == {"class_name": "BetaDistribution", "action_range": [-1.0, 1.0]}
+    env = TsiglVecEnv(make_task("skill2-reposition", n_envs=8, seed=0, threads=2))
+    runner = make_runner(env, ppo_from_dict(cfg["ppo"]))
+    runner.load(str(out / "model_1.pt"))
+    actor = runner.alg.get_policy()
+    obs = env.get_observations()
+    with torch.inference_mode():
+        a = torch.cat([actor(obs, stochastic_output=True) for _ in range(200)])
+        mean = actor(obs)
+    # Beta samples lie strictly inside [-1, 1], with noise left on both sides of the deterministic mean
+    assert a.min() > -1 and a.max() < 1 and a.std() > 0.1
+    assert (mean.abs() < 1).all() and torch.allclose(actor.output_mean[:8], mean, atol=1e-6)
+    # resuming under another distribution is refused; the trained policy deploys deterministically
+    with pytest.raises(ValueError, match="PPO settings differ in distribution$"):
+        train("skill2-reposition", envs=8, steps=48, seed=0, out=out, resume=True, progress=False, threads=2,
+              ppo=ppo_overrides(["hidden_dims=32,32", "save_interval=1"]))
+    res = evaluate(out, "trained", None, "tuna_can", envs=2, max_steps=3, threads=2)
+    assert res["checkpoint"].endswith("model_1.pt") and set(res["objects"]) == {"tuna_can"}
 
 
 def test_task_settings_from_the_cli_and_resume_refuses_a_changed_task(tmp_path):

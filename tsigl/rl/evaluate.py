@@ -11,7 +11,7 @@ by the goal's size as a fraction of the task's goal range (4 bins; reorient: the
 reposition: the largest |offset_k| / goal_pos_range_k).
 
 ``checkpoint`` picks one of the run's checkpoints instead of the newest. ``stochastic=True`` samples the
-trained policy's actions from its Gaussian, as training does (seeded by ``seed``): the gap between that
+trained policy's actions from its distribution, as training does (seeded by ``seed``): the gap between that
 and the deterministic figure is what the exploration noise costs the training-time success curve.
 """
 

@@ -42,6 +42,10 @@ from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method  # noq
 from tsigl.tasks.registry import REGISTRY, make_task, task_config  # noqa: E402
 
 
+#: the policy's action distributions (:attr:`PPOConfig.distribution`)
+DISTRIBUTIONS: tuple[str, ...] = ("gaussian", "beta")
+
+
 @dataclass(frozen=True)
 class PPOConfig:
     """PPO + GAE (rsl_rl), Isaac Lab Shadow Hand values (SPEC §5)."""
@@ -63,6 +67,13 @@ class PPOConfig:
     activation: str = "elu"
     obs_normalization: bool = True
     init_std: float = 1.0
+    """Initial std of the Gaussian, in action units (``distribution="gaussian"`` only)."""
+    distribution: str = "gaussian"
+    """The policy's action distribution. "gaussian" (the paper's and Isaac Lab's): its samples and its
+    mean may leave [-1, 1], where the task clips them, so a policy that pushes its mean past a bound
+    no longer explores there and PPO has no reason to shrink the std. "beta" (ours, not the paper's;
+    rsl_rl's BetaDistribution rescaled to [-1, 1]): every sample and the mean lie inside the bounds,
+    and a gain held at a bound still has noise on the inside."""
     save_interval: int = 50
     """Checkpoint every this many iterations."""
 
@@ -82,6 +93,11 @@ class PPOConfig:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and 0 < v <= 1):
                 raise ValueError(f"PPO {name} must lie in (0, 1], got {v!r}")
+        if self.distribution not in DISTRIBUTIONS:
+            raise ValueError(f"PPO distribution must be one of {', '.join(map(repr, DISTRIBUTIONS))}, "
+                             f"got {self.distribution!r}")
+        if self.distribution != "gaussian" and self.init_std != 1.0:
+            raise ValueError(f"PPO init_std applies to distribution 'gaussian' only, not {self.distribution!r}")
         if self.schedule not in ("adaptive", "fixed"):
             raise ValueError(f"PPO schedule must be 'adaptive' or 'fixed', got {self.schedule!r}")
         if not self.hidden_dims or not all(isinstance(h, int) and h >= 1 for h in self.hidden_dims):
@@ -102,9 +118,14 @@ class PPOConfig:
                 "entropy_coef": self.entropy_coef, "value_loss_coef": self.value_loss_coef, "gamma": self.gamma,
                 "lam": self.lam, "max_grad_norm": self.max_grad_norm, "use_clipped_value_loss": True,
             },
-            "actor": {**model, "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": self.init_std}},
+            "actor": {**model, "distribution_cfg": self._distribution_cfg()},
             "critic": dict(model),
         }
+
+    def _distribution_cfg(self) -> dict[str, Any]:
+        if self.distribution == "beta":
+            return {"class_name": "BetaDistribution", "action_range": [-1.0, 1.0]}
+        return {"class_name": "GaussianDistribution", "init_std": self.init_std}
 
 
 #: PPO settings a method implies, over the given PPOConfig. soft3 is "soft1 with a higher γ" (paper; the
