@@ -79,6 +79,7 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     assert r["iteration"] == 3
     lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
     assert [m["iteration"] for m in lines] == [0, 1, 2, 3]  # iteration 2 redone from model_1
+    assert [m.get("resumed", False) for m in lines] == [False, False, True, False]  # where the episodes restarted
     assert (out / "model_3.pt").exists()
     res = evaluate(out, "trained", None, "tuna_can", envs=4, max_steps=5, threads=2)
     obj = res["objects"]["tuna_can"]

@@ -312,7 +312,10 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
                  **{f"loss/{k}": float(v) for k, v in losses.items()},
                  "learning_rate": float(alg.learning_rate), "action_std": float(alg.get_policy().output_std.detach().mean()),
                  "collect_time": t1 - t0, "learn_time": t2 - t1,
-                 "steps_per_s": ppo.num_steps_per_env * envs / (t2 - t0)}
+                 "steps_per_s": ppo.num_steps_per_env * envs / (t2 - t0),
+                 # a resume restarts every episode, and for a while only the short ones (early failures)
+                 # end, so the success EMA dips after this row; the per-goal rate does not
+                 **({"resumed": True} if it == start_it and start_it > 0 else {})}
             m = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in m.items()}
             with metrics_path.open("a") as f:
                 f.write(json.dumps(m) + "\n")
