@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from tsigl.objects import resolve_objects
 from tsigl.rl.vecenv import TsiglVecEnv
@@ -83,8 +84,6 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         results["checkpoint"] = str(ck)
         results["stochastic"] = bool(stochastic)
     objs = resolve_objects(objects)
-    from tqdm import tqdm
-
     bar = tqdm(total=len(objs) * envs, unit="env", dynamic_ncols=True, disable=not progress)
     # the caller's torch RNG is left as it was (building the policy draws from it too)
     with torch.random.fork_rng(), bar:

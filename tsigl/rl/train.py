@@ -314,7 +314,7 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
                  "collect_time": t1 - t0, "learn_time": t2 - t1,
                  "steps_per_s": ppo.num_steps_per_env * envs / (t2 - t0),
                  # a resume restarts every episode, and for a while only the short ones (early failures)
-                 # end, so the success EMA dips after this row; the per-goal rate does not
+                 # end, so the success EMA dips after this row (the per-goal rate much less)
                  **({"resumed": True} if it == start_it and start_it > 0 else {})}
             m = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in m.items()}
             with metrics_path.open("a") as f:
