@@ -38,6 +38,9 @@ def main() -> None:
     if ck is None or not ck.exists():
         ap.error(f"no checkpoint {ck or 'model_*.pt in ' + str(run)}")
     c = json.loads((run / "config.json").read_text())
+    if c["ppo"].get("distribution", "gaussian") != "gaussian":
+        ap.error(f"{run} trained a {c['ppo']['distribution']} policy, whose mean lies inside [-1, 1] by "
+                 "construction; this diagnostic is for the Gaussian")
     env = TsiglVecEnv(make_task(c["task"], config=task_config(c["task"], method=c["method"], n_envs=32, seed=5)))
     pol = load_policy(run, env, checkpoint=ck)
     obs = env.get_observations()
