@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from tsigl.rl.train import latest_checkpoint, load_policy
+from tsigl.rl.train import latest_checkpoint, load_policy, ppo_from_dict
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.registry import make_task, task_config
 
@@ -38,8 +38,9 @@ def main() -> None:
     if ck is None or not ck.exists():
         ap.error(f"no checkpoint {ck or 'model_*.pt in ' + str(run)}")
     c = json.loads((run / "config.json").read_text())
-    if c["ppo"].get("distribution", "gaussian") != "gaussian":
-        ap.error(f"{run} trained a {c['ppo']['distribution']} policy, whose mean lies inside [-1, 1] by "
+    dist = ppo_from_dict(c["ppo"]).distribution  # runs older than the field have its default
+    if dist != "gaussian":
+        ap.error(f"{run} trained a {dist} policy, whose mean lies inside [-1, 1] by "
                  "construction; this diagnostic is for the Gaussian")
     env = TsiglVecEnv(make_task(c["task"], config=task_config(c["task"], method=c["method"], n_envs=32, seed=5)))
     pol = load_policy(run, env, checkpoint=ck)

@@ -96,7 +96,7 @@ class PPOConfig:
         if self.distribution not in DISTRIBUTIONS:
             raise ValueError(f"PPO distribution must be one of {', '.join(map(repr, DISTRIBUTIONS))}, "
                              f"got {self.distribution!r}")
-        if self.distribution != "gaussian" and self.init_std != 1.0:
+        if self.distribution != "gaussian" and self.init_std != PPOConfig.init_std:  # the field's default
             raise ValueError(f"PPO init_std applies to distribution 'gaussian' only, not {self.distribution!r}")
         if self.schedule not in ("adaptive", "fixed"):
             raise ValueError(f"PPO schedule must be 'adaptive' or 'fixed', got {self.schedule!r}")
