@@ -17,6 +17,8 @@ from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.registry import make_task
 
 SMALL = PPOConfig(hidden_dims=(32, 32), save_interval=2)
+#: goals that end within a tiny run's 64 steps, so that its episodes end too
+SHORT_GOALS = {"goal_time": 0.5, "hold_time": 0.1}
 
 
 @pytest.mark.parametrize("gid", ["tsigl/Skill2Reposition-v0", "tsigl/Skill3ReorientEasy-v0"])
@@ -59,7 +61,7 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     out = tmp_path / "run"
     # 4 iterations planned, interrupted after 3; checkpoint at iteration 1 (save_interval 2)
     r = train("skill2-reposition", envs=8, steps=64, seed=0, out=out, ppo=SMALL, progress=False,
-              max_iterations=3, threads=2)
+              max_iterations=3, threads=2, **SHORT_GOALS)
     assert r["iteration"] == 2
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["task_config"]["use_cbf"] is True and cfg["rsl_rl"]["num_steps_per_env"] == 16
@@ -75,12 +77,27 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     assert (out / "model_1.pt").exists() and not (out / "model_3.pt").exists()
     assert any((out / "tb").iterdir())
     r = train("skill2-reposition", envs=8, steps=64, seed=0, out=out, ppo=SMALL, progress=False, resume=True,
-              threads=2)
+              threads=2, **SHORT_GOALS)
     assert r["iteration"] == 3
     lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
     assert [m["iteration"] for m in lines] == [0, 1, 2, 3]  # iteration 2 redone from model_1
-    assert [m.get("resumed", False) for m in lines] == [False, False, True, False]  # where the episodes restarted
+    assert [m.get("resumed", False) for m in lines] == [False, False, True, False]
+    assert lines[2]["resumed_episodes"] == "restored"
     assert (out / "model_3.pt").exists()
+    # the checkpoint carried the episodes in progress and the random streams: the resumed run is the
+    # uninterrupted one, number for number (episodes ended within these 4 iterations)
+    whole = tmp_path / "whole"
+    train("skill2-reposition", envs=8, steps=64, seed=0, out=whole, ppo=SMALL, progress=False, threads=2,
+          **SHORT_GOALS)
+    ref = [json.loads(x) for x in (whole / "metrics.jsonl").read_text().splitlines()]
+    timing = {"collect_time", "learn_time", "steps_per_s", "resumed", "resumed_episodes"}
+    assert sum(m["episodes"] for m in ref) > 0
+    for a, b in zip(lines, ref, strict=True):
+        assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
+    for name in ("actor", "critic"):
+        sa = torch.load(out / "model_3.pt", weights_only=False)[f"{name}_state_dict"]
+        sb = torch.load(whole / "model_3.pt", weights_only=False)[f"{name}_state_dict"]
+        assert all(torch.equal(sa[k], sb[k]) for k in sb)
     res = evaluate(out, "trained", None, "tuna_can", envs=4, max_steps=5, threads=2)
     obj = res["objects"]["tuna_can"]
     assert res["method"] == "tsigl" and obj["mean_consecutive_successes"] >= 0 and obj["drops"] == 0
@@ -353,3 +370,36 @@ def test_episode_stats_split_goal_outcomes_by_goal_size():
     assert [b["goals"] for b in bins] == [1, 3, 0, 3]
     assert [b["rate"] for b in bins] == [1.0, pytest.approx(1 / 3), None, pytest.approx(1 / 3)]
     assert sum(b["goals"] for b in bins) == st.goals_ended
+
+
+def test_resume_from_a_checkpoint_without_a_fitting_env_state_restarts_the_episodes_and_says_why(capsys):
+    from pathlib import Path
+
+    from tsigl.rl.snapshot import env_state
+    from tsigl.rl.train import _restore_rollout_state
+
+    env = TsiglVecEnv(make_task("skill2-reposition", n_envs=4, threads=2, seed=0))
+    old = {"success_ema": 3.5, "drops_total": 7, "success_ema_by_object": {"cube": 2.0, "nope": 9.0}}
+    assert _restore_rollout_state(env, old, Path("model_49.pt")) == "restarted"
+    assert (env.stats.success_ema, env.stats.drops_total, env.stats.group_ema["cube"]) == (3.5, 7, 2.0)
+    assert "nope" not in env.stats.group_ema
+    assert "model_49.pt: every episode restarts, since it predates saving" in capsys.readouterr().err
+    # another task's state (a shorter hold), and this task's from code that has lost a piece of state
+    other = TsiglVecEnv(make_task("skill2-reposition", n_envs=4, threads=2, seed=0, hold_time=1.0))
+    misfit = {**old, "env_state": env_state(other), "torch_rng": torch.get_rng_state(), "numpy_rng": None}
+    assert _restore_rollout_state(env, misfit, Path("model_99.pt")) == "restarted"
+    assert "(TsiglVecEnv.task.config: the snapshot's TaskConfig differs" in capsys.readouterr().err
+    twin = TsiglVecEnv(make_task("skill2-reposition", n_envs=4, threads=1, seed=0))  # threads: speed only
+    twin.step(torch.ones(4, 9))
+    misfit["env_state"] = env_state(twin)
+    del misfit["env_state"]["task"][1]["x_d"]
+    assert _restore_rollout_state(env, misfit, Path("model_99.pt")) == "restarted"
+    assert "its env state does not fit this code (TsiglVecEnv.task.x_d is not in" in capsys.readouterr().err
+    assert env.task.episode_length.max() == 0  # nothing was written
+    rng = torch.get_rng_state()
+    torch.rand(3)
+    good = {**old, "env_state": env_state(twin), "torch_rng": rng, "numpy_rng": np.random.get_state()}
+    assert _restore_rollout_state(env, good, Path("model_149.pt")) == "restored"
+    assert torch.equal(torch.get_rng_state(), rng) and (env.task.episode_length == 1).all()
+    for e in (env, other, twin):
+        e.close()

@@ -14,7 +14,9 @@ env* (rounded up to whole rollouts of :attr:`PPOConfig.num_steps_per_env`); the 
 
 ``resume=True`` loads the newest checkpoint in ``out`` and continues from the next iteration, dropping
 the metric lines written after it (at most one save interval is lost). It keeps the run's PPO settings
-from its ``config.json``, so a method's PPO overrides stay in force.
+from its ``config.json``, so a method's PPO overrides stay in force. A checkpoint holds the env's whole
+state and the random streams (:mod:`tsigl.rl.snapshot`), so the resumed run is the uninterrupted one, bit
+for bit; from an older checkpoint every episode restarts (metrics mark ``"resumed_episodes"``).
 
 Methods (:data:`tsigl.tasks.base.METHODS`) set TaskConfig fields; the PPO settings a method implies are in
 :data:`METHOD_PPO`, applied over the given :class:`PPOConfig` and recorded (resolved) in ``config.json``.
@@ -37,7 +39,8 @@ import torch
 # The simulator owns the cores during rollouts; torch threads spinning beside it slow both.
 torch.set_num_threads(1)
 
-from tsigl.rl.vecenv import TsiglVecEnv  # noqa: E402  (after the thread setting above)
+from tsigl.rl.snapshot import env_state, load_env_state  # noqa: E402  (after the thread setting above)
+from tsigl.rl.vecenv import TsiglVecEnv  # noqa: E402
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method  # noqa: E402
 from tsigl.tasks.registry import REGISTRY, make_task, task_config  # noqa: E402
 
@@ -270,14 +273,11 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
     start_it = 0
     metrics_path = out / "metrics.jsonl"
     ck = latest_checkpoint(out) if resume else None
+    episodes = None
     if ck is not None:
-        infos = runner.load(str(ck))
+        infos = runner.load(str(ck)) or {}
         start_it = runner.current_learning_iteration + 1
-        if infos:
-            env.stats.success_ema = infos.get("success_ema", 0.0)
-            env.stats.drops_total = infos.get("drops_total", 0)
-            env.stats.group_ema.update({g: v for g, v in infos.get("success_ema_by_object", {}).items()
-                                        if g in env.stats.group_ema})
+        episodes = _restore_rollout_state(env, infos, ck)
         if metrics_path.exists():  # drop lines of iterations after the checkpoint
             lines = [ln for ln in metrics_path.read_text().splitlines()
                      if ln.strip() and json.loads(ln)["iteration"] < start_it]
@@ -313,9 +313,10 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
                  "learning_rate": float(alg.learning_rate), "action_std": float(alg.get_policy().output_std.detach().mean()),
                  "collect_time": t1 - t0, "learn_time": t2 - t1,
                  "steps_per_s": ppo.num_steps_per_env * envs / (t2 - t0),
-                 # a resume restarts every episode, and for a while only the short ones (early failures)
-                 # end, so the success EMA dips after this row (the per-goal rate much less)
-                 **({"resumed": True} if it == start_it and start_it > 0 else {})}
+                 # "restored": the run goes on exactly as if uninterrupted. "restarted" (a checkpoint without
+                 # the env's state): every episode restarted, and for a while only the short ones (early
+                 # failures) end, so the success EMA dips after this row (the per-goal rate much less)
+                 **({"resumed": True, "resumed_episodes": episodes} if it == start_it and start_it > 0 else {})}
             m = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in m.items()}
             with metrics_path.open("a") as f:
                 f.write(json.dumps(m) + "\n")
@@ -352,9 +353,36 @@ def _save(runner, env: TsiglVecEnv, out: Path, it: int) -> None:
     path = out / f"model_{it}.pt"
     tmp = out / f".model_{it}.pt.tmp"
     runner.current_learning_iteration = it
-    runner.save(str(tmp), infos={"success_ema": env.stats.success_ema, "drops_total": env.stats.drops_total,
-                                 "success_ema_by_object": dict(env.stats.group_ema)})
+    runner.save(str(tmp), infos={
+        "success_ema": env.stats.success_ema, "drops_total": env.stats.drops_total,
+        "success_ema_by_object": dict(env.stats.group_ema),
+        # the episodes in progress and the random streams: a resume goes on from here bit for bit
+        "env_state": env_state(env), "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state()})
     tmp.replace(path)
+
+
+def _restore_rollout_state(env: TsiglVecEnv, infos: dict[str, Any], ck: Path) -> str:
+    """Put the env and the random streams back as the checkpoint ``ck`` saved them; ``"restored"``, or
+    ``"restarted"`` (printed, with why) where the checkpoint has no env state that fits this code, and
+    only the counters carry over while every episode starts afresh."""
+    import sys
+
+    why = "it predates saving the env's state"
+    if "env_state" in infos:
+        try:
+            load_env_state(env, infos["env_state"])
+        except ValueError as e:
+            why = f"its env state does not fit this code ({e})"
+        else:
+            torch.set_rng_state(infos["torch_rng"])
+            np.random.set_state(infos["numpy_rng"])
+            return "restored"
+    env.stats.success_ema = infos.get("success_ema", 0.0)
+    env.stats.drops_total = infos.get("drops_total", 0)
+    env.stats.group_ema.update({g: v for g, v in infos.get("success_ema_by_object", {}).items()
+                                if g in env.stats.group_ema})
+    print(f"resuming from {ck.name}: every episode restarts, since {why}", file=sys.stderr)
+    return "restarted"
 
 
 def load_policy(run_dir: str | Path, env: TsiglVecEnv, checkpoint: str | Path | None = None):

@@ -15,6 +15,7 @@ import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -269,6 +270,55 @@ class BatchSim:
             g.batch.forward(local)
             self._pull(g)
         self.ctrl[idx] = 0.0
+
+    #: the model fields that :meth:`randomize` and :meth:`set_spring_reference` write per env: what a
+    #: snapshot carries besides the simulations' state rows
+    PER_ENV_MODEL_FIELDS: tuple[str, ...] = ("dof_frictionloss", "dof_damping", "jnt_stiffness", "geom_friction",
+                                             "body_mass", "body_inertia", "qpos_spring")
+
+    def state_dict(self) -> dict[str, Any]:
+        """Copies of everything that changes while the envs run: each simulation's mjSTATE_INTEGRATION row
+        (the solver's warm start included), the per-env model fields (:attr:`PER_ENV_MODEL_FIELDS`), the
+        held controls and the randomization stream. :meth:`load_state_dict` of it continues bit for bit."""
+        return {
+            "rows": [g.batch.state.copy() for g in self._groups],
+            "models": {f: np.stack([getattr(m, f).copy() for m in self.models]) for f in self.PER_ENV_MODEL_FIELDS},
+            "ctrl": self.ctrl.copy(),
+            "rng": copy.deepcopy(self.rng.bit_generator.state),
+        }
+
+    def check_state_dict(self, state: dict[str, Any]) -> None:
+        """Raise ValueError, naming the first mismatch, unless ``state`` is a :meth:`state_dict` of these envs."""
+        if not isinstance(state, dict) or set(state) != {"rows", "models", "ctrl", "rng"}:
+            raise ValueError("not a BatchSim state: it needs exactly the keys rows, models, ctrl, rng")
+        rows = state["rows"]
+        if len(rows) != len(self._groups) or any(np.shape(r) != g.batch.state.shape for r, g in zip(rows, self._groups)):
+            raise ValueError(f"the state's simulation rows {[np.shape(r) for r in rows]} do not fit these envs' "
+                             f"{[g.batch.state.shape for g in self._groups]}")
+        if set(state["models"]) != set(self.PER_ENV_MODEL_FIELDS):
+            raise ValueError(f"the state's model fields {sorted(state['models'])} are not "
+                             f"{sorted(self.PER_ENV_MODEL_FIELDS)}")
+        for f, v in state["models"].items():
+            if np.shape(v) != (self.n,) + getattr(self.models[0], f).shape:
+                raise ValueError(f"the state's model field {f} has shape {np.shape(v)}, these envs need "
+                                 f"{(self.n,) + getattr(self.models[0], f).shape}")
+        if np.shape(state["ctrl"]) != self.ctrl.shape:
+            raise ValueError(f"the state's ctrl has shape {np.shape(state['ctrl'])}, not {self.ctrl.shape}")
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Put every env back in a :meth:`state_dict`'s state, with the kinematics the readouts use."""
+        self.check_state_dict(state)
+        for f, v in state["models"].items():
+            for m, row in zip(self.models, v):
+                getattr(m, f)[...] = row
+        self._sync_models()
+        for g, rows in zip(self._groups, state["rows"]):
+            g.batch.state[...] = rows
+            # the stages a step ends with (mjSTAGE_VEL), from which a persistent batch's next step goes on
+            g.batch.forward(stage=_STAGE_VEL)
+            self._pull(g)
+        self.ctrl[...] = state["ctrl"]
+        self.rng.bit_generator.state = copy.deepcopy(state["rng"])
 
     def get_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Copies of qpos (N, nq) and qvel (N, nv)."""

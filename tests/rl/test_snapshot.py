@@ -1,0 +1,83 @@
+"""Env snapshots (tsigl.rl.snapshot): a restored env steps exactly as the original; misfits are refused
+before anything is written."""
+
+import threading
+
+import numpy as np
+import pytest
+import torch
+
+from tsigl.rl.snapshot import env_state, load_env_state
+from tsigl.rl.vecenv import TsiglVecEnv
+from tsigl.tasks.registry import make_task
+
+
+def _env(task="skill2-reposition", method="tsigl", n=6, seed=3):
+    # short goals, so that episodes end and reset within the steps below
+    return TsiglVecEnv(make_task(task, method=method, n_envs=n, threads=2, seed=seed, goal_time=0.3, hold_time=0.1))
+
+
+def _actions(env, steps, seed=0):
+    rng = np.random.default_rng(seed)
+    return [torch.as_tensor(rng.uniform(-1, 1, (env.num_envs, env.num_actions)), dtype=torch.float32)
+            for _ in range(steps)]
+
+
+@pytest.mark.parametrize("task,method", [("skill2-reposition", "tsigl"), ("skill3-reorient", "e2e")])
+def test_a_restored_env_steps_exactly_as_the_original(task, method):
+    a = _env(task, method)
+    acts = _actions(a, 50)
+    for x in acts[:25]:
+        a.step(x)
+    state = env_state(a)
+    ours = [a.step(x) for x in acts[25:]]
+    b = _env(task, method)
+    load_env_state(b, state)
+    theirs = [b.step(x) for x in acts[25:]]
+    fresh = _env(task, method)  # the same env not restored: what a test without the snapshot would see
+    other = [fresh.step(x) for x in acts[25:]]
+    assert sum(int(o[2].sum()) for o in ours) > 0  # episodes ended (and reset) in the compared steps
+    for o, t in zip(ours, theirs):
+        assert torch.equal(o[0]["policy"], t[0]["policy"]) and torch.equal(o[1], t[1]) and torch.equal(o[2], t[2])
+    assert not all(torch.equal(o[0]["policy"], f[0]["policy"]) for o, f in zip(ours, other))
+    assert a.stats.success_ema == b.stats.success_ema and a.stats.drops_total == b.stats.drops_total
+    # the randomized physics came back with the state
+    pa, pb = a.task.sim.physics_params(), b.task.sim.physics_params()
+    assert all(np.array_equal(pa[k], pb[k]) for k in pa)
+    for e in (a, b, fresh):
+        e.close()
+
+
+def test_a_snapshot_that_does_not_fit_is_refused_and_writes_nothing():
+    a, small = _env(n=6), _env(n=4, seed=5)
+    for x in _actions(a, 5):
+        a.step(x)
+    before = env_state(small)
+    with pytest.raises(ValueError, match=r"task\.config: the snapshot.s TaskConfig differs"):
+        load_env_state(small, env_state(a))
+    after = env_state(small)
+    assert np.array_equal(before["_obs"][1]["policy"], after["_obs"][1]["policy"])
+    assert np.array_equal(before["task"][1]["x_d"][1], after["task"][1]["x_d"][1])
+    # code that gained or lost a piece of state since the snapshot
+    state = env_state(a)
+    del state["task"][1]["x_d"]
+    with pytest.raises(ValueError, match=r"TsiglVecEnv\.task\.x_d is not in the snapshot"):
+        load_env_state(a, state)
+    state = env_state(a)
+    state["task"][1]["gone"] = ("value", 1)
+    with pytest.raises(ValueError, match="holds gone, which this env does not"):
+        load_env_state(a, state)
+    with pytest.raises(ValueError, match="an env state is a dict"):
+        load_env_state(a, [1, 2])
+    a.close()
+    small.close()
+
+
+def test_state_of_an_unknown_kind_is_an_error_not_dropped():
+    env = _env(n=2)
+    env.task.lock = threading.Lock()
+    with pytest.raises(TypeError, match=r"cannot snapshot TsiglVecEnv\.task\.lock"):
+        env_state(env)
+    with pytest.raises(TypeError, match="needs an env of tsigl's"):
+        env_state(object())
+    env.close()
