@@ -6,6 +6,7 @@ deep inside; :func:`main` turns them into one line on stderr and exit code 2, wi
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
@@ -21,6 +22,17 @@ app.add_typer(bench_app, name="bench")
 
 class UserError(Exception):
     """An error caused by the user's input; printed as one line."""
+
+
+@contextlib.contextmanager
+def _interruptible():
+    """A Ctrl-C or SIGTERM in training (which checkpoints first and says where) ends the command with one
+    line and exit code 130, as a shell does, instead of click's bare "Aborted!"."""
+    try:
+        yield
+    except KeyboardInterrupt as e:
+        typer.echo(f"interrupted{': ' + str(e) if str(e) else ''}", err=True)
+        raise typer.Exit(130) from None
 
 
 def _emit(result: dict, as_json: bool) -> None:
@@ -144,8 +156,9 @@ def train_cmd(
 
     _positive("envs", envs), _positive("steps", steps)
     ppo_cfg = ppo_overrides(ppo, method) if ppo else None
-    res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume, ppo=ppo_cfg,
-                **_task_settings(set_))
+    with _interruptible():
+        res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume, ppo=ppo_cfg,
+                    **_task_settings(set_))
     typer.echo(json.dumps(res, default=str))
 
 
@@ -249,7 +262,8 @@ def experiment_cmd(
         p = runner.plan(cfg)
         typer.echo(runner.describe(p, runner.estimate(p, runner.calibrate(p, typer.echo) if calibrate else None)))
         return
-    res = runner.run_experiment(cfg, argv=["tsigl", *sys.argv[1:]], log=typer.echo)
+    with _interruptible():
+        res = runner.run_experiment(cfg, argv=["tsigl", *sys.argv[1:]], log=typer.echo)
     typer.echo(json.dumps({"out": str(cfg.out_dir), "trained": res["trained"], "skipped": res["skipped"],
                            "wall_s": res["wall_s"]}))
 

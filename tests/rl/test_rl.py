@@ -403,3 +403,55 @@ def test_resume_from_a_checkpoint_without_a_fitting_env_state_restarts_the_episo
     assert torch.equal(torch.get_rng_state(), rng) and (env.task.episode_length == 1).all()
     for e in (env, other, twin):
         e.close()
+
+
+def test_a_sigterm_checkpoints_the_current_iteration_and_the_resume_goes_on_from_it(tmp_path, monkeypatch):
+    import os
+    import signal
+
+    import tsigl.rl.train as T
+
+    out = tmp_path / "run"
+    real = T.collect_rollout
+    calls = []
+
+    def collect(alg, env, obs, steps):  # the signal arrives in the middle of the third rollout
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return real(alg, env, obs, steps)
+
+    monkeypatch.setattr(T, "collect_rollout", collect)
+    ppo = PPOConfig(hidden_dims=(32, 32), save_interval=50)
+    with pytest.raises(T.TrainingInterrupted, match=r"SIGTERM: stopped .* after iteration 3/5, checkpointed as model_2"):
+        train("skill2-reposition", envs=8, steps=80, seed=0, out=out, ppo=ppo, progress=False, threads=2)
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is gone again
+    assert [p.name for p in sorted(out.glob("model_*.pt"))] == ["model_2.pt"]  # the iteration the signal hit
+    monkeypatch.setattr(T, "collect_rollout", real)
+    r = train("skill2-reposition", envs=8, steps=80, seed=0, out=out, ppo=ppo, progress=False, threads=2,
+              resume=True)
+    lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert r["iteration"] == 4 and [m["iteration"] for m in lines] == [0, 1, 2, 3, 4]
+    assert lines[3]["resumed_episodes"] == "restored"
+
+
+def test_the_train_command_stops_on_sigterm_with_a_checkpoint_and_exit_code_130(tmp_path):
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "tsigl.cli", "train", "--envs", "4", "--steps", "100000", "--out", str(out),
+           "--ppo", "hidden_dims=16", "--set", "threads=1"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "MUJOCO_GL": "egl"})
+    metrics = out / "metrics.jsonl"
+    deadline = time.time() + 300
+    while not (metrics.exists() and metrics.read_text().strip()) and p.poll() is None and time.time() < deadline:
+        time.sleep(0.2)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err
+    assert "interrupted: SIGTERM: stopped" in err and "Traceback" not in err
+    done = len(metrics.read_text().splitlines())
+    assert [c.name for c in out.glob("model_*.pt")] == [f"model_{done - 1}.pt"]

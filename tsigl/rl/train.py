@@ -24,10 +24,14 @@ Methods (:data:`tsigl.tasks.base.METHODS`) set TaskConfig fields; the PPO settin
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
 import re
+import signal
+import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,9 +179,6 @@ def latest_checkpoint(out: str | Path) -> Path | None:
 
 
 def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
-    import contextlib
-    import sys
-
     from rsl_rl.runners import OnPolicyRunner
 
     # rsl_rl prints the model architecture to stdout; keep stdout for our results (``tsigl eval --json``)
@@ -228,12 +229,43 @@ def check_same_task(old_config: dict[str, Any], tcfg: TaskConfig, what: str) -> 
                          f"(--set KEY=VALUE) or start a new run")
 
 
+class TrainingInterrupted(KeyboardInterrupt):
+    """Raised by :func:`train` on a SIGTERM or a Ctrl-C, once the last finished iteration is checkpointed."""
+
+
+@contextlib.contextmanager
+def _stop_requests():
+    """While training: a SIGTERM or a first Ctrl-C asks to stop at the end of the current iteration (the
+    yielded list then names the signal); a second Ctrl-C interrupts at once. Outside the main thread,
+    where Python cannot take signals, nothing changes."""
+    requested: list[str] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield requested
+        return
+
+    def handler(signum, frame):
+        if requested and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        requested.append(signal.Signals(signum).name)
+        print(f"{requested[0]}: stopping at the end of this iteration, once it is checkpointed "
+              "(Ctrl-C again stops at once, losing the iterations since the last checkpoint)", file=sys.stderr)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield requested
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96, steps: int = 8000,
           seed: int = 0, out: str | Path = "runs/skill2", resume: bool = False, ppo: PPOConfig | None = None,
           progress: bool = True, max_iterations: int | None = None, **task_overrides: Any) -> dict[str, Any]:
     """Train ``method`` on ``task`` and return the last iteration's metrics (plus ``out``, ``iterations``).
 
     ``max_iterations`` stops early after that many iterations in this call (for tests of resume).
+    A SIGTERM or Ctrl-C ends the current iteration, checkpoints it and raises :class:`TrainingInterrupted`,
+    so that ``resume=True`` loses nothing.
     """
     # validate the method and the task before anything is written
     tcfg = task_config(task, method=method, n_envs=envs, seed=seed, **task_overrides)
@@ -298,7 +330,12 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
     obs = env.get_observations()
     alg.train_mode()
     last: dict[str, Any] = {}
-    try:
+    with contextlib.ExitStack() as stack:
+        stop = stack.enter_context(_stop_requests())
+        stack.callback(writer.close)
+        if bar is not None:
+            stack.callback(bar.close)
+        stack.callback(env.close)
         for it in range(start_it, end_it):
             t0 = time.time()
             env.stats.clear()
@@ -323,17 +360,15 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
             for k, v in m.items():
                 if isinstance(v, (int, float)) and k != "iteration":
                     writer.add_scalar(k, v, it)
-            if (it + 1) % ppo.save_interval == 0 or it == iterations - 1:
+            if (it + 1) % ppo.save_interval == 0 or it == iterations - 1 or stop:
                 _save(runner, env, out, it)
             if bar is not None:
                 bar.update(ppo.num_steps_per_env * envs)
                 bar.set_postfix(succ_ema=f"{env.stats.success_ema:.2f}", drops=env.stats.drops_total)
             last = m
-    finally:
-        writer.close()
-        if bar is not None:
-            bar.close()
-        env.close()
+            if stop:  # even after the last iteration: the caller (an experiment's next run) must stop too
+                raise TrainingInterrupted(f"{stop[0]}: stopped {out} after iteration {it + 1}/{iterations}, "
+                                          f"checkpointed as model_{it}.pt; resume to go on from there")
     return {**last, "out": str(out), "iterations": iterations}
 
 
@@ -365,8 +400,6 @@ def _restore_rollout_state(env: TsiglVecEnv, infos: dict[str, Any], ck: Path) ->
     """Put the env and the random streams back as the checkpoint ``ck`` saved them; ``"restored"``, or
     ``"restarted"`` (printed, with why) where the checkpoint has no env state that fits this code, and
     only the counters carry over while every episode starts afresh."""
-    import sys
-
     why = "it predates saving the env's state"
     if "env_state" in infos:
         try:
