@@ -141,3 +141,34 @@ def test_bad_input_is_rejected(scene):
         sim.set_state([5], sim.qpos[:1])
     with pytest.raises(ValueError, match="latency"):
         DelayLine(2, 1, max_latency=1).set_latency(2)
+
+
+def test_state_dict_round_trip_continues_bit_for_bit_and_refuses_other_envs(scene):
+    def sim_at(seed):
+        sim = BatchSim(scene, SimConfig(n_envs=3, threads=2, seed=seed, joint_stiffness=0.05))
+        sim.set_state(np.arange(3), sim.qpos.copy(), randomize=True)
+        return sim
+
+    a = sim_at(7)
+    ctrl = np.random.default_rng(1).uniform(-0.2, 0.2, (3, a.nu))
+    a.step(20, ctrl=ctrl)
+    state = a.state_dict()
+    a.step(30, ctrl=-ctrl)
+    b = sim_at(8)  # other randomized physics and another random stream, until loaded
+    b.load_state_dict(state)
+    b.step(30, ctrl=-ctrl)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    np.testing.assert_array_equal(a.qvel, b.qvel)
+    assert all(np.array_equal(v, b.physics_params()[k]) for k, v in a.physics_params().items())
+    assert a.rng.uniform() == b.rng.uniform()
+    c = sim_at(8)  # the same positions and velocities under its own randomized physics: another motion
+    c.set_state(np.arange(3), state["rows"][0][:, 1:1 + c.nq], state["rows"][0][:, 1 + c.nq:1 + c.nq + c.nv])
+    c.step(30, ctrl=-ctrl)
+    assert not np.allclose(a.qpos, c.qpos)
+    small = BatchSim(scene, SimConfig(n_envs=2, threads=2))
+    with pytest.raises(ValueError, match="simulation rows"):
+        small.load_state_dict(state)
+    with pytest.raises(ValueError, match="keys rows, models, ctrl, rng"):
+        small.load_state_dict({"rows": []})
+    for s in (a, b, c, small):
+        s.close()
