@@ -377,8 +377,17 @@ def test_hand_state_validation():
 
 
 def test_config_validation():
-    with pytest.raises(ValueError, match="th, ff, mf, rf, lf"):
+    # another hand's names are labels like the Shadow Hand's; its R_VF fingers must then be named too
+    with pytest.raises(ValueError, match=r"\['mf'\] are not in fingers .*vf_frame_fingers=\('ff', 'index', 'th'\)"):
         FTODGConfig(fingers=("th", "ff", "index"))
+    own = FTODGConfig(fingers=("thumb", "index", "middle"), vf_frame_fingers=("index", "middle", "thumb"))
+    assert own.frame_idx == (1, 2, 0) == FTODGConfig().frame_idx
+    with pytest.raises(ValueError, match="repeated finger names"):
+        FTODGConfig(fingers=("a", "b", "a"), vf_frame_fingers=("a", "b", "a"))
+    with pytest.raises(ValueError, match="non-empty strings"):
+        FTODGConfig(fingers=("a", "b", 3))
+    with pytest.raises(ValueError, match="a sequence of finger names, got the string"):
+        FTODGConfig(fingers="thf")
     with pytest.raises(ValueError, match="at least 3"):
         FTODGConfig(fingers=("th", "ff"))
     with pytest.raises(ValueError, match="f_d"):

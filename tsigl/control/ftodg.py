@@ -1,8 +1,8 @@
 r"""FTODG: fingers-thumb opposability-based dynamic grasping (paper §3.1), as pure batched numpy.
 
 Every function works on a batch of ``N`` environments with ``F`` fingers in contact. Per-finger joint
-arrays are zero-padded to ``n`` columns (the largest finger has 5 joints), so one array holds all
-fingers:
+arrays are zero-padded to ``n`` columns (the finger with the most joints; 5 on the Shadow Hand), so one
+array holds all fingers:
 
 - ``tips``  (N, F, 3)    fingertip positions :math:`X_i`, world frame, m;
 - ``J``     (N, F, 3, n) translational Jacobian of tip ``i`` w.r.t. finger ``i``'s own joints (m/rad),
@@ -52,7 +52,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tsigl.hand.constants import FINGERS, check_fingers
+from tsigl.hand.constants import FINGERS  # noqa: F401  (re-exported: the Shadow Hand's names, tsigl's defaults)
 
 #: Distances (m) below which a fingertip geometry is degenerate (coincident or collinear tips).
 TINY_LENGTH: float = 1e-9
@@ -549,13 +549,27 @@ def _per_finger(name: str, value: float | tuple[float, ...], F: int) -> tuple[fl
     return vals
 
 
+def _finger_names(names, what: str) -> tuple[str, ...]:
+    """``names`` as a tuple of distinct non-empty strings, else a one-line ValueError naming ``what``."""
+    if isinstance(names, str):
+        raise ValueError(f"{what} must be a sequence of finger names, got the string {names!r}")
+    names = tuple(names)
+    if not all(isinstance(n, str) and n for n in names):
+        raise ValueError(f"{what} must be non-empty strings, got {names}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"repeated finger names in {what} {names}")
+    return names
+
+
 @dataclass(frozen=True)
 class FTODGConfig:
     """Configuration of the FTODG controller (paper §3.1). Make variants with ``dataclasses.replace``."""
 
     fingers: tuple[str, ...] = ("th", "ff", "mf")
-    """Fingers in contact, the set I (≥ 3 of th, ff, mf, rf, lf), in the order of the finger axis of
-    every array. Skills 1-2 use (th, ff, mf); skill 3 uses (th, ff, mf, rf)."""
+    """Fingers in contact, the set I (≥ 3 distinct names), in the order of the finger axis of every
+    array. The names are labels only: tsigl's tasks use the Shadow Hand's (th, ff, mf, rf, lf; skills
+    1-2 (th, ff, mf), skill 3 (th, ff, mf, rf)); another hand may name its fingers as it likes, and then
+    names its :attr:`vf_frame_fingers` too."""
     f_d: float | tuple[float, ...] = 200.0
     """Stable-grasp stiffness f_d,i, N/m (scalar or one per finger), > 0. Also the weights of X_VF.
     Our choice (unpublished): 200 N/m held a 4.6 N, 0.67 s pulse in all six directions and 6.5-8.3 N
@@ -577,7 +591,7 @@ class FTODGConfig:
     (0, 0, 1) for the gymnasium-robotics hand."""
 
     def __post_init__(self) -> None:
-        fingers = check_fingers(self.fingers)
+        fingers = _finger_names(self.fingers, "fingers")
         if len(fingers) < 3:
             raise ValueError(f"FTODG needs at least 3 fingers in contact, got {fingers}")
         object.__setattr__(self, "fingers", fingers)
@@ -588,13 +602,13 @@ class FTODGConfig:
         damping = _per_finger("damping", self.damping, F)
         if min(damping) < 0.0:
             raise ValueError(f"damping must be >= 0 N·m·s/rad, got {self.damping}")
-        frame = tuple(self.vf_frame_fingers)
-        check_fingers(frame)
+        frame = _finger_names(self.vf_frame_fingers, "vf_frame_fingers")
         if len(frame) != 3:
             raise ValueError(f"vf_frame_fingers must name 3 distinct fingers, got {frame}")
         missing = [f for f in frame if f not in fingers]
         if missing:
-            raise ValueError(f"vf_frame_fingers {missing} are not in fingers {fingers}")
+            raise ValueError(f"vf_frame_fingers {missing} are not in fingers {fingers}; name the three fingers "
+                             f"whose tips define R_VF (x1, x2, x3), e.g. vf_frame_fingers={fingers[1:3] + fingers[:1]}")
         object.__setattr__(self, "vf_frame_fingers", frame)
         pn = tuple(float(v) for v in self.palm_normal)
         if len(pn) != 3 or not np.all(np.isfinite(pn)) or np.linalg.norm(pn) == 0.0:
