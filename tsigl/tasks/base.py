@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from tsigl.control.cbf import CBFConfig, CBFFilter, grasp_force_rows, split_reorient_gains
+from tsigl.control.cbf import DEFAULT_K_MAX, CBFConfig, CBFFilter, grasp_force_rows, split_reorient_gains
 from tsigl.control.ftodg import FTODGConfig, ftodg_terms
 from tsigl.hand import constants as C
 from tsigl.rotations import axis_angle_to_mat
@@ -284,7 +284,7 @@ class TaskConfig:
     def k_upper(self) -> float:
         if self.k_max is not None:
             return float(self.k_max)
-        return {"grasp": 0.0, "reposition": 2000.0, "reorient": 10.0}[self.skill]
+        return 0.0 if self.skill == "grasp" else DEFAULT_K_MAX[self.skill]
 
     @property
     def ftodg(self) -> FTODGConfig:
