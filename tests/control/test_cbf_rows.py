@@ -166,6 +166,9 @@ def test_filter_keeps_forces_in_band_with_huge_gains(skill, method):
     np.testing.assert_allclose(res.h_min_after, p - f_min, atol=1e-8)
     np.testing.assert_allclose(res.h_max_after, f_max - p, atol=1e-8)
     assert np.all(res.h_min_after >= -1e-7) and np.all(res.h_max_after >= -1e-7)
+    # the predicted forces, as the result gives them: the independent projection, before and after
+    np.testing.assert_allclose(res.force_after, p, atol=1e-8)
+    np.testing.assert_allclose(res.force_before, projected_forces(st, terms, skill, k_rl), atol=1e-6)
 
 
 @pytest.mark.parametrize("skill", ["reposition", "reorient"])

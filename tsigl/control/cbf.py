@@ -328,6 +328,16 @@ class CBFResult:
     friction_before: np.ndarray | None = None  #: (N, F) min over pyramid faces of w·F(K_RL), N; None if off
     friction_after: np.ndarray | None = None  #: (N, F) the same at K (≥ −ε when the QP is solved)
 
+    @property
+    def force_before(self) -> np.ndarray:
+        """(N, F) predicted grip force of each finger at K_RL, p_i = a_i·k_RL,i + b_i, N."""
+        return np.einsum("nfg,nfg->nf", self.a, self.K - self.K_CBF) + self.b
+
+    @property
+    def force_after(self) -> np.ndarray:
+        """(N, F) predicted grip force of each finger at the filtered K, N (in the band up to ε)."""
+        return np.einsum("nfg,nfg->nf", self.a, self.K) + self.b
+
 
 Solver = Callable[..., tuple[np.ndarray, np.ndarray]]
 
