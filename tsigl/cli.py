@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import sys
+from typing import Any
 
 import typer
 
@@ -35,9 +37,26 @@ def _interruptible():
         raise typer.Exit(130) from None
 
 
+def _finite(x: Any) -> Any:
+    """``x`` with every NaN or infinite float replaced by None (recursively through dicts, lists, tuples)."""
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    return x
+
+
+def _dumps(result: Any, **kw: Any) -> str:
+    """Strict JSON for stdout: NaN (a rate with no goals ended, say) becomes null, which jq and every other
+    JSON parser read; Python's default would print the non-standard token NaN."""
+    return json.dumps(_finite(json.loads(json.dumps(result, default=str))), allow_nan=False, **kw)
+
+
 def _emit(result: dict, as_json: bool) -> None:
     if as_json:
-        typer.echo(json.dumps(result))
+        typer.echo(_dumps(result))
     else:
         for k, v in result.items():
             typer.echo(f"{k:>28}: {v}")
@@ -89,9 +108,9 @@ def bench_cbf(
 
     res = cbf.run(seed=seed)
     if as_json:
-        typer.echo(json.dumps(res))
+        typer.echo(_dumps(res))
     else:
-        typer.echo(json.dumps(res, indent=2))
+        typer.echo(_dumps(res, indent=2))
 
 
 @app.command("grasp-test")
@@ -116,7 +135,7 @@ def grasp_test(
     if len(res) == 1:
         res = next(iter(res.values())) | {"object": next(iter(res))}
     if as_json:
-        typer.echo(json.dumps(res))
+        typer.echo(_dumps(res))
     else:
         for name, v in (res.items() if "object" not in res else [(res["object"], res)]):
             typer.echo(f"{name}: max_force_n={v['max_force_n']} return_error_mm={v['return_error_mm']} "
@@ -159,7 +178,7 @@ def train_cmd(
     with _interruptible():
         res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume, ppo=ppo_cfg,
                     **_task_settings(set_))
-    typer.echo(json.dumps(res, default=str))
+    typer.echo(_dumps(res))
 
 
 @app.command("eval")
@@ -195,7 +214,7 @@ def eval_cmd(
     res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
                    max_steps=max_steps or None, ftodg_action=ftodg_action, checkpoint=checkpoint or None,
                    stochastic=stochastic, method=method or None, progress=progress, **_task_settings(set_))
-    _emit(res, as_json) if as_json else typer.echo(json.dumps(res, indent=2, default=str))
+    _emit(res, as_json) if as_json else typer.echo(_dumps(res, indent=2))
 
 
 @app.command("render")
@@ -217,7 +236,7 @@ def render_cmd(
 
     res = render(out, run=run or None, policy=policy or None, task=task or None, object_name=object_name,
                  seconds=seconds, fps=fps, width=width, height=height, forces=forces, seed=seed)
-    typer.echo(json.dumps(res))
+    typer.echo(_dumps(res))
 
 
 @app.command("experiment")
@@ -264,7 +283,7 @@ def experiment_cmd(
         return
     with _interruptible():
         res = runner.run_experiment(cfg, argv=["tsigl", *sys.argv[1:]], log=typer.echo)
-    typer.echo(json.dumps({"out": str(cfg.out_dir), "trained": res["trained"], "skipped": res["skipped"],
+    typer.echo(_dumps({"out": str(cfg.out_dir), "trained": res["trained"], "skipped": res["skipped"],
                            "wall_s": res["wall_s"]}))
 
 
@@ -276,7 +295,7 @@ def report_cmd(
     """Write report/index.html and report/README.md: every experiment's tables and figures beside the paper's."""
     from tsigl.viz.report import build_report
 
-    typer.echo(json.dumps(build_report(results, out)))
+    typer.echo(_dumps(build_report(results, out)))
 
 
 @app.command("demo")
