@@ -51,7 +51,7 @@ def _finite(x: Any) -> Any:
 def _dumps(result: Any, **kw: Any) -> str:
     """Strict JSON for stdout: NaN (a rate with no goals ended, say) becomes null, which jq and every other
     JSON parser read; Python's default would print the non-standard token NaN."""
-    return json.dumps(_finite(json.loads(json.dumps(result, default=str))), allow_nan=False, **kw)
+    return json.dumps(_finite(result), default=str, allow_nan=False, **kw)
 
 
 def _emit(result: dict, as_json: bool) -> None:
