@@ -433,3 +433,26 @@ def test_function_shape_errors():
         fg.ftodg_torques(st, FTODGConfig(), P=np.ones((3, 3, 3)))
     with pytest.raises(ValueError, match="together"):
         fg.ftodg_apply(st, fg.ftodg_terms(st, FTODGConfig(), R_d=np.eye(3)), O_n=np.ones((3, 3, 3)))
+
+
+def test_reposition_does_not_need_the_vf_frame():
+    """Collinear frame tips leave R_VF undefined: reposition still gives eq. (3) torques, reorient raises."""
+    rng = np.random.default_rng(7)
+    fingers = ("th", "ff", "mf")
+    st = random_state(4, fingers, rng)
+    # th, ff and mf on one line through the grasp: the frame's r_z = (x2 - x1) × r_x is zero
+    line = np.array([0.01, 0.02, -0.005])
+    tips = st.tips[:, :1] + np.array([0.0, 1.0, 2.5])[None, :, None] * line
+    st = dataclasses.replace(st, tips=tips)
+    cfg = FTODGConfig(fingers=fingers, f_d=(200.0, 150.0, 150.0))
+    P = rng.uniform(0, 300, size=(4, 3, 3))
+    x_d = tips.mean(axis=1) + 0.01
+    res = fg.ftodg_torques(st, cfg, P=P, x_d=x_d)
+    assert res.R_vf is None and res.omega is None
+    C = cfg.damping_array[:, None] * np.ones(5)
+    us = fg.u_stable(st.J, tips, st.qd, cfg.f_d_array, C, st.joint_mask)
+    up = fg.u_pos(st.J, P, fg.position_error(x_d, res.x_vf))
+    np.testing.assert_allclose(res.u, us + up, atol=1e-13)
+    assert np.abs(up).max() > 1e-3  # the reposition term is really there
+    with pytest.raises(ValueError, match="collinear"):
+        fg.ftodg_torques(st, cfg, P=P, x_d=x_d, R_d=np.eye(3))

@@ -653,11 +653,13 @@ class FTODGTerms:
     """
 
     x_vf: np.ndarray  #: (N, 3) X_VF, m
-    R_vf: np.ndarray  #: (N, 3, 3) R_VF = [r_x r_y r_z]
     l_n: np.ndarray  #: (N, F, 3) unit normal moment arms (X_VF − X_i)/‖·‖, eq. (8)
     f_stable: np.ndarray  #: (N, F, 3) equilibrium tip forces f_d,i (X_VF − X_i), N
     u_stable: np.ndarray  #: (N, F, n) eq. (2), N·m
     e_pos: np.ndarray | None = None  #: (N, 3) eq. (4), m; None without x_d
+    #: (N, 3, 3) R_VF = [r_x r_y r_z]; None without R_d. Only reorientation needs the frame, and
+    #: reposition must keep working when the frame tips happen to line up (R_VF is undefined there).
+    R_vf: np.ndarray | None = None
     omega: np.ndarray | None = None  #: (N, 3) eq. (7); None without R_d
     omega_n: np.ndarray | None = None  #: (N, 3) normal part of omega
     omega_t: np.ndarray | None = None  #: (N, 3) tangential part of omega
@@ -681,7 +683,7 @@ class FTODGResult:
         return self.terms.x_vf
 
     @property
-    def R_vf(self) -> np.ndarray:
+    def R_vf(self) -> np.ndarray | None:
         return self.terms.R_vf
 
     @property
@@ -712,11 +714,11 @@ class FTODGResult:
 def ftodg_terms(
     state: HandState, cfg: FTODGConfig, x_d: np.ndarray | None = None, R_d: np.ndarray | None = None
 ) -> FTODGTerms:
-    """The gain-free part of FTODG: X_VF, R_VF, l_n, u_stable, and the errors for the given goals.
+    """The gain-free part of FTODG: X_VF, l_n, u_stable, and the errors for the given goals.
 
     x_d (3,) or (N, 3) m goal position (gives e_pos); R_d (3, 3) or (N, 3, 3) goal orientation (gives
-    omega, its split and l_t). Sensing follows ``cfg``; a sensing flag without the matching field in
-    ``state`` raises ValueError.
+    R_VF, omega, its split and l_t; collinear frame tips then raise ValueError). Sensing follows
+    ``cfg``; a sensing flag without the matching field in ``state`` raises ValueError.
     """
     if state.num_fingers != cfg.num_fingers:
         raise ValueError(f"state has {state.num_fingers} fingers but cfg.fingers = {cfg.fingers}")
@@ -727,8 +729,6 @@ def ftodg_terms(
     f_stable = w[:, None] * d
     C = cfg.damping_array[:, None] * state.joint_mask  # (F, n), 0 on padding
     u_st = np.einsum("nfkj,nfk->nfj", state.J, f_stable) - C * state.qd
-    i1, i2, i3 = cfg.frame_idx
-    R_vf = _vf_orientation(tips[:, i1], tips[:, i2], tips[:, i3], cfg.palm_normal_array)
     l_n = _unit_arms(d)
     e_pos = None
     if x_d is not None:
@@ -739,7 +739,9 @@ def ftodg_terms(
             x_obj = state.obj_pos
         e_pos = position_error(x_d, x_vf, x_obj)
     if R_d is None:
-        return FTODGTerms(x_vf, R_vf, l_n, f_stable, u_st, e_pos)
+        return FTODGTerms(x_vf, l_n, f_stable, u_st, e_pos)
+    i1, i2, i3 = cfg.frame_idx
+    R_vf = _vf_orientation(tips[:, i1], tips[:, i2], tips[:, i3], cfg.palm_normal_array)
     R_obj = None
     if cfg.sense_object_orientation:
         if state.obj_rot is None:
@@ -749,7 +751,7 @@ def ftodg_terms(
     r_z = R_vf[:, :, 2]
     omega_n, omega_t, e_n, e_t = _split(omega, r_z)
     l_t = _tangent_arms(l_n, r_z, omega_t)
-    return FTODGTerms(x_vf, R_vf, l_n, f_stable, u_st, e_pos, omega, omega_n, omega_t, e_n, e_t, l_t)
+    return FTODGTerms(x_vf, l_n, f_stable, u_st, e_pos, R_vf, omega, omega_n, omega_t, e_n, e_t, l_t)
 
 
 def ftodg_apply(
