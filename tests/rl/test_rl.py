@@ -460,3 +460,14 @@ def test_the_train_command_stops_on_sigterm_with_a_checkpoint_and_exit_code_130(
     assert "interrupted: SIGTERM: stopped" in err and "Traceback" not in err
     done = len(metrics.read_text().splitlines())
     assert [c.name for c in out.glob("model_*.pt")] == [f"model_{done - 1}.pt"]
+
+
+def test_ppo_losses_keep_the_5x_convention_for_either_rsl_rl_major_version():
+    from tsigl.rl.train import _ppo_losses
+
+    # 5.x: the losses alone, entropy as the mean entropy
+    assert _ppo_losses({"value": 2.0, "surrogate": -0.1, "entropy": 12.5}) == {
+        "value": 2.0, "surrogate": -0.1, "entropy": 12.5}
+    # 6.x: (losses, stats), entropy as the loss -entropy
+    six = ({"value": 2.0, "surrogate": -0.1, "entropy": -12.5}, {"Optimizer/learning_rate": 1e-3})
+    assert _ppo_losses(six) == {"value": 2.0, "surrogate": -0.1, "entropy": 12.5}

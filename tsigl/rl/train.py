@@ -341,7 +341,7 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
             env.stats.clear()
             obs = collect_rollout(alg, env, obs, ppo.num_steps_per_env)
             t1 = time.time()
-            losses = alg.update()
+            losses = _ppo_losses(alg.update())
             t2 = time.time()
             runner.current_learning_iteration = it
             m = {"iteration": it, "env_steps": (it + 1) * ppo.num_steps_per_env * envs,
@@ -370,6 +370,22 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
                 raise TrainingInterrupted(f"{stop[0]}: stopped {out} after iteration {it + 1}/{iterations}, "
                                           f"checkpointed as model_{it}.pt; resume to go on from there")
     return {**last, "out": str(out), "iterations": iterations}
+
+
+def _ppo_losses(update_result: Any) -> dict[str, float]:
+    """The mean losses of one PPO update, in rsl-rl 5.x's convention whichever major version runs.
+
+    rsl-rl 6 returns ``(losses, stats)`` and reports the entropy term as the loss ``-entropy``; 5.x
+    returns the losses alone with ``entropy`` the mean entropy. Training is otherwise the same (the
+    metrics.jsonl of one seed matched to the last digit under 5.5.2 and 6.1.0), so ``loss/entropy``
+    stays the mean entropy and runs of either version compare.
+    """
+    if isinstance(update_result, tuple):
+        losses = {k: float(v) for k, v in update_result[0].items()}
+        if "entropy" in losses:
+            losses["entropy"] = -losses["entropy"]
+        return losses
+    return {k: float(v) for k, v in update_result.items()}
 
 
 def collect_rollout(alg, env: TsiglVecEnv, obs, steps: int):
