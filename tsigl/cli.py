@@ -7,13 +7,13 @@ deep inside; :func:`main` turns them into one line on stderr and exit code 2, wi
 from __future__ import annotations
 
 import contextlib
-import json
-import math
 import os
 import sys
 from typing import Any
 
 import typer
+
+from tsigl import jsonio
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -37,21 +37,9 @@ def _interruptible():
         raise typer.Exit(130) from None
 
 
-def _finite(x: Any) -> Any:
-    """``x`` with every NaN or infinite float replaced by None (recursively through dicts, lists, tuples)."""
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_finite(v) for v in x]
-    return x
-
-
 def _dumps(result: Any, **kw: Any) -> str:
-    """Strict JSON for stdout: NaN (a rate with no goals ended, say) becomes null, which jq and every other
-    JSON parser read; Python's default would print the non-standard token NaN."""
-    return json.dumps(_finite(result), default=str, allow_nan=False, **kw)
+    """Strict JSON for stdout (:func:`tsigl.jsonio.dumps`): NaN (a rate with no goals ended, say) becomes null."""
+    return jsonio.dumps(result, **kw)
 
 
 def _emit(result: dict, as_json: bool) -> None:

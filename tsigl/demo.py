@@ -10,11 +10,12 @@ The budget is far below the paper's (~40k steps); the table says what this short
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import typer
+
+from tsigl import jsonio
 
 DEMO_STEPS = 1200  # control steps per env (60 s of simulated time per env at 20 Hz)
 DEMO_ENVS = 96
@@ -57,6 +58,6 @@ def run_demo(out: str = "runs/demo", steps: int = DEMO_STEPS, envs: int = DEMO_E
     typer.echo("      (paper, after ~40k steps: FTODG 20.3/18.0/18.1/14.3, TSIGL 48.3/41.5/43.4/36.5)")
     summary = {"skill1": {"max_force_n": ramp["max_force_n"], "return_error_mm": pulse["return_error_mm"]},
                "train": res, "eval": table, "wall_s": round(time.time() - t0, 1)}
-    (Path(out) / "demo_summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    (Path(out) / "demo_summary.json").write_text(jsonio.dumps(summary, indent=2))
     typer.echo(f"\ndone in {summary['wall_s']:.0f} s; summary in {out}/demo_summary.json")
     return summary

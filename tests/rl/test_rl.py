@@ -11,6 +11,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 
 import tsigl.rl.gym_env  # noqa: F401  (registers the ids)
+from tsigl import jsonio
 from tsigl.rl.evaluate import evaluate
 from tsigl.rl.train import PPOConfig, make_runner, ppo_from_dict, train
 from tsigl.rl.vecenv import TsiglVecEnv
@@ -105,11 +106,8 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     r = subprocess.run([sys.executable, "-m", "tsigl.cli", "eval", "--run", str(out), "--objects", "tuna_can",
                         "--envs", "2", "--max-steps", "2", "--json"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    def no_constants(token):
-        raise AssertionError(f"--json printed the non-standard token {token}")
-
     # strict JSON: 2 control steps end no goal, so the per-goal rate is undefined and printed as null
-    printed = json.loads(r.stdout, parse_constant=no_constants)["objects"]["tuna_can"]
+    printed = jsonio.loads_strict(r.stdout)["objects"]["tuna_can"]
     assert printed["drops"] == 0 and printed["goals_ended"] == 0 and printed["goal_success_rate"] is None
 
 

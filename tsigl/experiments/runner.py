@@ -56,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from tsigl import jsonio
 from tsigl.experiments import paper
 from tsigl.rotations import axis_angle_to_mat
 
@@ -600,13 +601,14 @@ def describe(p: Plan, est: dict[str, Any]) -> str:
 
 # ---- helpers -------------------------------------------------------------------------------------
 def _jsonable(x: Any) -> Any:
-    return json.loads(json.dumps(x, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o)))
+    """Plain JSON values (numpy arrays as lists), non-finite numbers as None: what a results file holds."""
+    return jsonio.finite(json.loads(json.dumps(x, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))))
 
 
 def _write_json(path: Path, obj: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(_jsonable(obj), indent=2))
+    tmp.write_text(jsonio.dumps(_jsonable(obj), indent=2))
     tmp.replace(path)
 
 

@@ -43,7 +43,8 @@ import torch
 # The simulator owns the cores during rollouts; torch threads spinning beside it slow both.
 torch.set_num_threads(1)
 
-from tsigl.rl.snapshot import env_state, load_env_state  # noqa: E402  (after the thread setting above)
+from tsigl import jsonio  # noqa: E402  (after the thread setting above)
+from tsigl.rl.snapshot import env_state, load_env_state  # noqa: E402
 from tsigl.rl.vecenv import TsiglVecEnv  # noqa: E402
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method  # noqa: E402
 from tsigl.tasks.registry import REGISTRY, make_task, task_config  # noqa: E402
@@ -354,9 +355,9 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
                  # the env's state): every episode restarted, and for a while only the short ones (early
                  # failures) end, so the success EMA dips after this row (the per-goal rate much less)
                  **({"resumed": True, "resumed_episodes": episodes} if it == start_it and start_it > 0 else {})}
-            m = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in m.items()}
+            m = jsonio.finite(m)
             with metrics_path.open("a") as f:
-                f.write(json.dumps(m) + "\n")
+                f.write(jsonio.dumps(m) + "\n")
             for k, v in m.items():
                 if isinstance(v, (int, float)) and k != "iteration":
                     writer.add_scalar(k, v, it)
