@@ -72,7 +72,22 @@ def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
     assert {p.name: p.stat().st_mtime_ns for p in run_dir.iterdir() if p.is_file()} == before
     assert len(json.loads((out / "meta.json").read_text())["sessions"]) == 2
 
+    # a later call for another method: its table still shows the TSIGL run finished before, and says so;
+    # a run folder of another budget is named in the notes, not mixed in
+    train("skill2-reposition", "soft2", envs=8, steps=16, seed=1, out=out / "runs" / "soft2-s1", ppo=TINY_PPO,
+          progress=False, threads=2, objects=("cube",))
+    res3 = run_experiment(_tiny(out, methods=("soft1",)), log=logs.append)
+    assert res3["trained"] == ["soft1-s1"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert list(summary["results"]) == ["tsigl", "soft1"]
+    assert summary["results"]["tsigl"]["final_ema_per_seed"] == [rows[-1]["consecutive_successes_ema"]]
+    table = (out / "table.md").read_text()
+    assert sum(ln.startswith("| TSIGL") or ln.startswith("| Soft 1") for ln in table.splitlines()) == 2
+    assert "finished by earlier calls in this folder (meta.json lists their commands): tsigl-s1." in table
+    assert "Not in this table: soft2-s1 (unfinished: 1/2 iterations)." in table
+    assert (out / "data" / "runs" / "tsigl-s1.csv").exists() and (out / "data" / "runs" / "soft1-s1.csv").exists()
     # the report reads this folder: our number, the paper's and the command end up side by side
+    meta = json.loads((out / "meta.json").read_text())
     rep = build_report(tmp_path, tmp_path / "report")
     assert rep["experiments"] == ["ablation-skill2"]
     md = (tmp_path / "report" / "README.md").read_text()

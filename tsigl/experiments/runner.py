@@ -408,6 +408,40 @@ def _check_run_dir(job: RunJob, cfg: ExperimentConfig) -> None:
                          f"--steps {job.steps} plans; pass the steps it was trained with or another --out")
 
 
+def _earlier_finished_runs(p: Plan) -> tuple[list[RunJob], list[str]]:
+    """Finished runs in ``p.out/runs`` of the experiment's other methods or seeds, and why others are left out.
+
+    A comparison is often trained piecewise (``--methods e2e --seeds 1`` one day, ``--seeds 1,2`` the next);
+    its table should show every run that the folder holds at the plan's budget, not just the ones named in
+    the latest call. Runs under other settings (envs, task settings, steps) are named in the notes instead.
+    """
+    cfg, exp = p.config, p.config.experiment
+    planned = {j.key for j in p.runs}
+    found, skipped = [], []
+    root = p.out / "runs"
+    names = sorted(d.name for d in root.iterdir() if d.is_dir()) if root.is_dir() else []
+    for m in exp.methods:
+        seeds = sorted(int(n[len(m) + 2:]) for n in names if n.startswith(f"{m}-s") and n[len(m) + 2:].isdigit())
+        for seed in seeds:
+            job = RunJob(f"{m}-s{seed}", exp.task, m, seed, cfg.steps or exp.default_steps, cfg.envs, _ppo_for(cfg, m),
+                         root / f"{m}-s{seed}")
+            if job.key in planned:
+                continue
+            if not job.final_checkpoint.exists():
+                if (job.dir / "config.json").exists():
+                    skipped.append(f"{job.key} (unfinished: {_existing_iterations(job.dir)}/{job.iterations} iterations)")
+                continue
+            try:
+                _check_run_dir(job, cfg)
+            except ValueError as e:
+                skipped.append(f"{job.key} ({e})")
+                continue
+            if not (job.dir / "run_summary.json").exists():
+                _write_json(job.dir / "run_summary.json", {**_run_summary(job), "finished": True})
+            found.append(job)
+    return found, skipped
+
+
 def _reused_job(skill: str, path: str, k: int, cfg: ExperimentConfig) -> RunJob:
     from tsigl.rl.train import latest_checkpoint, ppo_from_dict
 
@@ -1076,7 +1110,10 @@ def _summarize_training(p: Plan) -> dict[str, Any]:
     from tsigl.viz.plots import plot_training_comparison
 
     cfg, exp = p.config, p.config.experiment
-    curves = _curves(p.runs, p.out / "data")
+    earlier, left_out = _earlier_finished_runs(p)
+    order = {m: i for i, m in enumerate(exp.methods)}
+    jobs = sorted(p.runs + earlier, key=lambda j: (order.get(j.method, len(order)), j.seed))
+    curves = _curves(jobs, p.out / "data")
     marks = {}
     for m in curves:
         succ, _ = paper.training_numbers(cfg.name, m)
@@ -1092,13 +1129,19 @@ def _summarize_training(p: Plan) -> dict[str, Any]:
                                                f"{drop.value:g} drops]" if succ and drop else "")
     plot_training_comparison(curves, p.out / "learning_curves.png", labels=labels, title=f"{exp.title} ({exp.task})",
                              envs=cfg.envs, paper_marks=marks)
-    table, head, results = _training_table(cfg.name, p.runs, f"{exp.title}: {exp.task}")
+    table, head, results = _training_table(cfg.name, jobs, f"{exp.title}: {exp.task}")
+    notes = _budget_notes(jobs, {exp.task: exp.default_steps})
+    if earlier:
+        notes.append(f"Also in this table, finished by earlier calls in this folder (meta.json lists their commands): "
+                     f"{', '.join(j.key for j in earlier)}.")
+    if left_out:
+        notes.append(f"Not in this table: {'; '.join(left_out)}.")
     return {"tables": [table], "headline": head, "results": results,
             "figures": [{"file": "learning_curves.png",
                          "caption": f"Success EMA and cumulative drops vs steps, mean over seeds with a min-max band "
                                     f"(paper {exp.paper_figure}); stars: the paper's values."}],
-            "data": ["data/curves.csv"] + [f"data/runs/{j.key}.csv" for j in p.runs],
-            "notes": _budget_notes(p.runs, {exp.task: exp.default_steps}),
+            "data": ["data/curves.csv"] + [f"data/runs/{j.key}.csv" for j in jobs],
+            "notes": notes,
             "paper": {m: [dataclasses.asdict(x) for x in paper.training_numbers(cfg.name, m) if x] for m in curves}}
 
 
