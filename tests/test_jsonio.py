@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from tsigl import jsonio
-from tsigl.cli import _dumps
 from tsigl.experiments.runner import _write_json
 
 RES = {"rate": float("nan"), "inf": math.inf, "neg": -np.inf, "x": np.float64(0.25), "n": 3,
@@ -19,8 +18,8 @@ STRICT = {"rate": None, "inf": None, "neg": None, "x": 0.25, "n": 3, "nested": [
 def test_cli_json_turns_non_finite_numbers_into_null_and_keeps_the_rest():
     with pytest.raises(ValueError, match="NaN"):  # what Python's default would print, and strict parsers refuse
         jsonio.loads_strict(json.dumps(RES))
-    assert jsonio.loads_strict(_dumps(RES)) == STRICT
-    assert _dumps({"a": 1}, indent=2) == '{\n  "a": 1\n}'
+    assert jsonio.loads_strict(jsonio.dumps(RES)) == STRICT
+    assert jsonio.dumps({"a": 1}, indent=2) == '{\n  "a": 1\n}'
 
 
 def test_results_files_are_strict_json_and_read_back_as_nan_where_numbers_are_expected(tmp_path):

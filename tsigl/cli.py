@@ -9,7 +9,6 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-from typing import Any
 
 import typer
 
@@ -37,14 +36,9 @@ def _interruptible():
         raise typer.Exit(130) from None
 
 
-def _dumps(result: Any, **kw: Any) -> str:
-    """Strict JSON for stdout (:func:`tsigl.jsonio.dumps`): NaN (a rate with no goals ended, say) becomes null."""
-    return jsonio.dumps(result, **kw)
-
-
 def _emit(result: dict, as_json: bool) -> None:
     if as_json:
-        typer.echo(_dumps(result))
+        typer.echo(jsonio.dumps(result))
     else:
         for k, v in result.items():
             typer.echo(f"{k:>28}: {v}")
@@ -96,9 +90,9 @@ def bench_cbf(
 
     res = cbf.run(seed=seed)
     if as_json:
-        typer.echo(_dumps(res))
+        typer.echo(jsonio.dumps(res))
     else:
-        typer.echo(_dumps(res, indent=2))
+        typer.echo(jsonio.dumps(res, indent=2))
 
 
 @app.command("grasp-test")
@@ -123,7 +117,7 @@ def grasp_test(
     if len(res) == 1:
         res = next(iter(res.values())) | {"object": next(iter(res))}
     if as_json:
-        typer.echo(_dumps(res))
+        typer.echo(jsonio.dumps(res))
     else:
         for name, v in (res.items() if "object" not in res else [(res["object"], res)]):
             typer.echo(f"{name}: max_force_n={v['max_force_n']} return_error_mm={v['return_error_mm']} "
@@ -166,7 +160,7 @@ def train_cmd(
     with _interruptible():
         res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume, ppo=ppo_cfg,
                     **_task_settings(set_))
-    typer.echo(_dumps(res))
+    typer.echo(jsonio.dumps(res))
 
 
 @app.command("eval")
@@ -202,7 +196,7 @@ def eval_cmd(
     res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
                    max_steps=max_steps or None, ftodg_action=ftodg_action, checkpoint=checkpoint or None,
                    stochastic=stochastic, method=method or None, progress=progress, **_task_settings(set_))
-    _emit(res, as_json) if as_json else typer.echo(_dumps(res, indent=2))
+    _emit(res, as_json) if as_json else typer.echo(jsonio.dumps(res, indent=2))
 
 
 @app.command("render")
@@ -224,7 +218,7 @@ def render_cmd(
 
     res = render(out, run=run or None, policy=policy or None, task=task or None, object_name=object_name,
                  seconds=seconds, fps=fps, width=width, height=height, forces=forces, seed=seed)
-    typer.echo(_dumps(res))
+    typer.echo(jsonio.dumps(res))
 
 
 @app.command("experiment")
@@ -271,7 +265,7 @@ def experiment_cmd(
         return
     with _interruptible():
         res = runner.run_experiment(cfg, argv=["tsigl", *sys.argv[1:]], log=typer.echo)
-    typer.echo(_dumps({"out": str(cfg.out_dir), "trained": res["trained"], "skipped": res["skipped"],
+    typer.echo(jsonio.dumps({"out": str(cfg.out_dir), "trained": res["trained"], "skipped": res["skipped"],
                            "wall_s": res["wall_s"]}))
 
 
@@ -283,7 +277,7 @@ def report_cmd(
     """Write report/index.html and report/README.md: every experiment's tables and figures beside the paper's."""
     from tsigl.viz.report import build_report
 
-    typer.echo(_dumps(build_report(results, out)))
+    typer.echo(jsonio.dumps(build_report(results, out)))
 
 
 @app.command("demo")

@@ -408,6 +408,13 @@ def _check_run_dir(job: RunJob, cfg: ExperimentConfig) -> None:
                          f"--steps {job.steps} plans; pass the steps it was trained with or another --out")
 
 
+def _training_job(cfg: ExperimentConfig, method: str, seed: int) -> RunJob:
+    """The run of ``method`` and ``seed`` in a method comparison, at the plan's budget, in ``out/runs``."""
+    exp = cfg.experiment
+    return RunJob(f"{method}-s{seed}", exp.task, method, seed, cfg.steps or exp.default_steps, cfg.envs,
+                  _ppo_for(cfg, method), cfg.out_dir / "runs" / f"{method}-s{seed}")
+
+
 def _earlier_finished_runs(p: Plan) -> tuple[list[RunJob], list[str]]:
     """Finished runs in ``p.out/runs`` of the experiment's other methods or seeds, and why others are left out.
 
@@ -423,8 +430,7 @@ def _earlier_finished_runs(p: Plan) -> tuple[list[RunJob], list[str]]:
     for m in exp.methods:
         seeds = sorted(int(n[len(m) + 2:]) for n in names if n.startswith(f"{m}-s") and n[len(m) + 2:].isdigit())
         for seed in seeds:
-            job = RunJob(f"{m}-s{seed}", exp.task, m, seed, cfg.steps or exp.default_steps, cfg.envs, _ppo_for(cfg, m),
-                         root / f"{m}-s{seed}")
+            job = _training_job(cfg, m, seed)
             if job.key in planned:
                 continue
             if not job.final_checkpoint.exists():
@@ -436,8 +442,7 @@ def _earlier_finished_runs(p: Plan) -> tuple[list[RunJob], list[str]]:
             except ValueError as e:
                 skipped.append(f"{job.key} ({e})")
                 continue
-            if not (job.dir / "run_summary.json").exists():
-                _write_json(job.dir / "run_summary.json", {**_run_summary(job), "finished": True})
+            _ensure_run_summary(job)
             found.append(job)
     return found, skipped
 
@@ -479,8 +484,7 @@ def plan(cfg: ExperimentConfig) -> Plan:
     if exp.kind == "training":
         for m in methods:
             for s in cfg.seeds:
-                p.runs.append(RunJob(f"{m}-s{s}", exp.task, m, s, cfg.steps or exp.default_steps, cfg.envs,
-                                     _ppo_for(cfg, m), out / "runs" / f"{m}-s{s}"))
+                p.runs.append(_training_job(cfg, m, s))
     else:
         skills = ("skill2", "skill3") if exp.kind == "deploy" else ("skill3",)
         by_skill: dict[str, list[RunJob]] = {}
@@ -642,7 +646,7 @@ def _jsonable(x: Any) -> Any:
 def _write_json(path: Path, obj: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(jsonio.dumps(_jsonable(obj), indent=2))
+    tmp.write_text(json.dumps(_jsonable(obj), indent=2, allow_nan=False))  # _jsonable made it finite
     tmp.replace(path)
 
 
@@ -722,14 +726,20 @@ def _run_summary(job: RunJob) -> dict[str, Any]:
             "dir": str(job.dir)}
 
 
+def _ensure_run_summary(job: RunJob) -> None:
+    """Write a finished run's run_summary.json if an earlier call did not (a run trained outside the experiment)."""
+    if not (job.dir / "run_summary.json").exists():
+        _write_json(job.dir / "run_summary.json", {**_run_summary(job), "finished": True})
+
+
 def _train_job(job: RunJob, cfg: ExperimentConfig, log: Log) -> bool:
     """Train (or resume) ``job`` unless finished. Returns whether training ran."""
     from tsigl.rl.train import train
 
     summary_path = job.dir / "run_summary.json"
     if job.reused or job.final_checkpoint.exists():
-        if not job.reused and not summary_path.exists():
-            _write_json(summary_path, {**_run_summary(job), "finished": True})
+        if not job.reused:
+            _ensure_run_summary(job)
         return False
     done = _existing_iterations(job.dir)
     log(f"{'resuming' if done else 'training'} {job.key}: {job.task}/{job.method} seed {job.seed}, "
