@@ -269,6 +269,20 @@ def experiment_cmd(
                            "wall_s": res["wall_s"]}))
 
 
+@app.command("archive")
+def archive_cmd(
+    src: str = typer.Argument(..., help="Experiment folder written by `tsigl experiment` (results/NAME)."),
+    out: str = typer.Option(..., help="Folder for the compact copy (must not exist unless --replace)."),
+    replace: bool = typer.Option(False, "--replace", help="Replace an earlier archive of the same experiment "
+                                 "(refused if it holds a finished run that SRC lacks)."),
+) -> None:
+    """Copy an experiment folder without TensorBoard files or intermediate checkpoints, each finished run's
+    final checkpoint reduced to its policy: small enough to keep, still read by report, eval and experiment."""
+    from tsigl.experiments.archive import archive_experiment
+
+    typer.echo(jsonio.dumps(archive_experiment(src, out, replace=replace)))
+
+
 @app.command("report")
 def report_cmd(
     results: str = typer.Option("results", help="Folder of experiment folders (written by `tsigl experiment`)."),
@@ -291,7 +305,7 @@ def demo() -> None:
 def main() -> None:
     try:
         app()
-    except (UserError, ValueError, FileNotFoundError, KeyError) as e:
+    except (UserError, ValueError, FileNotFoundError, FileExistsError, KeyError) as e:
         msg = e.args[0] if e.args else str(e)
         typer.echo(f"error: {msg}", err=True)
         sys.exit(2)

@@ -134,7 +134,7 @@ def test_deploy_reuses_given_runs(tmp_path):
     run.mkdir()
     (run / "config.json").write_text(json.dumps({"task": "skill2-reposition", "method": "tsigl", "envs": 96,
                                                  "seed": 3, "steps_per_env": 64, "ppo": {}}))
-    (run / "model_3.pt").write_bytes(b"")
+    _fake_checkpoint(run / "model_3.pt")
     p = plan(ExperimentConfig("deploy", seeds=(1,), out=str(tmp_path / "d"), runs=parse_runs(f"skill2={run}")))
     assert [(j.key, j.reused) for j in p.runs] == [("skill2-tsigl-reused1", True), ("skill3-tsigl-s1", False)]
     assert [(e["skill"], runner._eval_label(e)) for e in p.evals] == [
@@ -146,11 +146,18 @@ def test_deploy_reuses_given_runs(tmp_path):
         plan(ExperimentConfig("deploy", out=str(tmp_path / "d"), runs=parse_runs(f"skill2={tmp_path / 'nope'}")))
 
 
+def _fake_checkpoint(path):
+    """A checkpoint with a stand-in actor: enough for the policy digest that keys cached evaluations."""
+    import torch
+
+    torch.save({"actor_state_dict": {"w": torch.zeros(2)}}, path)
+
+
 def _fake_run(d, task):
     d.mkdir()
     (d / "config.json").write_text(json.dumps({"task": task, "method": "tsigl", "envs": 96, "seed": 1,
                                                "steps_per_env": 64, "ppo": {}}))
-    (d / "model_3.pt").write_bytes(b"")
+    _fake_checkpoint(d / "model_3.pt")
     return d
 
 

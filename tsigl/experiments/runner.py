@@ -841,12 +841,14 @@ def _budget_notes(jobs: list[RunJob], default_steps: dict[str, int]) -> list[str
 
 # ---- evaluation and step response ----------------------------------------------------------------
 def _eval_settings(ev: dict[str, Any], cfg: ExperimentConfig) -> dict[str, Any]:
-    from tsigl.rl.train import latest_checkpoint
+    from tsigl.rl.train import latest_checkpoint, policy_digest
 
     run = ev["run"]
     ck = latest_checkpoint(run.dir) if run is not None and run.dir.exists() else None
+    # the policy's weights, not the file's mtime: a clone, a copy or an archived (policy-only) checkpoint
+    # of the same policy keeps its evaluations valid, and a retrained one does not
     return {"task": ev["task"], "policy": ev["policy"], "run": None if run is None else str(run.dir),
-            "checkpoint": None if ck is None else ck.name, "checkpoint_mtime": None if ck is None else ck.stat().st_mtime,
+            "checkpoint": None if ck is None else ck.name, "policy_sha256": None if ck is None else policy_digest(ck),
             "objects": list(paper.DEPLOY_OBJECTS), "envs": cfg.eval_envs or cfg.envs,
             "max_steps": cfg.eval_max_steps, "seed": cfg.eval_seed, "task_overrides": _task_overrides(cfg, objects=False),
             # only where it is not the default, so the files of mid-gain evaluations made before stay valid

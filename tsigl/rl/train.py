@@ -12,6 +12,11 @@ env* (rounded up to whole rollouts of :attr:`PPOConfig.num_steps_per_env`); the 
 - ``tb/``: TensorBoard scalars of the same;
 - ``model_<it>.pt`` every ``save_interval`` iterations and at the end (rsl_rl checkpoint + our counters).
 
+A *policy-only* checkpoint (:func:`write_policy_checkpoint`, what ``tsigl archive`` keeps of a finished
+run) holds the actor alone: a seventh of the size, enough for evaluation, deployment and rendering, not
+for resuming. :func:`policy_digest` names a policy by its weights, so the same policy in either file has
+the same digest.
+
 ``resume=True`` loads the newest checkpoint in ``out`` and continues from the next iteration, dropping
 the metric lines written after it (at most one save interval is lost). It keeps the run's PPO settings
 from its ``config.json``, so a method's PPO overrides stay in force. A checkpoint holds the env's whole
@@ -179,6 +184,55 @@ def latest_checkpoint(out: str | Path) -> Path | None:
     return cks[-1][1] if cks else None
 
 
+POLICY_ONLY_INFOS = ("success_ema", "drops_total", "success_ema_by_object")
+"""The counters a policy-only checkpoint keeps of ``infos``; the env state and random streams are dropped."""
+
+
+def _load_checkpoint(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        ck = torch.load(path, weights_only=False, map_location="cpu")
+    except Exception as e:  # a truncated or foreign file: name it rather than show torch's traceback
+        raise ValueError(f"{path} is not a readable checkpoint ({type(e).__name__}: {e})") from None
+    if not isinstance(ck, dict) or "actor_state_dict" not in ck:
+        raise ValueError(f"{path} is not an rsl_rl checkpoint (no actor_state_dict)")
+    return ck
+
+
+def is_policy_only(path: str | Path) -> bool:
+    """Whether the checkpoint at ``path`` holds only the policy (it cannot resume training)."""
+    return bool(_load_checkpoint(path).get("policy_only"))
+
+
+def write_policy_checkpoint(src: str | Path, dst: str | Path) -> Path:
+    """Write the policy of checkpoint ``src`` to ``dst``: the actor's weights (with its observation
+    normalizer and action std), the iteration and the run's counters; no critic, optimizer or env state."""
+    ck = _load_checkpoint(src)
+    infos = ck.get("infos") or {}
+    dst = Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    torch.save({"actor_state_dict": ck["actor_state_dict"], "iter": ck.get("iter"), "policy_only": True,
+                "infos": {k: infos[k] for k in POLICY_ONLY_INFOS if k in infos}}, tmp)
+    tmp.replace(dst)
+    return dst
+
+
+def policy_digest(path: str | Path) -> str:
+    """SHA-256 of the actor weights of checkpoint ``path`` (names, dtypes, shapes and values, in name
+    order): equal for a full checkpoint and the policy-only one written from it."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name, t in sorted(_load_checkpoint(path)["actor_state_dict"].items()):
+        t = t.detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
 def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
     from rsl_rl.runners import OnPolicyRunner
 
@@ -308,6 +362,9 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
     ck = latest_checkpoint(out) if resume else None
     episodes = None
     if ck is not None:
+        if is_policy_only(ck):
+            raise ValueError(f"{ck} holds only the policy (an archived run); training cannot resume from it. "
+                             "Resume from the original run folder, or train into a new --out")
         infos = runner.load(str(ck)) or {}
         start_it = runner.current_learning_iteration + 1
         episodes = _restore_rollout_state(env, infos, ck)
@@ -444,5 +501,7 @@ def load_policy(run_dir: str | Path, env: TsiglVecEnv, checkpoint: str | Path | 
     ck = Path(checkpoint) if checkpoint else latest_checkpoint(run_dir)
     if ck is None:
         raise FileNotFoundError(f"no model_*.pt checkpoint in {run_dir}")
-    runner.load(str(ck))
+    _load_checkpoint(ck)  # a clear error for a missing or foreign file
+    # the actor alone decides the actions; the critic and optimizer, absent from a policy-only file, do not
+    runner.load(str(ck), load_cfg={"actor": True})
     return runner.get_inference_policy()

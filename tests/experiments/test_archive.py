@@ -1,0 +1,103 @@
+"""``tsigl archive``: the compact copy keeps what the results need, drops the rest, and still works as a folder."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from tsigl.experiments.archive import archive_experiment
+from tsigl.experiments.runner import ExperimentConfig, run_experiment
+from tsigl.rl.train import PPOConfig, load_policy, policy_digest, train
+from tsigl.rl.vecenv import TsiglVecEnv
+from tsigl.tasks.registry import make_task, task_config
+
+TINY_PPO = PPOConfig(hidden_dims=(16, 16), save_interval=1)
+SETTINGS = dict(envs=8, steps=32, ppo=TINY_PPO, progress=False, threads=2, objects=("cube",))
+
+
+def _tiny(out, **kw) -> ExperimentConfig:
+    base = dict(seeds=(1,), steps=32, envs=8, out=str(out), methods=("tsigl",), threads=2, progress=False,
+                ppo=TINY_PPO, task_overrides=(("objects", ("cube",)),))
+    return ExperimentConfig("ablation-skill2", **{**base, **kw})
+
+
+def _env():
+    return TsiglVecEnv(make_task("skill2-reposition", config=task_config("skill2-reposition", n_envs=2,
+                                                                         objects=("cube",), threads=2)))
+
+
+def _actions(run_dir, env, obs):
+    with torch.no_grad():
+        return load_policy(run_dir, env)(obs)
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    out = tmp_path_factory.mktemp("exp") / "ablation-skill2"
+    run_experiment(_tiny(out), log=lambda s: None)
+    # an unfinished run beside it: 1 of 2 iterations
+    train("skill2-reposition", "soft1", seed=1, out=out / "runs" / "soft1-s1", max_iterations=1, **SETTINGS)
+    return out
+
+
+def test_archive_keeps_the_policy_and_the_data_and_drops_the_rest(experiment, tmp_path):
+    src, dst = experiment, tmp_path / "arch"
+    res = archive_experiment(src, dst)
+    assert res["runs"] == ["tsigl-s1"] and res["left_out"] == ["soft1-s1 (unfinished)"]
+    assert 0 < res["bytes"] < res["source_bytes"]
+    run = dst / "runs" / "tsigl-s1"
+    assert sorted(p.name for p in run.iterdir()) == ["config.json", "metrics.jsonl", "model_1.pt", "run_summary.json"]
+    assert not (dst / "runs" / "soft1-s1").exists()
+    for f in ("meta.json", "summary.json", "table.md", "learning_curves.png", "data/runs/tsigl-s1.csv"):
+        assert (dst / f).read_bytes() == (src / f).read_bytes(), f
+    assert (run / "metrics.jsonl").read_bytes() == (src / "runs/tsigl-s1/metrics.jsonl").read_bytes()
+    kept = torch.load(run / "model_1.pt", weights_only=False)
+    assert set(kept) == {"actor_state_dict", "iter", "policy_only", "infos"} and "env_state" not in kept["infos"]
+    full = src / "runs/tsigl-s1/model_1.pt"
+    assert (run / "model_1.pt").stat().st_size < full.stat().st_size / 3
+    rec = json.loads((dst / "archive.json").read_text())
+    assert rec["runs"]["tsigl-s1"]["policy_sha256"] == policy_digest(full)
+
+    # the archived policy acts exactly as the original, on the env's own observations
+    env = _env()
+    obs = env.get_observations()
+    for o in (obs, obs.apply(torch.randn_like)):
+        assert torch.equal(_actions(run, env, o), _actions(src / "runs/tsigl-s1", env, o))
+
+    # still an experiment folder: the command finds the run finished, trains nothing, gives the same row
+    res2 = run_experiment(_tiny(dst), log=lambda s: None)
+    assert res2["trained"] == [] and res2["skipped"] == ["tsigl-s1"]
+    row = [ln for ln in (dst / "table.md").read_text().splitlines() if ln.startswith("| TSIGL")]
+    assert row and row == [ln for ln in (src / "table.md").read_text().splitlines() if ln.startswith("| TSIGL")]
+
+    # it cannot be resumed, and says why
+    with pytest.raises(ValueError, match="holds only the policy"):
+        train("skill2-reposition", "tsigl", seed=1, out=run, resume=True, **{**SETTINGS, "steps": 64})
+
+
+def test_archive_refuses_what_would_lose_or_mix_results(experiment, tmp_path):
+    dst = tmp_path / "arch"
+    with pytest.raises(FileNotFoundError, match="no experiment folder at"):
+        archive_experiment(tmp_path / "nope", dst)
+    with pytest.raises(FileNotFoundError, match="missing meta.json, summary.json, table.md"):
+        archive_experiment(experiment / "runs", dst)
+    with pytest.raises(ValueError, match="is the experiment folder itself"):
+        archive_experiment(experiment, experiment)
+    archive_experiment(experiment, dst)
+    with pytest.raises(FileExistsError, match="pass --replace"):
+        archive_experiment(experiment, dst)
+    # an archive holding a finished run the source lacks is not replaced
+    (dst / "runs" / "tsigl-s1").rename(dst / "runs" / "tsigl-s9")
+    cfg = json.loads((dst / "runs" / "tsigl-s9" / "config.json").read_text())
+    (dst / "runs" / "tsigl-s9" / "config.json").write_text(json.dumps({**cfg, "seed": 9}))
+    with pytest.raises(ValueError, match="holds finished runs that .* lacks: tsigl-s9"):
+        archive_experiment(experiment, dst, replace=True)
+    (dst / "runs" / "tsigl-s9").rename(dst / "runs" / "tsigl-s1")
+    assert archive_experiment(experiment, dst, replace=True)["runs"] == ["tsigl-s1"]
+    # the CLI: one line, no traceback
+    r = subprocess.run([sys.executable, "-m", "tsigl.cli", "archive", str(experiment), "--out", str(dst)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.strip() == f"error: {dst} exists; pass --replace to replace it with a fresh archive of {experiment}"

@@ -1,0 +1,130 @@
+"""``tsigl archive SRC --out DST``: a compact copy of an experiment folder, to keep or publish with the code.
+
+A paper-budget run leaves about 15 MB per checkpoint (actor, critic, Adam moments, the env's state) and
+one checkpoint per 50 iterations. What a reader needs to check and reuse the results is far smaller; the
+copy keeps:
+
+- ``meta.json``, ``summary.json``, ``table.md``, the figures (``*.png``) and ``data/``, unchanged;
+- per finished run (its final checkpoint ``model_<iterations-1>.pt`` exists): ``config.json``,
+  ``metrics.jsonl``, ``run_summary.json``, and the final checkpoint reduced to the policy
+  (:func:`tsigl.rl.train.write_policy_checkpoint`, about 2 MB);
+- ``archive.json``: where it came from, when, and per run the checkpoint kept with its policy digest.
+
+Left out: TensorBoard files, intermediate checkpoints, and unfinished runs (resuming one needs its full
+checkpoint); ``archive.json`` and the returned summary name what was left out.
+
+The copy is still an experiment folder. ``tsigl report`` reads it; ``tsigl eval --run DST/runs/KEY`` and
+``tsigl experiment deploy --runs skill2=DST/runs/KEY`` evaluate its policies; and
+``tsigl experiment NAME --out DST`` (or a copy of DST) treats every archived run as finished, so it trains
+only the missing runs and rewrites the table with all of them. Evaluations cached in ``data/`` stay valid,
+since they are keyed by the policy's weights, which the policy-only checkpoint keeps.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+from tsigl import jsonio
+
+RUN_FILES: tuple[str, ...] = ("config.json", "metrics.jsonl", "run_summary.json")
+TOP_FILES: tuple[str, ...] = ("meta.json", "summary.json", "table.md")
+
+
+def _finished_checkpoint(run: Path) -> Path | None:
+    """The final checkpoint of run folder ``run`` if the run finished, else None."""
+    cfg = json.loads((run / "config.json").read_text())
+    iterations = cfg.get("iterations")
+    if not isinstance(iterations, int) or iterations < 1:
+        raise ValueError(f"{run}/config.json has no valid 'iterations'; is it a tsigl training run?")
+    ck = run / f"model_{iterations - 1}.pt"
+    return ck if ck.is_file() else None
+
+
+def _finished_runs(exp: Path) -> tuple[dict[str, Path], list[str]]:
+    """``{key: final checkpoint}`` of the finished runs in ``exp/runs``, and the unfinished keys."""
+    finished, unfinished = {}, []
+    root = exp / "runs"
+    for run in sorted(d for d in root.iterdir() if d.is_dir()) if root.is_dir() else []:
+        if not (run / "config.json").is_file():
+            continue
+        ck = _finished_checkpoint(run)
+        if ck is None:
+            unfinished.append(run.name)
+        else:
+            finished[run.name] = ck
+    return finished, unfinished
+
+
+def _experiment_name(d: Path) -> str:
+    if not d.is_dir():
+        raise FileNotFoundError(f"no experiment folder at {d}")
+    missing = [f for f in TOP_FILES if not (d / f).is_file()]
+    if missing:
+        raise FileNotFoundError(f"{d} is not a finished experiment folder (missing {', '.join(missing)}); "
+                                "run `tsigl experiment NAME --out` into it first")
+    meta = json.loads((d / "meta.json").read_text())
+    if "experiment" not in meta:
+        raise ValueError(f"{d}/meta.json names no experiment; was it written by `tsigl experiment`?")
+    return meta["experiment"]
+
+
+def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = False) -> dict[str, Any]:
+    """Write the compact copy of experiment folder ``src`` to ``dst`` (see the module docstring).
+
+    ``dst`` must not exist unless ``replace``; then it must hold an archive of the same experiment, and
+    every finished run in it must be finished in ``src`` too, so that replacing it loses no run.
+    Returns a summary: the runs kept, the ones left out (and why) and the bytes before and after.
+    """
+    from tsigl.rl.train import policy_digest, write_policy_checkpoint
+
+    src, dst = Path(src), Path(dst)
+    name = _experiment_name(src)
+    if src.resolve() == dst.resolve():
+        raise ValueError(f"--out {dst} is the experiment folder itself; archive to another folder")
+    finished, unfinished = _finished_runs(src)
+    if dst.exists():
+        if not replace:
+            raise FileExistsError(f"{dst} exists; pass --replace to replace it with a fresh archive of {src}")
+        old_name = _experiment_name(dst)
+        if old_name != name:
+            raise ValueError(f"{dst} holds an archive of {old_name!r}, not {name!r}; use another --out")
+        lost = sorted(set(_finished_runs(dst)[0]) - set(finished))
+        if lost:
+            raise ValueError(f"{dst} holds finished runs that {src} lacks: {', '.join(lost)}; copy them into "
+                             f"{src}/runs first (and rerun the experiment command to update its table)")
+        shutil.rmtree(dst)
+
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    for f in TOP_FILES:
+        shutil.copy2(src / f, tmp / f)
+    for png in sorted(src.glob("*.png")):
+        shutil.copy2(png, tmp / png.name)
+    if (src / "data").is_dir():
+        shutil.copytree(src / "data", tmp / "data")
+    runs: dict[str, Any] = {}
+    for key, ck in finished.items():
+        run_src, run_dst = ck.parent, tmp / "runs" / key
+        run_dst.mkdir(parents=True)
+        for f in RUN_FILES:
+            if (run_src / f).is_file():
+                shutil.copy2(run_src / f, run_dst / f)
+        kept = write_policy_checkpoint(ck, run_dst / ck.name)
+        source_bytes = sum(p.stat().st_size for p in run_src.rglob("*") if p.is_file())
+        runs[key] = {"checkpoint": ck.name, "policy_sha256": policy_digest(kept), "source_bytes": source_bytes,
+                     "bytes": sum(p.stat().st_size for p in run_dst.iterdir())}
+    left_out = [f"{k} (unfinished)" for k in unfinished]
+    record = {"experiment": name, "source": str(src), "archived": _dt.datetime.now().astimezone().isoformat(
+        timespec="seconds"), "runs": runs, "left_out": left_out}
+    (tmp / "archive.json").write_text(jsonio.dumps(record, indent=2) + "\n")
+    tmp.replace(dst)
+    before = sum(p.stat().st_size for p in src.rglob("*") if p.is_file())
+    after = sum(p.stat().st_size for p in dst.rglob("*") if p.is_file())
+    return {"experiment": name, "out": str(dst), "runs": sorted(runs), "left_out": left_out,
+            "source_bytes": before, "bytes": after}
