@@ -8,19 +8,13 @@ import pytest
 import torch
 
 from tsigl.experiments.archive import archive_experiment
-from tsigl.experiments.runner import ExperimentConfig, run_experiment
-from tsigl.rl.train import PPOConfig, load_policy, policy_digest, train
+from tests.experiments.test_runner import TINY_PPO, _tiny
+from tsigl.experiments.runner import run_experiment
+from tsigl.rl.train import load_policy, policy_digest, train
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.registry import make_task, task_config
 
-TINY_PPO = PPOConfig(hidden_dims=(16, 16), save_interval=1)
 SETTINGS = dict(envs=8, steps=32, ppo=TINY_PPO, progress=False, threads=2, objects=("cube",))
-
-
-def _tiny(out, **kw) -> ExperimentConfig:
-    base = dict(seeds=(1,), steps=32, envs=8, out=str(out), methods=("tsigl",), threads=2, progress=False,
-                ppo=TINY_PPO, task_overrides=(("objects", ("cube",)),))
-    return ExperimentConfig("ablation-skill2", **{**base, **kw})
 
 
 def _env():
