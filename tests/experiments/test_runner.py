@@ -58,8 +58,17 @@ def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
     table = (out / "table.md").read_text()
     row = next(ln for ln in table.splitlines() if ln.startswith("| TSIGL"))
     cells = [c.strip() for c in row.strip("|").split("|")]
-    assert cells[2] == "32" and cells[3] == f"{rows[-1]['consecutive_successes_ema']:.2f}"
-    assert cells[7] == paper.ABLATION_SKILL2["tsigl"][0].text and cells[8] == "0"
+    emas = [r["consecutive_successes_ema"] for r in rows]
+    assert cells[2] == "32" and cells[3] == f"{emas[-1]:.2f}"
+    assert cells[4] == f"{sum(emas) / 2:.2f}"  # mean over the last 50 iterations: here both
+    assert r["last50_ema_per_seed"] == [pytest.approx(sum(emas) / 2)]
+    assert cells[8] == paper.ABLATION_SKILL2["tsigl"][0].text and cells[9] == "0"
+    # the learning curve as numbers: at each fifth of the 2 iterations, the window's mean EMA / drops so far
+    curve = next(t for t in summary["tables"] if t["title"].endswith("learning curve"))
+    assert curve["columns"] == ["method", "seed", "1/5: 16 steps", "2/5: 16 steps", "3/5: 32 steps",
+                                "4/5: 32 steps", "5/5: 32 steps"]
+    first, whole = f"{emas[0]:.1f} / {rows[0]['drops_total']}", f"{sum(emas) / 2:.1f} / {rows[1]['drops_total']}"
+    assert curve["rows"] == [["TSIGL", "1", first, first, whole, whole, whole]]
     meta = json.loads((out / "meta.json").read_text())
     assert meta["status"] == "done" and "--steps 32 --envs 8" in meta["command"]
     assert meta["api_overrides"]["ppo"] == {"hidden_dims": [16, 16], "save_interval": 1}
@@ -82,7 +91,7 @@ def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
     assert list(summary["results"]) == ["tsigl", "soft1"]
     assert summary["results"]["tsigl"]["final_ema_per_seed"] == [rows[-1]["consecutive_successes_ema"]]
     table = (out / "table.md").read_text()
-    assert sum(ln.startswith("| TSIGL") or ln.startswith("| Soft 1") for ln in table.splitlines()) == 2
+    assert sum(ln.startswith("| TSIGL") or ln.startswith("| Soft 1") for ln in table.splitlines()) == 4  # table + curve
     assert "finished by earlier calls in this folder (meta.json lists their commands): tsigl-s1." in table
     assert "Not in this table: soft2-s1 (unfinished: 1/2 iterations)." in table
     assert (out / "data" / "runs" / "tsigl-s1.csv").exists() and (out / "data" / "runs" / "soft1-s1.csv").exists()

@@ -786,10 +786,43 @@ def _at_step(job_rows: list[dict], step: int | None) -> float | None:
     return None
 
 
+WINDOW = 50
+"""Iterations averaged in the "last 50 iterations" figures: the EMA moves only at episode ends, so one
+iteration's value (the final one, say) swings by several successes from one iteration to the next."""
+
+
+def _window_mean(job_rows: list[dict], n: int = WINDOW) -> float | None:
+    """Mean success EMA over the last ``n`` of ``job_rows`` (metric lines of one run); None if none."""
+    vals = [r["consecutive_successes_ema"] for r in job_rows[-n:] if r.get("consecutive_successes_ema") is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def _curve_table(jobs: list[RunJob], title: str, parts: int = 5) -> dict:
+    """Per run, the mean EMA over the last :data:`WINDOW` iterations and the drops so far, at the end of
+    each ``1/parts`` of its iterations: the learning curve as numbers, for text that quotes it."""
+    def end_row(j: RunJob, k: int) -> int:  # index of the iteration that ends part k of j's budget
+        return math.ceil(j.iterations * k / parts) - 1
+
+    ref = jobs[0]
+    cols = [f"{k}/{parts}: {(end_row(ref, k) + 1) * ref.ppo.num_steps_per_env} steps" for k in range(1, parts + 1)]
+    rows = []
+    for j in jobs:
+        jr = _read_metrics(j.dir / "metrics.jsonl")
+        cells = []
+        for k in range(1, parts + 1):
+            i = end_row(j, k)
+            cells.append("—" if i >= len(jr) else f"{_window_mean(jr[:i + 1]):.1f} / {jr[i]['drops_total']}")
+        rows.append([METHOD_LABELS.get(j.method, j.method), str(j.seed), *cells])
+    return {"title": f"{title}: learning curve", "columns": ["method", "seed", *cols], "rows": rows,
+            "notes": [f"Each cell: success EMA averaged over the {WINDOW} iterations ending at that point of the "
+                      "budget (steps per env), / drops in training so far."]}
+
+
 def _training_table(exp_name: str, jobs: list[RunJob], title: str) -> tuple[dict, list[dict], dict]:
     """The ours-vs-paper table of a method comparison, its headline rows and the machine-readable results."""
-    cols = ["method", "seeds", "steps/env", "success EMA, final", "success EMA, best", "at the paper's step",
-            "drops in training", "paper: successes", "paper: drops", "paper source"]
+    cols = ["method", "seeds", "steps/env", "success EMA, final", f"success EMA, last {WINDOW} iterations",
+            "success EMA, best", "at the paper's step", "drops in training", "paper: successes", "paper: drops",
+            "paper source"]
     rows, head, results = [], [], {}
     methods = list(dict.fromkeys(j.method for j in jobs))
     for m in methods:
@@ -806,13 +839,15 @@ def _training_table(exp_name: str, jobs: list[RunJob], title: str) -> tuple[dict
         else:
             at_cell = f"{_mean_std(at_vals)} at {at}"
         final = [s["consecutive_successes_ema"] for s in sums]
+        last = [_window_mean(r) for r in rows_by]
         drops = [s["drops_total"] for s in sums]
         rows.append([METHOD_LABELS.get(m, m), ",".join(str(j.seed) for j in mj), str(sums[0]["steps_per_env"]),
-                     _mean_std(final, 2), _mean_std([s["max_ema"] for s in sums], 2), at_cell,
+                     _mean_std(final, 2), _mean_std(last, 2), _mean_std([s["max_ema"] for s in sums], 2), at_cell,
                      f"{np.mean(drops):.0f} ({', '.join(str(d) for d in drops)})",
                      p_succ.cell() if p_succ else "—", p_drop.cell() if p_drop else "—",
                      "; ".join(x.source for x in (p_succ, p_drop) if x) or "—"])
         results[m] = {"final_ema_mean": float(np.mean(final)), "final_ema_per_seed": final,
+                      f"last{WINDOW}_ema_per_seed": last,
                       "best_ema_per_seed": [s["max_ema"] for s in sums], "drops_per_seed": drops,
                       "drops_mean": float(np.mean(drops)), "steps_per_env": sums[0]["steps_per_env"],
                       "envs": sums[0]["envs"], "seeds": [j.seed for j in mj],
@@ -1142,13 +1177,14 @@ def _summarize_training(p: Plan) -> dict[str, Any]:
     plot_training_comparison(curves, p.out / "learning_curves.png", labels=labels, title=f"{exp.title} ({exp.task})",
                              envs=cfg.envs, paper_marks=marks)
     table, head, results = _training_table(cfg.name, jobs, f"{exp.title}: {exp.task}")
+    curve = _curve_table(jobs, f"{exp.title}: {exp.task}")
     notes = _budget_notes(jobs, {exp.task: exp.default_steps})
     if earlier:
         notes.append(f"Also in this table, finished by earlier calls in this folder (meta.json lists their commands): "
                      f"{', '.join(j.key for j in earlier)}.")
     if left_out:
         notes.append(f"Not in this table: {'; '.join(left_out)}.")
-    return {"tables": [table], "headline": head, "results": results,
+    return {"tables": [table, curve], "headline": head, "results": results,
             "figures": [{"file": "learning_curves.png",
                          "caption": f"Success EMA and cumulative drops vs steps, mean over seeds with a min-max band "
                                     f"(paper {exp.paper_figure}); stars: the paper's values."}],
