@@ -274,13 +274,15 @@ def archive_cmd(
     src: str = typer.Argument(..., help="Experiment folder written by `tsigl experiment` (results/NAME)."),
     out: str = typer.Option(..., help="Folder for the compact copy (must not exist unless --replace)."),
     replace: bool = typer.Option(False, "--replace", help="Replace an earlier archive of the same experiment "
-                                 "(refused if it holds a finished run that SRC lacks)."),
+                                 "(refused if it holds a run that SRC lacks or has not got as far)."),
+    partial: bool = typer.Option(False, "--partial", help="Keep unfinished runs too, each with its newest "
+                                 "checkpoint whole (~13 MB), so that the experiment can resume from the copy."),
 ) -> None:
     """Copy an experiment folder without TensorBoard files or intermediate checkpoints, each finished run's
     final checkpoint reduced to its policy: small enough to keep, still read by report, eval and experiment."""
     from tsigl.experiments.archive import archive_experiment
 
-    typer.echo(jsonio.dumps(archive_experiment(src, out, replace=replace)))
+    typer.echo(jsonio.dumps(archive_experiment(src, out, replace=replace, partial=partial)))
 
 
 @app.command("report")

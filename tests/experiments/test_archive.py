@@ -75,8 +75,13 @@ def test_archive_refuses_what_would_lose_or_mix_results(experiment, tmp_path):
     dst = tmp_path / "arch"
     with pytest.raises(FileNotFoundError, match="no experiment folder at"):
         archive_experiment(tmp_path / "nope", dst)
-    with pytest.raises(FileNotFoundError, match="missing meta.json, summary.json, table.md"):
+    with pytest.raises(FileNotFoundError, match="is not an experiment folder"):
         archive_experiment(experiment / "runs", dst)
+    started = tmp_path / "started"  # a first call still running: no table yet
+    started.mkdir()
+    (started / "meta.json").write_text(json.dumps({"experiment": "ablation-skill2", "status": "running"}))
+    with pytest.raises(FileNotFoundError, match="no summary.json, table.md: .* pass --partial"):
+        archive_experiment(started, dst)
     with pytest.raises(ValueError, match="is the experiment folder itself"):
         archive_experiment(experiment, experiment)
     archive_experiment(experiment, dst)
@@ -90,8 +95,36 @@ def test_archive_refuses_what_would_lose_or_mix_results(experiment, tmp_path):
         archive_experiment(experiment, dst, replace=True)
     (dst / "runs" / "tsigl-s9").rename(dst / "runs" / "tsigl-s1")
     assert archive_experiment(experiment, dst, replace=True)["runs"] == ["tsigl-s1"]
+    # a partial archive holds the unfinished run; replacing it with a complete-runs-only one would drop it
+    assert archive_experiment(experiment, dst, replace=True, partial=True)["unfinished"] == ["soft1-s1"]
+    with pytest.raises(ValueError, match="unfinished runs that this archive would drop or set back: soft1-s1"):
+        archive_experiment(experiment, dst, replace=True)
     # the CLI: one line, no traceback
     r = subprocess.run([sys.executable, "-m", "tsigl.cli", "archive", str(experiment), "--out", str(dst)],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.strip() == f"error: {dst} exists; pass --replace to replace it with a fresh archive of {experiment}"
+
+
+def test_a_partial_archive_resumes_where_the_run_stopped(experiment, tmp_path):
+    dst = tmp_path / "arch"
+    res = archive_experiment(experiment, dst, partial=True)
+    assert res["unfinished"] == ["soft1-s1"] and res["left_out"] == []
+    run = dst / "runs" / "soft1-s1"
+    assert sorted(p.name for p in run.iterdir()) == ["config.json", "metrics.jsonl", "model_0.pt"]
+    assert (run / "model_0.pt").read_bytes() == (experiment / "runs/soft1-s1/model_0.pt").read_bytes()
+    assert json.loads((dst / "archive.json").read_text())["unfinished"]["soft1-s1"]["iterations_done"] == 1
+    out = run_experiment(_tiny(dst, methods=("soft1",)), log=lambda s: None)
+    assert out["trained"] == ["soft1-s1"]
+    # the resumed run is the uninterrupted one, number for number
+    whole = tmp_path / "whole"
+    train("skill2-reposition", "soft1", seed=1, out=whole, **SETTINGS)
+    timing = {"collect_time", "learn_time", "steps_per_s", "resumed", "resumed_episodes"}
+    got, ref = _metrics(run / "metrics.jsonl"), _metrics(whole / "metrics.jsonl")
+    assert [r["iteration"] for r in got] == [0, 1] and got[1]["resumed_episodes"] == "restored"
+    for a, b in zip(got, ref, strict=True):
+        assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
+
+
+def _metrics(path):
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]

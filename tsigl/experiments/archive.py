@@ -10,8 +10,10 @@ copy keeps:
   (:func:`tsigl.rl.train.write_policy_checkpoint`, about 2 MB);
 - ``archive.json``: where it came from, when, and per run the checkpoint kept with its policy digest.
 
-Left out: TensorBoard files, intermediate checkpoints, and unfinished runs (resuming one needs its full
-checkpoint); ``archive.json`` and the returned summary name what was left out.
+Left out: TensorBoard files, intermediate checkpoints, and unfinished runs; ``archive.json`` and the
+returned summary name what was left out. With ``partial=True`` (``--partial``) an unfinished run is kept
+with its newest checkpoint whole (about 13 MB: resuming needs the critic, the optimizer and the env's
+state), so the experiment can go on elsewhere, exactly where it stopped.
 
 The copy is still an experiment folder. ``tsigl report`` reads it; ``tsigl eval --run DST/runs/KEY`` and
 ``tsigl experiment deploy --runs skill2=DST/runs/KEY`` evaluate its policies; and
@@ -29,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from tsigl import jsonio
+from tsigl.experiments.runner import _existing_iterations
 
 RUN_FILES: tuple[str, ...] = ("config.json", "metrics.jsonl", "run_summary.json")
 TOP_FILES: tuple[str, ...] = ("meta.json", "summary.json", "table.md")
@@ -45,7 +48,7 @@ def _finished_checkpoint(run: Path) -> Path | None:
 
 
 def _finished_runs(exp: Path) -> tuple[dict[str, Path], list[str]]:
-    """``{key: final checkpoint}`` of the finished runs in ``exp/runs``, and the unfinished keys."""
+    """``{key: final checkpoint}`` of the finished runs in ``exp/runs``, and the unfinished run folders."""
     finished, unfinished = {}, []
     root = exp / "runs"
     for run in sorted(d for d in root.iterdir() if d.is_dir()) if root.is_dir() else []:
@@ -62,40 +65,52 @@ def _finished_runs(exp: Path) -> tuple[dict[str, Path], list[str]]:
 def _experiment_name(d: Path) -> str:
     if not d.is_dir():
         raise FileNotFoundError(f"no experiment folder at {d}")
-    missing = [f for f in TOP_FILES if not (d / f).is_file()]
-    if missing:
-        raise FileNotFoundError(f"{d} is not a finished experiment folder (missing {', '.join(missing)}); "
-                                "run `tsigl experiment NAME --out` into it first")
+    if not (d / "meta.json").is_file():
+        raise FileNotFoundError(f"{d} is not an experiment folder (no meta.json); `tsigl experiment NAME --out` "
+                                "writes one")
     meta = json.loads((d / "meta.json").read_text())
     if "experiment" not in meta:
         raise ValueError(f"{d}/meta.json names no experiment; was it written by `tsigl experiment`?")
     return meta["experiment"]
 
 
-def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = False) -> dict[str, Any]:
+def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = False,
+                       partial: bool = False) -> dict[str, Any]:
     """Write the compact copy of experiment folder ``src`` to ``dst`` (see the module docstring).
 
     ``dst`` must not exist unless ``replace``; then it must hold an archive of the same experiment, and
-    every finished run in it must be finished in ``src`` too, so that replacing it loses no run.
-    Returns a summary: the runs kept, the ones left out (and why) and the bytes before and after.
+    every run in it must be in ``src`` too, as far along or further, so that replacing it loses nothing.
+    ``partial`` keeps unfinished runs with their newest checkpoint whole. Returns a summary: the runs
+    kept, the ones left out (and why) and the bytes before and after.
     """
-    from tsigl.rl.train import policy_digest, write_policy_checkpoint
+    from tsigl.rl.train import latest_checkpoint, policy_digest, write_policy_checkpoint
 
     src, dst = Path(src), Path(dst)
     name = _experiment_name(src)
     if src.resolve() == dst.resolve():
         raise ValueError(f"--out {dst} is the experiment folder itself; archive to another folder")
     finished, unfinished = _finished_runs(src)
+    missing = [f for f in TOP_FILES if not (src / f).is_file()]
+    if missing and not partial:
+        raise FileNotFoundError(f"{src} has no {', '.join(missing)}: no call of the experiment has finished yet; "
+                                "finish it, or pass --partial to carry its unfinished runs")
     if dst.exists():
         if not replace:
             raise FileExistsError(f"{dst} exists; pass --replace to replace it with a fresh archive of {src}")
         old_name = _experiment_name(dst)
         if old_name != name:
             raise ValueError(f"{dst} holds an archive of {old_name!r}, not {name!r}; use another --out")
-        lost = sorted(set(_finished_runs(dst)[0]) - set(finished))
+        old_finished, old_unfinished = _finished_runs(dst)
+        lost = sorted(set(old_finished) - set(finished))
         if lost:
             raise ValueError(f"{dst} holds finished runs that {src} lacks: {', '.join(lost)}; copy them into "
                              f"{src}/runs first (and rerun the experiment command to update its table)")
+        behind = sorted(k for k in old_unfinished if k not in finished and (
+            not partial or k not in unfinished
+            or _existing_iterations(src / "runs" / k) < _existing_iterations(dst / "runs" / k)))
+        if behind:
+            raise ValueError(f"{dst} holds unfinished runs that this archive would drop or set back: "
+                             f"{', '.join(behind)}; pass --partial, or copy them into {src}/runs first")
         shutil.rmtree(dst)
 
     tmp = dst.with_name(f".{dst.name}.tmp")
@@ -103,7 +118,8 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
     for f in TOP_FILES:
-        shutil.copy2(src / f, tmp / f)
+        if (src / f).is_file():
+            shutil.copy2(src / f, tmp / f)
     for png in sorted(src.glob("*.png")):
         shutil.copy2(png, tmp / png.name)
     if (src / "data").is_dir():
@@ -119,12 +135,25 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
         source_bytes = sum(p.stat().st_size for p in run_src.rglob("*") if p.is_file())
         runs[key] = {"checkpoint": ck.name, "policy_sha256": policy_digest(kept), "source_bytes": source_bytes,
                      "bytes": sum(p.stat().st_size for p in run_dst.iterdir())}
-    left_out = [f"{k} (unfinished)" for k in unfinished]
+    kept_unfinished: dict[str, Any] = {}
+    for key in unfinished if partial else []:
+        run_src, run_dst = src / "runs" / key, tmp / "runs" / key
+        ck = latest_checkpoint(run_src)
+        if ck is None:
+            continue
+        run_dst.mkdir(parents=True)
+        for f in RUN_FILES:
+            if (run_src / f).is_file():
+                shutil.copy2(run_src / f, run_dst / f)
+        shutil.copy2(ck, run_dst / ck.name)
+        kept_unfinished[key] = {"checkpoint": ck.name, "iterations_done": _existing_iterations(run_src)}
+    left_out = [f"{k} (unfinished)" for k in unfinished if k not in kept_unfinished]
     record = {"experiment": name, "source": str(src), "archived": _dt.datetime.now().astimezone().isoformat(
-        timespec="seconds"), "runs": runs, "left_out": left_out}
+        timespec="seconds"), "runs": runs, "unfinished": kept_unfinished, "left_out": left_out}
     (tmp / "archive.json").write_text(jsonio.dumps(record, indent=2) + "\n")
     tmp.replace(dst)
     before = sum(p.stat().st_size for p in src.rglob("*") if p.is_file())
     after = sum(p.stat().st_size for p in dst.rglob("*") if p.is_file())
-    return {"experiment": name, "out": str(dst), "runs": sorted(runs), "left_out": left_out,
+    return {"experiment": name, "out": str(dst), "runs": sorted(runs), "unfinished": sorted(kept_unfinished),
+            "left_out": left_out,
             "source_bytes": before, "bytes": after}
