@@ -1,0 +1,68 @@
+"""The results shipped in reference-results/ agree with their raw data, and this code still reads them."""
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+
+from tsigl.experiments.runner import WINDOW, _window_mean
+from tsigl.rl.train import policy_digest
+from tsigl.viz.report import build_report
+
+ROOT = Path(__file__).resolve().parents[1] / "reference-results"
+EXPERIMENTS = sorted(d for d in ROOT.iterdir() if (d / "archive.json").is_file()) if ROOT.is_dir() else []
+
+
+def _metrics(path: Path) -> list[dict]:
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def test_reference_results_are_shipped():
+    assert EXPERIMENTS, f"no archived experiment under {ROOT}"
+
+
+@pytest.mark.parametrize("exp", EXPERIMENTS, ids=lambda d: d.name)
+def test_tables_agree_with_the_runs_raw_data(exp):
+    record = json.loads((exp / "archive.json").read_text())
+    assert record["experiment"] == json.loads((exp / "meta.json").read_text())["experiment"]
+    assert record["runs"] or record.get("unfinished"), f"{exp.name}: an archive without runs"
+    for key, info in record.get("unfinished", {}).items():  # kept whole, to resume
+        run = exp / "runs" / key
+        ck = torch.load(run / info["checkpoint"], weights_only=False)
+        assert ck["iter"] + 1 == info["iterations_done"] and "optimizer_state_dict" in ck, key
+        assert len(_metrics(run / "metrics.jsonl")) >= info["iterations_done"], key
+    if not (exp / "summary.json").exists():
+        assert not record["runs"], f"{exp.name}: finished runs but no summary.json"
+        return
+    summary = json.loads((exp / "summary.json").read_text())
+    assert summary["experiment"] == record["experiment"]
+    by_method: dict[str, dict[int, list[dict]]] = {}
+    for key, info in record["runs"].items():
+        run = exp / "runs" / key
+        cfg, rows = json.loads((run / "config.json").read_text()), _metrics(run / "metrics.jsonl")
+        rs = json.loads((run / "run_summary.json").read_text())
+        # a finished run: every iteration logged once, in order, and the summary is its last line
+        assert [r["iteration"] for r in rows] == list(range(cfg["iterations"])), key
+        assert rs["consecutive_successes_ema"] == rows[-1]["consecutive_successes_ema"], key
+        assert rs["drops_total"] == rows[-1]["drops_total"] and rs["iterations"] == len(rows), key
+        assert policy_digest(run / info["checkpoint"]) == info["policy_sha256"], key
+        by_method.setdefault(cfg["method"], {})[cfg["seed"]] = rows
+    # the experiment's table: one entry per archived run, with that run's figures
+    for method, res in summary["results"].items():
+        runs = by_method.pop(method)
+        assert res["seeds"] == sorted(runs), method
+        assert res["final_ema_per_seed"] == [runs[s][-1]["consecutive_successes_ema"] for s in res["seeds"]]
+        assert res["drops_per_seed"] == [runs[s][-1]["drops_total"] for s in res["seeds"]]
+        if f"last{WINDOW}_ema_per_seed" in res:
+            assert res[f"last{WINDOW}_ema_per_seed"] == pytest.approx([_window_mean(runs[s]) for s in res["seeds"]])
+    assert not by_method, f"{exp.name}: archived runs missing from summary.json: {sorted(by_method)}"
+
+
+def test_the_report_builds_from_the_reference_results(tmp_path):
+    done = [d for d in EXPERIMENTS if json.loads((d / "meta.json").read_text())["status"] == "done"]
+    rep = build_report(ROOT, tmp_path / "report")
+    assert sorted(rep["experiments"]) == sorted(json.loads((d / "meta.json").read_text())["experiment"] for d in done)
+    md = (tmp_path / "report" / "README.md").read_text()
+    for d in done:
+        assert json.loads((d / "meta.json").read_text())["command"] in md
