@@ -62,6 +62,14 @@ def _finished_runs(exp: Path) -> tuple[dict[str, Path], list[str]]:
     return finished, unfinished
 
 
+def _copy_run_files(run_src: Path, run_dst: Path) -> None:
+    """Copy a run folder's :data:`RUN_FILES` (those it has) into a new folder ``run_dst``."""
+    run_dst.mkdir(parents=True)
+    for f in RUN_FILES:
+        if (run_src / f).is_file():
+            shutil.copy2(run_src / f, run_dst / f)
+
+
 def _experiment_name(d: Path) -> str:
     if not d.is_dir():
         raise FileNotFoundError(f"no experiment folder at {d}")
@@ -127,10 +135,7 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
     runs: dict[str, Any] = {}
     for key, ck in finished.items():
         run_src, run_dst = ck.parent, tmp / "runs" / key
-        run_dst.mkdir(parents=True)
-        for f in RUN_FILES:
-            if (run_src / f).is_file():
-                shutil.copy2(run_src / f, run_dst / f)
+        _copy_run_files(run_src, run_dst)
         kept = write_policy_checkpoint(ck, run_dst / ck.name)
         source_bytes = sum(p.stat().st_size for p in run_src.rglob("*") if p.is_file())
         runs[key] = {"checkpoint": ck.name, "policy_sha256": policy_digest(kept), "source_bytes": source_bytes,
@@ -141,10 +146,7 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
         ck = latest_checkpoint(run_src)
         if ck is None:
             continue
-        run_dst.mkdir(parents=True)
-        for f in RUN_FILES:
-            if (run_src / f).is_file():
-                shutil.copy2(run_src / f, run_dst / f)
+        _copy_run_files(run_src, run_dst)
         shutil.copy2(ck, run_dst / ck.name)
         kept_unfinished[key] = {"checkpoint": ck.name, "iterations_done": _existing_iterations(run_src)}
     left_out = [f"{k} (unfinished)" for k in unfinished if k not in kept_unfinished]

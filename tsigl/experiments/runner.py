@@ -797,9 +797,10 @@ def _window_mean(job_rows: list[dict], n: int = WINDOW) -> float | None:
     return float(np.mean(vals)) if vals else None
 
 
-def _curve_table(jobs: list[RunJob], title: str, parts: int = 5) -> dict:
+def _curve_table(jobs: list[RunJob], metrics: dict[str, list[dict]], title: str, parts: int = 5) -> dict:
     """Per run, the mean EMA over the last :data:`WINDOW` iterations and the drops so far, at the end of
-    each ``1/parts`` of its iterations: the learning curve as numbers, for text that quotes it."""
+    each ``1/parts`` of its iterations: the learning curve as numbers, for text that quotes it.
+    ``metrics``: each job's metric lines, by key."""
     def end_row(j: RunJob, k: int) -> int:  # index of the iteration that ends part k of j's budget
         return math.ceil(j.iterations * k / parts) - 1
 
@@ -807,7 +808,7 @@ def _curve_table(jobs: list[RunJob], title: str, parts: int = 5) -> dict:
     cols = [f"{k}/{parts}: {(end_row(ref, k) + 1) * ref.ppo.num_steps_per_env} steps" for k in range(1, parts + 1)]
     rows = []
     for j in jobs:
-        jr = _read_metrics(j.dir / "metrics.jsonl")
+        jr = metrics[j.key]
         cells = []
         for k in range(1, parts + 1):
             i = end_row(j, k)
@@ -818,8 +819,10 @@ def _curve_table(jobs: list[RunJob], title: str, parts: int = 5) -> dict:
                       "budget (steps per env), / drops in training so far."]}
 
 
-def _training_table(exp_name: str, jobs: list[RunJob], title: str) -> tuple[dict, list[dict], dict]:
-    """The ours-vs-paper table of a method comparison, its headline rows and the machine-readable results."""
+def _training_table(exp_name: str, jobs: list[RunJob], metrics: dict[str, list[dict]],
+                    title: str) -> tuple[dict, list[dict], dict]:
+    """The ours-vs-paper table of a method comparison, its headline rows and the machine-readable results.
+    ``metrics``: each job's metric lines, by key."""
     cols = ["method", "seeds", "steps/env", "success EMA, final", f"success EMA, last {WINDOW} iterations",
             "success EMA, best", "at the paper's step", "drops in training", "paper: successes", "paper: drops",
             "paper source"]
@@ -828,7 +831,7 @@ def _training_table(exp_name: str, jobs: list[RunJob], title: str) -> tuple[dict
     for m in methods:
         mj = [j for j in jobs if j.method == m]
         sums = [json.loads((j.dir / "run_summary.json").read_text()) for j in mj]
-        rows_by = [_read_metrics(j.dir / "metrics.jsonl") for j in mj]
+        rows_by = [metrics[j.key] for j in mj]
         p_succ, p_drop = paper.training_numbers(exp_name, m)
         at = p_succ.at_steps if p_succ else None
         at_vals = [_at_step(r, at) for r in rows_by]
@@ -1176,8 +1179,9 @@ def _summarize_training(p: Plan) -> dict[str, Any]:
                                                f"{drop.value:g} drops]" if succ and drop else "")
     plot_training_comparison(curves, p.out / "learning_curves.png", labels=labels, title=f"{exp.title} ({exp.task})",
                              envs=cfg.envs, paper_marks=marks)
-    table, head, results = _training_table(cfg.name, jobs, f"{exp.title}: {exp.task}")
-    curve = _curve_table(jobs, f"{exp.title}: {exp.task}")
+    metrics = {j.key: _read_metrics(j.dir / "metrics.jsonl") for j in jobs}  # read once for both tables
+    table, head, results = _training_table(cfg.name, jobs, metrics, f"{exp.title}: {exp.task}")
+    curve = _curve_table(jobs, metrics, f"{exp.title}: {exp.task}")
     notes = _budget_notes(jobs, {exp.task: exp.default_steps})
     if earlier:
         notes.append(f"Also in this table, finished by earlier calls in this folder (meta.json lists their commands): "
