@@ -258,3 +258,11 @@ def test_a_finished_run_under_other_task_settings_is_refused_not_reused(tmp_path
     old_range = (("objects", ("cube",)), ("goal_pos_range", (0.008, 0.008, 0.004)))
     p = plan(_tiny(tmp_path / "old", task_overrides=old_range))
     assert [j.key for j in p.runs] == ["tsigl-s1"]
+
+
+def test_paper_sources_are_named_once_in_a_table_cell():
+    succ, drop = paper.training_numbers("e2e-skill3", "tsigl")
+    assert succ.source == "§4.2.3 TSIGL bullet; Fig. 7(b)" and drop.source == "§4.2.3 TSIGL bullet; Fig. 7(b) table"
+    assert runner._join_sources(succ, drop) == "§4.2.3 TSIGL bullet; Fig. 7(b); Fig. 7(b) table"
+    assert runner._join_sources(None, drop) == drop.source
+    assert runner._join_sources(None, None) == "—"

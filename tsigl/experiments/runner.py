@@ -753,11 +753,12 @@ def _train_job(job: RunJob, cfg: ExperimentConfig, log: Log) -> bool:
     return True
 
 
-def _curves(jobs: list[RunJob], data: Path) -> dict[str, dict[str, Any]]:
-    """Per method: EMA and cumulative drops, mean and min-max over seeds; writes data/runs/*.csv, curves.csv."""
+def _curves(jobs: list[RunJob], data: Path, metrics: dict[str, list[dict]] | None = None) -> dict[str, dict[str, Any]]:
+    """Per method: EMA and cumulative drops, mean and min-max over seeds; writes data/runs/*.csv, curves.csv.
+    ``metrics``: each job's metric lines, by key, where the caller has read them already."""
     by_method: dict[str, list[list[dict]]] = {}
     for job in jobs:
-        rows = _read_metrics(job.dir / "metrics.jsonl")
+        rows = metrics[job.key] if metrics is not None else _read_metrics(job.dir / "metrics.jsonl")
         _write_csv(data / "runs" / f"{job.key}.csv", rows)
         by_method.setdefault(job.method, []).append(rows)
     curves, flat = {}, []
@@ -819,6 +820,13 @@ def _curve_table(jobs: list[RunJob], metrics: dict[str, list[dict]], title: str,
                       "budget (steps per env), / drops in training so far."]}
 
 
+def _join_sources(*numbers: paper.PaperNumber | None) -> str:
+    """The paper sources of ``numbers``, each part named once: the successes and drops of a method often
+    come from the same section and figure ("§4.2.3 TSIGL bullet; Fig. 7(b)" and "…; Fig. 7(b) table")."""
+    parts = [part.strip() for x in numbers if x for part in x.source.split(";")]
+    return "; ".join(dict.fromkeys(p for p in parts if p)) or "—"
+
+
 def _training_table(exp_name: str, jobs: list[RunJob], metrics: dict[str, list[dict]],
                     title: str) -> tuple[dict, list[dict], dict]:
     """The ours-vs-paper table of a method comparison, its headline rows and the machine-readable results.
@@ -848,7 +856,7 @@ def _training_table(exp_name: str, jobs: list[RunJob], metrics: dict[str, list[d
                      _mean_std(final, 2), _mean_std(last, 2), _mean_std([s["max_ema"] for s in sums], 2), at_cell,
                      f"{np.mean(drops):.0f} ({', '.join(str(d) for d in drops)})",
                      p_succ.cell() if p_succ else "—", p_drop.cell() if p_drop else "—",
-                     "; ".join(x.source for x in (p_succ, p_drop) if x) or "—"])
+                     _join_sources(p_succ, p_drop)])
         results[m] = {"final_ema_mean": float(np.mean(final)), "final_ema_per_seed": final,
                       f"last{WINDOW}_ema_per_seed": last,
                       "best_ema_per_seed": [s["max_ema"] for s in sums], "drops_per_seed": drops,
@@ -859,7 +867,7 @@ def _training_table(exp_name: str, jobs: list[RunJob], metrics: dict[str, list[d
         head.append({"what": f"{METHOD_LABELS.get(m, m)}: success EMA (final) / drops",
                      "ours": f"{_mean_std(final, 2)} / {np.mean(drops):.0f}",
                      "paper": f"{p_succ.cell() if p_succ else '—'} / {p_drop.cell() if p_drop else '—'}",
-                     "source": "; ".join(x.source for x in (p_succ, p_drop) if x) or "—"})
+                     "source": _join_sources(p_succ, p_drop)})
     table = {"title": title, "columns": cols, "rows": rows,
              "notes": ["Success EMA: consecutive successes at episode resets, exponential moving average (factor "
                        "0.1), mean ± std over seeds; drops: cumulative during training, mean (per seed).",
@@ -1163,7 +1171,8 @@ def _summarize_training(p: Plan) -> dict[str, Any]:
     earlier, left_out = _earlier_finished_runs(p)
     order = {m: i for i, m in enumerate(exp.methods)}
     jobs = sorted(p.runs + earlier, key=lambda j: (order.get(j.method, len(order)), j.seed))
-    curves = _curves(jobs, p.out / "data")
+    metrics = {j.key: _read_metrics(j.dir / "metrics.jsonl") for j in jobs}  # read once for figure and tables
+    curves = _curves(jobs, p.out / "data", metrics)
     marks = {}
     for m in curves:
         succ, _ = paper.training_numbers(cfg.name, m)
@@ -1179,7 +1188,6 @@ def _summarize_training(p: Plan) -> dict[str, Any]:
                                                f"{drop.value:g} drops]" if succ and drop else "")
     plot_training_comparison(curves, p.out / "learning_curves.png", labels=labels, title=f"{exp.title} ({exp.task})",
                              envs=cfg.envs, paper_marks=marks)
-    metrics = {j.key: _read_metrics(j.dir / "metrics.jsonl") for j in jobs}  # read once for both tables
     table, head, results = _training_table(cfg.name, jobs, metrics, f"{exp.title}: {exp.task}")
     curve = _curve_table(jobs, metrics, f"{exp.title}: {exp.task}")
     notes = _budget_notes(jobs, {exp.task: exp.default_steps})
