@@ -132,8 +132,10 @@ def test_estimate_uses_the_measured_speed_table(tmp_path):
     assert [j.ppo.gamma for j in p.runs][-1] == 0.995  # Soft 3: the higher γ
     est = runner.estimate(p)
     per_run = 2500 * 16 * 96 / runner.SPEED_TABLE["skill2-reposition"]["train"]
-    assert est["train_s"] == pytest.approx(8 * per_run)
-    assert "expected wall time on this machine: ~32.2 h" in runner.describe(p, est)
+    assert runner.METHOD_SPEED_FACTOR["soft1"] == 1.2
+    assert est["train_s"] == pytest.approx((2 + 6 / 1.2) * per_run)  # TSIGL x2, then the faster soft methods
+    assert "expected wall time on this machine: ~28.2 h" in runner.describe(p, est)
+    assert "SPEED_TABLE" in est["sources"]["tsigl-s2"] and "x 1.2 for soft3" in est["sources"]["soft3-s2"]
     p3 = plan(ExperimentConfig("e2e-skill3", out=str(tmp_path / "b"), seeds=(1,)))
     assert [j.steps for j in p3.runs] == [25000] * 3
 
@@ -266,3 +268,29 @@ def test_paper_sources_are_named_once_in_a_table_cell():
     assert runner._join_sources(succ, drop) == "§4.2.3 TSIGL bullet; Fig. 7(b); Fig. 7(b) table"
     assert runner._join_sources(None, drop) == drop.source
     assert runner._join_sources(None, None) == "—"
+
+
+def test_estimate_takes_the_speed_of_earlier_seeds_of_the_same_method(tmp_path):
+    out = tmp_path / "a"
+    p = plan(ExperimentConfig("ablation-skill2", out=str(out), seeds=(1, 2), methods=("tsigl", "soft1")))
+
+    def fake_run(key, method, envs, speeds):
+        d = out / "runs" / key
+        d.mkdir(parents=True)
+        (d / "config.json").write_text(json.dumps({"task": "skill2-reposition", "method": method, "envs": envs}))
+        (d / "metrics.jsonl").write_text("".join(json.dumps({"steps_per_s": v}) + "\n" for v in speeds))
+
+    fake_run("tsigl-s1", "tsigl", 96, [300.0, 400.0, 380.0])  # an unfinished earlier seed: median 380
+    fake_run("tsigl-s7", "tsigl", 16, [50.0])  # other envs: not a sibling
+    fake_run("soft1-s9", "soft1", 96, [])  # nothing logged yet
+    est = runner.estimate(p)
+    assert est["sources"]["tsigl-s1"] == "380 env-steps/s (median of this run's logged iterations)"
+    assert est["sources"]["tsigl-s2"] == "380 env-steps/s (median logged by tsigl-s1 in this folder)"
+    assert "SPEED_TABLE" in est["sources"]["soft1-s2"]
+    fake_run("soft1-s3", "soft1", 96, [500.0])
+    fake_run("tsigl-s3", "tsigl", 96, [420.0])
+    est = runner.estimate(p)
+    assert est["sources"]["tsigl-s2"] == "400 env-steps/s (median logged by tsigl-s1, tsigl-s3 in this folder)"
+    assert est["sources"]["soft1-s1"] == "500 env-steps/s (median logged by soft1-s3 in this folder)"
+    # no fake run holds a checkpoint, so every run has all its 2500 iterations left
+    assert est["train_s"] == pytest.approx(16 * 96 * 2500 * (1 / 380 + 1 / 400 + 2 / 500))

@@ -149,10 +149,11 @@ update, "eval" = collection only. skill3-reorient-easy differs from skill3-reori
 takes the skill 3 figures. At a load average of 5 the same runs measured 85-95 env-steps/s (about 3x
 slower): the estimate prints the current load, and ``--calibrate`` measures the speed now instead."""
 
-METHOD_SPEED_FACTOR: dict[str, float] = {"e2e": 1.25, "e2e-nograv": 1.25}
-"""Speed of a method relative to TSIGL on the same task, measured back to back (load 5): e2e on
-skill3-reorient 113 vs TSIGL ~88 env-steps/s (PD joint targets, no CBF QP); soft1 on skill 2 ran at
-TSIGL's speed (92-130 vs 84-93), so the soft methods take factor 1."""
+METHOD_SPEED_FACTOR: dict[str, float] = {"soft1": 1.2, "soft2": 1.2, "soft3": 1.2, "e2e": 0.9, "e2e-nograv": 0.9}
+"""Speed of a method relative to TSIGL on the same task: medians of the logged iterations of the paper-budget
+runs (96 envs, ``--threads 1``, a second run on the other core). Skill 2: soft1 441, soft2 461, soft3 463
+vs TSIGL 380 env-steps/s (the soft methods skip the CBF QP); skill 3: e2e 352 and e2e-nograv 333 vs TSIGL
+379 (the end-to-end task tracks 22 joint targets with PD torques and builds a longer observation)."""
 
 #: Skill 1 cost: wall seconds per simulated second of the 6-direction batch (cuboid, 19.2 s simulated
 #: in 18.7 s at the default config; 5.4 s in 5.2 s at ramp_rate 10 / ramp_max 12), measured here.
@@ -521,10 +522,34 @@ def plan(cfg: ExperimentConfig) -> Plan:
 
 
 # ---- time estimate -------------------------------------------------------------------------------
-def _measured_speed(job: RunJob) -> float | None:
-    rows = _read_metrics(job.dir / "metrics.jsonl")
+def _measured_speed(run_dir: Path) -> float | None:
+    """Median env-steps/s over the iterations a run's ``metrics.jsonl`` logged; None before the first."""
+    rows = _read_metrics(run_dir / "metrics.jsonl")
     sps = [r["steps_per_s"] for r in rows if r.get("steps_per_s")]
     return float(statistics.median(sps)) if sps else None
+
+
+def _sibling_speed(job: RunJob) -> tuple[float, list[str]] | None:
+    """Median env-steps/s logged by the other runs of ``job``'s task and method at its envs in the same
+    folder (earlier seeds, finished or not), and their names; None if there are none. They ran on this
+    machine at this experiment's settings, which predicts a new seed better than any fixed table."""
+    found: dict[str, float] = {}
+    for d in sorted(job.dir.parent.glob(f"{job.method}-s*")):
+        if d == job.dir or not d.name[len(job.method) + 2:].isdigit():
+            continue
+        try:
+            c = json.loads((d / "config.json").read_text())
+        except (OSError, ValueError):
+            continue
+        if (c.get("task"), c.get("method"), c.get("envs")) != (job.task, job.method, job.envs):
+            continue
+        try:
+            sps = _measured_speed(d)
+        except ValueError:  # its last line is being written by a training beside this call
+            continue
+        if sps is not None:
+            found[d.name] = sps
+    return (float(statistics.median(found.values())), list(found)) if found else None
 
 
 def calibrate(p: Plan, log: Log = print) -> dict[str, float]:
@@ -566,7 +591,10 @@ def estimate(p: Plan, calibrated: dict[str, float] | None = None) -> dict[str, A
         out["runs_left"] += 1
         f = METHOD_SPEED_FACTOR.get(job.method, 1.0)
         by = f" x {f} for {job.method}" if f != 1 else ""
-        sps, src = _measured_speed(job), "median of this run's logged iterations"
+        sps, src = _measured_speed(job.dir), "median of this run's logged iterations"
+        sib = _sibling_speed(job) if sps is None else None
+        if sib is not None:
+            sps, src = sib[0], f"median logged by {', '.join(sib[1])} in this folder"
         if sps is None and calibrated and job.task in calibrated:
             sps, src = calibrated[job.task] * f, f"TSIGL calibration just now{by}"
         if sps is None:
@@ -722,7 +750,7 @@ def _run_summary(job: RunJob) -> dict[str, Any]:
     return {"key": job.key, "task": job.task, "method": job.method, "seed": job.seed, "envs": job.envs,
             "steps_per_env": last["steps_per_env"], "env_steps": last["env_steps"], "iterations": len(rows),
             "consecutive_successes_ema": last["consecutive_successes_ema"], "max_ema": max(emas) if emas else None,
-            "drops_total": last["drops_total"], "steps_per_s_median": _measured_speed(job), "reused": job.reused,
+            "drops_total": last["drops_total"], "steps_per_s_median": _measured_speed(job.dir), "reused": job.reused,
             "dir": str(job.dir)}
 
 
