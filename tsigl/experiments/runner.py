@@ -31,8 +31,9 @@ Evaluations, step responses and Skill 1 results are cached in ``data/`` with the
 checkpoint) that produced them, and redone only when those change.
 
 Time estimates come from :data:`SPEED_TABLE`, env-steps/s we measured on this 2-core machine (see its
-docstring), unless this experiment's own runs already logged a speed (then their median is used) or
-``calibrate=True`` asks for a short timed training run per task first. Each estimate says its source.
+docstring), unless the run itself, or else other seeds of its method in the same folder, already logged
+a speed (then their median is used), or ``calibrate=True`` asks for a short timed training run per task
+first. Each estimate says its source.
 """
 
 from __future__ import annotations
@@ -416,6 +417,13 @@ def _training_job(cfg: ExperimentConfig, method: str, seed: int) -> RunJob:
                   _ppo_for(cfg, method), cfg.out_dir / "runs" / f"{method}-s{seed}")
 
 
+def _run_seeds(root: Path, method: str) -> list[int]:
+    """Seeds of the ``<method>-s<seed>`` run folders under ``root``, ascending (none if it is missing)."""
+    prefix = f"{method}-s"
+    names = [d.name for d in root.iterdir() if d.is_dir()] if root.is_dir() else []
+    return sorted(int(n[len(prefix):]) for n in names if n.startswith(prefix) and n[len(prefix):].isdigit())
+
+
 def _earlier_finished_runs(p: Plan) -> tuple[list[RunJob], list[str]]:
     """Finished runs in ``p.out/runs`` of the experiment's other methods or seeds, and why others are left out.
 
@@ -426,11 +434,8 @@ def _earlier_finished_runs(p: Plan) -> tuple[list[RunJob], list[str]]:
     cfg, exp = p.config, p.config.experiment
     planned = {j.key for j in p.runs}
     found, skipped = [], []
-    root = p.out / "runs"
-    names = sorted(d.name for d in root.iterdir() if d.is_dir()) if root.is_dir() else []
     for m in exp.methods:
-        seeds = sorted(int(n[len(m) + 2:]) for n in names if n.startswith(f"{m}-s") and n[len(m) + 2:].isdigit())
-        for seed in seeds:
+        for seed in _run_seeds(p.out / "runs", m):
             job = _training_job(cfg, m, seed)
             if job.key in planned:
                 continue
@@ -534,8 +539,9 @@ def _sibling_speed(job: RunJob) -> tuple[float, list[str]] | None:
     folder (earlier seeds, finished or not), and their names; None if there are none. They ran on this
     machine at this experiment's settings, which predicts a new seed better than any fixed table."""
     found: dict[str, float] = {}
-    for d in sorted(job.dir.parent.glob(f"{job.method}-s*")):
-        if d == job.dir or not d.name[len(job.method) + 2:].isdigit():
+    for seed in _run_seeds(job.dir.parent, job.method):
+        d = job.dir.parent / f"{job.method}-s{seed}"
+        if d == job.dir:
             continue
         try:
             c = json.loads((d / "config.json").read_text())
