@@ -60,9 +60,11 @@ def test_tables_agree_with_the_runs_raw_data(exp):
 
 
 def test_the_report_builds_from_the_reference_results(tmp_path):
-    done = [d for d in EXPERIMENTS if json.loads((d / "meta.json").read_text())["status"] == "done"]
+    # every archive with tables is reported, even one archived while a later call trained in its source
+    with_tables = [d for d in EXPERIMENTS if (d / "summary.json").exists()]
     rep = build_report(ROOT, tmp_path / "report")
-    assert sorted(rep["experiments"]) == sorted(json.loads((d / "meta.json").read_text())["experiment"] for d in done)
+    assert sorted(rep["experiments"]) == sorted(json.loads((d / "meta.json").read_text())["experiment"]
+                                                for d in with_tables)
     md = (tmp_path / "report" / "README.md").read_text()
-    for d in done:
-        assert json.loads((d / "meta.json").read_text())["command"] in md
+    for d in with_tables:
+        assert json.loads((d / "summary.json").read_text())["command"] in md

@@ -103,6 +103,32 @@ def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
     assert meta["command"] in md and "~39 at 8k steps, 44 at ~40k steps" in md
 
 
+def test_side_by_side_calls_keep_each_others_sessions(tmp_path, monkeypatch):
+    # two calls train one folder, one per core (--methods tsigl and --methods soft1). Each read meta.json
+    # when it started; the one that ends first must not drop the session the other added since
+    out = tmp_path / "ablation-skill2"
+    other_cmd = "tsigl experiment ablation-skill2 --methods soft1 --out " + str(out)
+    train_job = runner._train_job
+
+    def with_another_call_starting(job, cfg, log):
+        meta = json.loads((out / "meta.json").read_text())
+        meta["sessions"].append({"start": "2026-01-02T00:00:00+00:00", "command": other_cmd, "argv": None})
+        (out / "meta.json").write_text(json.dumps({**meta, "status": "running", "command": other_cmd}))
+        return train_job(job, cfg, log)
+
+    monkeypatch.setattr(runner, "_train_job", with_another_call_starting)
+    cfg = _tiny(out)
+    run_experiment(cfg, log=lambda msg: None)
+    meta = json.loads((out / "meta.json").read_text())
+    assert [s["command"] for s in meta["sessions"]] == [cfg.command(), other_cmd]
+    mine, other = meta["sessions"]
+    assert mine["trained"] == ["tsigl-s1"] and mine["wall_s"] > 0 and "end" not in other
+    # the folder's command and status are those of the call whose tables are on disk
+    assert meta["status"] == "done" and meta["command"] == cfg.command()
+    assert json.loads((out / "summary.json").read_text())["command"] == cfg.command()
+    assert meta["wall_s"] == mine["wall_s"] and not list(out.glob(".*.tmp"))
+
+
 def test_grasp_force_one_object_writes_the_paper_value_beside_ours(tmp_path):
     out = tmp_path / "grasp-force"
     cfg = ExperimentConfig("grasp-force", objects="cuboid", out=str(out), progress=False,

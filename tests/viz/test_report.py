@@ -104,11 +104,38 @@ def test_report_fails_clearly_on_missing_files(results, tmp_path):
         build_report(results, tmp_path / "r2")
 
 
+def _first_call_running(meta):
+    """``meta`` as the runner leaves it while a folder's first call trains: status running, no session ended."""
+    started = {k: v for k, v in meta["sessions"][0].items() if k in ("start", "command", "argv")}
+    return {**{k: v for k, v in meta.items() if k not in ("end", "wall_s")}, "status": "running", "sessions": [started]}
+
+
+def test_a_later_call_still_running_keeps_the_earlier_tables(results, tmp_path):
+    # a second call (another seed) has started in a folder whose first call finished: the runner has set
+    # status running and a new command; the tables on disk are the first call's, and the report shows them
+    ab = results / "ablation-skill2"
+    meta = json.loads((ab / "meta.json").read_text())
+    later = CMD_ABL.replace("--seeds 1,2", "--seeds 3")
+    meta.update(status="running", command=later)
+    meta["sessions"].append({"start": "2026-01-02T00:00:00+00:00", "command": later, "argv": later.split()})
+    (ab / "meta.json").write_text(json.dumps(meta))
+    rep = build_report(results, tmp_path / "r")
+    assert rep["experiments"] == ["grasp-force", "ablation-skill2"] and rep["unfinished"] == []
+    md = (tmp_path / "r" / "README.md").read_text()
+    section = md[md.index("## Skill 2 ablation"):]
+    assert f"```bash\n{CMD_ABL}\n```" in section  # the command behind the tables, not the running one
+    assert f"A later call has not finished (status 'running': still training, or stopped; the command goes on " \
+           f"with it): `{later}`" in section
+    assert "→ not finished, 3600 s of wall time in 2 session(s)" in section and "12.34" in section
+    page = (tmp_path / "r" / "index.html").read_text()
+    assert html.escape(later) in page and page.count("A later call has not finished") == 1
+
+
 def test_report_lists_unfinished_and_fails_on_empty_or_missing_results(results, tmp_path):
-    # an experiment still running (meta.json only, as the runner leaves it mid-way) is listed, not reported
+    # a first call still running (meta.json only, as the runner leaves it mid-way) is listed, not reported
     gf = results / "grasp-force"
     meta = json.loads((gf / "meta.json").read_text())
-    (gf / "meta.json").write_text(json.dumps({**meta, "status": "running"}))
+    (gf / "meta.json").write_text(json.dumps(_first_call_running(meta)))
     (gf / "summary.json").unlink()
     rep = build_report(results, tmp_path / "r0")
     assert rep["experiments"] == ["ablation-skill2"] and rep["unfinished"] == [str(gf)]
@@ -117,7 +144,7 @@ def test_report_lists_unfinished_and_fails_on_empty_or_missing_results(results, 
     assert html.escape(CMD_GF) in (tmp_path / "r0" / "index.html").read_text()
     # nothing finished at all: an error naming the resume commands
     am = json.loads((results / "ablation-skill2" / "meta.json").read_text())
-    (results / "ablation-skill2" / "meta.json").write_text(json.dumps({**am, "status": "running"}))
+    (results / "ablation-skill2" / "meta.json").write_text(json.dumps(_first_call_running(am)))
     with pytest.raises(FileNotFoundError, match=r"no finished experiment in .*resume: tsigl experiment"):
         build_report(results, tmp_path / "r")
     empty = tmp_path / "empty"

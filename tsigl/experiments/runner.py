@@ -679,7 +679,7 @@ def _jsonable(x: Any) -> Any:
 
 def _write_json(path: Path, obj: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # per process: two calls may share a folder
     tmp.write_text(json.dumps(_jsonable(obj), indent=2, allow_nan=False))  # _jsonable made it finite
     tmp.replace(path)
 
@@ -1124,6 +1124,46 @@ def _progress(total: int, desc: str, enabled: bool):
     return tqdm(total=total, desc=desc, unit="job", dynamic_ncols=True, position=0, leave=True)
 
 
+@contextlib.contextmanager
+def _meta_lock(out: Path):
+    """Hold an exclusive lock on ``out/.meta.lock`` (where the platform has ``fcntl``) around a meta.json update."""
+    try:
+        import fcntl
+    except ImportError:  # no advisory locks here; calls on one folder should then not overlap
+        yield
+        return
+    with open(out / ".meta.lock", "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def finish_meta(out: Path, meta: dict[str, Any], session: dict[str, Any]) -> dict[str, Any]:
+    """Write ``out/meta.json`` at the end of a call: ``meta`` marked done, with ``session`` (this call's) closed.
+
+    Two calls may train different methods in one folder side by side, one per core. Each read meta.json
+    when it started, so writing back its own copy would drop the sessions the other added since: the
+    sessions are taken from the file as it is now, this call's entry replaced in place. The folder's
+    command and status become this call's, since its summary.json and table.md are the ones now on disk.
+    """
+    meta_path = out / "meta.json"
+    with _meta_lock(out):
+        now = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+        sessions = list(now.get("sessions", meta["sessions"]))
+        mine = [i for i, s in enumerate(sessions)
+                if s.get("start") == session["start"] and s.get("command") == session["command"]]
+        if mine:
+            sessions[mine[-1]] = session
+        else:
+            sessions.append(session)
+        meta = {**meta, "start": now.get("start", meta["start"]), "sessions": sessions, "status": "done",
+                "end": session["end"], "wall_s": round(sum(s.get("wall_s", 0) for s in sessions), 1)}
+        _write_json(meta_path, meta)
+    return meta
+
+
 def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Log = print) -> dict[str, Any]:
     """Plan, estimate, print, run (skipping what is finished) and write the experiment folder.
 
@@ -1136,16 +1176,17 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
     est = estimate(p, calibrated)
     log(describe(p, est))
     meta_path = out / "meta.json"
-    old = json.loads(meta_path.read_text()) if meta_path.exists() else {}
-    if old and old.get("experiment") != cfg.name:
-        raise ValueError(f"{out} holds experiment {old.get('experiment')!r}, not {cfg.name!r}; use another --out")
     start, t0 = _now(), time.time()
     session = {"start": start, "command": cfg.command(), "argv": argv, "estimate_s": round(est["total_s"], 1)}
-    meta = {"experiment": cfg.name, "title": cfg.experiment.title, "command": cfg.command(), "argv": argv,
-            "api_overrides": cfg.api_overrides(), "status": "running", "start": old.get("start", start),
-            "versions": versions(), "estimate": est,
-            "sessions": old.get("sessions", []) + [session]}
-    _write_json(meta_path, meta)
+    with _meta_lock(out):
+        old = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+        if old and old.get("experiment") != cfg.name:
+            raise ValueError(f"{out} holds experiment {old.get('experiment')!r}, not {cfg.name!r}; use another --out")
+        meta = {"experiment": cfg.name, "title": cfg.experiment.title, "command": cfg.command(), "argv": argv,
+                "api_overrides": cfg.api_overrides(), "status": "running", "start": old.get("start", start),
+                "versions": versions(), "estimate": est,
+                "sessions": old.get("sessions", []) + [session]}
+        _write_json(meta_path, meta)
 
     trained, skipped = [], []
     n_jobs = len(p.objects) + len(p.runs) + len(p.evals) + len(p.steps)
@@ -1192,8 +1233,7 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
     (out / "table.md").write_text(markdown_tables(summary))
     end = _now()
     session.update(end=end, wall_s=round(time.time() - t0, 1), trained=trained, skipped=skipped)
-    meta.update(status="done", end=end, wall_s=round(sum(s.get("wall_s", 0) for s in meta["sessions"]), 1))
-    _write_json(meta_path, meta)
+    meta = finish_meta(out, meta, session)
     log(f"done in {_hms(session['wall_s'])}: {out}/table.md, summary.json, {len(summary['figures'])} figures")
     return {**summary, "trained": trained, "skipped": skipped, "wall_s": session["wall_s"]}
 

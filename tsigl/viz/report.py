@@ -13,8 +13,13 @@ command that produced it (and any API-only overrides), when it ran and for how l
 figures, the paper numbers it quotes with their sources, its data files and the package versions.
 
 An experiment folder is a direct subfolder of ``results/`` holding any of the three required files; one
-that lacks the others, lists a figure or data file that is missing, or did not finish, is an error (one
-line, naming the folder and the command to rerun). ``results/`` itself may be a single experiment folder.
+that lacks the others, or lists a figure or data file that is missing, is an error (one line, naming the
+folder and the command to rerun). ``results/`` itself may be a single experiment folder.
+
+A folder whose latest call has not finished (``meta.json`` status ``running``: still training, or stopped)
+is reported if an earlier call in it finished, since that call's tables cover the runs finished then; its
+section says so and names the command that goes on. A folder where no call has finished yet is listed
+with its command and left out.
 """
 
 from __future__ import annotations
@@ -38,14 +43,28 @@ class Unfinished(Exception):
         self.dir, self.status, self.command = d, status, command
 
 
+def _some_call_finished(meta: dict[str, Any]) -> bool:
+    """Whether a call in the folder ran to its end (and so wrote summary.json and table.md)."""
+    return meta.get("status") == "done" or any("end" in s for s in meta.get("sessions", []))
+
+
 def _unfinished(d: Path) -> Unfinished | None:
-    """The folder's :class:`Unfinished` if its meta.json says it has not finished, else None."""
+    """The folder's :class:`Unfinished` if its meta.json says no call in it has finished, else None."""
     try:
         meta = json.loads((d / "meta.json").read_text())
     except (OSError, ValueError):
         return None
-    status = meta.get("status")
-    return None if status == "done" or "command" not in meta else Unfinished(d, str(status), meta["command"])
+    if _some_call_finished(meta) or "command" not in meta:
+        return None
+    return Unfinished(d, str(meta.get("status")), meta["command"])
+
+
+def _going_on(meta: dict[str, Any]) -> str | None:
+    """For a folder whose latest call has not finished but an earlier one has: what the report says of it."""
+    if meta.get("status") == "done":
+        return None
+    return (f"A later call has not finished (status {meta.get('status')!r}: still training, or stopped; the "
+            f"command goes on with it): `{meta.get('command')}`. The tables show the runs finished before it.")
 
 
 def _load_experiment(d: Path) -> dict[str, Any]:
@@ -61,7 +80,7 @@ def _load_experiment(d: Path) -> dict[str, Any]:
         raise FileNotFoundError(f"{d}: has {', '.join(present)} but no {', '.join(missing)}{rerun}")
     meta = json.loads((d / "meta.json").read_text())
     summary = json.loads((d / "summary.json").read_text())
-    if meta.get("status") != "done":
+    if not _some_call_finished(meta):
         raise FileNotFoundError(f"{d}: experiment did not finish (status {meta.get('status')!r}){rerun}")
     for key in ("experiment", "title", "tables", "figures", "command"):
         if key not in summary:
@@ -72,7 +91,8 @@ def _load_experiment(d: Path) -> dict[str, Any]:
     listed = {x["file"] for x in summary["figures"]}
     extra = sorted(p.name for p in d.glob("*.png") if p.name not in listed)
     figures = list(summary["figures"]) + [{"file": f, "caption": f} for f in extra]
-    return {"dir": d, "meta": meta, "summary": summary, "table_md": (d / "table.md").read_text(), "figures": figures}
+    return {"dir": d, "meta": meta, "summary": summary, "table_md": (d / "table.md").read_text(), "figures": figures,
+            "going_on": _going_on(meta)}
 
 
 def find_experiments(results: str | Path) -> list[dict[str, Any]]:
@@ -138,6 +158,15 @@ def _sessions(meta: dict[str, Any]) -> list[str]:
     return out
 
 
+def _end(meta: dict[str, Any]) -> str:
+    return str(meta["end"]) if meta.get("status") == "done" and "end" in meta else "not finished"
+
+
+def _wall_s(meta: dict[str, Any]) -> float:
+    """Wall time of every call so far (the top-level figure is only written when a call ends)."""
+    return float(sum(s.get("wall_s", 0) for s in meta.get("sessions", [])) or meta.get("wall_s", 0))
+
+
 def _tables_md(md: str, levels: int = 1) -> str:
     """table.md from its first table heading on (its title and command repeat the section's), headings demoted."""
     lines = md.splitlines()
@@ -168,10 +197,12 @@ def _readme(exps: list[dict[str, Any]], results: Path, out: Path, cmd: str) -> s
         s, m = e["summary"], e["meta"]
         L += ["", f'<a id="{_anchor(e)}"></a>', "", f"## {s['title']} (`{s['experiment']}`)", "",
               s.get("description", ""), "", f"Paper: {s['paper_figure']}. Folder: `{e['dir']}`.", "",
-              "Command that produced it:", "", "```bash", m["command"], "```", ""]
+              "Command that produced it:", "", "```bash", s["command"], "```", ""]
+        if e["going_on"]:
+            L += [e["going_on"], ""]
         if m.get("api_overrides"):
             L += [f"Plus settings given through the Python API: `{json.dumps(m['api_overrides'])}`", ""]
-        L += [f"Ran {m.get('start')} → {m.get('end')}, {m.get('wall_s', 0):.0f} s of wall time in "
+        L += [f"Ran {m.get('start')} → {_end(m)}, {_wall_s(m):.0f} s of wall time in "
               f"{len(m.get('sessions', []))} session(s):", ""] + [f"- {x}" for x in _sessions(m)] + [""]
         L += [_tables_md(e["table_md"]), ""]
         for f in e["figures"]:
@@ -225,12 +256,14 @@ def _html(exps: list[dict[str, Any]], results: Path, cmd: str) -> str:
         parts += [f"<section id='{esc(_anchor(e))}'><h2>{esc(s['title'])} (<code>{esc(s['experiment'])}</code>)</h2>",
                   f"<p>{esc(s.get('description', ''))}</p>",
                   f"<p>Paper: {esc(s['paper_figure'])}. Folder: <code>{esc(str(e['dir']))}</code>.</p>",
-                  "<p>Command that produced it:</p>", f"<pre>{esc(m['command'])}</pre>"]
+                  "<p>Command that produced it:</p>", f"<pre>{esc(s['command'])}</pre>"]
+        if e["going_on"]:
+            parts.append(f"<p class='note'>{esc(e['going_on'])}</p>")
         if m.get("api_overrides"):
             parts.append(f"<p class='note'>Plus settings given through the Python API: "
                          f"<code>{esc(json.dumps(m['api_overrides']))}</code></p>")
-        parts.append(f"<p class='note'>Ran {esc(str(m.get('start')))} → {esc(str(m.get('end')))}, "
-                     f"{m.get('wall_s', 0):.0f} s of wall time.</p><ul class='note'>"
+        parts.append(f"<p class='note'>Ran {esc(str(m.get('start')))} → {esc(_end(m))}, "
+                     f"{_wall_s(m):.0f} s of wall time.</p><ul class='note'>"
                      + "".join(f"<li>{esc(x)}</li>" for x in _sessions(m)) + "</ul>")
         for t in s["tables"]:
             parts += [f"<h3>{esc(t['title'])}</h3>", _html_table(t["columns"], t["rows"])]
