@@ -61,6 +61,11 @@ from tsigl import jsonio
 from tsigl.experiments import paper
 from tsigl.rotations import axis_angle_to_mat
 
+try:
+    import fcntl
+except ImportError:  # no advisory file locks on this platform: calls on one folder should then not overlap
+    fcntl = None
+
 Log = Callable[[str], None]
 
 
@@ -1124,33 +1129,30 @@ def _progress(total: int, desc: str, enabled: bool):
     return tqdm(total=total, desc=desc, unit="job", dynamic_ncols=True, position=0, leave=True)
 
 
-@contextlib.contextmanager
-def _meta_lock(out: Path):
-    """Hold an exclusive lock on ``out/.meta.lock`` (where the platform has ``fcntl``) around a meta.json update."""
-    try:
-        import fcntl
-    except ImportError:  # no advisory locks here; calls on one folder should then not overlap
-        yield
-        return
-    with open(out / ".meta.lock", "a") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
+def _update_meta(out: Path, change: Callable[[dict[str, Any]], dict[str, Any]]) -> dict[str, Any]:
+    """Write ``out/meta.json`` as ``change`` makes it from the file's content now ({} if none); return it.
+
+    Two calls may share a folder, one per core: the read and the write happen under an exclusive lock on
+    ``out/.meta.lock`` (where the platform has ``fcntl``), so neither overwrites what the other wrote between.
+    """
+    meta_path = out / "meta.json"
+    with open(out / ".meta.lock", "a") as lock:
+        if fcntl is not None:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        meta = change(json.loads(meta_path.read_text()) if meta_path.exists() else {})
+        _write_json(meta_path, meta)
+    return meta
 
 
 def finish_meta(out: Path, meta: dict[str, Any], session: dict[str, Any]) -> dict[str, Any]:
     """Write ``out/meta.json`` at the end of a call: ``meta`` marked done, with ``session`` (this call's) closed.
 
-    Two calls may train different methods in one folder side by side, one per core. Each read meta.json
-    when it started, so writing back its own copy would drop the sessions the other added since: the
-    sessions are taken from the file as it is now, this call's entry replaced in place. The folder's
-    command and status become this call's, since its summary.json and table.md are the ones now on disk.
+    Each side-by-side call read meta.json when it started, so writing back its own copy would drop the
+    sessions another added since: the sessions are taken from the file as it is now, this call's entry
+    replaced in place. The folder's command and status become this call's, since its summary.json and
+    table.md are the ones now on disk.
     """
-    meta_path = out / "meta.json"
-    with _meta_lock(out):
-        now = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    def closed(now: dict[str, Any]) -> dict[str, Any]:
         sessions = list(now.get("sessions", meta["sessions"]))
         mine = [i for i, s in enumerate(sessions)
                 if s.get("start") == session["start"] and s.get("command") == session["command"]]
@@ -1158,10 +1160,10 @@ def finish_meta(out: Path, meta: dict[str, Any], session: dict[str, Any]) -> dic
             sessions[mine[-1]] = session
         else:
             sessions.append(session)
-        meta = {**meta, "start": now.get("start", meta["start"]), "sessions": sessions, "status": "done",
+        return {**meta, "start": now.get("start", meta["start"]), "sessions": sessions, "status": "done",
                 "end": session["end"], "wall_s": round(sum(s.get("wall_s", 0) for s in sessions), 1)}
-        _write_json(meta_path, meta)
-    return meta
+
+    return _update_meta(out, closed)
 
 
 def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Log = print) -> dict[str, Any]:
@@ -1175,18 +1177,17 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
     calibrated = calibrate(p, log) if cfg.calibrate and any(not j.reused for j in p.runs) else None
     est = estimate(p, calibrated)
     log(describe(p, est))
-    meta_path = out / "meta.json"
     start, t0 = _now(), time.time()
     session = {"start": start, "command": cfg.command(), "argv": argv, "estimate_s": round(est["total_s"], 1)}
-    with _meta_lock(out):
-        old = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+
+    def started(old: dict[str, Any]) -> dict[str, Any]:
         if old and old.get("experiment") != cfg.name:
             raise ValueError(f"{out} holds experiment {old.get('experiment')!r}, not {cfg.name!r}; use another --out")
-        meta = {"experiment": cfg.name, "title": cfg.experiment.title, "command": cfg.command(), "argv": argv,
+        return {"experiment": cfg.name, "title": cfg.experiment.title, "command": cfg.command(), "argv": argv,
                 "api_overrides": cfg.api_overrides(), "status": "running", "start": old.get("start", start),
-                "versions": versions(), "estimate": est,
-                "sessions": old.get("sessions", []) + [session]}
-        _write_json(meta_path, meta)
+                "versions": versions(), "estimate": est, "sessions": old.get("sessions", []) + [session]}
+
+    meta = _update_meta(out, started)
 
     trained, skipped = [], []
     n_jobs = len(p.objects) + len(p.runs) + len(p.evals) + len(p.steps)
