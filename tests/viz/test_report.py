@@ -128,7 +128,8 @@ def test_a_later_call_still_running_keeps_the_earlier_tables(results, tmp_path):
            f"with it): `{later}`" in section
     assert "→ not finished, 3600 s of wall time in 2 session(s)" in section and "12.34" in section
     page = (tmp_path / "r" / "index.html").read_text()
-    assert html.escape(later) in page and page.count("A later call has not finished") == 1
+    assert f"<code>{html.escape(later)}</code>" in page and page.count("A later call has not finished") == 1
+    assert f"`{html.escape(later)}`" not in page  # markdown code spans become <code>, not literal backticks
 
 
 def test_report_lists_unfinished_and_fails_on_empty_or_missing_results(results, tmp_path):

@@ -28,6 +28,7 @@ import base64
 import datetime as _dt
 import html
 import json
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -227,6 +228,11 @@ img{max-width:100%;border:1px solid #eee}figure{margin:1em 0}figcaption{font-siz
 .note{font-size:.85em;color:#444}section{border-top:2px solid #e8590c;margin-top:2em}"""
 
 
+def _inline_html(text: str) -> str:
+    """Escape ``text`` for HTML, keeping its markdown code spans (`` `cmd` ``) as ``<code>`` (notes are markdown)."""
+    return re.sub(r"`([^`]+)`", r"<code>\1</code>", html.escape(text))
+
+
 def _html_table(columns: list[str], rows: list[list[Any]]) -> str:
     h = "".join(f"<th>{html.escape(str(c))}</th>" for c in columns)
     body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
@@ -258,17 +264,17 @@ def _html(exps: list[dict[str, Any]], results: Path, cmd: str) -> str:
                   f"<p>Paper: {esc(s['paper_figure'])}. Folder: <code>{esc(str(e['dir']))}</code>.</p>",
                   "<p>Command that produced it:</p>", f"<pre>{esc(s['command'])}</pre>"]
         if e["going_on"]:
-            parts.append(f"<p class='note'>{esc(e['going_on'])}</p>")
+            parts.append(f"<p class='note'>{_inline_html(e['going_on'])}</p>")
         if m.get("api_overrides"):
             parts.append(f"<p class='note'>Plus settings given through the Python API: "
                          f"<code>{esc(json.dumps(m['api_overrides']))}</code></p>")
         parts.append(f"<p class='note'>Ran {esc(str(m.get('start')))} → {esc(_end(m))}, "
                      f"{_wall_s(m):.0f} s of wall time.</p><ul class='note'>"
-                     + "".join(f"<li>{esc(x)}</li>" for x in _sessions(m)) + "</ul>")
+                     + "".join(f"<li>{_inline_html(x)}</li>" for x in _sessions(m)) + "</ul>")
         for t in s["tables"]:
             parts += [f"<h3>{esc(t['title'])}</h3>", _html_table(t["columns"], t["rows"])]
-            parts += [f"<p class='note'>{esc(n)}</p>" for n in t.get("notes", [])]
-        parts += [f"<p class='note'>{esc(n)}</p>" for n in s.get("notes", [])]
+            parts += [f"<p class='note'>{_inline_html(n)}</p>" for n in t.get("notes", [])]
+        parts += [f"<p class='note'>{_inline_html(n)}</p>" for n in s.get("notes", [])]
         for f in e["figures"]:
             b64 = base64.b64encode((e["dir"] / f["file"]).read_bytes()).decode()
             parts.append(f"<figure><img alt='{esc(f['file'])}' src='data:image/png;base64,{b64}'>"
