@@ -58,6 +58,19 @@ def test_vecenv_time_outs_separate_from_terminations():
     env.close()
 
 
+def _assert_same_run(a, b, checkpoint):
+    """Runs ``a`` and ``b`` logged the same numbers (all but timing) and end in the same weights."""
+    timing = {"collect_time", "learn_time", "steps_per_s", "resumed", "resumed_episodes"}
+    la, lb = ([{k: v for k, v in json.loads(x).items() if k not in timing}
+               for x in (d / "metrics.jsonl").read_text().splitlines()] for d in (a, b))
+    assert sum(m["episodes"] for m in lb) > 0  # episodes ended, so their state went through the checkpoint
+    assert la == lb
+    for name in ("actor", "critic"):
+        sa = torch.load(a / checkpoint, weights_only=False)[f"{name}_state_dict"]
+        sb = torch.load(b / checkpoint, weights_only=False)[f"{name}_state_dict"]
+        assert all(torch.equal(sa[k], sb[k]) for k in sb)
+
+
 def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     out = tmp_path / "run"
     # 4 iterations planned, interrupted after 3; checkpoint at iteration 1 (save_interval 2)
@@ -90,15 +103,7 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     whole = tmp_path / "whole"
     train("skill2-reposition", envs=8, steps=64, seed=0, out=whole, ppo=SMALL, progress=False, threads=2,
           **SHORT_GOALS)
-    ref = [json.loads(x) for x in (whole / "metrics.jsonl").read_text().splitlines()]
-    timing = {"collect_time", "learn_time", "steps_per_s", "resumed", "resumed_episodes"}
-    assert sum(m["episodes"] for m in ref) > 0
-    for a, b in zip(lines, ref, strict=True):
-        assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
-    for name in ("actor", "critic"):
-        sa = torch.load(out / "model_3.pt", weights_only=False)[f"{name}_state_dict"]
-        sb = torch.load(whole / "model_3.pt", weights_only=False)[f"{name}_state_dict"]
-        assert all(torch.equal(sa[k], sb[k]) for k in sb)
+    _assert_same_run(out, whole, "model_3.pt")
     res = evaluate(out, "trained", None, "tuna_can", envs=4, max_steps=5, threads=2)
     obj = res["objects"]["tuna_can"]
     assert res["method"] == "tsigl" and obj["mean_consecutive_successes"] >= 0 and obj["drops"] == 0
@@ -130,6 +135,18 @@ def _first_actions(monkeypatch, run, **kw):
 
 def _stored_friction_mu(run):
     return json.loads((run / "config.json").read_text())["task_config"]["friction_mu"]
+
+
+def test_an_interrupted_e2e_run_resumes_into_the_uninterrupted_one(tmp_path):
+    # e2e carries its own episode state (the smoothed joint targets, the PD hand's latency lines): a run
+    # resumed from its checkpoint goes on number for number, like TSIGL's above
+    kw = dict(envs=8, steps=64, seed=0, ppo=SMALL, progress=False, threads=1, method="e2e")
+    train("skill3-reorient", out=tmp_path / "run", max_iterations=3, **kw)
+    train("skill3-reorient", out=tmp_path / "run", resume=True, **kw)
+    train("skill3-reorient", out=tmp_path / "whole", **kw)
+    resumed = [json.loads(x) for x in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert [m.get("resumed_episodes") for m in resumed] == [None, None, "restored", None]
+    _assert_same_run(tmp_path / "run", tmp_path / "whole", "model_3.pt")
 
 
 def test_evaluate_checkpoint_and_stochastic_actions(tmp_path, monkeypatch):
