@@ -73,6 +73,7 @@ def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
     assert meta["status"] == "done" and "--steps 32 --envs 8" in meta["command"]
     assert meta["api_overrides"]["ppo"] == {"hidden_dims": [16, 16], "save_interval": 1}
     assert meta["versions"]["mujoco"] and meta["wall_s"] > 0
+    assert meta["sessions"][-1]["versions"] == meta["versions"] and meta["versions"]["cpu"]  # per call, too
 
     # second call: everything is finished, nothing trains, nothing is rewritten in the run
     before = {p.name: p.stat().st_mtime_ns for p in run_dir.iterdir() if p.is_file()}
@@ -320,3 +321,14 @@ def test_estimate_takes_the_speed_of_earlier_seeds_of_the_same_method(tmp_path):
     assert est["sources"]["soft1-s1"] == "500 env-steps/s (median logged by soft1-s3 in this folder)"
     # no fake run holds a checkpoint, so every run has all its 2500 iterations left
     assert est["train_s"] == pytest.approx(16 * 96 * 2500 * (1 / 380 + 1 / 400 + 2 / 500))
+
+
+def test_cpu_model_names_the_cpu_and_its_vector_extensions():
+    from tsigl.experiments.runner import cpu_model
+
+    x86 = ("processor\t: 0\nmodel name\t: AMD EPYC 9654\nflags\t\t: fpu sse2 avx avx2 fma avx512f avx512bw\n\n"
+           "processor\t: 1\nmodel name\t: AMD EPYC 9654\nflags\t\t: fpu sse2\n")
+    assert cpu_model(x86) == "AMD EPYC 9654 (avx512f avx2 fma)"  # the first core's entry
+    arm = "processor\t: 0\nFeatures\t: fp asimd evtstrm crc32\nCPU part\t: 0xd0c\n"
+    assert cpu_model(arm) == "0xd0c (asimd)"
+    assert cpu_model("model name\t: Old CPU\nflags\t: fpu sse2\n") == "Old CPU (no listed SIMD)"

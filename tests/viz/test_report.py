@@ -91,6 +91,22 @@ def test_report_has_every_section_the_paper_numbers_and_the_commands(results, tm
     assert "| cuboid | 9.02 | held up to 8.6 N |" in md
 
 
+def test_a_call_on_another_machine_is_named_in_the_session_list(results, tmp_path):
+    # runs repeat bit for bit only on the same CPU and libraries, so an earlier call elsewhere is shown
+    ab = results / "ablation-skill2"
+    meta = json.loads((ab / "meta.json").read_text())
+    meta["versions"]["cpu"] = "CPU B (avx2)"
+    first = {**meta["sessions"][0], "versions": {"python": "3.11", "mujoco": "9.9.9", "cpu": "CPU A (avx512f avx2)"}}
+    meta["sessions"] = [first, {**meta["sessions"][0], "versions": dict(meta["versions"])}]
+    (ab / "meta.json").write_text(json.dumps(meta))
+    build_report(results, tmp_path / "r")
+    md = (tmp_path / "r" / "README.md").read_text()
+    section = md[md.index("## Skill 2 ablation"):]
+    lines = [x for x in section.splitlines() if x.startswith("- 2026-01-01T00:00:00+00:00 →")]
+    assert len(lines) == 2 and lines[0].endswith("; unlike the latest call: cpu CPU A (avx512f avx2)")
+    assert "unlike" not in lines[1]  # the latest call's own record matches
+
+
 def test_report_fails_clearly_on_missing_files(results, tmp_path):
     (results / "ablation-skill2" / "summary.json").unlink()
     with pytest.raises(FileNotFoundError, match=r"ablation-skill2: has meta.json, table.md but no summary.json; "

@@ -734,11 +734,35 @@ def _mean_std(xs: list[float], nd: int = 1) -> str:
     return f"{np.mean(xs):.{nd}f} ± {np.std(xs):.{nd}f}"
 
 
+SIMD_FLAGS: tuple[str, ...] = ("avx512f", "avx2", "fma", "neon", "asimd")
+"""CPU features whose presence changes which code paths numpy, MuJoCo and torch take, and so the rounding."""
+
+
+def cpu_model(cpuinfo: str | None = None) -> str:
+    """The CPU's model name and its vector extensions among :data:`SIMD_FLAGS`, from ``/proc/cpuinfo``
+    (or the text given); the platform's processor string where that file is missing."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            return platform.processor() or "unknown"
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        key, sep, val = line.partition(":")
+        if sep:
+            fields.setdefault(key.strip(), val.strip())  # the first core's entry stands for all
+    name = fields.get("model name") or fields.get("Model") or fields.get("CPU part") or platform.processor()
+    flags = set((fields.get("flags") or fields.get("Features") or "").split())
+    simd = [f for f in SIMD_FLAGS if f in flags]
+    return f"{name or 'unknown'} ({' '.join(simd) or 'no listed SIMD'})"
+
+
 def versions() -> dict[str, str]:
-    """Package versions (no git): python, tsigl and the libraries that shape the numbers."""
+    """What shapes the numbers, besides the code: python, the machine's CPU, tsigl and its libraries."""
     from importlib import metadata
 
-    out = {"python": platform.python_version(), "platform": platform.platform(), "cpus": str(os.cpu_count())}
+    out = {"python": platform.python_version(), "platform": platform.platform(), "cpus": str(os.cpu_count()),
+           "cpu": cpu_model()}
     for pkg in ("tsigl", "numpy", "mujoco", "torch", "rsl-rl-lib", "gymnasium-robotics", "daqp", "matplotlib"):
         try:
             out[pkg] = metadata.version(pkg)
@@ -1178,14 +1202,17 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
     est = estimate(p, calibrated)
     log(describe(p, est))
     start, t0 = _now(), time.time()
-    session = {"start": start, "command": cfg.command(), "argv": argv, "estimate_s": round(est["total_s"], 1)}
+    # each call keeps its own versions: a folder trained over several sittings may span machines, and runs
+    # repeat bit for bit only on the same CPU and libraries
+    session = {"start": start, "command": cfg.command(), "argv": argv, "estimate_s": round(est["total_s"], 1),
+               "versions": versions()}
 
     def started(old: dict[str, Any]) -> dict[str, Any]:
         if old and old.get("experiment") != cfg.name:
             raise ValueError(f"{out} holds experiment {old.get('experiment')!r}, not {cfg.name!r}; use another --out")
         return {"experiment": cfg.name, "title": cfg.experiment.title, "command": cfg.command(), "argv": argv,
                 "api_overrides": cfg.api_overrides(), "status": "running", "start": old.get("start", start),
-                "versions": versions(), "estimate": est, "sessions": old.get("sessions", []) + [session]}
+                "versions": session["versions"], "estimate": est, "sessions": old.get("sessions", []) + [session]}
 
     meta = _update_meta(out, started)
 

@@ -155,6 +155,9 @@ def _sessions(meta: dict[str, Any]) -> list[str]:
             what += ")"
         if s.get("argv"):
             what += f": `{' '.join(s['argv'])}`"
+        other = {k: v for k, v in (s.get("versions") or {}).items() if meta.get("versions", {}).get(k) != v}
+        if other:  # runs repeat bit for bit only on the same machine and libraries: say where they differed
+            what += "; unlike the latest call: " + ", ".join(f"{k} {v}" for k, v in other.items())
         out.append(what)
     return out
 
@@ -217,7 +220,7 @@ def _readme(exps: list[dict[str, Any]], results: Path, out: Path, cmd: str) -> s
             L += ["Raw data: " + ", ".join(f"`{e['dir'] / d}`" for d in s["data"]), ""]
         v = m.get("versions", {})
         if v:
-            L += ["Versions: " + ", ".join(f"{k} {val}" for k, val in v.items()), ""]
+            L += ["Versions (latest call): " + ", ".join(f"{k} {val}" for k, val in v.items()), ""]
     return "\n".join(L) + "\n"
 
 
@@ -287,7 +290,8 @@ def _html(exps: list[dict[str, Any]], results: Path, cmd: str) -> str:
                 f"<code>{esc(str(e['dir'] / d))}</code>" for d in s["data"]) + "</p>")
         v = m.get("versions", {})
         if v:
-            parts.append("<p class='note'>Versions: " + esc(", ".join(f"{k} {val}" for k, val in v.items())) + "</p>")
+            listed = ", ".join(f"{k} {val}" for k, val in v.items())
+            parts.append(f"<p class='note'>Versions (latest call): {esc(listed)}</p>")
         parts.append("</section>")
     parts.append("</body></html>")
     return "\n".join(parts)
