@@ -68,3 +68,36 @@ def test_the_report_builds_from_the_reference_results(tmp_path):
     md = (tmp_path / "report" / "README.md").read_text()
     for d in with_tables:
         assert json.loads((d / "summary.json").read_text())["command"] in md
+
+
+def _archived_policies() -> dict[str, str]:
+    """Each shipped policy's digest, keyed by its path here and by its path in the archive's source folder."""
+    out = {}
+    for exp in EXPERIMENTS:
+        record = json.loads((exp / "archive.json").read_text())
+        for key, info in record["runs"].items():
+            for base in (str(exp.relative_to(ROOT.parent)), record["source"]):
+                out[f"{base}/runs/{key}/{info['checkpoint']}"] = info["policy_sha256"]
+    return out
+
+
+EVALS = sorted((ROOT / "evals").glob("*.json")) if (ROOT / "evals").is_dir() else []
+
+
+@pytest.mark.parametrize("path", EVALS, ids=lambda p: p.name)
+def test_shipped_evaluations_name_a_shipped_policy_and_hold_whole_results(path):
+    # the README's deployment figures come from these files: each must point at a policy that is here
+    d = json.loads(path.read_text())
+    if d["policy"] == "trained":
+        archived = _archived_policies()
+        if "policy_sha256" in d:  # named by its weights
+            assert d["policy_sha256"] in archived.values(), path.name
+        else:  # older files: by path, here or in the folder an archive was made from
+            assert d["checkpoint"] in archived, f"{path.name}: {d['checkpoint']} is not a shipped policy"
+    else:
+        assert d["policy"] == "ftodg" and 0.0 <= d["ftodg_action"] <= 1.0
+    assert d["objects"], path.name
+    for name, r in d["objects"].items():
+        assert r["unfinished_envs"] == 0 and r["goals_ended"] > 0, name  # every env ran to its first reset
+        assert 0.0 <= r["mean_consecutive_successes"] <= 50.0 and r["std"] >= 0.0, name
+        assert 0.0 <= r["goal_success_rate"] <= 1.0 and r["drops"] >= 0, name

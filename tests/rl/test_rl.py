@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 import tsigl.rl.gym_env  # noqa: F401  (registers the ids)
 from tsigl import jsonio
 from tsigl.rl.evaluate import evaluate
-from tsigl.rl.train import PPOConfig, make_runner, ppo_from_dict, train
+from tsigl.rl.train import PPOConfig, make_runner, policy_digest, ppo_from_dict, train, write_policy_checkpoint
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.registry import make_task
 
@@ -154,8 +154,14 @@ def test_evaluate_checkpoint_and_stochastic_actions(tmp_path, monkeypatch):
     train("skill2-reposition", envs=8, steps=64, seed=0, out=out, ppo=SMALL, progress=False, threads=2)
     res, newest = _first_actions(monkeypatch, out)
     assert res["checkpoint"].endswith("model_3.pt") and res["stochastic"] is False
+    digest_newest = res["policy_sha256"]
     res, older = _first_actions(monkeypatch, out, checkpoint=out / "model_1.pt")
     assert res["checkpoint"].endswith("model_1.pt") and not torch.allclose(newest, older)
+    # the result names the policy by its weights: another checkpoint, another digest; the same one copied
+    # to a policy-only file (as archived), the same digest
+    assert res["policy_sha256"] == policy_digest(out / "model_1.pt") != digest_newest
+    write_policy_checkpoint(out / "model_3.pt", tmp_path / "archived" / "model_3.pt")
+    assert policy_digest(tmp_path / "archived" / "model_3.pt") == digest_newest
     rng = torch.get_rng_state()
     res, noisy = _first_actions(monkeypatch, out, stochastic=True)
     _, again = _first_actions(monkeypatch, out, stochastic=True)

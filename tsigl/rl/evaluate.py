@@ -10,7 +10,9 @@ counts every goal that ended before the stop, after first resets too; ``goal_suc
 by the goal's size as a fraction of the task's goal range (4 bins; reorient: the angle / goal_rot_max,
 reposition: the largest |offset_k| / goal_pos_range_k).
 
-``checkpoint`` picks one of the run's checkpoints instead of the newest. ``stochastic=True`` samples the
+``checkpoint`` picks one of the run's checkpoints instead of the newest; the result names it by path and
+by ``policy_sha256`` (:func:`tsigl.rl.train.policy_digest`), equal for a run's checkpoint and its archived
+copy. ``stochastic=True`` samples the
 trained policy's actions from its distribution, as training does (seeded by ``seed``): the gap between that
 and the deterministic figure is what the exploration noise costs the training-time success curve.
 """
@@ -76,12 +78,14 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
     if policy == "ftodg":
         results["ftodg_action"] = float(ftodg_action)
     else:
-        from tsigl.rl.train import latest_checkpoint
+        from tsigl.rl.train import latest_checkpoint, policy_digest
 
         ck = Path(checkpoint) if checkpoint is not None else latest_checkpoint(run_dir)
         if ck is None:
             raise FileNotFoundError(f"no model_*.pt checkpoint in {run_dir}")
         results["checkpoint"] = str(ck)
+        # the weights name the policy wherever the file moves (a run folder, its archived copy)
+        results["policy_sha256"] = policy_digest(ck)
         results["stochastic"] = bool(stochastic)
     objs = resolve_objects(objects)
     bar = tqdm(total=len(objs) * envs, unit="env", dynamic_ncols=True, disable=not progress)
