@@ -12,9 +12,9 @@ reposition: the largest |offset_k| / goal_pos_range_k).
 
 ``checkpoint`` picks one of the run's checkpoints instead of the newest; the result names it by path and
 by ``policy_sha256`` (:func:`tsigl.rl.train.policy_digest`), equal for a run's checkpoint and its archived
-copy. ``stochastic=True`` samples the
-trained policy's actions from its distribution, as training does (seeded by ``seed``): the gap between that
-and the deterministic figure is what the exploration noise costs the training-time success curve.
+copy. ``stochastic=True`` samples the trained policy's actions from its distribution, as training does
+(seeded by ``seed``): the gap between that and the deterministic figure is what the exploration noise
+costs the training-time success curve.
 """
 
 from __future__ import annotations

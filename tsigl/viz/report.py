@@ -162,6 +162,12 @@ def _sessions(meta: dict[str, Any]) -> list[str]:
     return out
 
 
+def _versions_line(meta: dict[str, Any]) -> str | None:
+    """The latest call's versions as one line of text (the sessions list names where others differ)."""
+    v = meta.get("versions") or {}
+    return "Versions (latest call): " + ", ".join(f"{k} {val}" for k, val in v.items()) if v else None
+
+
 def _end(meta: dict[str, Any]) -> str:
     return str(meta["end"]) if meta.get("status") == "done" and "end" in meta else "not finished"
 
@@ -218,9 +224,8 @@ def _readme(exps: list[dict[str, Any]], results: Path, out: Path, cmd: str) -> s
             L += [f"| {w} | {t} | {src} |" for w, t, src in pn] + [""]
         if s.get("data"):
             L += ["Raw data: " + ", ".join(f"`{e['dir'] / d}`" for d in s["data"]), ""]
-        v = m.get("versions", {})
-        if v:
-            L += ["Versions (latest call): " + ", ".join(f"{k} {val}" for k, val in v.items()), ""]
+        if _versions_line(m):
+            L += [_versions_line(m), ""]
     return "\n".join(L) + "\n"
 
 
@@ -288,10 +293,8 @@ def _html(exps: list[dict[str, Any]], results: Path, cmd: str) -> str:
         if s.get("data"):
             parts.append("<p class='note'>Raw data: " + ", ".join(
                 f"<code>{esc(str(e['dir'] / d))}</code>" for d in s["data"]) + "</p>")
-        v = m.get("versions", {})
-        if v:
-            listed = ", ".join(f"{k} {val}" for k, val in v.items())
-            parts.append(f"<p class='note'>Versions (latest call): {esc(listed)}</p>")
+        if _versions_line(m):
+            parts.append(f"<p class='note'>{esc(_versions_line(m))}</p>")
         parts.append("</section>")
     parts.append("</body></html>")
     return "\n".join(parts)
