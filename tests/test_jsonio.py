@@ -32,3 +32,12 @@ def test_results_files_are_strict_json_and_read_back_as_nan_where_numbers_are_ex
     assert {k: back[k] for k in STRICT} == STRICT
     # what the step-response summary does with it
     np.testing.assert_array_equal(np.array(back["result"]["error"], dtype=float), err)
+
+
+def test_read_jsonl_reads_one_object_per_line_and_refuses_a_missing_file_unless_told(tmp_path):
+    f = tmp_path / "metrics.jsonl"
+    f.write_text('{"iteration": 0, "ema": 1.5}\n\n{"iteration": 1, "ema": null}\n')
+    assert jsonio.read_jsonl(f) == [{"iteration": 0, "ema": 1.5}, {"iteration": 1, "ema": None}]
+    assert jsonio.read_jsonl(tmp_path / "none.jsonl", missing_ok=True) == []
+    with pytest.raises(FileNotFoundError):
+        jsonio.read_jsonl(tmp_path / "none.jsonl")

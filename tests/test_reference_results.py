@@ -7,15 +7,13 @@ import pytest
 import torch
 
 from tsigl.experiments.runner import WINDOW, _window_mean
+from tsigl.jsonio import read_jsonl
 from tsigl.rl.train import policy_digest
 from tsigl.viz.report import build_report
 
 ROOT = Path(__file__).resolve().parents[1] / "reference-results"
 EXPERIMENTS = sorted(d for d in ROOT.iterdir() if (d / "archive.json").is_file()) if ROOT.is_dir() else []
 
-
-def _metrics(path: Path) -> list[dict]:
-    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
 
 
 def test_reference_results_are_shipped():
@@ -31,7 +29,7 @@ def test_tables_agree_with_the_runs_raw_data(exp):
         run = exp / "runs" / key
         ck = torch.load(run / info["checkpoint"], weights_only=False)
         assert ck["iter"] + 1 == info["iterations_done"] and "optimizer_state_dict" in ck, key
-        assert len(_metrics(run / "metrics.jsonl")) >= info["iterations_done"], key
+        assert len(read_jsonl(run / "metrics.jsonl")) >= info["iterations_done"], key
     if not (exp / "summary.json").exists():
         assert not record["runs"], f"{exp.name}: finished runs but no summary.json"
         return
@@ -40,7 +38,7 @@ def test_tables_agree_with_the_runs_raw_data(exp):
     by_method: dict[str, dict[int, list[dict]]] = {}
     for key, info in record["runs"].items():
         run = exp / "runs" / key
-        cfg, rows = json.loads((run / "config.json").read_text()), _metrics(run / "metrics.jsonl")
+        cfg, rows = json.loads((run / "config.json").read_text()), read_jsonl(run / "metrics.jsonl")
         rs = json.loads((run / "run_summary.json").read_text())
         # a finished run: every iteration logged once, in order, and the summary is its last line
         assert [r["iteration"] for r in rows] == list(range(cfg["iterations"])), key

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 from typing import Any
 
 
@@ -38,3 +39,12 @@ def _refuse(token: str) -> Any:
 def loads_strict(text: str) -> Any:
     """``json.loads`` that refuses NaN, Infinity and -Infinity, as a strict parser does (ValueError)."""
     return json.loads(text, parse_constant=_refuse)
+
+
+def read_jsonl(path: str | Path, missing_ok: bool = False) -> list[Any]:
+    """The objects of a JSON-lines file (``metrics.jsonl``), one per non-blank line; ``[]`` for a missing
+    file when ``missing_ok`` (a run before its first iteration), else FileNotFoundError."""
+    path = Path(path)
+    if missing_ok and not path.exists():
+        return []
+    return [json.loads(ln) for ln in path.read_text().splitlines() if ln.strip()]

@@ -10,6 +10,7 @@ import torch
 from tsigl.experiments.archive import archive_experiment
 from tests.experiments.test_runner import TINY_PPO, _tiny
 from tsigl.experiments.runner import run_experiment
+from tsigl.jsonio import read_jsonl
 from tsigl.rl.train import load_policy, policy_digest, train
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.registry import make_task, task_config
@@ -120,11 +121,9 @@ def test_a_partial_archive_resumes_where_the_run_stopped(experiment, tmp_path):
     whole = tmp_path / "whole"
     train("skill2-reposition", "soft1", seed=1, out=whole, **SETTINGS)
     timing = {"collect_time", "learn_time", "steps_per_s", "resumed", "resumed_episodes"}
-    got, ref = _metrics(run / "metrics.jsonl"), _metrics(whole / "metrics.jsonl")
+    got, ref = read_jsonl(run / "metrics.jsonl"), read_jsonl(whole / "metrics.jsonl")
     assert [r["iteration"] for r in got] == [0, 1] and got[1]["resumed_episodes"] == "restored"
     for a, b in zip(got, ref, strict=True):
         assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
 
 
-def _metrics(path):
-    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]

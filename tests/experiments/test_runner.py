@@ -11,6 +11,7 @@ import tsigl.tasks.base as base
 from tsigl.experiments import paper, runner
 from tsigl.experiments.grasp_test import GraspTestConfig
 from tsigl.experiments.runner import ExperimentConfig, parse_runs, parse_seeds, plan, run_experiment
+from tsigl.jsonio import read_jsonl
 from tsigl.rl.train import PPOConfig, train
 from tsigl.viz.report import build_report
 
@@ -23,9 +24,6 @@ def _tiny(out, **kw) -> ExperimentConfig:
                    ppo=TINY_PPO, task_overrides=(("objects", ("cube",)),))
     return ExperimentConfig("ablation-skill2", **{**base_kw, **kw})
 
-
-def _metrics(path):
-    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
 
 
 def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
@@ -41,7 +39,7 @@ def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
     assert any("expected wall time on this machine" in x for x in logs)
     assert any("resuming tsigl-s1" in x and "iteration 1/2" in x for x in logs)
     assert (run_dir / "model_0.pt").stat().st_mtime_ns == ck0  # continued, not retrained from scratch
-    rows = _metrics(run_dir / "metrics.jsonl")
+    rows = read_jsonl(run_dir / "metrics.jsonl")
     assert [r["iteration"] for r in rows] == [0, 1]
 
     # raw data: the per-iteration CSV mirrors metrics.jsonl; curves aggregate it

@@ -16,6 +16,7 @@ import tsigl.rl.train as train_mod
 from tsigl.control.cbf import CBFFilter
 from tsigl.hand import constants as C
 from tsigl.hand.model import HandConfig
+from tsigl.jsonio import read_jsonl
 from tsigl.rl.evaluate import evaluate
 from tsigl.rl.train import METHOD_PPO, PPOConfig, method_ppo, train
 from tsigl.rotations import quat_to_mat
@@ -126,7 +127,7 @@ def test_method_trains_two_iterations(tmp_path, task, method):
     for k, v in METHODS[method].items():
         assert cfg["task_config"][k] == v
     assert cfg["ppo"]["gamma"] == 0.99 and cfg["ppo_overrides"] == {}
-    lines = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    lines = read_jsonl(out / "metrics.jsonl")
     assert [m["iteration"] for m in lines] == [0, 1]
     m = lines[-1]
     if method in END_TO_END_METHODS:

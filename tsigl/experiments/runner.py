@@ -534,7 +534,7 @@ def plan(cfg: ExperimentConfig) -> Plan:
 # ---- time estimate -------------------------------------------------------------------------------
 def _measured_speed(run_dir: Path) -> float | None:
     """Median env-steps/s over the iterations a run's ``metrics.jsonl`` logged; None before the first."""
-    rows = _read_metrics(run_dir / "metrics.jsonl")
+    rows = jsonio.read_jsonl(run_dir / "metrics.jsonl", missing_ok=True)
     sps = [r["steps_per_s"] for r in rows if r.get("steps_per_s")]
     return float(statistics.median(sps)) if sps else None
 
@@ -574,7 +574,7 @@ def calibrate(p: Plan, log: Log = print) -> dict[str, float]:
             t0 = time.time()
             train(task, "tsigl", envs=job.envs, steps=2 * job.ppo.num_steps_per_env, seed=0, out=tmp,
                   ppo=job.ppo, progress=False, **_task_overrides(p.config))
-            rows = _read_metrics(Path(tmp) / "metrics.jsonl")
+            rows = jsonio.read_jsonl(Path(tmp) / "metrics.jsonl", missing_ok=True)
         speeds[task] = float(rows[-1]["steps_per_s"])
         log(f"calibration: {task} {speeds[task]:.0f} env-steps/s at {job.envs} envs ({time.time() - t0:.0f} s)")
     return speeds
@@ -689,12 +689,6 @@ def _write_json(path: Path, obj: Any) -> None:
     tmp.replace(path)
 
 
-def _read_metrics(path: Path) -> list[dict[str, Any]]:
-    if not path.exists():
-        return []
-    return [json.loads(ln) for ln in path.read_text().splitlines() if ln.strip()]
-
-
 def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     keys: list[str] = []
@@ -777,7 +771,7 @@ def _now() -> str:
 
 # ---- training ------------------------------------------------------------------------------------
 def _run_summary(job: RunJob) -> dict[str, Any]:
-    rows = _read_metrics(job.dir / "metrics.jsonl")
+    rows = jsonio.read_jsonl(job.dir / "metrics.jsonl", missing_ok=True)
     if not rows:
         raise FileNotFoundError(f"{job.dir}/metrics.jsonl has no rows")
     last = rows[-1]
@@ -821,7 +815,7 @@ def _curves(jobs: list[RunJob], data: Path, metrics: dict[str, list[dict]] | Non
     ``metrics``: each job's metric lines, by key, where the caller has read them already."""
     by_method: dict[str, list[list[dict]]] = {}
     for job in jobs:
-        rows = metrics[job.key] if metrics is not None else _read_metrics(job.dir / "metrics.jsonl")
+        rows = metrics[job.key] if metrics is not None else jsonio.read_jsonl(job.dir / "metrics.jsonl", missing_ok=True)
         _write_csv(data / "runs" / f"{job.key}.csv", rows)
         by_method.setdefault(job.method, []).append(rows)
     curves, flat = {}, []
@@ -1273,7 +1267,8 @@ def _summarize_training(p: Plan) -> dict[str, Any]:
     earlier, left_out = _earlier_finished_runs(p)
     order = {m: i for i, m in enumerate(exp.methods)}
     jobs = sorted(p.runs + earlier, key=lambda j: (order.get(j.method, len(order)), j.seed))
-    metrics = {j.key: _read_metrics(j.dir / "metrics.jsonl") for j in jobs}  # read once for figure and tables
+    # read once for figure and tables
+    metrics = {j.key: jsonio.read_jsonl(j.dir / "metrics.jsonl", missing_ok=True) for j in jobs}
     curves = _curves(jobs, p.out / "data", metrics)
     marks = {}
     for m in curves:

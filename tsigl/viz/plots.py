@@ -9,6 +9,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from tsigl.jsonio import read_jsonl
+
 
 def plot_pulse_traces(results: dict, cfg, path: str) -> None:
     """Skill 1 (paper Fig. 5b): object displacement under the external force pulse, per direction."""
@@ -32,9 +34,7 @@ def plot_pulse_traces(results: dict, cfg, path: str) -> None:
 
 def plot_learning_curve(metrics_jsonl: str | Path, path: str | Path) -> None:
     """Consecutive-success EMA and cumulative drops against env steps, from a run's metrics.jsonl."""
-    import json
-
-    rows = [json.loads(line) for line in Path(metrics_jsonl).read_text().splitlines() if line.strip()]
+    rows = read_jsonl(metrics_jsonl)
     if not rows:
         raise ValueError(f"{metrics_jsonl} has no metrics rows")
     x = [r["env_steps"] for r in rows]
