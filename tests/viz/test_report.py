@@ -118,6 +118,9 @@ def test_report_fails_clearly_on_missing_files(results, tmp_path):
     (results / "ablation-skill2" / "meta.json").unlink()
     with pytest.raises(FileNotFoundError, match="summary.json lists pulse.png, which is missing"):
         build_report(results, tmp_path / "r2")
+    (results / "grasp-force" / "meta.json").write_text('{"status": "done", ')  # cut off mid-write
+    with pytest.raises(ValueError, match=r"grasp-force/meta.json is not valid JSON"):
+        build_report(results, tmp_path / "r3")
 
 
 def _first_call_running(meta):

@@ -49,13 +49,18 @@ def _some_call_finished(meta: dict[str, Any]) -> bool:
     return meta.get("status") == "done" or any("end" in s for s in meta.get("sessions", []))
 
 
-def _unfinished(d: Path) -> Unfinished | None:
-    """The folder's :class:`Unfinished` if its meta.json says no call in it has finished, else None."""
+def _read_meta(d: Path) -> dict[str, Any] | None:
+    """The folder's meta.json, or None where it is missing or not JSON."""
     try:
-        meta = json.loads((d / "meta.json").read_text())
+        return json.loads((d / "meta.json").read_text())
     except (OSError, ValueError):
         return None
-    if _some_call_finished(meta) or "command" not in meta:
+
+
+def _unfinished(d: Path) -> Unfinished | None:
+    """The folder's :class:`Unfinished` if its meta.json says no call in it has finished, else None."""
+    meta = _read_meta(d)
+    if meta is None or _some_call_finished(meta) or "command" not in meta:
         return None
     return Unfinished(d, str(meta.get("status")), meta["command"])
 
@@ -71,15 +76,12 @@ def _going_on(meta: dict[str, Any]) -> str | None:
 def _load_experiment(d: Path) -> dict[str, Any]:
     present = [f for f in REQUIRED if (d / f).exists()]
     missing = [f for f in REQUIRED if f not in present]
-    rerun = ""
-    if (d / "meta.json").exists():
-        try:
-            rerun = f"; rerun: {json.loads((d / 'meta.json').read_text())['command']}"
-        except (ValueError, KeyError):
-            pass
+    meta = _read_meta(d)
+    rerun = f"; rerun: {meta['command']}" if meta and "command" in meta else ""
     if missing:
         raise FileNotFoundError(f"{d}: has {', '.join(present)} but no {', '.join(missing)}{rerun}")
-    meta = json.loads((d / "meta.json").read_text())
+    if meta is None:
+        raise ValueError(f"{d}/meta.json is not valid JSON; rerun the experiment's command")
     summary = json.loads((d / "summary.json").read_text())
     if not _some_call_finished(meta):
         raise FileNotFoundError(f"{d}: experiment did not finish (status {meta.get('status')!r}){rerun}")
@@ -110,10 +112,11 @@ def find_experiments(results: str | Path) -> list[dict[str, Any]]:
     if not dirs:
         raise FileNotFoundError(f"no experiment folders in {str(results)!r} (each needs {', '.join(REQUIRED)}); run "
                                 f"`tsigl experiment NAME --out {results}/NAME` first")
-    if all(_unfinished(d) is not None for d in dirs):
+    unfinished = {d: _unfinished(d) for d in dirs}
+    if all(u is not None for u in unfinished.values()):
         raise FileNotFoundError(f"no finished experiment in {str(results)!r}: "
-                                + "; ".join(str(_unfinished(d)) for d in dirs))
-    return _sorted(EXPERIMENTS, [_load_experiment(d) for d in dirs if _unfinished(d) is None])
+                                + "; ".join(str(u) for u in unfinished.values()))
+    return _sorted(EXPERIMENTS, [_load_experiment(d) for d, u in unfinished.items() if u is None])
 
 
 def _sorted(registry, exps: list[dict[str, Any]]) -> list[dict[str, Any]]:
