@@ -102,6 +102,22 @@ def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
     assert meta["command"] in md and "~39 at 8k steps, 44 at ~40k steps" in md
 
 
+def test_the_modules_that_write_the_tables_are_loaded_before_training(tmp_path, monkeypatch):
+    # a run takes hours; if the package is updated meanwhile, a plot module first imported at the end would
+    # be the new one on top of the old modules loaded at the start (this broke two finished runs' tables)
+    monkeypatch.delitem(sys.modules, "tsigl.viz.plots", raising=False)
+    loaded = []
+    train_job = runner._train_job
+
+    def recording(job, cfg, log):
+        loaded.append("tsigl.viz.plots" in sys.modules)
+        return train_job(job, cfg, log)
+
+    monkeypatch.setattr(runner, "_train_job", recording)
+    run_experiment(_tiny(tmp_path / "ablation-skill2"), log=lambda msg: None)
+    assert loaded == [True]
+
+
 def test_side_by_side_calls_keep_each_others_sessions(tmp_path, monkeypatch):
     # two calls train one folder, one per core (--methods tsigl and --methods soft1). Each read meta.json
     # when it started; the one that ends first must not drop the session the other added since

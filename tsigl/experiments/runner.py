@@ -1190,6 +1190,9 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
     Returns the summary plus ``trained`` / ``skipped`` (run keys) and ``wall_s`` of this call.
     """
     p = plan(cfg)  # validates everything before any work
+    # load what writes the tables now, not hours later when the runs end: a package updated in between
+    # would give a new plot module on top of old modules loaded at the start, which may not fit it
+    import tsigl.viz.plots  # noqa: F401
     out = p.out
     out.mkdir(parents=True, exist_ok=True)
     calibrated = calibrate(p, log) if cfg.calibrate and any(not j.reused for j in p.runs) else None
