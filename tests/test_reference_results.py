@@ -15,7 +15,6 @@ ROOT = Path(__file__).resolve().parents[1] / "reference-results"
 EXPERIMENTS = sorted(d for d in ROOT.iterdir() if (d / "archive.json").is_file()) if ROOT.is_dir() else []
 
 
-
 def test_reference_results_are_shipped():
     assert EXPERIMENTS, f"no archived experiment under {ROOT}"
 

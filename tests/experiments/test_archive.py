@@ -125,5 +125,3 @@ def test_a_partial_archive_resumes_where_the_run_stopped(experiment, tmp_path):
     assert [r["iteration"] for r in got] == [0, 1] and got[1]["resumed_episodes"] == "restored"
     for a, b in zip(got, ref, strict=True):
         assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
-
-

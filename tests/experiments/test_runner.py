@@ -25,7 +25,6 @@ def _tiny(out, **kw) -> ExperimentConfig:
     return ExperimentConfig("ablation-skill2", **{**base_kw, **kw})
 
 
-
 def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
     out = tmp_path / "ablation-skill2"
     run_dir = out / "runs" / "tsigl-s1"

@@ -12,7 +12,6 @@ from gymnasium.utils.env_checker import check_env
 
 import tsigl.rl.gym_env  # noqa: F401  (registers the ids)
 from tsigl import jsonio
-from tsigl.jsonio import read_jsonl
 from tsigl.rl.evaluate import evaluate
 from tsigl.rl.train import PPOConfig, make_runner, policy_digest, ppo_from_dict, train, write_policy_checkpoint
 from tsigl.rl.vecenv import TsiglVecEnv
@@ -62,7 +61,7 @@ def test_vecenv_time_outs_separate_from_terminations():
 def _assert_same_run(a, b, checkpoint):
     """Runs ``a`` and ``b`` logged the same numbers (all but timing) and end in the same weights."""
     timing = {"collect_time", "learn_time", "steps_per_s", "resumed", "resumed_episodes"}
-    la, lb = ([{k: v for k, v in m.items() if k not in timing} for m in read_jsonl(d / "metrics.jsonl")]
+    la, lb = ([{k: v for k, v in m.items() if k not in timing} for m in jsonio.read_jsonl(d / "metrics.jsonl")]
               for d in (a, b))
     assert sum(m["episodes"] for m in lb) > 0  # episodes ended, so their state went through the checkpoint
     assert la == lb
@@ -81,7 +80,7 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["task_config"]["use_cbf"] is True and cfg["rsl_rl"]["num_steps_per_env"] == 16
     assert cfg["rsl_rl"]["algorithm"]["desired_kl"] == 0.016
-    lines = read_jsonl(out / "metrics.jsonl")
+    lines = jsonio.read_jsonl(out / "metrics.jsonl")
     assert [m["iteration"] for m in lines] == [0, 1, 2]
     for key in ("consecutive_successes_ema", "drops_total", "cbf_changed_fraction", "cbf_eps_positive",
                 "reward/error", "reward/success", "steps_per_s", "consecutive_successes_ema/cube",
@@ -94,7 +93,7 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     r = train("skill2-reposition", envs=8, steps=64, seed=0, out=out, ppo=SMALL, progress=False, resume=True,
               threads=2, **SHORT_GOALS)
     assert r["iteration"] == 3
-    lines = read_jsonl(out / "metrics.jsonl")
+    lines = jsonio.read_jsonl(out / "metrics.jsonl")
     assert [m["iteration"] for m in lines] == [0, 1, 2, 3]  # iteration 2 redone from model_1
     assert [m.get("resumed", False) for m in lines] == [False, False, True, False]
     assert lines[2]["resumed_episodes"] == "restored"
@@ -145,7 +144,7 @@ def test_an_interrupted_e2e_run_resumes_into_the_uninterrupted_one(tmp_path):
     train("skill3-reorient", out=tmp_path / "run", max_iterations=3, **kw)
     train("skill3-reorient", out=tmp_path / "run", resume=True, **kw)
     train("skill3-reorient", out=tmp_path / "whole", **kw)
-    resumed = read_jsonl(tmp_path / "run" / "metrics.jsonl")
+    resumed = jsonio.read_jsonl(tmp_path / "run" / "metrics.jsonl")
     assert [m.get("resumed_episodes") for m in resumed] == [None, None, "restored", None]
     _assert_same_run(tmp_path / "run", tmp_path / "whole", "model_3.pt")
 
@@ -457,7 +456,7 @@ def test_a_sigterm_checkpoints_the_current_iteration_and_the_resume_goes_on_from
     monkeypatch.setattr(T, "collect_rollout", real)
     r = train("skill2-reposition", envs=8, steps=80, seed=0, out=out, ppo=ppo, progress=False, threads=2,
               resume=True)
-    lines = read_jsonl(out / "metrics.jsonl")
+    lines = jsonio.read_jsonl(out / "metrics.jsonl")
     assert r["iteration"] == 4 and [m["iteration"] for m in lines] == [0, 1, 2, 3, 4]
     assert lines[3]["resumed_episodes"] == "restored"
 

@@ -227,8 +227,9 @@ def _readme(exps: list[dict[str, Any]], results: Path, out: Path, cmd: str) -> s
             L += [f"| {w} | {t} | {src} |" for w, t, src in pn] + [""]
         if s.get("data"):
             L += ["Raw data: " + ", ".join(f"`{e['dir'] / d}`" for d in s["data"]), ""]
-        if _versions_line(m):
-            L += [_versions_line(m), ""]
+        versions = _versions_line(m)
+        if versions:
+            L += [versions, ""]
     return "\n".join(L) + "\n"
 
 
@@ -296,8 +297,9 @@ def _html(exps: list[dict[str, Any]], results: Path, cmd: str) -> str:
         if s.get("data"):
             parts.append("<p class='note'>Raw data: " + ", ".join(
                 f"<code>{esc(str(e['dir'] / d))}</code>" for d in s["data"]) + "</p>")
-        if _versions_line(m):
-            parts.append(f"<p class='note'>{esc(_versions_line(m))}</p>")
+        versions = _versions_line(m)
+        if versions:
+            parts.append(f"<p class='note'>{esc(versions)}</p>")
         parts.append("</section>")
     parts.append("</body></html>")
     return "\n".join(parts)
