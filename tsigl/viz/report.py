@@ -57,9 +57,9 @@ def _read_meta(d: Path) -> dict[str, Any] | None:
         return None
 
 
-def _unfinished(d: Path) -> Unfinished | None:
-    """The folder's :class:`Unfinished` if its meta.json says no call in it has finished, else None."""
-    meta = _read_meta(d)
+def _unfinished(d: Path, meta: dict[str, Any] | None) -> Unfinished | None:
+    """The folder's :class:`Unfinished` if its meta.json (``meta``, as read) says no call in it has finished, else
+    None."""
     if meta is None or _some_call_finished(meta) or "command" not in meta:
         return None
     return Unfinished(d, str(meta.get("status")), meta["command"])
@@ -73,10 +73,10 @@ def _going_on(meta: dict[str, Any]) -> str | None:
             f"command goes on with it): `{meta.get('command')}`. The tables show the runs finished before it.")
 
 
-def _load_experiment(d: Path) -> dict[str, Any]:
+def _load_experiment(d: Path, meta: dict[str, Any] | None) -> dict[str, Any]:
+    """The folder's tables and figures, validated; ``meta`` is its meta.json as read (None: missing or invalid)."""
     present = [f for f in REQUIRED if (d / f).exists()]
     missing = [f for f in REQUIRED if f not in present]
-    meta = _read_meta(d)
     rerun = f"; rerun: {meta['command']}" if meta and "command" in meta else ""
     if missing:
         raise FileNotFoundError(f"{d}: has {', '.join(present)} but no {', '.join(missing)}{rerun}")
@@ -112,11 +112,12 @@ def find_experiments(results: str | Path) -> list[dict[str, Any]]:
     if not dirs:
         raise FileNotFoundError(f"no experiment folders in {str(results)!r} (each needs {', '.join(REQUIRED)}); run "
                                 f"`tsigl experiment NAME --out {results}/NAME` first")
-    unfinished = {d: _unfinished(d) for d in dirs}
+    metas = {d: _read_meta(d) for d in dirs}
+    unfinished = {d: _unfinished(d, meta) for d, meta in metas.items()}
     if all(u is not None for u in unfinished.values()):
         raise FileNotFoundError(f"no finished experiment in {str(results)!r}: "
                                 + "; ".join(str(u) for u in unfinished.values()))
-    return _sorted(EXPERIMENTS, [_load_experiment(d) for d, u in unfinished.items() if u is None])
+    return _sorted(EXPERIMENTS, [_load_experiment(d, metas[d]) for d, u in unfinished.items() if u is None])
 
 
 def _sorted(registry, exps: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -128,7 +129,7 @@ def unfinished_experiments(results: str | Path) -> list[Unfinished]:
     """Experiment folders under ``results`` whose run has not finished (skipped by the report, listed in it)."""
     results = Path(results)
     dirs = [results] if (results / "meta.json").exists() else sorted(d for d in results.iterdir() if d.is_dir())
-    return [u for u in (_unfinished(d) for d in dirs if (d / "meta.json").exists()) if u is not None]
+    return [u for d in dirs if (d / "meta.json").exists() and (u := _unfinished(d, _read_meta(d))) is not None]
 
 
 def _paper_numbers(obj: Any, where: str = "") -> list[tuple[str, str, str]]:
@@ -191,7 +192,7 @@ def _anchor(e: dict[str, Any]) -> str:
     return e["dir"].name
 
 
-def _readme(exps: list[dict[str, Any]], results: Path, out: Path, cmd: str) -> str:
+def _readme(exps: list[dict[str, Any]], unf: list[Unfinished], results: Path, out: Path, cmd: str) -> str:
     L = ["# tsigl: our results beside the paper's", "",
          f"Generated {_dt.datetime.now().astimezone().isoformat(timespec='seconds')} from `{results}` by `{cmd}`.",
          "Every number of ours below was read from the files the listed command wrote; the paper's numbers come "
@@ -202,7 +203,6 @@ def _readme(exps: list[dict[str, Any]], results: Path, out: Path, cmd: str) -> s
             L.append(f"| [{e['summary']['experiment']}](#{_anchor(e)}) | {h['what']} | {h['ours']} | {h['paper']} | "
                      f"{h['source']} |")
     L += ["", "## Contents", ""] + [f"- [{e['summary']['title']}](#{_anchor(e)}) (`{e['dir']}`)" for e in exps]
-    unf = unfinished_experiments(results)
     if unf:
         L += ["", "Not finished, so not in this report (the command resumes each):", ""]
         L += [f"- `{u.dir}` (status {u.status}): `{u.command}`" for u in unf]
@@ -251,7 +251,7 @@ def _html_table(columns: list[str], rows: list[list[Any]]) -> str:
     return f"<table><tr>{h}</tr>{body}</table>"
 
 
-def _html(exps: list[dict[str, Any]], results: Path, cmd: str) -> str:
+def _html(exps: list[dict[str, Any]], unf: list[Unfinished], results: Path, cmd: str) -> str:
     esc = html.escape
     now = _dt.datetime.now().astimezone().isoformat(timespec="seconds")
     parts = ["<!doctype html><html><head><meta charset='utf-8'><title>tsigl report</title>",
@@ -264,7 +264,6 @@ def _html(exps: list[dict[str, Any]], results: Path, cmd: str) -> str:
     parts.append(_html_table(["experiment", "what", "ours", "paper", "paper source"], head_rows))
     parts.append("<h2>Contents</h2><ul>" + "".join(
         f"<li><a href='#{esc(_anchor(e))}'>{esc(e['summary']['title'])}</a></li>" for e in exps) + "</ul>")
-    unf = unfinished_experiments(results)
     if unf:
         parts.append("<p>Not finished, so not in this report (the command resumes each):</p><ul>" + "".join(
             f"<li><code>{esc(str(u.dir))}</code> (status {esc(u.status)}): <code>{esc(u.command)}</code></li>"
@@ -316,9 +315,10 @@ def build_report(results: str | Path = "results", out: str | Path = "report") ->
         dst.mkdir(parents=True, exist_ok=True)
         for f in e["figures"]:
             shutil.copyfile(e["dir"] / f["file"], dst / f["file"])
-    (out / "README.md").write_text(_readme(exps, results, out, cmd))
-    (out / "index.html").write_text(_html(exps, results, cmd))
+    unf = unfinished_experiments(results)
+    (out / "README.md").write_text(_readme(exps, unf, results, out, cmd))
+    (out / "index.html").write_text(_html(exps, unf, results, cmd))
     return {"index": str(out / "index.html"), "readme": str(out / "README.md"),
             "experiments": [e["summary"]["experiment"] for e in exps],
-            "unfinished": [str(u.dir) for u in unfinished_experiments(results)],
+            "unfinished": [str(u.dir) for u in unf],
             "figures": sum(len(e["figures"]) for e in exps)}
