@@ -98,8 +98,9 @@ def _load_experiment(d: Path, meta: dict[str, Any] | None) -> dict[str, Any]:
             "going_on": _going_on(meta)}
 
 
-def find_experiments(results: str | Path) -> list[dict[str, Any]]:
-    """Every experiment folder under ``results`` (validated), in the order of the experiment registry."""
+def find_experiments(results: str | Path) -> tuple[list[dict[str, Any]], list[Unfinished]]:
+    """The finished experiment folders under ``results`` (validated), in the order of the experiment registry,
+    and the unfinished ones (skipped by the report, listed in it); each meta.json is read once."""
     from tsigl.experiments.runner import EXPERIMENTS
 
     results = Path(results)
@@ -117,19 +118,13 @@ def find_experiments(results: str | Path) -> list[dict[str, Any]]:
     if all(u is not None for u in unfinished.values()):
         raise FileNotFoundError(f"no finished experiment in {str(results)!r}: "
                                 + "; ".join(str(u) for u in unfinished.values()))
-    return _sorted(EXPERIMENTS, [_load_experiment(d, metas[d]) for d, u in unfinished.items() if u is None])
+    exps = _sorted(EXPERIMENTS, [_load_experiment(d, metas[d]) for d, u in unfinished.items() if u is None])
+    return exps, [u for u in unfinished.values() if u is not None]
 
 
 def _sorted(registry, exps: list[dict[str, Any]]) -> list[dict[str, Any]]:
     order = {n: i for i, n in enumerate(registry)}
     return sorted(exps, key=lambda e: (order.get(e["summary"]["experiment"], len(order)), e["dir"].name))
-
-
-def unfinished_experiments(results: str | Path) -> list[Unfinished]:
-    """Experiment folders under ``results`` whose run has not finished (skipped by the report, listed in it)."""
-    results = Path(results)
-    dirs = [results] if (results / "meta.json").exists() else sorted(d for d in results.iterdir() if d.is_dir())
-    return [u for d in dirs if (d / "meta.json").exists() and (u := _unfinished(d, _read_meta(d))) is not None]
 
 
 def _paper_numbers(obj: Any, where: str = "") -> list[tuple[str, str, str]]:
@@ -307,7 +302,7 @@ def _html(exps: list[dict[str, Any]], unf: list[Unfinished], results: Path, cmd:
 def build_report(results: str | Path = "results", out: str | Path = "report") -> dict[str, Any]:
     """Write ``out/index.html`` and ``out/README.md`` from the experiment folders in ``results``."""
     results, out = Path(results), Path(out)
-    exps = find_experiments(results)  # validates before anything is written
+    exps, unf = find_experiments(results)  # validates before anything is written
     cmd = f"tsigl report --results {results} --out {out}"
     out.mkdir(parents=True, exist_ok=True)
     for e in exps:
@@ -315,7 +310,6 @@ def build_report(results: str | Path = "results", out: str | Path = "report") ->
         dst.mkdir(parents=True, exist_ok=True)
         for f in e["figures"]:
             shutil.copyfile(e["dir"] / f["file"], dst / f["file"])
-    unf = unfinished_experiments(results)
     (out / "README.md").write_text(_readme(exps, unf, results, out, cmd))
     (out / "index.html").write_text(_html(exps, unf, results, cmd))
     return {"index": str(out / "index.html"), "readme": str(out / "README.md"),
