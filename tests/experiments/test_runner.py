@@ -92,13 +92,17 @@ def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
     assert sum(ln.startswith("| TSIGL") or ln.startswith("| Soft 1") for ln in table.splitlines()) == 4  # table + curve
     assert "finished by earlier calls in this folder (meta.json lists their commands): tsigl-s1." in table
     assert "Not in this table: soft2-s1 (unfinished: 1/2 iterations)." in table
+    # the table's command is the one that gives every run in it, not this call's --methods soft1
+    assert summary["command"] == _tiny(out, methods=("tsigl", "soft1")).command()
+    assert "--methods tsigl,soft1 " in summary["command"] and f"Command: `{summary['command']}`" in table
     assert (out / "data" / "runs" / "tsigl-s1.csv").exists() and (out / "data" / "runs" / "soft1-s1.csv").exists()
     # the report reads this folder: our number, the paper's and the command end up side by side
     meta = json.loads((out / "meta.json").read_text())
     rep = build_report(tmp_path, tmp_path / "report")
     assert rep["experiments"] == ["ablation-skill2"]
     md = (tmp_path / "report" / "README.md").read_text()
-    assert meta["command"] in md and "~39 at 8k steps, 44 at ~40k steps" in md
+    assert summary["command"] in md and "~39 at 8k steps, 44 at ~40k steps" in md
+    assert "--methods soft1 " in meta["command"]  # meta.json keeps this call's own command
 
 
 def test_the_modules_that_write_the_tables_are_loaded_before_training(tmp_path, monkeypatch):

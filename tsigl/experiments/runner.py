@@ -1251,8 +1251,10 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
     elif kind == "step":
         summary = _summarize_step(p)
     exp = cfg.experiment
+    # a training table also holds runs that earlier calls finished: name the command that gives all of them
+    command = summary.pop("command", None) or cfg.command()
     summary = {"experiment": cfg.name, "title": exp.title, "description": exp.description,
-               "paper_figure": exp.paper_figure, "command": cfg.command(), **summary}
+               "paper_figure": exp.paper_figure, "command": command, **summary}
     summary.setdefault("notes", [])
     _write_json(out / "summary.json", summary)
     (out / "table.md").write_text(markdown_tables(summary))
@@ -1296,13 +1298,24 @@ def _summarize_training(p: Plan) -> dict[str, Any]:
                      f"{', '.join(j.key for j in earlier)}.")
     if left_out:
         notes.append(f"Not in this table: {'; '.join(left_out)}.")
-    return {"tables": [table, curve], "headline": head, "results": results,
+    return {"command": _table_command(cfg, jobs), "tables": [table, curve], "headline": head, "results": results,
             "figures": [{"file": "learning_curves.png",
                          "caption": f"Success EMA and cumulative drops vs steps, mean over seeds with a min-max band "
                                     f"(paper {exp.paper_figure}); stars: the paper's values."}],
             "data": ["data/curves.csv"] + [f"data/runs/{j.key}.csv" for j in jobs],
             "notes": notes,
             "paper": {m: [dataclasses.asdict(x) for x in paper.training_numbers(cfg.name, m) if x] for m in curves}}
+
+
+def _table_command(cfg: ExperimentConfig, jobs: list[RunJob]) -> str:
+    """The ``tsigl experiment`` command whose runs are exactly ``jobs``: the seeds and methods of the table,
+    which a call with ``--methods`` or ``--seeds`` adds to runs finished by earlier calls in the folder."""
+    if not jobs:
+        return cfg.command()
+    exp = cfg.experiment
+    methods = tuple(m for m in exp.methods if any(j.method == m for j in jobs))
+    seeds = tuple(sorted({j.seed for j in jobs}))
+    return dataclasses.replace(cfg, seeds=seeds, methods=None if methods == tuple(exp.methods) else methods).command()
 
 
 def _summarize_deploy(p: Plan) -> dict[str, Any]:
