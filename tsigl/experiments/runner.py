@@ -1308,8 +1308,9 @@ def _summarize_training(p: Plan) -> dict[str, Any]:
 
 
 def _table_command(cfg: ExperimentConfig, jobs: list[RunJob]) -> str:
-    """The ``tsigl experiment`` command whose runs are exactly ``jobs``: the seeds and methods of the table,
-    which a call with ``--methods`` or ``--seeds`` adds to runs finished by earlier calls in the folder."""
+    """The ``tsigl experiment`` command that gives every run in ``jobs``: the table's seeds and methods, which
+    a call with ``--methods`` or ``--seeds`` adds to runs finished by earlier calls in the folder. When the
+    methods have different seeds, no one command gives exactly these runs; this one gives them all."""
     if not jobs:
         return cfg.command()
     exp = cfg.experiment
