@@ -1,0 +1,230 @@
+"""Adversarial stress test of a method's action space: does *any* action sequence keep the object in hand?
+
+The paper's claim is that every action of the filtered gain space keeps the object grasped, so a policy
+with nothing learnt must not drop it either. :func:`stress` runs a task under a method's filter with a
+policy chosen to probe that space (uniform random, bang-bang, the constant corners K_max / mid / 0, or a
+trained run), with the physics randomization on, for a fixed number of control steps per object, and
+counts drops, env-steps and the goal success rate. With ``forensics`` on (the default) every drop is
+replayed from the recorded physics and classified by :mod:`tsigl.experiments.forensics`; ``out`` writes
+the per-drop evidence as JSON lines.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from tsigl import jsonio
+from tsigl.experiments.forensics import CAUSES, DEFAULT_WINDOW, DropRecorder
+from tsigl.objects import resolve_objects
+from tsigl.rl.vecenv import EpisodeStats
+from tsigl.tasks.base import END_TO_END_METHODS
+from tsigl.tasks.registry import check_task_method, default_config, make_task, task_config
+
+#: The constant policies and their action (every element): +1 = K_max, 0 = mid-range gains, -1 = all 0.
+CONSTANT_ACTIONS: dict[str, float] = {"kmax": 1.0, "mid": 0.0, "zero": -1.0}
+POLICIES: tuple[str, ...] = ("random", "bang-bang", *CONSTANT_ACTIONS, "run:PATH")
+#: Per-element, per-control-step probability that the bang-bang policy flips an action element: a mean
+#: dwell of 10 control steps (0.5 s), longer than the action filter's settling (2-3 steps), so the gains
+#: do reach both ends, and short enough that a 4 s goal sees several switches of every element.
+BANG_BANG_SWITCH_P: float = 0.1
+
+
+class ConstantPolicy:
+    """The same action ``value`` in every element at every step."""
+
+    def __init__(self, n_envs: int, n_actions: int, value: float):
+        self.actions = np.full((n_envs, n_actions), float(value))
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.actions.copy()
+
+
+class RandomPolicy:
+    """Uniform in [-1, 1], redrawn every control step."""
+
+    def __init__(self, n_envs: int, n_actions: int, rng: np.random.Generator):
+        self.shape, self.rng = (n_envs, n_actions), rng
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, self.shape)
+
+
+class BangBangPolicy:
+    """Each element sits at -1 or +1 and flips with probability ``switch_p`` per control step."""
+
+    def __init__(self, n_envs: int, n_actions: int, rng: np.random.Generator, switch_p: float = BANG_BANG_SWITCH_P):
+        if not 0.0 < switch_p <= 1.0:
+            raise ValueError(f"switch_p must lie in (0, 1], got {switch_p}")
+        self.rng, self.switch_p = rng, switch_p
+        self.actions = rng.choice([-1.0, 1.0], size=(n_envs, n_actions))
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        flip = self.rng.random(self.actions.shape) < self.switch_p
+        self.actions = np.where(flip, -self.actions, self.actions)
+        return self.actions.copy()
+
+
+class RunPolicy:
+    """A trained run's deterministic policy (its newest checkpoint), on the task's observations."""
+
+    def __init__(self, run_dir: Path, task):
+        import torch
+        from tensordict import TensorDict
+
+        from tsigl.rl.train import load_policy
+        from tsigl.rl.vecenv import TsiglVecEnv
+
+        self._torch, self._td = torch, TensorDict
+        self.n = task.n
+        self.policy = load_policy(run_dir, TsiglVecEnv(task))  # the adapter resets the task; stress resets again
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        torch = self._torch
+        td = self._td({"policy": torch.as_tensor(obs, dtype=torch.float32)}, batch_size=[self.n])
+        with torch.inference_mode():
+            return self.policy(td).numpy().astype(np.float64)
+
+
+def parse_policy(spec: str) -> tuple[str, Path | None]:
+    """``spec`` -> (kind, run folder or None); a one-line ValueError for an unknown policy or a missing run."""
+    if not isinstance(spec, str):
+        raise ValueError(f"policy must be a string, got {spec!r}")
+    if spec.startswith("run:"):
+        path = Path(spec[4:])
+        if not spec[4:] or not (path / "config.json").is_file():
+            raise FileNotFoundError(f"no trained run at {spec[4:]!r} (config.json missing)")
+        return "run", path
+    if spec not in ("random", "bang-bang", *CONSTANT_ACTIONS):
+        raise ValueError(f"unknown policy {spec!r}; valid policies: {', '.join(POLICIES)}")
+    return spec, None
+
+
+def make_policy(spec: str, task, seed: int = 0):
+    """The policy ``spec`` (see :data:`POLICIES`) for ``task``'s envs and actions, seeded by ``seed``."""
+    kind, path = parse_policy(spec)
+    n, d = task.n, task.num_actions
+    if kind in CONSTANT_ACTIONS:
+        return ConstantPolicy(n, d, CONSTANT_ACTIONS[kind])
+    if kind == "random":
+        return RandomPolicy(n, d, np.random.default_rng(seed))
+    if kind == "bang-bang":
+        return BangBangPolicy(n, d, np.random.default_rng(seed))
+    return RunPolicy(path, task)
+
+
+def _check_run(path: Path, task: str, method: str) -> None:
+    """A run's policy must see the task's observations and act in the method's action space."""
+    cfg = json.loads((path / "config.json").read_text())
+    run_task, run_method = cfg.get("task"), cfg.get("method", "tsigl")
+    a, b = default_config(task), default_config(run_task)
+    if (a.skill, a.fingers) != (b.skill, b.fingers):
+        raise ValueError(f"run {str(path)!r} was trained on {run_task!r}, whose observations do not fit task "
+                         f"{task!r}")
+    if (method in END_TO_END_METHODS) != (run_method in END_TO_END_METHODS):
+        raise ValueError(f"method {method!r} does not act as the run's method {run_method!r} does "
+                         f"(FTODG gains vs joint targets)")
+
+
+def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str = "kmax",
+           objects: str | tuple[str, ...] = "eval", envs: int = 16, steps: int = 400, seed: int = 0,
+           threads: int | None = None, out: str | Path | None = None, forensics: bool = True,
+           window: int = DEFAULT_WINDOW, progress: bool = False, **task_overrides: Any) -> dict[str, Any]:
+    """Run ``policy`` through ``method``'s filter on ``task`` for ``steps`` control steps of ``envs`` envs
+    per object (autoreset on, randomization on) and report, per object: drops, env-steps, goals reached and
+    ended, goal success rate, and (with ``forensics``) the drops by primary cause and by flag. ``out``: a
+    folder for ``result.json`` and one ``drops_<object>.jsonl`` of per-drop evidence per object."""
+    check_task_method(task, method)
+    kind, path = parse_policy(policy)
+    if path is not None:
+        _check_run(path, task, method)
+    for name, v in (("envs", envs), ("steps", steps)):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    objs = resolve_objects(objects)
+    out_dir = Path(out) if out else None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    res: dict[str, Any] = {"task": task, "method": method, "policy": policy, "envs": int(envs), "steps": int(steps),
+                           "seed": int(seed), "forensics": bool(forensics), "objects": {}}
+    bar = tqdm(total=len(objs) * envs * steps, unit="env-step", unit_scale=True, dynamic_ncols=True,
+               disable=not progress)
+    with bar:
+        for k, obj in enumerate(objs):
+            bar.set_description(f"stress {obj}")
+            cfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), threads=threads,
+                              **{"randomize": True, **task_overrides})
+            t = make_task(task, config=cfg)
+            # one policy stream per object, so that an object's result does not depend on the others run
+            pol = make_policy(policy, t, seed=int(np.random.SeedSequence([seed, k]).generate_state(1)[0]))
+            obs = t.reset()
+            rec = DropRecorder(t, window) if forensics else None
+            stats = EpisodeStats()
+            evidence: list[dict[str, Any]] = []
+            for _ in range(steps):
+                r = t.step(pol(obs))
+                done = r.terminated | r.truncated
+                stats.update(r.info, done)
+                if rec is not None:
+                    evidence.extend(rec.after_step(r.info, done))
+                obs = r.obs
+                bar.update(envs)
+            res["objects"][obj] = _object_summary(stats, evidence, envs * steps, forensics)
+            if out_dir is not None and forensics:
+                with open(out_dir / f"drops_{obj}.jsonl", "w") as f:
+                    for ev in evidence:
+                        f.write(jsonio.dumps(_rounded(ev)) + "\n")
+            if rec is not None:
+                rec.close()
+            t.close()
+    res["total"] = _total(res["objects"])
+    if out_dir is not None:
+        (out_dir / "result.json").write_text(jsonio.dumps(res, indent=2) + "\n")
+    return res
+
+
+def _object_summary(stats: EpisodeStats, evidence: list[dict[str, Any]], env_steps: int,
+                    forensics: bool) -> dict[str, Any]:
+    out: dict[str, Any] = {"drops": int(stats.drops), "env_steps": int(env_steps),
+                           "goals_reached": int(stats.goals_reached), "goals_ended": int(stats.goals_ended),
+                           "goal_success_rate": stats.goal_success_rate}
+    if forensics:
+        cls = [ev["classification"] for ev in evidence]
+        out["drops_by_cause"] = dict(Counter(c["primary"] for c in cls).most_common())
+        out["drops_with_flag"] = {c: n for c in CAUSES if (n := sum(c in x["flags"] for x in cls))}
+        out["replay_failed"] = sum(not ev["reproduces_drop"] for ev in evidence)
+        out["steps_since_goal"] = dict(sorted(Counter(ev["steps_since_goal"] for ev in evidence).items()))
+    return out
+
+
+def _total(objects: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    tot: dict[str, Any] = {k: sum(v[k] for v in objects.values())
+                           for k in ("drops", "env_steps", "goals_reached", "goals_ended")}
+    tot["goal_success_rate"] = tot["goals_reached"] / tot["goals_ended"] if tot["goals_ended"] else float("nan")
+    for key in ("drops_by_cause", "drops_with_flag"):
+        if all(key in v for v in objects.values()):
+            c: Counter = Counter()
+            for v in objects.values():
+                c.update(v[key])
+            tot[key] = dict(c.most_common())
+    return tot
+
+
+def _rounded(x: Any) -> Any:
+    """Evidence with floats to 5 significant digits: a drop's record shrinks about threefold."""
+    if isinstance(x, float):
+        return float(f"{x:.5g}")
+    if isinstance(x, list):
+        return [_rounded(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _rounded(v) for k, v in x.items()}
+    return x
+
+
+__all__ = ["BANG_BANG_SWITCH_P", "CONSTANT_ACTIONS", "POLICIES", "BangBangPolicy", "ConstantPolicy", "RandomPolicy",
+           "RunPolicy", "make_policy", "parse_policy", "stress"]
