@@ -199,6 +199,34 @@ def eval_cmd(
     _emit(res, as_json) if as_json else typer.echo(jsonio.dumps(res, indent=2))
 
 
+@app.command("stress")
+def stress_cmd(
+    task: str = typer.Option("skill2-reposition", help="Task name (see tsigl.tasks.registry)."),
+    method: str = typer.Option("tsigl", help="Method whose filter the actions go through (see train --method)."),
+    policy: str = typer.Option("kmax", help="random (uniform, redrawn every step), bang-bang (each element jumps "
+                               "between -1 and 1 at random times), kmax / mid / zero (constant +1 / 0 / -1), or "
+                               "run:PATH (a trained run's policy)."),
+    objects: str = typer.Option("eval", help="Objects: names, 'train', 'eval' or 'all'."),
+    envs: int = typer.Option(16, help="Environments per object."),
+    steps: int = typer.Option(400, help="Control steps per object."),
+    seed: int = typer.Option(0, help="Seed of the task and the policy."),
+    threads: int = typer.Option(0, help="Simulator threads (0: all cores)."),
+    out: str = typer.Option("", help="Folder for result.json and the per-drop evidence (drops_OBJECT.jsonl)."),
+    forensics: bool = typer.Option(True, help="Replay and classify every drop (costs ~1 s per drop)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    progress: bool = typer.Option(True, help="Show a progress bar (stderr)."),
+) -> None:
+    """Any policy through any method's filter, randomization on: drops, goal success rate and drop causes."""
+    from tsigl.experiments.stress import stress
+
+    _positive("envs", envs), _positive("steps", steps)
+    if threads < 0:
+        raise UserError(f"--threads must be >= 0, got {threads}")
+    res = stress(task, method=method, policy=policy, objects=objects, envs=envs, steps=steps, seed=seed,
+                 threads=threads or None, out=out or None, forensics=forensics, progress=progress)
+    _emit(res, as_json) if as_json else typer.echo(jsonio.dumps(res, indent=2))
+
+
 @app.command("render")
 def render_cmd(
     out: str = typer.Option(..., help="Output MP4 file."),
