@@ -80,6 +80,26 @@ _sim_bench("filters", "Skill-2 control steps under each gain filter (tsigl, tsig
            "ratios to tsigl.", steps=(10, "Control steps per method per round."), repeats=3)
 
 
+@bench_app.command("train")
+def bench_train(
+    task: str = typer.Option("skill2-reposition", help="Task name with RL gains."),
+    envs: int = typer.Option(96, help="Parallel environments of each trainer."),
+    iterations: int = typer.Option(3, help="Timed PPO iterations per trainer, interleaved (after one warm-up each)."),
+    threads: int = typer.Option(0, help="Simulator threads (0: all cores); the update uses them too."),
+    seed: int = typer.Option(0, help="Seed of both trainers."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """PPO iterations at the frozen reference settings and at today's defaults, in one process: env-steps/s
+    of both, speedup, the collection/update split, and physics inside training vs mujoco.rollout."""
+    from tsigl.bench import train as bench
+
+    _positive("envs", envs), _positive("iterations", iterations)
+    if threads < 0:
+        raise UserError(f"--threads must be >= 0, got {threads}")
+    res = bench.run(task=task, envs=envs, iterations=iterations, threads=threads or None, seed=seed)
+    typer.echo(jsonio.dumps(res)) if as_json else typer.echo(jsonio.dumps(res, indent=2))
+
+
 @bench_app.command("cbf")
 def bench_cbf(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),

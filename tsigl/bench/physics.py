@@ -28,17 +28,25 @@ def _best_of(fn, repeats: int) -> float:
 
 def measure_rollout(sim: BatchSim, state0: np.ndarray, nstep: int, threads: int, repeats: int,
                     control: np.ndarray | None = None) -> float:
-    """Physics steps/s of ``mujoco.rollout`` from ``state0`` with ``control`` (N, nstep, nu), default 0."""
-    datas = [mujoco.MjData(sim.base_model) for _ in range(threads)]
+    """Physics steps/s of ``mujoco.rollout`` from ``state0`` with ``control`` (N, nstep, nu), default 0.
+
+    Envs whose models give MjData different layouts (mesh objects) are rolled out as separate calls, one
+    per layout, as :class:`BatchSim` steps them; the figure is all envs' steps over the summed time."""
     if control is None:
         control = np.zeros((sim.n, nstep, sim.nu))
-    out = np.zeros((sim.n, nstep, state0.shape[1]))
+    total = 0.0
+    for ids in sim.layout_groups():
+        models = [sim.models[i] for i in ids]
+        datas = [mujoco.MjData(models[0]) for _ in range(threads)]
+        s0, ctrl = state0[ids], control[ids]
+        out = np.zeros((len(ids), nstep, state0.shape[1]))
 
-    def run():
-        rollout.rollout(sim.models, datas, state0, control, nstep=nstep, state=out, persistent_pool=True)
+        def run(models=models, datas=datas, s0=s0, ctrl=ctrl, out=out):
+            rollout.rollout(models, datas, s0, ctrl, nstep=nstep, state=out, persistent_pool=True)
 
-    run()  # warm-up (creates the pool)
-    return sim.n * nstep / _best_of(run, repeats)
+        run()  # warm-up (creates the pool)
+        total += _best_of(run, repeats)
+    return sim.n * nstep / total
 
 
 def measure_batchsim(sim: BatchSim, qpos0: np.ndarray, qvel0: np.ndarray, nstep: int, repeats: int,

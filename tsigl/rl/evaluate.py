@@ -28,6 +28,7 @@ import torch
 from tqdm import tqdm
 
 from tsigl.objects import resolve_objects
+from tsigl.rl.threads import torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.base import END_TO_END_METHODS, FTODG_BASELINE_ACTION
 from tsigl.tasks.registry import check_task_method, make_task, task_config
@@ -90,7 +91,7 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
     objs = resolve_objects(objects)
     bar = tqdm(total=len(objs) * envs, unit="env", dynamic_ncols=True, disable=not progress)
     # the caller's torch RNG is left as it was (building the policy draws from it too)
-    with torch.random.fork_rng(), bar:
+    with torch.random.fork_rng(), bar, torch_threads(1):
         for obj in objs:
             bar.set_description(f"eval {obj}")
             tcfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), **task_overrides)

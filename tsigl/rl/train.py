@@ -33,6 +33,7 @@ import contextlib
 import dataclasses
 import json
 import math
+import os
 import re
 import signal
 import sys
@@ -45,14 +46,12 @@ from typing import Any
 import numpy as np
 import torch
 
-# The simulator owns the cores during rollouts; torch threads spinning beside it slow both.
-torch.set_num_threads(1)
-
-from tsigl import jsonio  # noqa: E402  (after the thread setting above)
-from tsigl.rl.snapshot import env_state, load_env_state  # noqa: E402
-from tsigl.rl.vecenv import TsiglVecEnv  # noqa: E402
-from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method  # noqa: E402
-from tsigl.tasks.registry import REGISTRY, make_task, task_config  # noqa: E402
+from tsigl import jsonio
+from tsigl.rl.snapshot import env_state, load_env_state
+from tsigl.rl.threads import torch_threads
+from tsigl.rl.vecenv import TsiglVecEnv
+from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method
+from tsigl.tasks.registry import REGISTRY, make_task, task_config
 
 
 #: the policy's action distributions (:attr:`PPOConfig.distribution`)
@@ -318,6 +317,9 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
           progress: bool = True, max_iterations: int | None = None, **task_overrides: Any) -> dict[str, Any]:
     """Train ``method`` on ``task`` and return the last iteration's metrics (plus ``out``, ``iterations``).
 
+    Torch runs on one thread during rollouts (the simulator owns the cores then) and on the task's
+    simulator threads (``threads``, default every core) during the PPO update, when the simulator is idle.
+
     ``max_iterations`` stops early after that many iterations in this call (for tests of resume).
     A SIGTERM or Ctrl-C ends the current iteration, checkpoints it and raises :class:`TrainingInterrupted`,
     so that ``resume=True`` loses nothing.
@@ -347,6 +349,7 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
             raise ValueError(f"cannot resume {out}: its PPO settings differ in {', '.join(diff)}")
         ppo = stored
     iterations = max(1, math.ceil(steps / ppo.num_steps_per_env))
+    update_threads = tcfg.threads or os.cpu_count() or 1
     config = {"task": task, "method": method, "envs": envs, "steps_per_env": steps, "seed": seed,
               "iterations": iterations, "task_config": tcfg.to_dict(), "grasp_files": grasp_files(tcfg),
               "ppo": dataclasses.asdict(ppo), "ppo_overrides": METHOD_PPO.get(method, {}), "rsl_rl": ppo.to_rsl_rl()}
@@ -395,19 +398,15 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
             stack.callback(bar.close)
         stack.callback(env.close)
         for it in range(start_it, end_it):
-            t0 = time.time()
             env.stats.clear()
-            obs = collect_rollout(alg, env, obs, ppo.num_steps_per_env)
-            t1 = time.time()
-            losses = _ppo_losses(alg.update())
-            t2 = time.time()
+            obs, losses, collect_s, learn_s = ppo_iteration(alg, env, obs, ppo.num_steps_per_env, update_threads)
             runner.current_learning_iteration = it
             m = {"iteration": it, "env_steps": (it + 1) * ppo.num_steps_per_env * envs,
                  "steps_per_env": (it + 1) * ppo.num_steps_per_env, **env.stats.summary(),
                  **{f"loss/{k}": float(v) for k, v in losses.items()},
                  "learning_rate": float(alg.learning_rate), "action_std": float(alg.get_policy().output_std.detach().mean()),
-                 "collect_time": t1 - t0, "learn_time": t2 - t1,
-                 "steps_per_s": ppo.num_steps_per_env * envs / (t2 - t0),
+                 "collect_time": collect_s, "learn_time": learn_s,
+                 "steps_per_s": ppo.num_steps_per_env * envs / (collect_s + learn_s),
                  # "restored": the run goes on exactly as if uninterrupted. "restarted" (a checkpoint without
                  # the env's state): every episode restarted, and for a while only the short ones (early
                  # failures) end, so the success EMA dips after this row (the per-goal rate much less)
@@ -444,6 +443,19 @@ def _ppo_losses(update_result: Any) -> dict[str, float]:
             losses["entropy"] = -losses["entropy"]
         return losses
     return {k: float(v) for k, v in update_result.items()}
+
+
+def ppo_iteration(alg, env: TsiglVecEnv, obs, steps_per_env: int, update_threads: int):
+    """One PPO iteration: a rollout of ``steps_per_env`` with torch on one thread, since the simulator's
+    threads own the cores then, and the update with torch on ``update_threads``, since the simulator is
+    idle then. Returns ``(obs, losses, collect_s, update_s)``."""
+    t0 = time.perf_counter()
+    with torch_threads(1):
+        obs = collect_rollout(alg, env, obs, steps_per_env)
+    t1 = time.perf_counter()
+    with torch_threads(update_threads):
+        losses = _ppo_losses(alg.update())
+    return obs, losses, t1 - t0, time.perf_counter() - t1
 
 
 def collect_rollout(alg, env: TsiglVecEnv, obs, steps: int):

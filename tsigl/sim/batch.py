@@ -333,6 +333,10 @@ class BatchSim:
             mujoco.mj_getState(self.models[i], self.data(i), out[i], spec)
         return out
 
+    def layout_groups(self) -> list[np.ndarray]:
+        """The env ids of each group of envs whose models give MjData one layout (stepped together)."""
+        return [g.ids.copy() for g in self._groups]
+
     def data(self, i: int) -> mujoco.MjData:
         """A copy of env ``i``'s MjData after its last step: state, kinematics, contacts."""
         i = int(self._check_idx(i)[0])

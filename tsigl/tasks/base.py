@@ -113,6 +113,10 @@ class TaskConfig:
     """Simulator worker threads; None = every core."""
     physics_dt: float = 0.002
     """Physics step, s (written into every model's ``opt.timestep``)."""
+    noslip_iterations: int = 10
+    """MuJoCo noslip post-solver iterations, written into every model's ``opt.noslip_iterations``; 0 turns
+    the noslip solver off. It removes the residual tangential creep of soft contacts, at about 40 % of the
+    cost of a physics step on the grasp scenes."""
     control_dt: float = 0.05
     """Control period, s (20 Hz); must be an integer multiple of ``physics_dt``."""
     delta: float = 0.0025
@@ -241,7 +245,7 @@ class TaskConfig:
             raise ValueError(f"action_filter must lie in (0, 1], got {self.action_filter}")
         if not 0 <= self.f_min < self.f_max:
             raise ValueError(f"need 0 <= f_min < f_max, got {self.f_min}, {self.f_max}")
-        for name in ("obs_latency_max", "action_latency_max"):
+        for name in ("obs_latency_max", "action_latency_max", "noslip_iterations"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
                 raise ValueError(f"{name} must be an integer >= 0")
         if self.skill == "reorient" and len(self.fingers) < 4:
@@ -440,6 +444,7 @@ class Task:
         for j in assign:
             m = pool[j][2]
             m.opt.timestep = cfg.physics_dt
+            m.opt.noslip_iterations = cfg.noslip_iterations
             models.append(m)
         rand = RandomizationConfig(enabled=cfg.randomize)
         self.sim = BatchSim(models, SimConfig(n_envs=self.n, threads=cfg.threads, seed=cfg.seed,

@@ -1,0 +1,153 @@
+"""``tsigl bench train``: PPO training iterations at the reference settings and at today's defaults.
+
+Both trainers live in one process and run their iterations interleaved (reference, defaults, reference,
+...), so load from other processes on a shared machine hits both alike; the median iteration of each is
+reported. An iteration is what :func:`tsigl.rl.train.train` does: a rollout of
+``num_steps_per_env`` control steps of every env, then the PPO update.
+
+:data:`REFERENCE` freezes the settings every run before 2026-12-17 trained with (physics at 2 ms with
+noslip 10, Isaac Lab's [512, 512, 256, 128] MLPs, the update on one torch thread): ``speedup`` is the
+defaults' env-steps/s over the reference's. ``physics_to_rollout`` compares the physics steps/s inside
+the defaults' rollouts with raw ``mujoco.rollout`` on the same scene, states and torques, measured in
+the same run: what the Python around the physics (controller hook, filter, observations, policy) costs.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TrainingSettings:
+    """What a speed comparison varies: task physics fields, PPO fields and the update's torch threads."""
+
+    name: str
+    task: dict[str, Any] = field(default_factory=dict)
+    """TaskConfig overrides, e.g. ``{"physics_dt": 0.002}``; empty = the task's defaults."""
+    ppo: dict[str, Any] = field(default_factory=dict)
+    """PPOConfig overrides; empty = the defaults."""
+    update_threads: int | None = None
+    """Torch threads of the PPO update; None = the simulator's threads (the default of ``train``)."""
+
+
+#: The settings of every training run up to 2026-12-17 (the runs shipped under ``reference-results/``).
+REFERENCE = TrainingSettings(
+    name="reference-2026-12",
+    task={"physics_dt": 0.002, "noslip_iterations": 10},
+    ppo={"hidden_dims": (512, 512, 256, 128)},
+    update_threads=1,
+)
+#: Today's defaults of the task and of PPOConfig.
+DEFAULTS = TrainingSettings(name="defaults")
+
+
+class _Trainer:
+    """A task, its rsl_rl runner and the current observation: one PPO iteration per :meth:`iteration`."""
+
+    def __init__(self, task: str, settings: TrainingSettings, envs: int, threads: int, seed: int):
+        import torch
+
+        from tsigl.rl.train import PPOConfig, make_runner
+        from tsigl.rl.vecenv import TsiglVecEnv
+        from tsigl.tasks.registry import make_task, task_config
+
+        self.settings = settings
+        self.ppo = PPOConfig(**settings.ppo)
+        self.tcfg = task_config(task, method="tsigl", n_envs=envs, seed=seed, threads=threads, **settings.task)
+        torch.manual_seed(seed)
+        self.env = TsiglVecEnv(make_task(task, config=self.tcfg))
+        self.runner = make_runner(self.env, self.ppo)
+        self.runner.alg.train_mode()
+        self.obs = self.env.get_observations()
+        self.threads = settings.update_threads or threads
+        self.collect: list[float] = []
+        self.update: list[float] = []
+
+    def iteration(self) -> None:
+        from tsigl.rl.train import ppo_iteration
+
+        self.obs, _, c, u = ppo_iteration(self.runner.alg, self.env, self.obs, self.ppo.num_steps_per_env, self.threads)
+        self.collect.append(c)
+        self.update.append(u)
+
+    def figures(self) -> dict[str, Any]:
+        steps = self.ppo.num_steps_per_env * self.env.num_envs
+        c, u = statistics.median(self.collect), statistics.median(self.update)
+        return {"physics_dt": self.tcfg.physics_dt, "substeps": self.tcfg.substeps,
+                "noslip_iterations": self.tcfg.noslip_iterations, "hidden_dims": list(self.ppo.hidden_dims),
+                "update_threads": self.threads, "env_steps_per_iteration": steps,
+                "env_steps_per_s": round(steps / (c + u), 1), "collect_s": round(c, 4), "update_s": round(u, 4),
+                "collect_share": round(c / (c + u), 3)}
+
+
+def _rollout_ratio(trainer: _Trainer, control_steps: int, collect_s: float) -> dict[str, float]:
+    """Physics steps/s inside the trainer's rollouts against ``mujoco.rollout`` from its current states,
+    replaying the torques the controller commands from there (recorded first, so both simulate the same
+    grasps)."""
+    from tsigl.bench.physics import measure_rollout
+
+    sim = trainer.env.task.sim
+    nstep = control_steps * trainer.tcfg.substeps
+    state0 = sim.full_state()
+    saved = sim.state_dict()
+    recorded = np.zeros((sim.n, nstep, sim.nu))
+    ctrl_fn = sim.control_fn
+    k = [0]
+
+    def recording(s):
+        u = ctrl_fn(s)
+        recorded[:, k[0]] = np.clip(u, -s.torque_limit, s.torque_limit)
+        k[0] += 1
+        return u
+
+    sim.control_fn = recording
+    try:
+        sim.step(nstep)
+    finally:
+        sim.control_fn = ctrl_fn
+        sim.load_state_dict(saved)
+    rollout_sps = measure_rollout(sim, state0, nstep, sim.config.n_threads, 3, control=recorded)
+    inside = trainer.ppo.num_steps_per_env * sim.n * trainer.tcfg.substeps / collect_s
+    return {"physics_sps_in_training": round(inside, 1), "rollout_sps": round(rollout_sps, 1),
+            "physics_to_rollout": round(inside / rollout_sps, 3)}
+
+
+def run(task: str = "skill2-reposition", envs: int = 96, iterations: int = 3, threads: int | None = None,
+        seed: int = 0, reference: TrainingSettings = REFERENCE, new: TrainingSettings = DEFAULTS) -> dict[str, Any]:
+    """Median env-steps/s of ``iterations`` PPO iterations at ``reference`` and at ``new``, one warm-up
+    iteration each first; ``speedup`` is new over reference."""
+    from tsigl.tasks.registry import default_config
+
+    if not (isinstance(envs, int) and envs >= 1 and isinstance(iterations, int) and iterations >= 1):
+        raise ValueError(f"envs and iterations must be positive integers, got {envs} and {iterations}")
+    if default_config(task).gains_per_finger == 0:
+        raise ValueError(f"task {task!r} has no RL gains to train")
+    threads = threads or os.cpu_count() or 1
+    trainers = [_Trainer(task, s, envs, threads, seed) for s in (reference, new)]
+    try:
+        for t in trainers:  # warm-up: first-call costs (thread pools, allocations) out of the timing
+            t.iteration()
+            t.collect.clear()
+            t.update.clear()
+        t0 = time.perf_counter()
+        for _ in range(iterations):
+            for t in trainers:
+                t.iteration()
+        wall = time.perf_counter() - t0
+        ref, cur = (t.figures() for t in trainers)
+        ratio = _rollout_ratio(trainers[1], trainers[1].ppo.num_steps_per_env, cur["collect_s"])
+    finally:
+        for t in trainers:
+            t.env.close()
+    return {"task": task, "envs": envs, "threads": threads, "iterations": iterations,
+            "reference": {"name": reference.name, **ref}, "new": {"name": new.name, **cur},
+            "speedup": round(cur["env_steps_per_s"] / ref["env_steps_per_s"], 3),
+            "collect_speedup": round(ref["collect_s"] / cur["collect_s"], 3),
+            "update_speedup": round(ref["update_s"] / cur["update_s"], 3),
+            **ratio, "wall_s": round(wall, 1)}
