@@ -1184,10 +1184,15 @@ def finish_meta(out: Path, meta: dict[str, Any], session: dict[str, Any]) -> dic
     return _update_meta(out, closed)
 
 
-def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Log = print) -> dict[str, Any]:
+def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Log = print,
+                   execute: Callable[[Plan, Log, Callable[[str], None]], tuple[list[str], list[str]]] | None = None,
+                   ) -> dict[str, Any]:
     """Plan, estimate, print, run (skipping what is finished) and write the experiment folder.
 
     Returns the summary plus ``trained`` / ``skipped`` (run keys) and ``wall_s`` of this call.
+    ``execute(plan, log, done)``, if given, runs the plan's training runs, evaluations and step responses
+    instead of this process (calling ``done(name)`` as each ends) and returns (trained, skipped) run keys:
+    :class:`tsigl.experiments.cluster.RayExecutor` runs them on a Ray cluster.
     """
     p = plan(cfg)  # validates everything before any work
     # load what writes the tables now, not hours later when the runs end: a package updated in between
@@ -1231,17 +1236,20 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
         summary: dict[str, Any]
         if p.objects:
             _, summary = _do_grasp(p, bar)
-        for job in p.runs:
-            if bar is not None:
-                bar.set_description(f"{cfg.name}: {job.key}")
-            (trained if _train_job(job, cfg, say) else skipped).append(job.key)
-            step_done(job.key)
-        for ev in p.evals:
-            _run_eval(ev, cfg)
-            step_done(f"eval {ev['skill']} {_eval_label(ev)}")
-        for st in p.steps:
-            _run_step(st, cfg)
-            step_done(f"step {st['run'].key if st['run'] else 'ftodg'}")
+        if execute is not None:  # elsewhere (a cluster), as its tasks end
+            trained, skipped = execute(p, say, step_done)
+        else:
+            for job in p.runs:
+                if bar is not None:
+                    bar.set_description(f"{cfg.name}: {job.key}")
+                (trained if _train_job(job, cfg, say) else skipped).append(job.key)
+                step_done(job.key)
+            for ev in p.evals:
+                _run_eval(ev, cfg)
+                step_done(f"eval {ev['skill']} {_eval_label(ev)}")
+            for st in p.steps:
+                _run_step(st, cfg)
+                step_done(f"step {st['run'].key if st['run'] else 'ftodg'}")
 
     kind = cfg.experiment.kind
     if kind == "training":
