@@ -289,8 +289,16 @@ def experiment_cmd(
     progress: bool = typer.Option(True, help="Show progress bars."),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting in every run and evaluation, "
                                    "KEY=VALUE, repeatable; see tsigl.tasks.base.TaskConfig."),
+    cluster: str = typer.Option("", help="'ray': every training run and evaluation is a Ray task reserving "
+                                "--threads CPUs (default 1); see docs/cluster.md."),
+    address: str = typer.Option("", help="--cluster ray: the cluster's address (default: RAY_ADDRESS, then a cluster "
+                                "started on this machine, else a new local one)."),
 ) -> None:
     """Run one of the paper's experiments into results/NAME (resumable: finished runs are skipped)."""
+    if cluster not in ("", "ray"):
+        raise UserError(f"unknown --cluster {cluster!r}; valid: ray")
+    if address and not cluster:
+        raise UserError("--address needs --cluster ray")
     from tsigl.experiments import runner
 
     exp = runner.EXPERIMENTS.get(name)
@@ -312,7 +320,12 @@ def experiment_cmd(
         typer.echo(runner.describe(p, runner.estimate(p, runner.calibrate(p, typer.echo) if calibrate else None)))
         return
     with _interruptible():
-        res = runner.run_experiment(cfg, argv=["tsigl", *sys.argv[1:]], log=typer.echo)
+        if cluster:
+            from tsigl.experiments.cluster import run_experiment_on_ray
+
+            res = run_experiment_on_ray(cfg, address=address or None, argv=["tsigl", *sys.argv[1:]], log=typer.echo)
+        else:
+            res = runner.run_experiment(cfg, argv=["tsigl", *sys.argv[1:]], log=typer.echo)
     typer.echo(jsonio.dumps({"out": str(cfg.out_dir), "trained": res["trained"], "skipped": res["skipped"],
                            "wall_s": res["wall_s"]}))
 
