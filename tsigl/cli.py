@@ -233,6 +233,8 @@ def stress_cmd(
     threads: int = typer.Option(0, help="Simulator threads (0: all cores)."),
     out: str = typer.Option("", help="Folder for result.json and the per-drop evidence (drops_OBJECT.jsonl)."),
     forensics: bool = typer.Option(True, help="Replay and classify every drop (costs ~1 s per drop)."),
+    counterfactual: bool = typer.Option(False, help="Also rerun every drop from its last goal step with the goal held "
+                                        "and with it ramped over 0.25 s and 1 s, and count the drops each avoids."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     progress: bool = typer.Option(True, help="Show a progress bar (stderr)."),
 ) -> None:
@@ -243,7 +245,8 @@ def stress_cmd(
     if threads < 0:
         raise UserError(f"--threads must be >= 0, got {threads}")
     res = stress(task, method=method, policy=policy, objects=objects, envs=envs, steps=steps, seed=seed,
-                 threads=threads or None, out=out or None, forensics=forensics, progress=progress)
+                 threads=threads or None, out=out or None, forensics=forensics, counterfactual=counterfactual,
+                 progress=progress)
     _emit(res, as_json) if as_json else typer.echo(jsonio.dumps(res, indent=2))
 
 

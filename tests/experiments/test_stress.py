@@ -3,7 +3,8 @@
 The policies give the actions they promise (constants, a uniform draw every step, bang-bang switching at
 random times); bad input gets one line and exit code 2; the classifier names the cause that hand-built
 evidence shows; a seeded stress run counts the drops that the evaluation counts for the same setup, is
-repeatable, and its replay of each drop reproduces it exactly.
+repeatable, its replay of each drop reproduces it exactly, and its counterfactual rerun drops again with
+the goal step and not without it.
 """
 
 import json
@@ -218,8 +219,13 @@ def test_stress_counts_the_drops_that_eval_counts_and_repeats(tmp_path):
     assert drop["replay_error"] == 0.0 and drop["reproduces_drop"] and drop["final_reach"] > drop["obj_reach"]
     assert len(drop["normal"]) == drop["control_steps"] * drop["substeps"]
     assert stress(**SEEDED, forensics=False)["objects"]["mustard_bottle"]["drops"] == 1
-    again = stress(**SEEDED)
-    assert again["objects"] == {k: v for k, v in res["objects"].items()}
+    again = stress(**SEEDED, out=tmp_path / "cf", counterfactual=True)
+    cf = again["objects"]["mustard_bottle"].pop("counterfactual")
+    assert again["objects"] == res["objects"]  # the same drops, causes and goals: the run repeats
+    # rerun closed-loop from the goal step before the drop: it drops again with the step, not without it
+    assert cf == {"drops": 1, "as_recorded": 1, "goal_held": 0, "goal_ramped_0.25s": 0, "goal_ramped_1s": 0}
+    drop = json.loads((tmp_path / "cf" / "drops_mustard_bottle.jsonl").read_text())
+    assert drop["counterfactual"]["controller_error"] < 1e-9  # the re-implemented control law is the task's
 
 
 def test_recorder_leaves_the_task_as_it_was():

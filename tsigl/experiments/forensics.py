@@ -99,7 +99,7 @@ class DropRecorder:
     evidence of the envs that dropped in that step, each replayed and classified.
     """
 
-    def __init__(self, task, window: int = DEFAULT_WINDOW):
+    def __init__(self, task, window: int = DEFAULT_WINDOW, counterfactual: bool = False):
         if not isinstance(window, int) or window < 1:
             raise ValueError(f"window must be a positive integer, got {window!r}")
         self.task, self.sim = task, task.sim
@@ -116,6 +116,9 @@ class DropRecorder:
         self.end_state = np.zeros((n, nstate))
         self.ctrl = np.zeros((window, self.S, n, self.sim.nu))
         self.gains = np.zeros((window, self.S, n, len(self.fingers), max(self.G, 1)))
+        self.k_rl = np.zeros((window, n, len(self.fingers), max(self.G, 1)))  # the policy's gains, unfiltered
+        #: also run :func:`tsigl.experiments.counterfactual.goal_step_counterfactual` for every drop
+        self.counterfactual = counterfactual
         self.x_d = np.zeros((window, n, 3))
         self.R_d = np.tile(np.eye(3), (window, n, 1, 1))
         self.eps = np.zeros((window, n))
@@ -158,6 +161,8 @@ class DropRecorder:
             self.x_d[s] = c.x_d
         if c.R_d is not None:
             self.R_d[s] = c.R_d
+        if self.G and getattr(self.task, "_k_rl", None) is not None:
+            self.k_rl[s] = self.task._k_rl
         self.goal_age[s] = self.since_goal + 1
         self.reset_age[s] = self.since_reset + 1
         self._sub = 0
@@ -287,6 +292,10 @@ class DropRecorder:
             "limit_joint": {self.fingers[k]: v for k, v in lim_joint.items()},
         }
         ev.update({k: v.tolist() for k, v in rec.items()})
+        if self.counterfactual:
+            from tsigl.experiments.counterfactual import goal_step_counterfactual
+
+            ev["counterfactual"] = goal_step_counterfactual(self, i, model, tb, steps)
         ev["classification"] = classify(ev)
         return ev
 

@@ -12,6 +12,7 @@ the per-drop evidence as JSON lines.
 from __future__ import annotations
 
 import json
+import zlib
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -20,8 +21,9 @@ import numpy as np
 from tqdm import tqdm
 
 from tsigl import jsonio
+from tsigl.experiments.counterfactual import VARIANTS
 from tsigl.experiments.forensics import CAUSES, DEFAULT_WINDOW, DropRecorder
-from tsigl.objects import resolve_objects
+from tsigl.objects import ALL_OBJECTS, resolve_objects
 from tsigl.rl.vecenv import EpisodeStats
 from tsigl.tasks.base import END_TO_END_METHODS
 from tsigl.tasks.registry import check_task_method, default_config, make_task, task_config
@@ -134,11 +136,14 @@ def _check_run(path: Path, task: str, method: str) -> None:
 def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str = "kmax",
            objects: str | tuple[str, ...] = "eval", envs: int = 16, steps: int = 400, seed: int = 0,
            threads: int | None = None, out: str | Path | None = None, forensics: bool = True,
-           window: int = DEFAULT_WINDOW, progress: bool = False, **task_overrides: Any) -> dict[str, Any]:
+           window: int = DEFAULT_WINDOW, counterfactual: bool = False, progress: bool = False,
+           **task_overrides: Any) -> dict[str, Any]:
     """Run ``policy`` through ``method``'s filter on ``task`` for ``steps`` control steps of ``envs`` envs
     per object (autoreset on, randomization on) and report, per object: drops, env-steps, goals reached and
     ended, goal success rate, and (with ``forensics``) the drops by primary cause and by flag. ``out``: a
-    folder for ``result.json`` and one ``drops_<object>.jsonl`` of per-drop evidence per object."""
+    folder for ``result.json`` and one ``drops_<object>.jsonl`` of per-drop evidence per object.
+    ``counterfactual`` also runs every drop again from its last goal step with the goal held and with the
+    goal ramped (:mod:`tsigl.experiments.counterfactual`) and counts the drops each variant avoids."""
     check_task_method(task, method)
     kind, path = parse_policy(policy)
     if path is not None:
@@ -151,19 +156,19 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
     res: dict[str, Any] = {"task": task, "method": method, "policy": policy, "envs": int(envs), "steps": int(steps),
-                           "seed": int(seed), "forensics": bool(forensics), "objects": {}}
+                           "seed": int(seed), "forensics": bool(forensics), "counterfactual": bool(counterfactual),
+                           "objects": {}}
     bar = tqdm(total=len(objs) * envs * steps, unit="env-step", unit_scale=True, dynamic_ncols=True,
                disable=not progress)
     with bar:
-        for k, obj in enumerate(objs):
+        for obj in objs:
             bar.set_description(f"stress {obj}")
             cfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), threads=threads,
                               **{"randomize": True, **task_overrides})
             t = make_task(task, config=cfg)
-            # one policy stream per object, so that an object's result does not depend on the others run
-            pol = make_policy(policy, t, seed=int(np.random.SeedSequence([seed, k]).generate_state(1)[0]))
+            pol = make_policy(policy, t, seed=_policy_seed(seed, obj))
             obs = t.reset()
-            rec = DropRecorder(t, window) if forensics else None
+            rec = DropRecorder(t, window, counterfactual=counterfactual) if forensics else None
             stats = EpisodeStats()
             evidence: list[dict[str, Any]] = []
             for _ in range(steps):
@@ -188,6 +193,13 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
     return res
 
 
+def _policy_seed(seed: int, obj: str) -> int:
+    """One policy stream per object, fixed by the object's name: an object's result is the same whichever
+    other objects run beside it (catalog objects by their catalog index, others by a hash of the name)."""
+    key = ALL_OBJECTS.index(obj) if obj in ALL_OBJECTS else zlib.crc32(obj.encode())
+    return int(np.random.SeedSequence([seed, key]).generate_state(1)[0])
+
+
 def _object_summary(stats: EpisodeStats, evidence: list[dict[str, Any]], env_steps: int,
                     forensics: bool) -> dict[str, Any]:
     out: dict[str, Any] = {"drops": int(stats.drops), "env_steps": int(env_steps),
@@ -199,6 +211,9 @@ def _object_summary(stats: EpisodeStats, evidence: list[dict[str, Any]], env_ste
         out["drops_with_flag"] = {c: n for c in CAUSES if (n := sum(c in x["flags"] for x in cls))}
         out["replay_failed"] = sum(not ev["reproduces_drop"] for ev in evidence)
         out["steps_since_goal"] = dict(sorted(Counter(ev["steps_since_goal"] for ev in evidence).items()))
+        cf = [ev["counterfactual"] for ev in evidence if ev.get("counterfactual")]
+        if cf:  # of the drops with a goal step in their window: how many each variant drops again
+            out["counterfactual"] = {"drops": len(cf), **{v: sum(c[v]["dropped"] for c in cf) for v in VARIANTS}}
     return out
 
 
