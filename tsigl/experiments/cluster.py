@@ -69,9 +69,28 @@ def run_experiment_on_ray(cfg: runner.ExperimentConfig, address: str | None = No
     started on this machine, else a new local Ray with this machine's cores). ``executor``: the keyword
     arguments of :class:`RayExecutor`.
     """
-    import_ray()  # before anything is planned or written
+    ray = import_ray()  # before anything is planned or written
     cfg = dataclasses.replace(cfg, threads=cfg.threads or DEFAULT_THREADS)
-    return runner.run_experiment(cfg, argv=argv, log=log, execute=RayExecutor(address, **executor))
+    runner.plan(cfg)  # every check of the settings and folders, before a Ray starts or meta.json is written
+    started = connect(ray, address)
+    try:
+        return runner.run_experiment(cfg, argv=argv, log=log, execute=RayExecutor(address, **executor))
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def connect(ray, address: str | None) -> bool:
+    """Connect this process to the Ray cluster at ``address`` (None: Ray's lookup, else a new local Ray) unless
+    it is connected already; whether it connected now. A refused connection is a one-line ValueError."""
+    if ray.is_initialized():
+        return False
+    try:
+        ray.init(address=address, log_to_driver=False)
+    except (ConnectionError, ray.exceptions.AuthenticationError) as e:
+        where = f" at {address}" if address else ""
+        raise ValueError(f"cannot connect to the Ray cluster{where}: {' '.join(str(e).split())}") from None
+    return True
 
 
 # ---- worker side ---------------------------------------------------------------------------------
@@ -269,9 +288,7 @@ class RayExecutor:
     def __call__(self, p: runner.Plan, say: runner.Log, done: Callable[[str], None]) -> tuple[list[str], list[str]]:
         ray = import_ray()
         cfg = p.config
-        started = not ray.is_initialized()
-        if started:
-            ray.init(address=self.address, log_to_driver=False)
+        started = connect(ray, self.address)
         out = p.out.resolve()
         token = secrets.token_hex(16)
         marker = out / f"{MARKER_PREFIX}{token}"
