@@ -235,6 +235,8 @@ def stress_cmd(
     forensics: bool = typer.Option(True, help="Replay and classify every drop (costs ~1 s per drop)."),
     counterfactual: bool = typer.Option(False, help="Also rerun every drop from its last goal step with the goal held "
                                         "and with it ramped over 0.25 s and 1 s, and count the drops each avoids."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. "
+                                   "physics_dt=0.002); see tsigl.tasks.base.TaskConfig."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     progress: bool = typer.Option(True, help="Show a progress bar (stderr)."),
 ) -> None:
@@ -246,7 +248,7 @@ def stress_cmd(
         raise UserError(f"--threads must be >= 0, got {threads}")
     res = stress(task, method=method, policy=policy, objects=objects, envs=envs, steps=steps, seed=seed,
                  threads=threads or None, out=out or None, forensics=forensics, counterfactual=counterfactual,
-                 progress=progress)
+                 progress=progress, **_task_settings(set_))
     _emit(res, as_json) if as_json else typer.echo(jsonio.dumps(res, indent=2))
 
 

@@ -7,6 +7,7 @@ repeatable, its replay of each drop reproduces it exactly, and its counterfactua
 the goal step and not without it.
 """
 
+import dataclasses
 import json
 import sys
 from types import SimpleNamespace
@@ -23,10 +24,16 @@ from tsigl.experiments.stress import (
     stress,
 )
 from tsigl.rl.evaluate import evaluate
+from tsigl.tasks.base import TaskConfig
 
+# The physics of the seeded runs, pinned so that a change of the task's defaults cannot move the drop: a
+# 2 ms step with the noslip solver's 10 iterations (the hand model's own settings)
+PHYSICS = {"physics_dt": 0.002}
+if "noslip_iterations" in {f.name for f in dataclasses.fields(TaskConfig)}:
+    PHYSICS["noslip_iterations"] = 10
 # the setup of the seeded runs: 4 envs on the mustard bottle at K_max drop once in 50 steps at seed 0
 SEEDED = {"task": "skill2-reposition", "method": "tsigl", "policy": "kmax", "objects": "mustard_bottle",
-          "envs": 4, "steps": 50, "seed": 0, "threads": 1}
+          "envs": 4, "steps": 50, "seed": 0, "threads": 1, **PHYSICS}
 
 
 # ---- policies -----------------------------------------------------------------------------------------
@@ -108,6 +115,8 @@ def test_cli_bad_input_gets_one_line(tmp_path, monkeypatch, capsys):
         (["--steps", "-3"], "--steps must be a positive integer, got -3"),
         (["--threads", "-1"], "--threads must be >= 0, got -1"),
         (["--objects", "banana"], None),
+        (["--set", "method=soft1"], None),
+        (["--set", "nope=1"], None),
         (["--policy", f"run:{tmp_path / 'nope'}"], f"no trained run at '{tmp_path / 'nope'}' (config.json missing)"),
         (["--policy", f"run:{run}"], f"run '{run}' was trained on 'skill3-reorient', whose observations do not fit "
                                      "task 'skill2-reposition'"),
@@ -205,12 +214,13 @@ def test_stress_counts_the_drops_that_eval_counts_and_repeats(tmp_path):
     res = stress(**SEEDED, out=tmp_path)
     obj = res["objects"]["mustard_bottle"]
     ev = evaluate(None, policy="ftodg", task=SEEDED["task"], objects=(SEEDED["objects"],), envs=SEEDED["envs"],
-                  seed=SEEDED["seed"], max_steps=SEEDED["steps"], ftodg_action=1.0, threads=1)
+                  seed=SEEDED["seed"], max_steps=SEEDED["steps"], ftodg_action=1.0, threads=1, **PHYSICS)
     e = ev["objects"]["mustard_bottle"]
     assert e["unfinished_envs"] > 0  # eval ran all 50 steps, as stress does
     assert obj["drops"] == e["drops"] == 1 and obj["env_steps"] == 200
     assert obj["goals_ended"] == e["goals_ended"] and obj["goal_success_rate"] == e["goal_success_rate"]
     assert sum(obj["drops_by_cause"].values()) == 1 and obj["replay_failed"] == 0
+    assert res["physics"]["physics_dt"] == 0.002 and res["physics"]["substeps"] == 25
     assert json.loads((tmp_path / "result.json").read_text()) == json.loads(json.dumps(res))
     lines = (tmp_path / "drops_mustard_bottle.jsonl").read_text().splitlines()
     assert len(lines) == 1
@@ -243,5 +253,7 @@ def test_recorder_leaves_the_task_as_it_was():
     assert rec.k == 4 and np.all(rec.ctrl[0] != 0)
     rec.close()
     assert task.sim.step == step and task.sim.control_fn is control
+    with pytest.raises(ValueError, match="stress runs with the physics randomization on"):
+        stress(**{**SEEDED, "randomize": False})
     with pytest.raises(ValueError, match="window must be a positive integer"):
         FX.DropRecorder(task, window=0)

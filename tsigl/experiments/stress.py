@@ -145,6 +145,8 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
     ``counterfactual`` also runs every drop again from its last goal step with the goal held and with the
     goal ramped (:mod:`tsigl.experiments.counterfactual`) and counts the drops each variant avoids."""
     check_task_method(task, method)
+    if not task_overrides.get("randomize", True):
+        raise ValueError("stress runs with the physics randomization on; do not set randomize=False")
     kind, path = parse_policy(policy)
     if path is not None:
         _check_run(path, task, method)
@@ -157,7 +159,7 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
         out_dir.mkdir(parents=True, exist_ok=True)
     res: dict[str, Any] = {"task": task, "method": method, "policy": policy, "envs": int(envs), "steps": int(steps),
                            "seed": int(seed), "forensics": bool(forensics), "counterfactual": bool(counterfactual),
-                           "objects": {}}
+                           "task_overrides": dict(task_overrides), "objects": {}}
     bar = tqdm(total=len(objs) * envs * steps, unit="env-step", unit_scale=True, dynamic_ncols=True,
                disable=not progress)
     with bar:
@@ -180,6 +182,11 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
                 obs = r.obs
                 bar.update(envs)
             res["objects"][obj] = _object_summary(stats, evidence, envs * steps, forensics)
+            # the physics actually simulated: its defaults are the task's and may change between versions
+            res["physics"] = {"physics_dt": cfg.physics_dt, "substeps": cfg.substeps,
+                              "noslip_iterations": int(t.sim.models[0].opt.noslip_iterations),
+                              "cone": "elliptic" if t.sim.models[0].opt.cone else "pyramidal",
+                              "impratio": float(t.sim.models[0].opt.impratio)}
             if out_dir is not None and forensics:
                 with open(out_dir / f"drops_{obj}.jsonl", "w") as f:
                     for ev in evidence:
