@@ -74,6 +74,7 @@ def run_experiment_on_ray(cfg: runner.ExperimentConfig, address: str | None = No
     runner.plan(cfg)  # every check of the settings and folders, before a Ray starts or meta.json is written
     started = connect(ray, address)
     try:
+        _check_cpus(ray, cfg.threads)
         return runner.run_experiment(cfg, argv=argv, log=log, execute=RayExecutor(address, **executor))
     finally:
         if started:
@@ -91,6 +92,15 @@ def connect(ray, address: str | None) -> bool:
         where = f" at {address}" if address else ""
         raise ValueError(f"cannot connect to the Ray cluster{where}: {' '.join(str(e).split())}") from None
     return True
+
+
+def _check_cpus(ray, threads: int) -> list[dict[str, Any]]:
+    """The cluster's live nodes; a one-line ValueError if none has ``threads`` CPUs for a task."""
+    nodes = [x for x in ray.nodes() if x.get("Alive")]
+    largest = max((x["Resources"].get("CPU", 0) for x in nodes), default=0)
+    if largest < threads:
+        raise ValueError(f"no node of the Ray cluster has {threads} CPUs (the largest has {largest:g}); lower --threads")
+    return nodes
 
 
 # ---- worker side ---------------------------------------------------------------------------------
@@ -330,10 +340,7 @@ class _Session:
     # -- setup
     def _check_cluster(self) -> None:
         ray, n = self.ray, self.cfg.threads
-        nodes = [x for x in ray.nodes() if x.get("Alive")]
-        largest = max((x["Resources"].get("CPU", 0) for x in nodes), default=0)
-        if largest < n:
-            raise ValueError(f"no node of the Ray cluster has {n} CPUs (the largest has {largest:g}); lower --threads")
+        nodes = _check_cpus(ray, n)
         if self.ex.shared_fs is None:
             from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
@@ -495,30 +502,38 @@ class _Session:
         self._submit_items()
         last_show = time.time()
         try:
-            while self.pending:
-                ready, _ = ray.wait(list(self.pending), num_returns=1, timeout=1.0)
-                for ref in ready:
-                    kind, what = self.pending.pop(ref)
-                    name = what.key if kind == "train" else _label(kind, what[0])
-                    try:
-                        res = ray.get(ref)
-                        if kind == "train":
-                            self._finish_run(what, res)
-                        else:
-                            self._finish_item(kind, *what, res)
-                    except Exception as e:  # raised once the other tasks are done: they keep their results
-                        self.status[name] = "failed"
-                        self.say(f"failed {name}: {e.__class__.__name__}")
-                        self.failures.append((name, e))
-                if self.cfg.progress and time.time() - last_show >= self.ex.progress_every:
-                    self._show(f"{self.cfg.name}: {len(self.pending)} task(s) on the cluster")
-                    last_show = time.time()
+            self._loop(last_show)
         except KeyboardInterrupt:
             for ref in self.pending:
                 ray.cancel(ref)  # a KeyboardInterrupt in the task: a training checkpoints, then stops
-            ray.wait(list(self.pending), num_returns=len(self.pending), timeout=30)
+            if self.pending:
+                ray.wait(list(self.pending), num_returns=len(self.pending), timeout=30)
             raise
-        self._show(f"{self.cfg.name}: every task has ended")
+        finally:
+            ray.kill(self.board)
         if self.failures:
             self._raise_first_failure()
         return [j.key for j in self.p.runs if j.key in self.trained], skipped
+
+    def _loop(self, last_show: float) -> None:
+        """Collect results as tasks end (submitting what they unblock) until none is pending; show progress."""
+        ray = self.ray
+        while self.pending:
+            ready, _ = ray.wait(list(self.pending), num_returns=1, timeout=1.0)
+            for ref in ready:
+                kind, what = self.pending.pop(ref)
+                name = what.key if kind == "train" else _label(kind, what[0])
+                try:
+                    res = ray.get(ref)
+                    if kind == "train":
+                        self._finish_run(what, res)
+                    else:
+                        self._finish_item(kind, *what, res)
+                except Exception as e:  # raised once the other tasks are done: they keep their results
+                    self.status[name] = "failed"
+                    self.say(f"failed {name}: {e.__class__.__name__}")
+                    self.failures.append((name, e))
+            if self.cfg.progress and time.time() - last_show >= self.ex.progress_every:
+                self._show(f"{self.cfg.name}: {len(self.pending)} task(s) on the cluster")
+                last_show = time.time()
+        self._show(f"{self.cfg.name}: every task has ended")
