@@ -362,6 +362,35 @@ def report_cmd(
     typer.echo(jsonio.dumps(build_report(results, out)))
 
 
+@app.command("claims")
+def claims_cmd(
+    results: str = typer.Option("reference-results", help="Folder of experiment folders and evals/ to judge."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON list, a row per claim."),
+    markdown: bool = typer.Option(False, "--markdown", help="Print the markdown table the README holds."),
+    commands: bool = typer.Option(False, "--commands", help="--markdown: add the commands that made each figure."),
+    write: list[str] = typer.Option([], help="Rewrite the tables between <!-- claims:begin/end --> (and "
+                                    "claims-commands) markers in this file, repeatable (README.md, docs/...)."),
+) -> None:
+    """The paper's claims, and ours, each with the paper's figure, ours from RESULTS and whether it is reproduced."""
+    from tsigl.experiments.claims import claims, render_markdown, verdict_text, write_tables
+
+    if as_json and markdown:
+        raise UserError("give --json or --markdown, not both")
+    rows = claims(results)
+    for path in write:
+        typer.echo(f"{path}: {', '.join(write_tables(path, rows))} table(s) rewritten", err=True)
+    if write and not (as_json or markdown):
+        return
+    if as_json:
+        typer.echo(jsonio.dumps([r.as_dict() for r in rows]))
+    elif markdown:
+        typer.echo(render_markdown(rows, commands=commands), nl=False)
+    else:
+        for r in rows:
+            typer.echo(f"{verdict_text(r.reproduced):>8}  {r.claim} ({r.figure})\n"
+                       f"{'':>10}paper: {r.paper}\n{'':>10}ours:  {r.ours}")
+
+
 @app.command("demo")
 def demo() -> None:
     """The main job with sensible defaults: what the project can do so far, printed as a short report."""

@@ -1,0 +1,147 @@
+"""``tsigl claims``: every verdict follows the results folder, a missing run gives a "missing" row, and the
+README's claims table is the generated one."""
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from tsigl.cli import app
+from tsigl.experiments import paper
+from tsigl.experiments.claims import claims, marked_block, render_markdown, replace_block
+
+REPO = Path(__file__).resolve().parents[2]
+KEYS = ["skill1-grasp", "skill2-tsigl-successes", "skill2-tsigl-drops", "skill2-soft-drops", "skill2-soft-successes",
+        "skill2-soft-diverge", "skill3-tsigl-successes", "skill3-tsigl-drops", "skill3-e2e", "skill3-nograv",
+        "skill3-easy", "deploy-skill2", "deploy-skill3", "step-response", "skill3-learnt-vs-kmax",
+        "skill2-friction-rows"]
+
+
+def _method(last50, drops, steps):
+    return {"last50_ema_per_seed": last50, "drops_per_seed": drops, "drops_mean": sum(drops) / len(drops),
+            "seeds": list(range(1, len(last50) + 1)), "steps_per_env": steps, "final_ema_per_seed": last50}
+
+
+def _experiment(root, name, experiment, steps, methods, curves=None):
+    d = root / name
+    (d / "data" / "runs").mkdir(parents=True)
+    summary = {"experiment": experiment, "command": f"tsigl experiment {experiment} --seeds 1 --steps {steps} "
+                                                    f"--envs 96 --out results/{name} --methods tsigl",
+               "results": {m: _method(*v, steps) for m, v in methods.items()}}
+    (d / "summary.json").write_text(json.dumps(summary))
+    for key, ema in (curves or {}).items():
+        with (d / "data" / "runs" / f"{key}.csv").open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(["iteration", "consecutive_successes_ema"])
+            w.writerows(enumerate(ema))
+
+
+def _eval(root, name, task, policy, means, **extra):
+    (root / "evals").mkdir(exist_ok=True)
+    objs = {o: {"mean_consecutive_successes": m, "std": 1.0, "drops": 0} for o, m in zip(paper.DEPLOY_OBJECTS, means)}
+    (root / "evals" / f"{name}.json").write_text(json.dumps({"task": task, "policy": policy, "method": "tsigl",
+                                                             "envs": 96, "objects": objs, **extra}))
+
+
+@pytest.fixture
+def results(tmp_path):
+    """A tiny results folder: skill 2 where TSIGL wins everything, skill 3 where it loses to K_max."""
+    flat, diverging = [30.0] * 120, [30.0] * 60 + [5.0] * 60
+    _experiment(tmp_path, "ablation", "ablation-skill2", 40000, {
+        "tsigl": ([43.0, 41.0], [0, 0]), "soft1": ([20.0, 21.0], [300, 500]), "soft2": ([22.0, 20.0], [100, 90]),
+        "soft3": ([41.0, 42.0], [0, 0])},
+        curves={"soft1-s1": diverging, "soft1-s2": diverging, "soft2-s1": diverging, "soft2-s2": flat})
+    _experiment(tmp_path, "e2e", "e2e-skill3", 25008, {
+        "tsigl": ([30.0, 32.0], [0, 3]), "e2e": ([1.0, 1.2], [3000, 3500]), "e2e-nograv": ([2.5, 2.7], [1000, 1200])})
+    task = "skill3-reorient"
+    _eval(tmp_path, "s1", task, "trained", [40, 30, 20, 10], checkpoint="results/e2e/runs/tsigl-s1/model_9.pt")
+    _eval(tmp_path, "s2", task, "trained", [41, 31, 21, 11], checkpoint="results/e2e/runs/tsigl-s2/model_9.pt")
+    _eval(tmp_path, "mid", task, "ftodg", [30, 31, 10, 5], ftodg_action=0.0)
+    _eval(tmp_path, "kmax", task, "ftodg", [50, 50, 50, 50], ftodg_action=1.0)
+    return tmp_path
+
+
+def test_every_verdict_is_computed_from_the_folder(results):
+    rows = {r.key: r for r in claims(results)}
+    assert list(rows) == KEYS
+    v = {k: r.reproduced for k, r in rows.items()}
+    assert v["skill2-tsigl-successes"] is True  # 42 >= 0.9 x 44
+    assert v["skill2-tsigl-drops"] is True
+    assert v["skill2-soft-drops"] == "partial"  # soft1 and soft2 drop more than TSIGL, soft3 as few
+    assert rows["skill2-soft-drops"].ours.startswith("TSIGL 0; Soft 1 400, Soft 2 95, Soft 3 0 ")
+    assert v["skill2-soft-successes"] == "partial"  # soft1 and soft2 lower, soft3 level
+    assert v["skill2-soft-diverge"] == "partial"  # three of four runs fall to 1/6 of their peak
+    assert v["skill3-tsigl-successes"] is False  # 31 < 0.9 x 42
+    assert v["skill3-tsigl-drops"] is False  # seed 2 dropped 3
+    assert v["skill3-e2e"] is True  # 1.1 / 31 < 10 %, 3250 drops
+    assert v["skill3-nograv"] is True  # 1100 <= half of 3250, and 2.6 vs 1.1 apart
+    assert v["deploy-skill3"] == "partial"  # above mid gains on three objects, below on the spam can
+    assert rows["deploy-skill3"].ours.startswith("FTODG / TSIGL: tuna 30.0 / 40.0, 41.0; spam 31.0 / 30.0, 31.0")
+    assert v["skill3-learnt-vs-kmax"] is False
+    # the command that gives every run: all seeds, no --methods; evaluations name their run
+    assert rows["skill2-tsigl-drops"].commands == (
+        "tsigl experiment ablation-skill2 --seeds 1,2 --steps 40000 --envs 96 --out results/ablation",)
+    assert "tsigl eval --run results/e2e/runs/tsigl-s1 --objects tuna_can,spam_can,triangular_prism,mustard_bottle" \
+           " --envs 96 --json" in rows["deploy-skill3"].commands
+    assert "evals/mid.json" in rows["deploy-skill3"].sources
+
+
+def test_missing_runs_give_missing_rows_never_fewer_rows(results, tmp_path_factory):
+    rows = {r.key: r for r in claims(results)}
+    for k in ("skill1-grasp", "skill3-easy", "deploy-skill2", "step-response", "skill2-friction-rows"):
+        assert rows[k].reproduced == "missing" and rows[k].ours.startswith("missing"), k
+        assert rows[k].commands, k  # the command that would make them
+    # a method missing from a finished experiment
+    s = json.loads((results / "ablation" / "summary.json").read_text())
+    del s["results"]["soft3"]
+    (results / "ablation" / "summary.json").write_text(json.dumps(s))
+    rows = {r.key: r for r in claims(results)}
+    assert rows["skill2-soft-drops"].reproduced == "missing" and "soft3" in rows["skill2-soft-drops"].ours
+    assert rows["skill2-tsigl-drops"].reproduced is True
+    # runs shorter than the paper's budget do not count
+    s["results"]["tsigl"]["steps_per_env"] = 600
+    (results / "ablation" / "summary.json").write_text(json.dumps(s))
+    assert {r.key: r for r in claims(results)}["skill2-tsigl-drops"].reproduced == "missing"
+    # an empty folder: every row, each missing
+    empty = claims(tmp_path_factory.mktemp("empty"))
+    assert [r.key for r in empty] == KEYS and {r.reproduced for r in empty} == {"missing"}
+
+
+def test_the_readme_claims_table_is_the_generated_one():
+    generated = render_markdown(claims(REPO / "reference-results"))
+    readme = (REPO / "README.md").read_text()
+    assert marked_block(readme) == generated, "README.md's claims table is stale: run `tsigl claims --write README.md`"
+    doc = (REPO / "docs" / "results" / "claims.md").read_text()
+    assert marked_block(doc, "claims-commands") == render_markdown(claims(REPO / "reference-results"), commands=True), \
+        "docs/results/claims.md is stale: run `tsigl claims --write docs/results/claims.md`"
+
+
+def test_write_rewrites_between_the_markers_only(results, tmp_path):
+    text = "a\n<!-- claims:begin -->\nold\n<!-- claims:end -->\nb\n"
+    assert replace_block(text, "new\n") == "a\n<!-- claims:begin -->\nnew\n<!-- claims:end -->\nb\n"
+    with pytest.raises(ValueError, match="markers"):
+        replace_block("no markers", "x")
+    doc = tmp_path / "doc.md"
+    doc.write_text(text + "<!-- claims-commands:begin -->\n<!-- claims-commands:end -->\n")
+    out = CliRunner().invoke(app, ["claims", "--results", str(results), "--write", str(doc)])
+    assert out.exit_code == 0, out.output
+    rows = claims(results)
+    assert marked_block(doc.read_text()) == render_markdown(rows)
+    assert marked_block(doc.read_text(), "claims-commands") == render_markdown(rows, commands=True)
+    assert doc.read_text().startswith("a\n") and "\nb\n" in doc.read_text()
+
+
+def test_cli_json_markdown_and_one_line_errors(results):
+    runner = CliRunner()
+    out = runner.invoke(app, ["claims", "--results", str(results), "--json"])
+    assert out.exit_code == 0, out.output
+    assert [r["key"] for r in json.loads(out.output)] == KEYS
+    out = runner.invoke(app, ["claims", "--results", str(results), "--markdown"])
+    assert out.output == render_markdown(claims(results))
+    bad = subprocess.run([sys.executable, "-m", "tsigl.cli", "claims", "--results", str(results / "nope")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "no results folder" in bad.stderr

@@ -1,0 +1,514 @@
+"""The paper's claims, and a few of ours, checked against the results shipped in ``reference-results/``.
+
+``tsigl claims`` prints one row per claim: what is claimed, where the paper shows it, the paper's figure
+(from :mod:`tsigl.experiments.paper`), ours computed here from the experiment folders' ``summary.json``,
+their per-iteration data (``data/runs/*.csv``) and the raw evaluations (``evals/*.json``), the commands
+that made those files, and whether the claim is reproduced: ``True``, ``False``, ``"partial"`` (some of
+its parts hold), or ``"missing"`` (the runs it needs are not in the folder). Every row's ``rule`` says how
+the verdict is reached, so a reader can redo it by hand. Nothing here is typed in from a run: point
+``root`` at another results folder and every row follows its data.
+
+Only the standard library and :mod:`tsigl.experiments.paper` are imported, so the command is instant.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+import shlex
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from tsigl.experiments import paper
+
+#: Iterations averaged for "success EMA over the last 50 iterations" (the experiment tables' window).
+WINDOW = 50
+#: A number claim is reproduced when our mean reaches this fraction of the paper's value.
+CLOSE_ENOUGH = 0.9
+#: A run "diverges" when its 50-iteration mean EMA ends below this fraction of its own peak.
+DIVERGED = 0.5
+
+Verdict = bool | str  # True, False, "partial" or "missing"
+OBJECT_LABELS = {"tuna_can": "tuna", "spam_can": "spam", "triangular_prism": "prism", "mustard_bottle": "bottle"}
+
+
+@dataclass(frozen=True)
+class ClaimRow:
+    """One claim and our verdict on it."""
+
+    key: str
+    claim: str
+    by: str  #: "paper" or "ours"
+    figure: str  #: where the paper shows it ("—" for ours)
+    paper: str  #: the paper's figure, in its wording
+    ours: str  #: ours, computed from the results folder
+    reproduced: Verdict
+    rule: str  #: how ``reproduced`` is decided
+    commands: tuple[str, ...] = ()  #: the commands that made the files used (or would make missing ones)
+    sources: tuple[str, ...] = ()  #: the files read, relative to the results folder
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["commands"], d["sources"] = list(self.commands), list(self.sources)
+        return d
+
+
+# ---- reading a results folder ---------------------------------------------------------------------
+def _mean(xs: list[float]) -> float:
+    return sum(xs) / len(xs)
+
+
+def _pstd(xs: list[float]) -> float:
+    """Population std, as the experiment tables print it."""
+    m = _mean(xs)
+    return math.sqrt(sum((x - m) ** 2 for x in xs) / len(xs))
+
+
+def _pm(xs: list[float], nd: int = 1) -> str:
+    return f"{_mean(xs):.{nd}f}" if len(xs) == 1 else f"{_mean(xs):.{nd}f} ± {_pstd(xs):.{nd}f}"
+
+
+def _seeds(seeds: list[int]) -> str:
+    return f"seed {seeds[0]}" if len(seeds) == 1 else f"seeds {', '.join(map(str, seeds))}"
+
+
+@dataclass
+class Results:
+    """The experiment summaries and raw evaluations of one results folder."""
+
+    root: Path
+    experiments: dict[str, list[tuple[Path, dict]]] = field(default_factory=dict)
+    evals: list[tuple[Path, dict]] = field(default_factory=list)
+
+    @classmethod
+    def load(cls, root: str | Path) -> Results:
+        root = Path(root)
+        if not root.is_dir():
+            raise FileNotFoundError(f"no results folder at {str(root)!r}")
+        res = cls(root)
+        for d in sorted(p for p in root.iterdir() if (p / "summary.json").is_file()):
+            s = json.loads((d / "summary.json").read_text())
+            res.experiments.setdefault(s.get("experiment", d.name), []).append((d, s))
+        res.evals = [(p, json.loads(p.read_text())) for p in sorted((root / "evals").glob("*.json"))]
+        return res
+
+    def rel(self, p: Path) -> str:
+        return p.relative_to(self.root).as_posix()
+
+    def training(self, experiment: str, budget: int) -> tuple[Path, dict] | None:
+        """The folder of ``experiment`` whose runs all trained at least ``budget`` steps per env (the most
+        seeds wins), or None."""
+        best = None
+        for d, s in self.experiments.get(experiment, []):
+            res = s.get("results") or {}
+            if res and all(r.get("steps_per_env", 0) >= budget for r in res.values()):
+                n = sum(len(r.get("seeds", [])) for r in res.values())
+                if best is None or n > best[0]:
+                    best = (n, d, s)
+        return None if best is None else (best[1], best[2])
+
+    def ema_curve(self, folder: Path, key: str) -> list[float] | None:
+        """Per-iteration success EMA of run ``key`` (``data/runs/KEY.csv``), or None."""
+        f = folder / "data" / "runs" / f"{key}.csv"
+        if not f.is_file():
+            return None
+        with f.open() as fh:
+            return [float(r["consecutive_successes_ema"]) for r in csv.DictReader(fh)]
+
+    def evaluation(self, task: str, match: Callable[[dict], bool]) -> tuple[dict[str, dict], list[Path]]:
+        """Per-object results of the evaluations of ``task`` on the paper's evaluation objects that ``match``,
+        merged over files, and the files."""
+        objs: dict[str, dict] = {}
+        files = []
+        for p, e in self.evals:
+            if e.get("task") == task and match(e) and set(e.get("objects", {})) & set(paper.DEPLOY_OBJECTS):
+                objs.update({o: r | {"envs": e.get("envs")} for o, r in e.get("objects", {}).items()})
+                files.append(p)
+        return objs, files
+
+    def eval_command(self, e: dict) -> str:
+        """The ``tsigl eval`` command of a raw evaluation (its run rewritten to the shipped copy)."""
+        objs = ",".join(e.get("objects", {}))
+        if e.get("policy") == "ftodg":
+            head = f"tsigl eval --policy ftodg --task {e['task']}"
+            if e.get("ftodg_action"):
+                head += f" --ftodg-action {e['ftodg_action']:g}"
+        else:
+            run = Path(e.get("checkpoint", "RUN")).parent
+            parts = run.parts
+            if "runs" in parts:  # results/EXP/runs/KEY -> the shipped copy, the same policy by its digest
+                i = parts.index("runs")
+                shipped = self.root / parts[i - 1] / "runs" / parts[i + 1]
+                if shipped.is_dir():
+                    run = Path(self.root.name) / parts[i - 1] / "runs" / parts[i + 1]
+            head = f"tsigl eval --run {run.as_posix()}"
+        return f"{head} --objects {objs} --envs {e.get('envs')} --json"
+
+
+def _experiment_command(s: dict) -> str:
+    """The command that gives every run of a summary's table: its last call's, with all seeds and methods."""
+    args = shlex.split(s.get("command", ""))
+    seeds = sorted({x for r in (s.get("results") or {}).values() for x in r.get("seeds", [])})
+    out, skip = [], False
+    for a in args:
+        if skip:
+            skip = False
+            continue
+        if a in ("--methods", "--seeds"):
+            skip = True
+            continue
+        out.append(a)
+    if seeds and len(out) >= 3:
+        out[3:3] = ["--seeds", ",".join(map(str, seeds))]
+    return shlex.join(out)
+
+
+# ---- the claims -----------------------------------------------------------------------------------
+def _missing(key, claim, figure, paper_text, rule, commands, what="runs not shipped", by="paper") -> ClaimRow:
+    return ClaimRow(key, claim, by, figure, paper_text, f"missing: {what}", "missing", rule, tuple(commands))
+
+
+def _training_rows(r: Results, experiment: str, table: dict[str, tuple[paper.PaperNumber, paper.PaperNumber]],
+                   specs: list[tuple]) -> list[ClaimRow]:
+    """Rows from one training experiment; ``specs``: (key, claim, figure, paper text, rule, verdict(res))."""
+    budget = max(n.at_steps or 0 for pair in table.values() for n in pair)
+    found = r.training(experiment, budget)
+    rows = []
+    for key, claim, figure, paper_text, rule, check in specs:
+        cmd = f"tsigl experiment {experiment} --seeds 1,2 --steps {budget} --envs 96"
+        if found is None:
+            rows.append(_missing(key, claim, figure, paper_text, rule, [cmd],
+                                 f"no {experiment} runs of {budget} steps per env"))
+            continue
+        folder, s = found
+        needed = check.methods
+        if not all(m in s["results"] for m in needed):
+            rows.append(_missing(key, claim, figure, paper_text, rule, [_experiment_command(s)],
+                                 f"no {', '.join(m for m in needed if m not in s['results'])} runs"))
+            continue
+        ours, verdict, extra = check(r, folder, s["results"])
+        rows.append(ClaimRow(key, claim, "paper", figure, paper_text, ours, verdict, rule,
+                             (_experiment_command(s),), (r.rel(folder / "summary.json"), *extra)))
+    return rows
+
+
+class _Check:
+    """A verdict function over a training experiment's ``results``, with the methods it needs."""
+
+    def __init__(self, methods: tuple[str, ...], fn: Callable) -> None:
+        self.methods, self.fn = methods, fn
+
+    def __call__(self, r: Results, folder: Path, res: dict) -> tuple[str, Verdict, tuple[str, ...]]:
+        out = self.fn(r, folder, res)
+        return out if len(out) == 3 else (*out, ())
+
+
+def _successes(method: str, value: float) -> _Check:
+    def fn(r, folder, res):
+        x = res[method]
+        ours = f"{_pm(x['last50_ema_per_seed'])} ({_seeds(x['seeds'])}, last {WINDOW} iterations)"
+        return ours, _mean(x["last50_ema_per_seed"]) >= CLOSE_ENOUGH * value
+    return _Check((method,), fn)
+
+
+def _no_drops(method: str) -> _Check:
+    def fn(r, folder, res):
+        x = res[method]
+        return f"{', '.join(map(str, x['drops_per_seed']))} ({_seeds(x['seeds'])})", all(
+            d == 0 for d in x["drops_per_seed"])
+    return _Check((method,), fn)
+
+
+def _parts(ok: list[bool]) -> Verdict:
+    return True if all(ok) else ("partial" if any(ok) else False)
+
+
+def _soft_drop_more(r, folder, res):
+    t = res["tsigl"]["drops_mean"]
+    soft = [m for m in ("soft1", "soft2", "soft3")]
+    ours = "TSIGL {:g}; {}".format(t, ", ".join(f"{m.replace('soft', 'Soft ')} {res[m]['drops_mean']:g}" for m in soft))
+    return ours + " (mean over seeds)", _parts([res[m]["drops_mean"] > t for m in soft])
+
+
+def _soft_lower(r, folder, res):
+    t = res["tsigl"]["last50_ema_per_seed"]
+    ok, parts = [], []
+    for m in ("soft1", "soft2", "soft3"):
+        x = res[m]["last50_ema_per_seed"]
+        ok.append(_mean(t) - _mean(x) > max(_pstd(t), _pstd(x)))
+        parts.append(f"{m.replace('soft', 'Soft ')} {_pm(x)}")
+    return f"TSIGL {_pm(t)}; {', '.join(parts)}", _parts(ok)
+
+
+def _diverge(r, folder, res):
+    ok, parts, files = [], [], []
+    for m in ("soft1", "soft2"):
+        for seed in res[m]["seeds"]:
+            ema = r.ema_curve(folder, f"{m}-s{seed}")
+            if ema is None or len(ema) < WINDOW:
+                return "missing: per-iteration data", "missing"
+            files.append(r.rel(folder / "data" / "runs" / f"{m}-s{seed}.csv"))
+            roll = [_mean(ema[i - WINDOW:i]) for i in range(WINDOW, len(ema) + 1)]
+            ok.append(roll[-1] < DIVERGED * max(roll))
+            parts.append(f"{roll[-1] / max(roll):.2f}")
+    return f"end / peak of the {WINDOW}-iteration mean: {', '.join(parts)}", _parts(ok), tuple(files)
+
+
+def _e2e_far_below(r, folder, res):
+    t = _mean(res["tsigl"]["last50_ema_per_seed"])
+    e = res["e2e"]
+    ratio = _mean(e["last50_ema_per_seed"]) / t if t > 0 else math.inf
+    ours = (f"{_pm(e['last50_ema_per_seed'], 2)} ({ratio:.0%} of TSIGL's {t:.1f}), "
+            f"drops {', '.join(map(str, e['drops_per_seed']))}")
+    return ours, ratio < 0.1 and e["drops_mean"] >= 1000
+
+
+def _nograv(r, folder, res):
+    e, z = res["e2e"], res["e2e-nograv"]
+    fewer = z["drops_mean"] <= 0.5 * e["drops_mean"]
+    ahead = _mean(z["last50_ema_per_seed"]) - _mean(e["last50_ema_per_seed"]) > max(
+        _pstd(z["last50_ema_per_seed"]), _pstd(e["last50_ema_per_seed"]))
+    ours = (f"{_pm(z['last50_ema_per_seed'], 2)} against e2e's {_pm(e['last50_ema_per_seed'], 2)}; "
+            f"drops {z['drops_mean']:g} against {e['drops_mean']:g}")
+    return ours, _parts([fewer, ahead])
+
+
+def _easy(r, folder, res):
+    t = res["tsigl"]
+    ok = [_mean(t["last50_ema_per_seed"]) >= CLOSE_ENOUGH * 50 and t["drops_mean"] == 0,
+          all(_mean(res[m]["last50_ema_per_seed"]) < _mean(t["last50_ema_per_seed"]) for m in ("e2e", "e2e-nograv"))]
+    ours = "; ".join(f"{m} {_pm(res[m]['last50_ema_per_seed'])} / {res[m]['drops_mean']:g} drops"
+                     for m in ("tsigl", "e2e", "e2e-nograv"))
+    return ours, _parts(ok)
+
+
+def _paper_pair(table, method) -> str:
+    s, d = table[method]
+    return f"{s.text}; {d.text} drops"
+
+
+def _training_claims(r: Results) -> list[ClaimRow]:
+    A, E, Z = paper.ABLATION_SKILL2, paper.E2E_SKILL3, paper.E2E_SKILL3_EASY
+    close = f"reproduced when our mean over seeds reaches {CLOSE_ENOUGH:.0%} of the paper's value"
+    rows = _training_rows(r, "ablation-skill2", A, [
+        ("skill2-tsigl-successes", "Skill 2: TSIGL's consecutive successes at the paper's budget", "Fig. 5(b)",
+         A["tsigl"][0].text, close, _successes("tsigl", A["tsigl"][0].value)),
+        ("skill2-tsigl-drops", "Skill 2: TSIGL drops no object in training", "Fig. 5(c)", A["tsigl"][1].text,
+         "reproduced when every seed has 0 drops", _no_drops("tsigl")),
+        ("skill2-soft-drops", "Skill 2: the soft-penalty methods drop more than TSIGL", "Fig. 5(c)",
+         ", ".join(A[m][1].text for m in ("soft1", "soft2", "soft3")) + " against 0",
+         "per soft method: mean drops above TSIGL's; all three: yes, some: partial",
+         _Check(("tsigl", "soft1", "soft2", "soft3"), _soft_drop_more)),
+        ("skill2-soft-successes", "Skill 2: the soft methods end below TSIGL", "Fig. 5(b)",
+         "; ".join(f"{m.replace('soft', 'Soft ')} {A[m][0].text}" for m in ("soft1", "soft2", "soft3")),
+         f"per soft method: its last-{WINDOW} mean is below TSIGL's by more than either one's spread over seeds",
+         _Check(("tsigl", "soft1", "soft2", "soft3"), _soft_lower)),
+        ("skill2-soft-diverge", "Skill 2: Soft 1 and Soft 2 diverge", "Fig. 5(b)",
+         f"Soft 1: {A['soft1'][0].text}; Soft 2: {A['soft2'][0].text}",
+         f"a run diverges when its {WINDOW}-iteration mean EMA ends below {DIVERGED:.0%} of its peak; "
+         "every seed: yes, some: partial", _Check(("soft1", "soft2"), _diverge)),
+    ])
+    rows += _training_rows(r, "e2e-skill3", E, [
+        ("skill3-tsigl-successes", "Skill 3: TSIGL's consecutive successes at the paper's budget", "Fig. 7(b)",
+         E["tsigl"][0].text, close, _successes("tsigl", E["tsigl"][0].value)),
+        ("skill3-tsigl-drops", "Skill 3: TSIGL drops no object in training", "Fig. 7(b)", E["tsigl"][1].text,
+         "reproduced when every seed has 0 drops", _no_drops("tsigl")),
+        ("skill3-e2e", "Skill 3: end-to-end learning stays far below TSIGL and drops thousands", "Fig. 7(b)",
+         _paper_pair(E, "e2e"), "e2e's last-50 mean under 10 % of TSIGL's and at least 1000 drops on average",
+         _Check(("tsigl", "e2e"), _e2e_far_below)),
+        ("skill3-nograv", "Skill 3: zero gravity halves end-to-end's drops and learns more", "Fig. 7(b)",
+         f"{_paper_pair(E, 'e2e-nograv')}, against e2e's {E['e2e'][0].text}; {E['e2e'][1].text}",
+         "two parts: at most half e2e's drops; last-50 mean above e2e's by more than either spread over seeds",
+         _Check(("e2e", "e2e-nograv"), _nograv)),
+    ])
+    rows += _training_rows(r, "e2e-skill3-easy", Z, [
+        ("skill3-easy", "Simplified skill 3: TSIGL reaches the 50 cap without drops, end-to-end stays below",
+         "Fig. 7(c)", f"TSIGL {Z['tsigl'][0].text}; e2e {_paper_pair(Z, 'e2e')}; zero gravity "
+         f"{_paper_pair(Z, 'e2e-nograv')}",
+         f"two parts: TSIGL's last-50 mean at least {CLOSE_ENOUGH:.0%} of 50 with 0 drops; both e2e below TSIGL",
+         _Check(("tsigl", "e2e", "e2e-nograv"), _easy)),
+    ])
+    return rows
+
+
+def _grasp_claim(r: Results) -> ClaimRow:
+    key, claim, fig = "skill1-grasp", "Skill 1: the FTODG grasp withstands external forces and returns", "Fig. 4"
+    text = f"{paper.GRASP_MAX_FORCE.text}; {paper.GRASP_PULSE.text}"
+    rule = (f"two parts: the cuboid's worst-direction slip force at least {CLOSE_ENOUGH:.0%} of "
+            f"{paper.GRASP_MAX_FORCE.value:g} N; it is not dropped by the pulse")
+    cmd = "tsigl experiment grasp-force"
+    found = r.experiments.get("grasp-force")
+    res = found[-1][1].get("results", {}) if found else {}
+    if "cuboid" not in res:
+        return _missing(key, claim, fig, text, rule, [cmd], "no grasp-force results")
+    c = res["cuboid"]
+    ok = [c["max_force_n"] is not None and c["max_force_n"] >= CLOSE_ENOUGH * paper.GRASP_MAX_FORCE.value,
+          c.get("return_error_mm") is not None]
+    ours = f"cuboid slips at {c['max_force_n']:.1f} N (worst direction); return error {c.get('return_error_mm')} mm"
+    return ClaimRow(key, claim, "paper", fig, text, ours, _parts(ok), rule, (found[-1][1].get("command", cmd),),
+                    (r.rel(found[-1][0] / "summary.json"),))
+
+
+def _trained(seed: int) -> Callable[[dict], bool]:
+    return lambda e: e.get("policy") == "trained" and f"/tsigl-s{seed}/" in e.get("checkpoint", "")
+
+
+def _ftodg(action: float) -> Callable[[dict], bool]:
+    return lambda e: e.get("policy") == "ftodg" and float(e.get("ftodg_action") or 0.0) == action
+
+
+def _deploy_claim(r: Results, skill: str, task: str) -> ClaimRow:
+    key = f"deploy-{skill}"
+    claim = f"{skill.replace('skill', 'Skill ')}: deployed TSIGL beats fixed-gain FTODG on every evaluation object"
+    gain = paper.DEPLOY_GAIN[skill].text
+    text = f"{gain} (FTODG / TSIGL: " + ", ".join(
+        f"{paper.DEPLOY[(skill, 'ftodg', o)].text} / {paper.DEPLOY[(skill, 'tsigl', o)].text}"
+        for o in paper.DEPLOY_OBJECTS) + ")"
+    rule = "per seed and object: TSIGL's mean above mid-gain FTODG's; every pair: yes, some: partial"
+    base, base_files = r.evaluation(task, _ftodg(0.0))
+    seeds = {s: r.evaluation(task, _trained(s)) for s in (1, 2)}
+    seeds = {s: v for s, v in seeds.items() if all(o in v[0] for o in paper.DEPLOY_OBJECTS)}
+    cmds = [f"tsigl eval --policy ftodg --task {task} --objects eval --envs 96 --json"]
+    if not seeds or not all(o in base for o in paper.DEPLOY_OBJECTS):
+        have = [r.rel(p) for _, files in seeds.values() for p in files]
+        if not seeds:
+            return _missing(key, claim, "Fig. 8", text, rule, cmds, "TSIGL's evaluations not shipped")
+        envs = sorted({seeds[s][0][o]["envs"] for s in seeds for o in paper.DEPLOY_OBJECTS})
+        shipped = "; ".join(f"{OBJECT_LABELS[o]} " + ", ".join(f"{seeds[s][0][o]['mean_consecutive_successes']:.1f}"
+                                                               for s in seeds) for o in paper.DEPLOY_OBJECTS)
+        what = f"fixed-gain FTODG not shipped; TSIGL ({_seeds(sorted(seeds))}, {'/'.join(map(str, envs))} envs): {shipped}"
+        return replace(_missing(key, claim, "Fig. 8", text, rule, cmds, what), sources=tuple(have))
+    pairs, parts = [], []
+    for o in paper.DEPLOY_OBJECTS:
+        ts = [seeds[s][0][o]["mean_consecutive_successes"] for s in seeds]
+        f = base[o]["mean_consecutive_successes"]
+        pairs += [t > f for t in ts]
+        parts.append(f"{OBJECT_LABELS[o]} {f:.1f} / {', '.join(f'{t:.1f}' for t in ts)}")
+    files = base_files + [p for _, fs in seeds.values() for p in fs]
+    cmds = [r.eval_command(e) for p, e in r.evals if p in files]
+    return ClaimRow(key, claim, "paper", "Fig. 8", text, "FTODG / TSIGL: " + "; ".join(parts), _parts(pairs), rule,
+                    tuple(cmds), tuple(r.rel(p) for p in files))
+
+
+def _kmax_claim(r: Results) -> ClaimRow:
+    key, task = "skill3-learnt-vs-kmax", "skill3-reorient"
+    claim = "Skill 3: TSIGL's learnt gains beat every gain held at K_max (a policy with nothing learnt)"
+    rule = "per seed and object: TSIGL's mean above K_max's; every pair: yes, some: partial"
+    km, km_files = r.evaluation(task, _ftodg(1.0))
+    seeds = {s: r.evaluation(task, _trained(s)) for s in (1, 2)}
+    seeds = {s: v for s, v in seeds.items() if all(o in v[0] for o in paper.DEPLOY_OBJECTS)}
+    if not seeds or not all(o in km for o in paper.DEPLOY_OBJECTS):
+        return _missing(key, claim, "—", "not in the paper", rule,
+                        [f"tsigl eval --policy ftodg --task {task} --ftodg-action 1 --objects eval --envs 96 --json"],
+                        "evaluations not shipped", by="ours")
+    pairs, parts = [], []
+    for o in paper.DEPLOY_OBJECTS:
+        ts = [seeds[s][0][o]["mean_consecutive_successes"] for s in seeds]
+        k = km[o]["mean_consecutive_successes"]
+        pairs += [t > k for t in ts]
+        parts.append(f"{OBJECT_LABELS[o]} {k:.1f} / {', '.join(f'{t:.1f}' for t in ts)}")
+    files = km_files + [p for _, fs in seeds.values() for p in fs]
+    return ClaimRow(key, claim, "ours", "—", "not in the paper", "K_max / TSIGL: " + "; ".join(parts),
+                    _parts(pairs), rule, tuple(r.eval_command(e) for p, e in r.evals if p in files),
+                    tuple(r.rel(p) for p in files))
+
+
+def _step_claim(r: Results) -> ClaimRow:
+    key, claim = "step-response", "Skill 3: after one orientation step, TSIGL is more accurate than FTODG"
+    rule = "TSIGL's mean error over the last second below FTODG's"
+    found = r.experiments.get("step-response")
+    res = found[-1][1].get("results", {}) if found else {}
+    t = [v for k, v in res.items() if k.startswith("TSIGL")]
+    f = [v for k, v in res.items() if k.startswith("FTODG")]
+    if not (t and f):
+        return _missing(key, claim, "Fig. 9", paper.STEP_RESPONSE.text, rule,
+                        ["tsigl experiment step-response --seeds 1 --runs skill3=RUN"], "no step-response results")
+    te, fe = t[0]["final_error_rad"], f[0]["final_error_rad"]
+    return ClaimRow(key, claim, "paper", "Fig. 9", paper.STEP_RESPONSE.text,
+                    f"{te:.3f} rad against FTODG's {fe:.3f}", te < fe, rule, (found[-1][1].get("command", ""),),
+                    (r.rel(found[-1][0] / "summary.json"),))
+
+
+def _friction_claim(r: Results) -> ClaimRow:
+    key, claim = "skill2-friction-rows", "Skill 2: our friction rows (tsigl-friction) cut TSIGL's training drops"
+    rule = "tsigl-friction's mean drops below tsigl's at the paper's budget"
+    budget = paper.ABLATION_SKILL2["tsigl"][0].at_steps or 0
+    found = r.training("safety-skill2", budget)
+    cmd = f"tsigl experiment safety-skill2 --seeds 1,2 --steps {budget} --envs 96"
+    if found is None or not {"tsigl", "tsigl-friction"} <= set(found[1]["results"]):
+        return _missing(key, claim, "—", "not in the paper", rule, [cmd],
+                        f"no safety-skill2 runs of {budget} steps per env", by="ours")
+    folder, s = found
+    t, f = s["results"]["tsigl"], s["results"]["tsigl-friction"]
+    return ClaimRow(key, claim, "ours", "—", "not in the paper",
+                    f"drops {f['drops_mean']:g} against {t['drops_mean']:g}", f["drops_mean"] < t["drops_mean"], rule,
+                    (_experiment_command(s),), (r.rel(folder / "summary.json"),))
+
+
+def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
+    """Every claim of the paper (in its order) and ours, judged against the results folder ``root``."""
+    r = Results.load(root)
+    return [_grasp_claim(r), *_training_claims(r), _deploy_claim(r, "skill2", "skill2-reposition"),
+            _deploy_claim(r, "skill3", "skill3-reorient"), _step_claim(r), _kmax_claim(r), _friction_claim(r)]
+
+
+# ---- output ---------------------------------------------------------------------------------------
+def verdict_text(v: Verdict) -> str:
+    return {True: "yes", False: "no"}.get(v, v) if isinstance(v, bool) else str(v)
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def render_markdown(rows: list[ClaimRow], commands: bool = False) -> str:
+    """The claims as a markdown table (``commands``: a column with the commands that made each figure)."""
+    head = ["claim", "paper's figure", "paper", "ours", "reproduced"] + (["made by"] if commands else [])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for x in rows:
+        cells = [x.claim + (" (ours)" if x.by == "ours" else ""), x.figure, x.paper, x.ours,
+                 f"**{verdict_text(x.reproduced)}**"]
+        if commands:
+            cells.append("<br>".join(f"`{c}`" for c in x.commands))
+        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def marked_block(text: str, name: str = "claims") -> str | None:
+    """The text between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` (stripped), or None."""
+    m = re.search(rf"<!-- {name}:begin -->\n(.*?)<!-- {name}:end -->", text, re.S)
+    return None if m is None else m.group(1).strip() + "\n"
+
+
+def replace_block(text: str, block: str, name: str = "claims") -> str:
+    """``text`` with its marked block replaced by ``block``; ValueError if the markers are missing."""
+    if marked_block(text, name) is None:
+        raise ValueError(f"no <!-- {name}:begin --> ... <!-- {name}:end --> markers")
+    return re.sub(rf"(<!-- {name}:begin -->\n).*?(<!-- {name}:end -->)", lambda m: m.group(1) + block + m.group(2),
+                  text, flags=re.S)
+
+
+#: marker name -> whether that table has the commands column
+MARKERS: dict[str, bool] = {"claims": False, "claims-commands": True}
+
+
+def write_tables(path: str | Path, rows: list[ClaimRow]) -> list[str]:
+    """Rewrite every marked claims table in the file ``path`` (``<!-- claims:begin -->`` ... ``end``, and
+    ``claims-commands`` for the table with commands); returns the marker names found, ValueError if none."""
+    path = Path(path)
+    text = path.read_text()
+    found = [name for name in MARKERS if marked_block(text, name) is not None]
+    if not found:
+        raise ValueError(f"{path}: no <!-- claims:begin --> or <!-- claims-commands:begin --> markers")
+    for name in found:
+        text = replace_block(text, render_markdown(rows, commands=MARKERS[name]), name)
+    path.write_text(text)
+    return found
+
+
+__all__ = ["ClaimRow", "Results", "claims", "marked_block", "render_markdown", "replace_block", "verdict_text",
+           "write_tables"]
