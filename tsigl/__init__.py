@@ -2,6 +2,24 @@
 
 Layers (each imports only from those listed before it): ``hand`` -> ``objects`` -> ``sim`` ->
 ``control`` (pure math, no MuJoCo or RL) -> ``tasks`` -> ``rl`` -> ``experiments`` -> ``viz`` -> ``cli``.
+
+``import tsigl`` imports nothing else of the package. Where gymnasium is installed it registers the ids
+``tsigl/Skill2Reposition-v0``, ``tsigl/Skill3Reorient-v0`` and ``tsigl/Skill3ReorientEasy-v0`` (string
+entry points, so MuJoCo loads only when ``gymnasium.make`` builds an env); ``gymnasium.register_envs(tsigl)``
+then keeps the import in place for linters, as gymnasium recommends.
 """
 
 __version__ = "0.1.0"
+
+
+def _register_gymnasium_ids() -> None:
+    from importlib.util import find_spec
+
+    if find_spec("gymnasium") is None:  # the core install (numpy and daqp): nothing to register with
+        return
+    from tsigl.gym_ids import register
+
+    register()
+
+
+_register_gymnasium_ids()

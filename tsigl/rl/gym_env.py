@@ -1,7 +1,8 @@
 """gymnasium views of the tasks: single envs (registered ids) and a batched ``VectorEnv``.
 
-Registered: ``tsigl/Skill2Reposition-v0``, ``tsigl/Skill3Reorient-v0``, ``tsigl/Skill3ReorientEasy-v0``
-(``gymnasium.make(id, **TaskConfig overrides)``). The single env wraps a one-env :class:`Task` without
+The ids ``tsigl/Skill2Reposition-v0``, ``tsigl/Skill3Reorient-v0``, ``tsigl/Skill3ReorientEasy-v0`` are
+registered by ``import tsigl`` (:mod:`tsigl.gym_ids`); ``gymnasium.make(id, **TaskConfig overrides)``
+builds the env here. The single env wraps a one-env :class:`Task` without
 autoreset; :class:`TsiglVectorEnv` wraps an N-env task with autoreset in SAME_STEP mode (the terminal
 observation is in ``info["final_obs"]``).
 """
@@ -14,13 +15,10 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from tsigl.gym_ids import GYM_IDS, register
 from tsigl.tasks.registry import make_task
 
-GYM_IDS: dict[str, str] = {
-    "tsigl/Skill2Reposition-v0": "skill2-reposition",
-    "tsigl/Skill3Reorient-v0": "skill3-reorient",
-    "tsigl/Skill3ReorientEasy-v0": "skill3-reorient-easy",
-}
+__all__ = ["GYM_IDS", "TsiglEnv", "TsiglVectorEnv", "register"]
 
 
 def _spaces(task) -> tuple[gym.spaces.Box, gym.spaces.Box]:
@@ -86,14 +84,3 @@ class TsiglVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self.task.close()
-
-
-def register() -> None:
-    """Register the gymnasium ids (idempotent)."""
-    for gid, name in GYM_IDS.items():
-        if gid not in gym.registry:
-            gym.register(id=gid, entry_point="tsigl.rl.gym_env:TsiglEnv", kwargs={"task": name},
-                         vector_entry_point="tsigl.rl.gym_env:TsiglVectorEnv")
-
-
-register()
