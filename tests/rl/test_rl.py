@@ -360,6 +360,20 @@ def test_task_settings_diff_compares_the_grasp_files():
     assert four["cube"] != files["cube"] and four["cube"].startswith("cube-th-ff-mf-rf-")
 
 
+def test_a_run_from_before_a_field_existed_is_compared_with_the_value_it_simulated():
+    import dataclasses
+
+    from tsigl.rl.train import task_settings_diff
+    from tsigl.tasks.registry import task_config
+
+    tcfg = task_config("skill2-reposition", n_envs=4)
+    stored = json.loads(json.dumps(tcfg.to_dict(), default=list))
+    del stored["noslip_iterations"]  # as in every run shipped before the field: the hand model's 10
+    assert task_settings_diff({"task_config": stored}, dataclasses.replace(tcfg, noslip_iterations=10)) == []
+    assert task_settings_diff({"task_config": stored}, dataclasses.replace(tcfg, noslip_iterations=0)) == [
+        "noslip_iterations 10 -> 0"]
+
+
 def test_episode_stats_keep_one_success_ema_per_object():
     from tsigl.rl.vecenv import EpisodeStats
 

@@ -33,7 +33,7 @@ class TrainingSettings:
     ppo: dict[str, Any] = field(default_factory=dict)
     """PPOConfig overrides; empty = the defaults."""
     update_threads: int | None = None
-    """Torch threads of the PPO update; None = the simulator's threads (the default of ``train``)."""
+    """Torch threads of the PPO update; None = training's default (:data:`tsigl.rl.train.UPDATE_THREADS`)."""
 
 
 #: The settings of every training run up to 2026-12-17 (the runs shipped under ``reference-results/``).
@@ -53,7 +53,7 @@ class _Trainer:
     def __init__(self, task: str, settings: TrainingSettings, envs: int, threads: int, seed: int):
         import torch
 
-        from tsigl.rl.train import PPOConfig, make_runner
+        from tsigl.rl.train import UPDATE_THREADS, PPOConfig, make_runner
         from tsigl.rl.vecenv import TsiglVecEnv
         from tsigl.tasks.registry import make_task, task_config
 
@@ -65,7 +65,7 @@ class _Trainer:
         self.runner = make_runner(self.env, self.ppo)
         self.runner.alg.train_mode()
         self.obs = self.env.get_observations()
-        self.threads = settings.update_threads or threads
+        self.threads = settings.update_threads or UPDATE_THREADS
         self.collect: list[float] = []
         self.update: list[float] = []
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tsigl.control.ftodg import FTODGConfig
-from tsigl.hand.model import HandConfig
+from tsigl.hand.model import NOSLIP_ITERATIONS, PHYSICS_DT, HandConfig, set_step_settings
 from tsigl.objects import resolve_objects
 from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
@@ -59,6 +59,11 @@ class GraspTestConfig:
     """Seconds of holding before t = 0, so the grasp reaches its steady state."""
     fingers: tuple[str, ...] = ("th", "ff", "mf")
     hand: HandConfig = field(default_factory=HandConfig)
+    """The hand model the grasps are made with (and cached for)."""
+    physics_dt: float = PHYSICS_DT
+    """Physics step the tests simulate, s (the tasks' default)."""
+    noslip_iterations: int = NOSLIP_ITERATIONS
+    """Noslip iterations the tests simulate (the tasks' default; 0: off)."""
 
     def __post_init__(self) -> None:
         for name in ("f_d", "slip_mm", "ramp_start_n", "ramp_rate", "ramp_max_n", "pulse_n", "return_after"):
@@ -73,7 +78,9 @@ class GraspTestConfig:
 
 def _sim(obj: str, cfg: GraspTestConfig, n: int):
     grasps = load_or_make_grasps(obj, cfg.fingers, hand=cfg.hand)
-    models = grasps.models(cfg.hand)[:1] * n
+    model = grasps.models(cfg.hand)[0]
+    set_step_settings(model, cfg.physics_dt, cfg.noslip_iterations)
+    models = [model] * n
     sim = BatchSim(models, SimConfig(n_envs=n, threads=None, joint_stiffness=cfg.joint_stiffness,
                                      randomization=RandomizationConfig(enabled=False)))
     idx = np.arange(n)
@@ -85,6 +92,11 @@ def _sim(obj: str, cfg: GraspTestConfig, n: int):
     sim.control_fn = ctrl
     sim.step(int(cfg.settle / sim.dt))
     return sim
+
+
+def _steps_per(seconds: float, dt: float) -> int:
+    """Physics steps in ``seconds`` (at least one)."""
+    return max(1, int(round(seconds / dt)))
 
 
 def _rel(sim: BatchSim, fingers) -> tuple[np.ndarray, np.ndarray]:
@@ -100,7 +112,7 @@ def ramp_test(obj: str, cfg: GraspTestConfig) -> dict:
     rel0, _ = _rel(sim, cfg.fingers)
     slip = np.full(n, np.nan)
     t, dt = 0.0, sim.dt
-    steps = 5  # force updated every 10 ms
+    steps = _steps_per(0.01, sim.dt)  # force updated every 10 ms
     while np.isnan(slip).any():
         f = cfg.ramp_start_n + cfg.ramp_rate * t
         if f > cfg.ramp_max_n:
@@ -126,7 +138,7 @@ def pulse_test(obj: str, cfg: GraspTestConfig) -> dict:
     _, p0 = _rel(sim, cfg.fingers)
     half = load_or_make_grasps(obj, cfg.fingers, hand=cfg.hand).objects[0].half_extents.max()
     held = np.ones(n, dtype=bool)
-    steps = 5
+    steps = _steps_per(0.01, sim.dt)
     n_chunks = int(round((cfg.pulse_end + cfg.return_after) / (steps * sim.dt)))
     times, disp = [], []
     for k in range(n_chunks):

@@ -148,6 +148,26 @@ def build_hand_spec(cfg: HandConfig = HandConfig()) -> mujoco.MjSpec:
     return spec
 
 
+#: The physics step the tasks and the skill-1 tests simulate, s, and their noslip iterations. The grasps are
+#: made and cached at the hand model's own settings (:class:`HandConfig`: 2 ms, noslip 10); what is simulated
+#: on them is set by :func:`set_step_settings`. 5 ms without noslip costs about a third of 2 ms with noslip 10
+#: per simulated second, with fixed-gain FTODG's goal success rates within 0.01 and the skill-1 slip forces
+#: and return errors within 10 % (docs/findings/training-speed.md). At 5 ms the object's contact time
+#: constant is MuJoCo's floor of two steps, 10 ms, instead of the 4 ms it asks for.
+PHYSICS_DT: float = 0.005
+NOSLIP_ITERATIONS: int = 0
+
+
+def set_step_settings(model: mujoco.MjModel, timestep: float, noslip_iterations: int) -> None:
+    """Write the physics step (s) and the noslip post-solver iterations (0: off) into a compiled model."""
+    if not (math.isfinite(timestep) and timestep > 0):
+        raise ValueError(f"timestep must be positive, got {timestep}")
+    if not (isinstance(noslip_iterations, int) and noslip_iterations >= 0):
+        raise ValueError(f"noslip_iterations must be an integer >= 0, got {noslip_iterations!r}")
+    model.opt.timestep = timestep
+    model.opt.noslip_iterations = noslip_iterations
+
+
 def build_hand_model(cfg: HandConfig = HandConfig()) -> mujoco.MjModel:
     """Compile the hand alone (no object)."""
     return build_hand_spec(cfg).compile()

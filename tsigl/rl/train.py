@@ -33,7 +33,6 @@ import contextlib
 import dataclasses
 import json
 import math
-import os
 import re
 import signal
 import sys
@@ -53,6 +52,12 @@ from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method
 from tsigl.tasks.registry import REGISTRY, make_task, task_config
 
+
+#: Torch threads of the PPO update. One: the default network's update takes about 0.1 s on it, and on a
+#: 2-core machine where another process is busy, two threads made the update 15 times slower (torch's
+#: threads wait on each other when one is descheduled), with no gain to set against that on a quiet one
+#: worth the risk (docs/findings/training-speed.md).
+UPDATE_THREADS: int = 1
 
 #: the policy's action distributions (:attr:`PPOConfig.distribution`)
 DISTRIBUTIONS: tuple[str, ...] = ("gaussian", "beta")
@@ -75,7 +80,11 @@ class PPOConfig:
     gamma: float = 0.99
     lam: float = 0.95
     max_grad_norm: float = 1.0
-    hidden_dims: tuple[int, ...] = (512, 512, 256, 128)
+    hidden_dims: tuple[int, ...] = (256, 128, 64)
+    """Hidden layers of the actor's and the critic's MLPs. Isaac Lab's Shadow Hand config, which every run
+    shipped before 2026-12-17 used, has [512, 512, 256, 128]; these layers update about 8 times faster on
+    one thread, and TSIGL's skill-2 learning over the first 8k steps was measured no worse with them
+    (docs/findings/training-speed.md)."""
     activation: str = "elu"
     obs_normalization: bool = True
     init_std: float = 1.0
@@ -240,11 +249,17 @@ def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
         return OnPolicyRunner(env, ppo.to_rsl_rl(), log_dir=None, device="cpu")
 
 
+#: TaskConfig fields added after runs were shipped, whose default differs from what those runs simulated:
+#: the value a run's config.json means by leaving the field out (the hand model's noslip iterations).
+FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10}
+
+
 def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str]:
     """``"field old -> new"`` for each task setting where a run's ``config.json`` differs from ``tcfg``.
 
     ``threads`` is ignored: it changes speed, not the task. A field the run's file lacks (it was added to
-    TaskConfig later) matches its class default, since a new field's default keeps the old behaviour.
+    TaskConfig later) takes the value the code had before the field existed: :data:`FIELDS_BEFORE_THEY_EXISTED`
+    where the field's default has changed since, else its class default.
     The grasp files each object starts from are compared too (``"grasp file of OBJ old -> new"``), where
     the run recorded them: a grasp change under the same settings is another task.
     """
@@ -252,7 +267,7 @@ def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str
     new_task = json.loads(json.dumps(tcfg.to_dict(), default=list))
     for f in dataclasses.fields(TaskConfig):
         if f.name not in old_task and f.default is not dataclasses.MISSING:
-            old_task[f.name] = json.loads(json.dumps(f.default, default=list))
+            old_task[f.name] = json.loads(json.dumps(FIELDS_BEFORE_THEY_EXISTED.get(f.name, f.default), default=list))
     diff = sorted(k for k in set(old_task) | set(new_task) if k != "threads" and old_task.get(k) != new_task.get(k))
 
     def shown(d: dict[str, Any], k: str) -> str:
@@ -317,8 +332,8 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
           progress: bool = True, max_iterations: int | None = None, **task_overrides: Any) -> dict[str, Any]:
     """Train ``method`` on ``task`` and return the last iteration's metrics (plus ``out``, ``iterations``).
 
-    Torch runs on one thread during rollouts (the simulator owns the cores then) and on the task's
-    simulator threads (``threads``, default every core) during the PPO update, when the simulator is idle.
+    Torch runs on one thread during rollouts (the simulator owns the cores then) and on
+    :data:`UPDATE_THREADS` during the PPO update.
 
     ``max_iterations`` stops early after that many iterations in this call (for tests of resume).
     A SIGTERM or Ctrl-C ends the current iteration, checkpoints it and raises :class:`TrainingInterrupted`,
@@ -349,7 +364,6 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
             raise ValueError(f"cannot resume {out}: its PPO settings differ in {', '.join(diff)}")
         ppo = stored
     iterations = max(1, math.ceil(steps / ppo.num_steps_per_env))
-    update_threads = tcfg.threads or os.cpu_count() or 1
     config = {"task": task, "method": method, "envs": envs, "steps_per_env": steps, "seed": seed,
               "iterations": iterations, "task_config": tcfg.to_dict(), "grasp_files": grasp_files(tcfg),
               "ppo": dataclasses.asdict(ppo), "ppo_overrides": METHOD_PPO.get(method, {}), "rsl_rl": ppo.to_rsl_rl()}
@@ -399,7 +413,7 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
         stack.callback(env.close)
         for it in range(start_it, end_it):
             env.stats.clear()
-            obs, losses, collect_s, learn_s = ppo_iteration(alg, env, obs, ppo.num_steps_per_env, update_threads)
+            obs, losses, collect_s, learn_s = ppo_iteration(alg, env, obs, ppo.num_steps_per_env, UPDATE_THREADS)
             runner.current_learning_iteration = it
             m = {"iteration": it, "env_steps": (it + 1) * ppo.num_steps_per_env * envs,
                  "steps_per_env": (it + 1) * ppo.num_steps_per_env, **env.stats.summary(),

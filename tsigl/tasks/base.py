@@ -28,6 +28,7 @@ import numpy as np
 from tsigl.control.cbf import DEFAULT_K_MAX, CBFConfig, CBFFilter, grasp_force_rows, split_reorient_gains
 from tsigl.control.ftodg import FTODGConfig, ftodg_terms
 from tsigl.hand import constants as C
+from tsigl.hand.model import NOSLIP_ITERATIONS, PHYSICS_DT, set_step_settings
 from tsigl.rotations import axis_angle_to_mat
 from tsigl.objects import EVALUATION_OBJECTS, TRAINING_OBJECTS, resolve_objects
 from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
@@ -111,12 +112,14 @@ class TaskConfig:
     """Seed of goals, grasp assignment, physics randomization, noise and latency."""
     threads: int | None = None
     """Simulator worker threads; None = every core."""
-    physics_dt: float = 0.002
-    """Physics step, s (written into every model's ``opt.timestep``)."""
-    noslip_iterations: int = 10
-    """MuJoCo noslip post-solver iterations, written into every model's ``opt.noslip_iterations``; 0 turns
-    the noslip solver off. It removes the residual tangential creep of soft contacts, at about 40 % of the
-    cost of a physics step on the grasp scenes."""
+    physics_dt: float = PHYSICS_DT
+    """Physics step, s (written into every model's ``opt.timestep``). 5 ms; the runs shipped before
+    2026-12-17 simulated 2 ms (:data:`tsigl.hand.model.PHYSICS_DT` says what was measured)."""
+    noslip_iterations: int = NOSLIP_ITERATIONS
+    """MuJoCo noslip post-solver iterations, written into every model's ``opt.noslip_iterations``; 0 (off)
+    by default. Noslip removes the residual tangential creep of soft contacts at about 40 % of the cost of
+    a physics step on the grasp scenes; the joint springs and impratio 100 hold the grasps without it. The
+    runs shipped before 2026-12-17 had the hand model's 10."""
     control_dt: float = 0.05
     """Control period, s (20 Hz); must be an integer multiple of ``physics_dt``."""
     delta: float = 0.0025
@@ -443,8 +446,7 @@ class Task:
         models = []
         for j in assign:
             m = pool[j][2]
-            m.opt.timestep = cfg.physics_dt
-            m.opt.noslip_iterations = cfg.noslip_iterations
+            set_step_settings(m, cfg.physics_dt, cfg.noslip_iterations)
             models.append(m)
         rand = RandomizationConfig(enabled=cfg.randomize)
         self.sim = BatchSim(models, SimConfig(n_envs=self.n, threads=cfg.threads, seed=cfg.seed,
