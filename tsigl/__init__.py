@@ -13,10 +13,12 @@ __version__ = "0.1.0"
 
 
 def _register_gymnasium_ids() -> None:
-    from importlib.util import find_spec
-
-    if find_spec("gymnasium") is None:  # the core install (numpy and daqp): nothing to register with
-        return
+    try:
+        import gymnasium  # noqa: F401
+    except ModuleNotFoundError as e:
+        if e.name != "gymnasium":  # gymnasium is there but broken: say so
+            raise
+        return  # the core install (numpy and daqp): nothing to register with
     from tsigl.gym_ids import register
 
     register()

@@ -14,8 +14,6 @@ import typer
 
 from tsigl import jsonio
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Theoretically stable in-grasp learning.")
 bench_app = typer.Typer(no_args_is_help=True, help="Speed measurements, reported as ratios to a baseline.")
 app.add_typer(bench_app, name="bench")
@@ -23,6 +21,14 @@ app.add_typer(bench_app, name="bench")
 
 class UserError(Exception):
     """An error caused by the user's input; printed as one line."""
+
+
+#: top-level module -> the extra of tsigl that installs it (pyproject.toml), named when a command needs it
+EXTRAS: dict[str, str] = {
+    "mujoco": "sim", "gymnasium": "sim", "gymnasium_robotics": "sim",
+    "torch": "rl", "rsl_rl": "rl", "tensordict": "rl", "tensorboard": "rl", "tqdm": "rl",
+    "matplotlib": "viz", "imageio": "viz", "imageio_ffmpeg": "viz", "ray": "cluster",
+}
 
 
 @contextlib.contextmanager
@@ -400,11 +406,21 @@ def demo() -> None:
 
 
 def main() -> None:
+    # headless rendering by default (offscreen EGL; MuJoCo reads this when it is first imported); set here,
+    # not at import, so that importing tsigl.cli changes nothing in the caller's process
+    os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         app()
     except (UserError, ValueError, FileNotFoundError, FileExistsError, KeyError) as e:
         msg = e.args[0] if e.args else str(e)
         typer.echo(f"error: {msg}", err=True)
+        sys.exit(2)
+    except ModuleNotFoundError as e:  # a command of an extra that is not installed
+        extra = EXTRAS.get((e.name or "").split(".")[0])
+        if extra is None:
+            raise
+        typer.echo(f"error: this command needs {e.name}, from tsigl's '{extra}' extra: "
+                   f"pip install 'tsigl[{extra}]'", err=True)
         sys.exit(2)
 
 

@@ -39,6 +39,7 @@ from functools import cached_property
 
 import numpy as np
 
+from tsigl.control._xp import is_torch, namespace
 from tsigl.control.ftodg import FTODGConfig, FTODGTerms, HandState, cross3
 
 #: Skill name -> gains per finger G.
@@ -69,19 +70,20 @@ def _inv3_sym(J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
     ``bad`` marks (nearly) singular ``J Jᵀ`` (see :data:`SINGULAR_REL_DET`); their inverse is garbage.
     """
-    A = np.matmul(J, np.ascontiguousarray(np.swapaxes(J, -1, -2)))
+    xp = namespace(J)
+    A = xp.matmul(J, xp.ascontiguousarray(xp.swapaxes(J, -1, -2)))
     r0, r1, r2 = A[..., 0, :], A[..., 1, :], A[..., 2, :]
     c12 = cross3(r1, r2)
-    det = np.einsum("nfk,nfk->nf", r0, c12)
+    det = xp.einsum("nfk,nfk->nf", r0, c12)
     tr3 = (A[..., 0, 0] + A[..., 1, 1] + A[..., 2, 2]) / 3.0
     bad = ~(det > SINGULAR_REL_DET * tr3**3)
     # A is symmetric, so its inverse is [r1×r2, r2×r0, r0×r1] / det (rows or columns alike)
-    inv = np.stack((c12, cross3(r2, r0), cross3(r0, r1)), axis=-2) / np.where(bad, 1.0, det)[..., None, None]
+    inv = xp.stack((c12, cross3(r2, r0), cross3(r0, r1)), axis=-2) / xp.where(bad, 1.0, det)[..., None, None]
     return inv, bad
 
 
 def _check_J4(J: np.ndarray) -> np.ndarray:
-    J = np.asarray(J, dtype=float)
+    J = namespace(J).asarray(J, dtype=float)
     if J.ndim != 4 or J.shape[2] != 3:
         raise ValueError(f"J must have shape (N, F, 3, n), got {J.shape}")
     return J
@@ -97,17 +99,19 @@ def force_pinv(J: np.ndarray) -> np.ndarray:
     inv, bad = _inv3_sym(J)
     out = inv @ J
     if bad.any():
-        out[bad] = np.linalg.pinv(np.swapaxes(J[bad], -1, -2))
+        xp = namespace(J)
+        out[bad] = xp.linalg.pinv(xp.swapaxes(J[bad], -1, -2))
     return out
 
 
 def static_tip_forces(J: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Eq. (14): ``F_i = (J_iᵀ)^+ u_i``. J (N, F, 3, n) m/rad, u (N, F, n) N·m -> (N, F, 3) N."""
-    J = np.asarray(J, dtype=float)
-    u = np.asarray(u, dtype=float)
-    if J.ndim != 4 or u.shape != J.shape[:2] + J.shape[3:]:
-        raise ValueError(f"u must have shape (N, F, n) matching J {J.shape}, got {u.shape}")
-    return np.matmul(force_pinv(J), u[..., None])[..., 0]
+    xp = namespace(J, u)
+    J = xp.asarray(J, dtype=float)
+    u = xp.asarray(u, dtype=float)
+    if J.ndim != 4 or tuple(u.shape) != tuple(J.shape[:2]) + tuple(J.shape[3:]):
+        raise ValueError(f"u must have shape (N, F, n) matching J {tuple(J.shape)}, got {tuple(u.shape)}")
+    return xp.matmul(force_pinv(J), u[..., None])[..., 0]
 
 
 def _force_parts(state: HandState, terms: FTODGTerms, cfg: FTODGConfig | None, skill: str):
@@ -123,24 +127,25 @@ def _force_parts(state: HandState, terms: FTODGTerms, cfg: FTODGConfig | None, s
     if terms.u_stable.shape != state.qd.shape:
         raise ValueError(f"terms.u_stable {terms.u_stable.shape} does not match state.qd {state.qd.shape}")
     J, u_st = state.J, terms.u_stable
+    xp = namespace(J)
     # rank-3 J: (J^T)^+ = A^-1 J with A = J J^T symmetric, and M = I
     inv, bad = _inv3_sym(J)
-    F0 = np.einsum("nfkl,nfl->nfk", inv, np.einsum("nfkj,nfj->nfk", J, u_st))
+    F0 = xp.einsum("nfkl,nfl->nfk", inv, xp.einsum("nfkj,nfj->nfk", J, u_st))
     M = None
     if bad.any():  # (nearly) singular fingers: the SVD pseudo-inverse and its projector M
         Jb = J[bad]
-        pinv = np.linalg.pinv(np.swapaxes(Jb, -1, -2))  # (m, 3, n)
-        F0[bad] = np.einsum("mkj,mj->mk", pinv, u_st[bad])
-        M = np.broadcast_to(np.eye(3), (N, F, 3, 3)).copy()
-        M[bad] = pinv @ np.swapaxes(Jb, -1, -2)
+        pinv = xp.linalg.pinv(xp.swapaxes(Jb, -1, -2))  # (m, 3, n)
+        F0[bad] = xp.einsum("mkj,mj->mk", pinv, u_st[bad])
+        M = xp.copy(xp.broadcast_to(xp.eye(3), (N, F, 3, 3)))
+        M[bad] = pinv @ xp.swapaxes(Jb, -1, -2)
     if skill == "reposition":
         if terms.e_pos is None:
             raise ValueError("skill 'reposition' needs terms.e_pos: pass x_d to ftodg_terms")
-        v = np.broadcast_to(terms.e_pos[:, None, :], (N, F, 3))
+        v = xp.broadcast_to(terms.e_pos[:, None, :], (N, F, 3))
     else:
         if terms.omega is None or terms.l_t is None:
             raise ValueError("skill 'reorient' needs terms.omega: pass R_d to ftodg_terms")
-        v = np.concatenate((cross3(terms.l_n, terms.omega_n[:, None, :]),
+        v = xp.concatenate((cross3(terms.l_n, terms.omega_n[:, None, :]),
                             cross3(terms.l_t, terms.omega_t[:, None, :])), axis=-1)
     assert v.shape == (N, F, GAINS_PER_FINGER[skill])
     return F0, M, v
@@ -157,10 +162,11 @@ def grasp_force_rows(
     G = 6). Returns a (N, F, G) (N per gain unit) and b (N, F) N.
     """
     F0, M, v = _force_parts(state, terms, cfg, skill)
+    xp = namespace(F0)
     d = terms.l_n  # (N, F, 3)
-    c = d if M is None else np.einsum("nfkl,nfk->nfl", M, d)  # M^T d
-    a = c[..., np.arange(v.shape[-1]) % 3] * v
-    return a, np.einsum("nfk,nfk->nf", d, F0)
+    c = d if M is None else xp.einsum("nfkl,nfk->nfl", M, d)  # M^T d
+    a = c[..., xp.arange(v.shape[-1]) % 3] * v
+    return a, xp.einsum("nfk,nfk->nf", d, F0)
 
 
 def grasp_force_model(
@@ -172,9 +178,10 @@ def grasp_force_model(
     :func:`grasp_force_rows`' ``p_i``.
     """
     F0, M, v = _force_parts(state, terms, cfg, skill)
-    axis = np.arange(v.shape[-1]) % 3
+    xp = namespace(F0)
+    axis = xp.arange(v.shape[-1]) % 3
     N, F = v.shape[:2]
-    cols = np.broadcast_to(np.eye(3)[:, axis], (N, F, 3, len(axis))) if M is None else M[..., axis]
+    cols = xp.broadcast_to(xp.eye(3)[:, axis], (N, F, 3, len(axis))) if M is None else M[..., axis]
     return F0, cols * v[:, :, None, :]
 
 
@@ -184,22 +191,23 @@ def friction_faces(d: np.ndarray, mu: float) -> np.ndarray:
     ``w · F ≥ 0`` for all four faces means ``|t_1·F|, |t_2·F| ≤ μ d·F``, with ``t_1, t_2`` an orthonormal
     basis of the plane normal to ``d``; such a force lies inside the friction cone of ``√2 μ``.
     """
-    d = np.asarray(d, dtype=float)
+    xp = namespace(d)
+    d = xp.asarray(d, dtype=float)
     # a helper axis far from d, then Gram-Schmidt: t1 ⊥ d, t2 = d × t1
-    helper = np.zeros_like(d)
+    helper = xp.zeros_like(d)
     helper[..., 0] = 1.0
-    near_x = np.abs(d[..., 0]) > 0.9
-    helper[near_x] = (0.0, 1.0, 0.0)
-    t1 = helper - np.sum(helper * d, axis=-1, keepdims=True) * d
-    t1 /= np.linalg.norm(t1, axis=-1, keepdims=True)
+    near_x = xp.abs(d[..., 0]) > 0.9
+    helper[near_x] = xp.asarray((0.0, 1.0, 0.0))
+    t1 = helper - xp.sum(helper * d, axis=-1, keepdims=True) * d
+    t1 /= xp.linalg.norm(t1, axis=-1, keepdims=True)
     t2 = cross3(d, t1)
     md = mu * d
-    return np.stack((md + t1, md - t1, md + t2, md - t2), axis=-2)
+    return xp.stack((md + t1, md - t1, md + t2, md - t2), axis=-2)
 
 
 def split_reorient_gains(K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N, F, 6) reorientation gains -> (O_n, O_t), (N, F, 3) each."""
-    K = np.asarray(K)
+    K = K if is_torch(K) else np.asarray(K)
     if K.ndim != 3 or K.shape[-1] != 6:
         raise ValueError(f"reorientation gains must have shape (N, F, 6), got {K.shape}")
     return K[..., :3], K[..., 3:]
@@ -331,12 +339,12 @@ class CBFResult:
     @property
     def force_before(self) -> np.ndarray:
         """(N, F) predicted grip force of each finger at K_RL, p_i = a_i·k_RL,i + b_i, N."""
-        return np.einsum("nfg,nfg->nf", self.a, self.K - self.K_CBF) + self.b
+        return namespace(self.a).einsum("nfg,nfg->nf", self.a, self.K - self.K_CBF) + self.b
 
     @property
     def force_after(self) -> np.ndarray:
         """(N, F) predicted grip force of each finger at the filtered K, N (in the band up to ε)."""
-        return np.einsum("nfg,nfg->nf", self.a, self.K) + self.b
+        return namespace(self.a).einsum("nfg,nfg->nf", self.a, self.K) + self.b
 
 
 Solver = Callable[..., tuple[np.ndarray, np.ndarray]]
@@ -374,45 +382,51 @@ class CBFFilter:
         """Solve the QP (16) per environment; see :class:`CBFResult`."""
         cfg = self.config
         N, F, G = state.num_envs, state.num_fingers, cfg.num_gains
-        k_rl = np.asarray(k_rl, dtype=float)
+        xp = namespace(state.tips)  # the state's arrays decide: numpy, or torch on their device
+        k_rl = xp.asarray(k_rl, dtype=float)
         if k_rl.shape != (N, F, G):
             raise ValueError(
-                f"k_rl must have shape (N, F, G) = ({N}, {F}, {G}) for skill {cfg.skill!r}, got {k_rl.shape}"
+                f"k_rl must have shape (N, F, G) = ({N}, {F}, {G}) for skill {cfg.skill!r}, got {tuple(k_rl.shape)}"
             )
-        if not np.all(np.isfinite(k_rl)):
+        if not xp.all(xp.isfinite(k_rl)):
             raise ValueError("k_rl contains NaN or inf")
         f_min, f_max = cfg.force_bounds(F)
+        k_upper, weights = cfg.k_upper, cfg.weights
+        if xp is not np:
+            f_min, f_max, k_upper, weights = (xp.asarray(v) for v in (f_min, f_max, k_upper, weights))
         extra: dict[str, np.ndarray] = {}
         if cfg.friction_mu is None:
             a, b = grasp_force_rows(state, terms, self.ftodg_config, cfg.skill)
         else:
             F0, Cm = grasp_force_model(state, terms, self.ftodg_config, cfg.skill)
             d = terms.l_n
-            a, b = np.einsum("nfk,nfkg->nfg", d, Cm), np.einsum("nfk,nfk->nf", d, F0)
+            a, b = xp.einsum("nfk,nfkg->nfg", d, Cm), xp.einsum("nfk,nfk->nf", d, F0)
             W = friction_faces(d, cfg.friction_mu)  # (N, F, 4, 3)
-            rows, r0 = np.einsum("nfrk,nfkg->nfrg", W, Cm), np.einsum("nfrk,nfk->nfr", W, F0)
+            rows, r0 = xp.einsum("nfrk,nfkg->nfrg", W, Cm), xp.einsum("nfrk,nfk->nfr", W, F0)
             extra = {"rows": rows, "lower": -r0}
-        p_before = np.einsum("nfg,nfg->nf", a, k_rl) + b
-        fric_before = (np.einsum("nfrg,nfg->nfr", rows, k_rl) + r0).min(-1) if extra else None
+        p_before = xp.einsum("nfg,nfg->nf", a, k_rl) + b
+        fric_before = xp.amin(xp.einsum("nfrg,nfg->nfr", rows, k_rl) + r0, axis=-1) if extra else None
         # Where K_RL already satisfies every row with ε = 0 it is the QP's unique minimiser (the cost is
         # 0 there and > 0 anywhere else), so only the other environments go to the solver. Policies
         # rarely leave the band, which makes the DAQP path (extra rows, the physics-rate filter) cheap.
-        infeasible = ((k_rl < cfg.k_min) | (k_rl > cfg.k_upper)).any(axis=(1, 2))
-        infeasible |= ((p_before < f_min) | (p_before > f_max)).any(axis=1)
+        infeasible = xp.any((k_rl < cfg.k_min) | (k_rl > k_upper), axis=(1, 2))
+        infeasible |= xp.any((p_before < f_min) | (p_before > f_max), axis=1)
         if extra:
-            infeasible |= (fric_before < 0).any(axis=1)
-        k, eps = k_rl.copy(), np.zeros(N)
+            infeasible |= xp.any(fric_before < 0, axis=1)
+        k, eps = xp.copy(k_rl), xp.zeros((N,))
         if infeasible.any():
-            idx = np.flatnonzero(infeasible)
+            idx = xp.flatnonzero(infeasible)
             sub = {name: v[idx] for name, v in extra.items()}
-            k_s, eps_s = self.solver(k_rl[idx], a[idx], b[idx], f_min, f_max, cfg.k_min, cfg.k_upper, cfg.weights,
+            # the exact solver computes in torch on the tensors' device too; DAQP ("reference", and the
+            # friction rows) is a C library, so that path alone copies the instances to the host and back
+            k_s, eps_s = self.solver(k_rl[idx], a[idx], b[idx], f_min, f_max, cfg.k_min, k_upper, weights,
                                      cfg.c_eps, method=cfg.method, **sub)
-            k[idx], eps[idx] = np.asarray(k_s, dtype=float), np.asarray(eps_s, dtype=float)
+            k[idx], eps[idx] = xp.asarray(k_s, dtype=float), xp.asarray(eps_s, dtype=float)
         fric = {}
         if extra:
             fric = {"friction_before": fric_before,
-                    "friction_after": (np.einsum("nfrg,nfg->nfr", rows, k) + r0).min(-1)}
-        p_after = np.einsum("nfg,nfg->nf", a, k) + b
+                    "friction_after": xp.amin(xp.einsum("nfrg,nfg->nfr", rows, k) + r0, axis=-1)}
+        p_after = xp.einsum("nfg,nfg->nf", a, k) + b
         dk = k - k_rl
         return CBFResult(
             K=k,
@@ -422,7 +436,7 @@ class CBFFilter:
             h_max_before=f_max - p_before,
             h_min_after=p_after - f_min,
             h_max_after=f_max - p_after,
-            changed=np.any(np.abs(dk) > CHANGED_TOL, axis=(1, 2)),
+            changed=xp.any(xp.abs(dk) > CHANGED_TOL, axis=(1, 2)),
             a=a,
             b=b,
             **fric,

@@ -414,7 +414,7 @@ def _check_rows(rows, lower, shape3):
     if rows is None or lower is None:
         raise ValueError("give both rows and lower, or neither")
     try:
-        rows, lower = np.asarray(rows, dtype=float), np.asarray(lower, dtype=float)
+        rows, lower = _NP.asarray(rows), _NP.asarray(lower)  # torch tensors too (DAQP needs host arrays)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"rows/lower could not be converted to float arrays: {exc}") from None
     N, F, G = shape3

@@ -52,6 +52,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from tsigl.control._xp import namespace
 from tsigl.hand.constants import FINGERS  # noqa: F401  (re-exported: the Shadow Hand's names, tsigl's defaults)
 
 #: Distances (m) below which a fingertip geometry is degenerate (coincident or collinear tips).
@@ -68,56 +69,60 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product over the last axis, with broadcasting (faster than ``np.cross`` on small arrays)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+    return namespace(a, b).stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
-def _check_tips(tips: np.ndarray, name: str = "tips") -> np.ndarray:
-    tips = np.asarray(tips, dtype=float)
+def _check_tips(tips: np.ndarray, name: str = "tips", xp=None) -> np.ndarray:
+    tips = (xp or namespace(tips)).asarray(tips, dtype=float)
     if tips.ndim != 3 or tips.shape[-1] != 3:
         raise ValueError(f"{name} must have shape (N, F, 3), got {tips.shape}")
     return tips
 
 
-def _check_J(J: np.ndarray, N: int, F: int) -> np.ndarray:
-    J = np.asarray(J, dtype=float)
+def _check_J(J: np.ndarray, N: int, F: int, xp=None) -> np.ndarray:
+    J = (xp or namespace(J)).asarray(J, dtype=float)
     if J.ndim != 4 or J.shape[:3] != (N, F, 3):
         raise ValueError(f"J must have shape (N, F, 3, n) = ({N}, {F}, 3, n), got {J.shape}")
     return J
 
 
-def _vec3_batch(x: np.ndarray, N: int, name: str) -> np.ndarray:
+def _vec3_batch(x: np.ndarray, N: int, name: str, xp=None) -> np.ndarray:
     """``x`` of shape (3,) or (N, 3) -> (N, 3)."""
-    x = np.asarray(x, dtype=float)
+    xp = xp or namespace(x)
+    x = xp.asarray(x, dtype=float)
     if x.shape == (3,):
-        return np.broadcast_to(x, (N, 3))
+        return xp.broadcast_to(x, (N, 3))
     if x.shape != (N, 3):
         raise ValueError(f"{name} must have shape (3,) or (N, 3) = ({N}, 3), got {x.shape}")
     return x
 
 
-def _rot_batch(R: np.ndarray, N: int, name: str) -> np.ndarray:
+def _rot_batch(R: np.ndarray, N: int, name: str, xp=None) -> np.ndarray:
     """``R`` of shape (3, 3) or (N, 3, 3) -> (N, 3, 3)."""
-    R = np.asarray(R, dtype=float)
+    xp = xp or namespace(R)
+    R = xp.asarray(R, dtype=float)
     if R.shape == (3, 3):
-        return np.broadcast_to(R, (N, 3, 3))
+        return xp.broadcast_to(R, (N, 3, 3))
     if R.shape != (N, 3, 3):
         raise ValueError(f"{name} must have shape (3, 3) or (N, 3, 3) = ({N}, 3, 3), got {R.shape}")
     return R
 
 
-def _finger_weights(f_d: float | np.ndarray, N: int, F: int, name: str = "f_d") -> np.ndarray:
+def _finger_weights(f_d: float | np.ndarray, N: int, F: int, name: str = "f_d", xp=None) -> np.ndarray:
     """Scalar, (F,) or (N, F) per-finger values -> (N, F)."""
-    w = np.asarray(f_d, dtype=float)
+    xp = xp or namespace(f_d)
+    w = xp.asarray(f_d, dtype=float)
     if w.ndim == 0 or w.shape == (F,) or w.shape == (N, F):
-        return np.broadcast_to(w, (N, F))
+        return xp.broadcast_to(w, (N, F))
     raise ValueError(f"{name} must be a scalar, (F,) = ({F},) or (N, F) = ({N}, {F}), got {w.shape}")
 
 
-def _gain_batch(K: np.ndarray, N: int, F: int, name: str) -> np.ndarray:
+def _gain_batch(K: np.ndarray, N: int, F: int, name: str, xp=None) -> np.ndarray:
     """Per-finger 3-vector gains, (F, 3) or (N, F, 3) -> (N, F, 3)."""
-    K = np.asarray(K, dtype=float)
+    xp = xp or namespace(K)
+    K = xp.asarray(K, dtype=float)
     if K.shape == (F, 3):
-        return np.broadcast_to(K, (N, F, 3))
+        return xp.broadcast_to(K, (N, F, 3))
     if K.shape != (N, F, 3):
         raise ValueError(f"{name} must have shape (F, 3) or (N, F, 3) = ({N}, {F}, 3), got {K.shape}")
     return K
@@ -127,7 +132,7 @@ def tip_forces_to_torques(J: np.ndarray, forces: np.ndarray) -> np.ndarray:
     """``J_iᵀ F_i`` for every finger: J (N, F, 3, n), forces (N, F, 3) -> (N, F, n)."""
     if forces.shape != J.shape[:3]:
         raise ValueError(f"forces must have shape {J.shape[:3]} to match J, got {forces.shape}")
-    return np.einsum("nfkj,nfk->nfj", J, forces)
+    return namespace(J, forces).einsum("nfkj,nfk->nfj", J, forces)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -138,10 +143,11 @@ def virtual_frame_position(tips: np.ndarray, f_d: float | np.ndarray) -> np.ndar
 
     tips (N, F, 3) m; f_d scalar, (F,) or (N, F) N/m, positive. Returns (N, 3) m.
     """
-    tips = _check_tips(tips)
+    xp = namespace(tips, f_d)
+    tips = _check_tips(tips, xp=xp)
     N, F, _ = tips.shape
-    w = _finger_weights(f_d, N, F)
-    return np.einsum("nf,nfk->nk", w, tips) / w.sum(axis=1)[:, None]
+    w = _finger_weights(f_d, N, F, xp=xp)
+    return xp.einsum("nf,nfk->nk", w, tips) / w.sum(axis=1)[:, None]
 
 
 def stable_tip_forces(
@@ -152,13 +158,14 @@ def stable_tip_forces(
     tips (N, F, 3) m; f_d scalar, (F,) or (N, F) N/m; x_vf (N, 3) m, computed by eq. (1) if None.
     Returns (N, F, 3) N. Their sum over fingers is 0 and so is their moment about X_VF.
     """
-    tips = _check_tips(tips)
+    xp = namespace(tips, f_d, x_vf)
+    tips = _check_tips(tips, xp=xp)
     N, F, _ = tips.shape
-    w = _finger_weights(f_d, N, F)
+    w = _finger_weights(f_d, N, F, xp=xp)
     if x_vf is None:
-        x_vf = np.einsum("nf,nfk->nk", w, tips) / w.sum(axis=1)[:, None]
+        x_vf = xp.einsum("nf,nfk->nk", w, tips) / w.sum(axis=1)[:, None]
     else:
-        x_vf = _vec3_batch(x_vf, N, "x_vf")
+        x_vf = _vec3_batch(x_vf, N, "x_vf", xp=xp)
     return w[..., None] * (x_vf[:, None, :] - tips)
 
 
@@ -171,11 +178,12 @@ def damping_torques(
     (a 1-D array always means per finger); joint_mask (F, n) bool, True for real joints.
     Returns (N, F, n) N·m.
     """
-    qd = np.asarray(qd, dtype=float)
+    xp = namespace(qd, damping, joint_mask)
+    qd = xp.asarray(qd, dtype=float)
     if qd.ndim != 3:
         raise ValueError(f"qd must have shape (N, F, n), got {qd.shape}")
     N, F, n = qd.shape
-    C = np.asarray(damping, dtype=float)
+    C = xp.asarray(damping, dtype=float)
     if C.shape == (F,):
         C = C[:, None]
     elif not (C.ndim == 0 or C.shape == (F, n) or C.shape == (N, F, n)):
@@ -184,10 +192,10 @@ def damping_torques(
         )
     out = C * qd
     if joint_mask is not None:
-        mask = np.asarray(joint_mask, dtype=bool)
+        mask = xp.asarray(joint_mask, dtype=bool)
         if mask.shape != (F, n):
             raise ValueError(f"joint_mask must have shape (F, n) = ({F}, {n}), got {mask.shape}")
-        out = np.where(mask, out, 0.0)
+        out = xp.where(mask, out, 0.0)
     return out
 
 
@@ -205,10 +213,11 @@ def u_stable(
     damping N·m·s/rad (see :func:`damping_torques`); joint_mask (F, n) bool or None (all joints real).
     Returns (N, F, n) N·m.
     """
-    tips = _check_tips(tips)
+    xp = namespace(J, tips, qd)
+    tips = _check_tips(tips, xp=xp)
     N, F, _ = tips.shape
-    J = _check_J(J, N, F)
-    qd = np.asarray(qd, dtype=float)
+    J = _check_J(J, N, F, xp=xp)
+    qd = xp.asarray(qd, dtype=float)
     if qd.shape != (N, F, J.shape[-1]):
         raise ValueError(f"qd must have shape (N, F, n) = {(N, F, J.shape[-1])}, got {qd.shape}")
     return tip_forces_to_torques(J, stable_tip_forces(tips, f_d)) - damping_torques(qd, damping, joint_mask)
@@ -223,24 +232,26 @@ def position_error(x_d: np.ndarray, x_vf: np.ndarray, x_obj: np.ndarray | None =
     x_d (3,) or (N, 3) m; x_vf (N, 3) m; x_obj (N, 3) m or None (sensorless: ``e_pos = X_d − X_VF``).
     Returns (N, 3) m.
     """
-    x_vf = np.asarray(x_vf, dtype=float)
+    xp = namespace(x_vf, x_d, x_obj)
+    x_vf = xp.asarray(x_vf, dtype=float)
     if x_vf.ndim != 2 or x_vf.shape[1] != 3:
         raise ValueError(f"x_vf must have shape (N, 3), got {x_vf.shape}")
     N = x_vf.shape[0]
-    x_d = _vec3_batch(x_d, N, "x_d")
+    x_d = _vec3_batch(x_d, N, "x_d", xp=xp)
     if x_obj is None:
         return x_d - x_vf
-    x_obj = _vec3_batch(x_obj, N, "x_obj")
+    x_obj = _vec3_batch(x_obj, N, "x_obj", xp=xp)
     return x_d + (x_vf - x_obj) - x_vf
 
 
 def position_tip_forces(P: np.ndarray, e_pos: np.ndarray) -> np.ndarray:
     """Reposition fingertip forces ``diag(P_i) e_pos``: P (N, F, 3) N/m, e_pos (N, 3) m -> (N, F, 3) N."""
-    e_pos = np.asarray(e_pos, dtype=float)
+    xp = namespace(P, e_pos)
+    e_pos = xp.asarray(e_pos, dtype=float)
     if e_pos.ndim != 2 or e_pos.shape[1] != 3:
         raise ValueError(f"e_pos must have shape (N, 3), got {e_pos.shape}")
     N = e_pos.shape[0]
-    P = np.asarray(P, dtype=float)
+    P = xp.asarray(P, dtype=float)
     if P.ndim != 3 or P.shape[0] != N or P.shape[2] != 3:
         raise ValueError(f"P must have shape (N, F, 3) with N = {N}, got {P.shape}")
     return P * e_pos[:, None, :]
@@ -252,7 +263,7 @@ def u_pos(J: np.ndarray, P: np.ndarray, e_pos: np.ndarray) -> np.ndarray:
     J (N, F, 3, n) m/rad; P (N, F, 3) N/m; e_pos (N, 3) m. Returns (N, F, n) N·m.
     """
     forces = position_tip_forces(P, e_pos)
-    J = _check_J(J, *forces.shape[:2])
+    J = _check_J(J, *forces.shape[:2], xp=namespace(J, P, e_pos))
     return tip_forces_to_torques(J, forces)
 
 
@@ -274,7 +285,8 @@ def vf_orientation(
     ``r_z · palm_normal < 0``, then ``r_y = r_z × r_x`` (so the frame stays right-handed).
     Raises ValueError for coincident or collinear frame tips.
     """
-    tips = _check_tips(tips)
+    xp = namespace(tips)
+    tips = _check_tips(tips, xp=xp)
     F = tips.shape[1]
     i1, i2, i3 = (int(i) for i in frame_idx)
     if len({i1, i2, i3}) != 3 or not all(0 <= i < F for i in (i1, i2, i3)):
@@ -287,18 +299,25 @@ def vf_orientation(
 
 def _vf_orientation(x1: np.ndarray, x2: np.ndarray, x3: np.ndarray, pn: np.ndarray) -> np.ndarray:
     """Kernel of :func:`vf_orientation` on (N, 3) frame tips, without argument checks."""
+    xp = namespace(x1)
+    pn = xp.asarray(pn, dtype=float)
     rx = x3 - x1
-    nx = np.sqrt(np.einsum("nk,nk->n", rx, rx))
+    nx = xp.sqrt(xp.einsum("nk,nk->n", rx, rx))
     if nx.min() < TINY_LENGTH:
-        raise ValueError(f"VF frame tips x1 and x3 coincide in envs {np.flatnonzero(nx < TINY_LENGTH)[:10]}")
+        raise ValueError(f"VF frame tips x1 and x3 coincide in envs {_first(xp, nx < TINY_LENGTH)}")
     rx /= nx[:, None]
     rz = cross3(x2 - x1, rx)
-    nz = np.sqrt(np.einsum("nk,nk->n", rz, rz))
+    nz = xp.sqrt(xp.einsum("nk,nk->n", rz, rz))
     if nz.min() < TINY_LENGTH:
-        raise ValueError(f"VF frame tips are collinear in envs {np.flatnonzero(nz < TINY_LENGTH)[:10]}")
+        raise ValueError(f"VF frame tips are collinear in envs {_first(xp, nz < TINY_LENGTH)}")
     nz[rz @ pn < 0.0] *= -1.0
     rz /= nz[:, None]
-    return np.stack((rx, cross3(rz, rx), rz), axis=-1)
+    return xp.stack((rx, cross3(rz, rx), rz), axis=-1)
+
+
+def _first(xp, mask, k: int = 10) -> list[int]:
+    """The first ``k`` indices where the 1-D ``mask`` is True, as a list (for error messages)."""
+    return [int(i) for i in xp.flatnonzero(mask)[:k]]
 
 
 def orientation_error(R_vf: np.ndarray, R_d: np.ndarray, R_obj: np.ndarray | None = None) -> np.ndarray:
@@ -310,20 +329,21 @@ def orientation_error(R_vf: np.ndarray, R_d: np.ndarray, R_obj: np.ndarray | Non
     If the target is ``Rot(a, θ) R_VF`` then ``ω = 2 sin θ · a``. Computed as ``vex(M − Mᵀ)`` with
     ``M = R_target R_VFᵀ``, which equals the sum of cross products.
     """
-    R_vf = np.asarray(R_vf, dtype=float)
+    xp = namespace(R_vf, R_d, R_obj)
+    R_vf = xp.asarray(R_vf, dtype=float)
     if R_vf.ndim != 3 or R_vf.shape[1:] != (3, 3):
         raise ValueError(f"R_vf must have shape (N, 3, 3), got {R_vf.shape}")
     N = R_vf.shape[0]
-    R_t = _rot_batch(R_d, N, "R_d")
+    R_t = _rot_batch(R_d, N, "R_d", xp=xp)
     if R_obj is not None:
-        R_obj = _rot_batch(R_obj, N, "R_obj")
-        R_t = R_t @ np.swapaxes(R_obj, -1, -2) @ R_vf
+        R_obj = _rot_batch(R_obj, N, "R_obj", xp=xp)
+        R_t = R_t @ xp.swapaxes(R_obj, -1, -2) @ R_vf
     return _vex_asym(R_t, R_vf)
 
 
 def _vex_asym(R_t: np.ndarray, R_vf: np.ndarray) -> np.ndarray:
     """``Σ_k R_vf[:, :, k] × R_t[:, :, k]`` as ``vex(M − Mᵀ)``, ``M = R_t R_vfᵀ``: (N, 3, 3) x2 -> (N, 3)."""
-    M = np.einsum("nik,njk->nij", R_t, R_vf).reshape(-1, 9)
+    M = namespace(R_t, R_vf).einsum("nik,njk->nij", R_t, R_vf).reshape(-1, 9)
     return M[:, [7, 2, 3]] - M[:, [5, 6, 1]]
 
 
@@ -340,23 +360,25 @@ class NormalTangentSplit(NamedTuple):
 
 def split_normal_tangent(omega: np.ndarray, r_z: np.ndarray) -> NormalTangentSplit:
     """Split ω (N, 3) with the unit VF normal r_z (N, 3): ``ω_n = r_z r_zᵀ ω``, ``ω_t = ω − ω_n``."""
-    omega = np.asarray(omega, dtype=float)
-    r_z = np.asarray(r_z, dtype=float)
+    xp = namespace(omega, r_z)
+    omega = xp.asarray(omega, dtype=float)
+    r_z = xp.asarray(r_z, dtype=float)
     if omega.ndim != 2 or omega.shape[1] != 3 or r_z.shape != omega.shape:
         raise ValueError(f"omega and r_z must both have shape (N, 3), got {omega.shape} and {r_z.shape}")
     omega_n, omega_t, e_n, e_t = _split(omega, r_z)
-    n_hat = np.where((e_n >= TANGENT_EPS)[:, None], omega_n / np.maximum(e_n, TANGENT_EPS)[:, None], 0.0)
-    t_hat = np.where((e_t >= TANGENT_EPS)[:, None], omega_t / np.maximum(e_t, TANGENT_EPS)[:, None], 0.0)
+    n_hat = xp.where((e_n >= TANGENT_EPS)[:, None], omega_n / xp.maximum(e_n, TANGENT_EPS)[:, None], 0.0)
+    t_hat = xp.where((e_t >= TANGENT_EPS)[:, None], omega_t / xp.maximum(e_t, TANGENT_EPS)[:, None], 0.0)
     return NormalTangentSplit(omega_n, omega_t, e_n, e_t, n_hat, t_hat)
 
 
 def _split(omega: np.ndarray, r_z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Kernel of :func:`split_normal_tangent`: (omega_n, omega_t, e_n, e_t), no unit vectors."""
-    c = np.einsum("nk,nk->n", r_z, omega)
+    xp = namespace(omega, r_z)
+    c = xp.einsum("nk,nk->n", r_z, omega)
     omega_n = r_z * c[:, None]
     omega_t = omega - omega_n
-    e_t = np.sqrt(np.einsum("nk,nk->n", omega_t, omega_t))
-    return omega_n, omega_t, np.abs(c), e_t
+    e_t = xp.sqrt(xp.einsum("nk,nk->n", omega_t, omega_t))
+    return omega_n, omega_t, xp.abs(c), e_t
 
 
 def normal_moment_arms(tips: np.ndarray, x_vf: np.ndarray) -> np.ndarray:
@@ -364,17 +386,18 @@ def normal_moment_arms(tips: np.ndarray, x_vf: np.ndarray) -> np.ndarray:
 
     Raises ValueError where a tip coincides with X_VF.
     """
-    tips = _check_tips(tips)
-    x_vf = _vec3_batch(x_vf, tips.shape[0], "x_vf")
+    xp = namespace(tips, x_vf)
+    tips = _check_tips(tips, xp=xp)
+    x_vf = _vec3_batch(x_vf, tips.shape[0], "x_vf", xp=xp)
     return _unit_arms(x_vf[:, None, :] - tips)
 
 
 def _unit_arms(d: np.ndarray) -> np.ndarray:
     """(N, F, 3) X_VF − X_i -> unit l_n; ValueError where a tip coincides with X_VF."""
-    dist = np.sqrt(np.einsum("nfk,nfk->nf", d, d))
+    xp = namespace(d)
+    dist = xp.sqrt(xp.einsum("nfk,nfk->nf", d, d))
     if dist.min() < TINY_LENGTH:
-        env = np.flatnonzero(np.any(dist < TINY_LENGTH, axis=1))[:10]
-        raise ValueError(f"a fingertip coincides with X_VF in envs {env}")
+        raise ValueError(f"a fingertip coincides with X_VF in envs {_first(xp, xp.any(dist < TINY_LENGTH, axis=1))}")
     return d / dist[..., None]
 
 
@@ -388,17 +411,18 @@ def moment_arms(
     (``‖s‖ = ‖ω_t‖`` for ω_t ⊥ r_z).
     """
     l_n = normal_moment_arms(tips, x_vf)
-    N = l_n.shape[0]
-    return l_n, _tangent_arms(l_n, _vec3_batch(r_z, N, "r_z"), _vec3_batch(omega_t, N, "omega_t"))
+    N, xp = l_n.shape[0], namespace(l_n)
+    return l_n, _tangent_arms(l_n, _vec3_batch(r_z, N, "r_z", xp=xp), _vec3_batch(omega_t, N, "omega_t", xp=xp))
 
 
 def _tangent_arms(l_n: np.ndarray, r_z: np.ndarray, omega_t: np.ndarray) -> np.ndarray:
     """Eq. (9) (SPEC form): l_n (N, F, 3), r_z (N, 3), omega_t (N, 3) -> l_t (N, F, 3)."""
+    xp = namespace(l_n, r_z, omega_t)
     s = cross3(r_z, omega_t)
-    s2 = np.einsum("nk,nk->n", s, s)
+    s2 = xp.einsum("nk,nk->n", s, s)
     ok = s2 >= TANGENT_EPS**2
-    scale = np.where(ok, 1.0 / np.where(ok, s2, 1.0), 0.0)
-    return s[:, None, :] * (np.einsum("nfk,nk->nf", l_n, s) * scale[:, None])[..., None]
+    scale = xp.where(ok, 1.0 / xp.where(ok, s2, 1.0), 0.0)
+    return s[:, None, :] * (xp.einsum("nfk,nk->nf", l_n, s) * scale[:, None])[..., None]
 
 
 def orientation_tip_forces(
@@ -414,15 +438,16 @@ def orientation_tip_forces(
     ``F_n,i = diag(O_n,i)(l_n,i × ω_n)`` and ``F_t,i = diag(O_t,i)(l_t,i × ω_t)``
     (``e_n ω̂_n = ω_n``). O_n, O_t (N, F, 3) N; l_n, l_t (N, F, 3); omega_n, omega_t (N, 3).
     """
-    l_n = np.asarray(l_n, dtype=float)
-    l_t = np.asarray(l_t, dtype=float)
+    xp = namespace(O_n, O_t, l_n, l_t, omega_n, omega_t)
+    l_n = xp.asarray(l_n, dtype=float)
+    l_t = xp.asarray(l_t, dtype=float)
     if l_n.ndim != 3 or l_n.shape[2] != 3 or l_t.shape != l_n.shape:
         raise ValueError(f"l_n and l_t must both have shape (N, F, 3), got {l_n.shape} and {l_t.shape}")
     N, F, _ = l_n.shape
-    O_n = _gain_batch(O_n, N, F, "O_n")
-    O_t = _gain_batch(O_t, N, F, "O_t")
-    omega_n = _vec3_batch(omega_n, N, "omega_n")
-    omega_t = _vec3_batch(omega_t, N, "omega_t")
+    O_n = _gain_batch(O_n, N, F, "O_n", xp=xp)
+    O_t = _gain_batch(O_t, N, F, "O_t", xp=xp)
+    omega_n = _vec3_batch(omega_n, N, "omega_n", xp=xp)
+    omega_t = _vec3_batch(omega_t, N, "omega_t", xp=xp)
     return O_n * cross3(l_n, omega_n[:, None, :]), O_t * cross3(l_t, omega_t[:, None, :])
 
 
@@ -440,16 +465,17 @@ def u_ori(
     J (N, F, 3, n) m/rad; other arguments as :func:`orientation_tip_forces`. Returns (N, F, n) N·m.
     """
     f_n, f_t = orientation_tip_forces(O_n, O_t, l_n, l_t, omega_n, omega_t)
-    J = _check_J(J, *f_n.shape[:2])
+    J = _check_J(J, *f_n.shape[:2], xp=namespace(f_n, J))
     return tip_forces_to_torques(J, f_n + f_t)
 
 
 # --------------------------------------------------------------------------------------------------
 # state, config and the whole controller
 # --------------------------------------------------------------------------------------------------
-def _finite_array(name: str, x: np.ndarray) -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    if not np.all(np.isfinite(x)):
+def _finite_array(name: str, x: np.ndarray, xp=None) -> np.ndarray:
+    xp = xp or namespace(x)
+    x = xp.asarray(x, dtype=float)
+    if not xp.all(xp.isfinite(x)):
         raise ValueError(f"{name} contains NaN or inf")
     return x
 
@@ -458,7 +484,9 @@ def _finite_array(name: str, x: np.ndarray) -> np.ndarray:
 class HandState:
     """Hand (and optionally object) readouts of N environments for F fingers in contact.
 
-    Arrays are converted to float64 (joint_mask to bool) and validated on construction.
+    Arrays are converted to float64 (joint_mask to bool) and validated on construction. Given a torch
+    tensor among tips, J and qd, every array becomes a float64 tensor on that tensor's device, and the
+    controller and the filter then compute in torch there; numpy arrays stay numpy.
     """
 
     tips: np.ndarray
@@ -476,39 +504,41 @@ class HandState:
     """(N, 3, 3) object rotation matrix (world from object); only read when orientation sensing is on."""
 
     def __post_init__(self) -> None:
-        tips = _finite_array("tips", self.tips)
+        xp = namespace(self.tips, self.J, self.qd)
+        tips = _finite_array("tips", self.tips, xp)
         if tips.ndim != 3 or tips.shape[-1] != 3:
             raise ValueError(f"tips must have shape (N, F, 3), got {tips.shape}")
         N, F, _ = tips.shape
-        J = _finite_array("J", self.J)
+        J = _finite_array("J", self.J, xp)
         if J.ndim != 4 or J.shape[:3] != (N, F, 3):
             raise ValueError(f"J must have shape (N, F, 3, n) = ({N}, {F}, 3, n), got {J.shape}")
         n = J.shape[3]
-        qd = _finite_array("qd", self.qd)
+        qd = _finite_array("qd", self.qd, xp)
         if qd.shape != (N, F, n):
             raise ValueError(f"qd must have shape (N, F, n) = ({N}, {F}, {n}), got {qd.shape}")
         if self.joint_mask is None:
-            mask = np.ones((F, n), dtype=bool)
+            mask = xp.ones((F, n), dtype=bool)
         else:
-            mask = np.asarray(self.joint_mask)
-            if mask.dtype != bool or mask.shape != (F, n):
+            raw = self.joint_mask if hasattr(self.joint_mask, "dtype") else np.asarray(self.joint_mask)
+            if str(raw.dtype) not in ("bool", "torch.bool") or tuple(raw.shape) != (F, n):
                 raise ValueError(
                     f"joint_mask must be a bool array of shape (F, n) = ({F}, {n}), "
-                    f"got {mask.dtype} {mask.shape}"
+                    f"got {raw.dtype} {tuple(raw.shape)}"
                 )
-            if np.any(np.swapaxes(J, 2, 3)[:, ~mask] != 0.0):
+            mask = xp.asarray(raw, dtype=bool)
+            if xp.any(xp.swapaxes(J, 2, 3)[:, ~mask] != 0.0):
                 raise ValueError("J has nonzero columns for joints that joint_mask marks as padding")
         object.__setattr__(self, "tips", tips)
         object.__setattr__(self, "J", J)
         object.__setattr__(self, "qd", qd)
         object.__setattr__(self, "joint_mask", mask)
         if self.obj_pos is not None:
-            p = _finite_array("obj_pos", self.obj_pos)
+            p = _finite_array("obj_pos", self.obj_pos, xp)
             if p.shape != (N, 3):
                 raise ValueError(f"obj_pos must have shape (N, 3) = ({N}, 3), got {p.shape}")
             object.__setattr__(self, "obj_pos", p)
         if self.obj_rot is not None:
-            R = _finite_array("obj_rot", self.obj_rot)
+            R = _finite_array("obj_rot", self.obj_rot, xp)
             if R.shape != (N, 3, 3):
                 raise ValueError(f"obj_rot must have shape (N, 3, 3) = ({N}, 3, 3), got {R.shape}")
             object.__setattr__(self, "obj_rot", R)
@@ -723,12 +753,13 @@ def ftodg_terms(
     if state.num_fingers != cfg.num_fingers:
         raise ValueError(f"state has {state.num_fingers} fingers but cfg.fingers = {cfg.fingers}")
     tips = state.tips
-    w = cfg.f_d_array
-    x_vf = np.einsum("f,nfk->nk", w / w.sum(), tips)
+    xp = namespace(tips)
+    w = cfg.f_d_array if xp is np else xp.asarray(cfg.f_d_array)
+    x_vf = xp.einsum("f,nfk->nk", w / w.sum(), tips)
     d = x_vf[:, None, :] - tips
     f_stable = w[:, None] * d
-    C = cfg.damping_array[:, None] * state.joint_mask  # (F, n), 0 on padding
-    u_st = np.einsum("nfkj,nfk->nfj", state.J, f_stable) - C * state.qd
+    C = (cfg.damping_array if xp is np else xp.asarray(cfg.damping_array))[:, None] * state.joint_mask  # (F, n)
+    u_st = xp.einsum("nfkj,nfk->nfj", state.J, f_stable) - C * state.qd
     l_n = _unit_arms(d)
     e_pos = None
     if x_d is not None:
@@ -767,19 +798,21 @@ def ftodg_apply(
     ``terms.omega`` (pass x_d / R_d to :func:`ftodg_terms`); O_n and O_t go together.
     """
     N, F = state.num_envs, state.num_fingers
+    xp = namespace(state.tips)
     u = terms.u_stable
     up = uo = None
     if P is not None:
         if terms.e_pos is None:
             raise ValueError("reposition gains P given but no goal x_d: terms.e_pos is None")
-        up = tip_forces_to_torques(state.J, _gain_batch(P, N, F, "P") * terms.e_pos[:, None, :])
+        up = tip_forces_to_torques(state.J, _gain_batch(P, N, F, "P", xp=xp) * terms.e_pos[:, None, :])
         u = u + up
     if (O_n is None) != (O_t is None):
         raise ValueError("O_n and O_t must be given together")
     if O_n is not None:
         if terms.omega is None:
             raise ValueError("reorientation gains O_n, O_t given but no goal R_d: terms.omega is None")
-        f_n, f_t = orientation_tip_forces(O_n, O_t, terms.l_n, terms.l_t, terms.omega_n, terms.omega_t)
+        f_n, f_t = orientation_tip_forces(_gain_batch(O_n, N, F, "O_n", xp=xp), _gain_batch(O_t, N, F, "O_t", xp=xp),
+                                          terms.l_n, terms.l_t, terms.omega_n, terms.omega_t)
         uo = tip_forces_to_torques(state.J, f_n + f_t)
         u = u + uo
     return FTODGResult(u, terms.u_stable, up, uo, terms)

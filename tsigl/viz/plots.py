@@ -4,18 +4,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from tsigl.jsonio import read_jsonl
+
+
+def _subplots(*args, figsize=None, **kw):
+    """``pyplot.subplots`` without pyplot: a figure that no backend manages, saved by ``savefig`` alone, so
+    that importing or calling this module neither switches the caller's matplotlib backend nor needs a
+    display."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kw)
 
 
 def plot_pulse_traces(results: dict, cfg, path: str) -> None:
     """Skill 1 (paper Fig. 5b): object displacement under the external force pulse, per direction."""
     names = list(results)
-    fig, axes = plt.subplots(1, len(names), figsize=(4.2 * len(names), 3.2), squeeze=False)
+    fig, axes = _subplots(1, len(names), figsize=(4.2 * len(names), 3.2), squeeze=False)
     for ax, name in zip(axes[0], names):
         tr = results[name]["trace"]
         for d, ys in tr["displacement_mm"].items():
@@ -29,7 +34,6 @@ def plot_pulse_traces(results: dict, cfg, path: str) -> None:
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_learning_curve(metrics_jsonl: str | Path, path: str | Path) -> None:
@@ -38,7 +42,7 @@ def plot_learning_curve(metrics_jsonl: str | Path, path: str | Path) -> None:
     if not rows:
         raise ValueError(f"{metrics_jsonl} has no metrics rows")
     x = [r["env_steps"] for r in rows]
-    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
+    fig, (a, b) = _subplots(1, 2, figsize=(9, 3.2))
     a.plot(x, [r["consecutive_successes_ema"] for r in rows], color="tab:red", label="TSIGL")
     a.set_xlabel("env steps")
     a.set_ylabel("consecutive successes (EMA)")
@@ -50,7 +54,6 @@ def plot_learning_curve(metrics_jsonl: str | Path, path: str | Path) -> None:
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 # ---- experiment figures (tsigl experiment NAME) ---------------------------------------------------
@@ -74,7 +77,6 @@ def _save(fig, path: str | Path) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def plot_training_comparison(curves: dict, path: str | Path, labels: dict[str, str] | None = None,
@@ -88,7 +90,7 @@ def plot_training_comparison(curves: dict, path: str | Path, labels: dict[str, s
     stars where they fall inside our step range. The top axis gives total env steps when ``envs`` is set.
     """
     labels = labels or {}
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, (a, b) = _subplots(1, 2, figsize=(10, 3.6))
     xmax = max((max(c["steps"]) for c in curves.values() if len(c["steps"])), default=1)
     marked = False
     for k, (m, c) in enumerate(curves.items()):
@@ -129,7 +131,7 @@ def plot_deploy_bars(table: dict, path: str | Path, title: str = "") -> None:
     "paper_tsigl": v}; missing entries are skipped.
     """
     skills = list(table)
-    fig, axes = plt.subplots(1, len(skills), figsize=(5.2 * len(skills), 3.6), squeeze=False)
+    fig, axes = _subplots(1, len(skills), figsize=(5.2 * len(skills), 3.6), squeeze=False)
     for ax, skill in zip(axes[0], skills):
         objs = list(table[skill])
         x = range(len(objs))
@@ -160,7 +162,7 @@ def plot_step_response(series: dict, path: str | Path, delta: float | None = Non
 
     ``series[label]`` = {"t", "mean", "lo", "hi"} and optionally "style" (a :data:`METHOD_STYLES` key).
     """
-    fig, ax = plt.subplots(figsize=(6, 3.4))
+    fig, ax = _subplots(figsize=(6, 3.4))
     for k, (lab, s) in enumerate(series.items()):
         st = _style(s.get("style", lab), k)
         ax.plot(s["t"], s["mean"], color=st["color"], ls=st["ls"], lw=1.6, label=lab)
@@ -180,7 +182,7 @@ def plot_step_response(series: dict, path: str | Path, delta: float | None = Non
 def plot_slip_forces(results: dict, path: str | Path, paper_n: float | None = None, ramp_max_n: float | None = None) -> None:
     """Paper Fig. 4(a): the external force each object's grasp withstands, worst and best of ±x, ±y, ±z."""
     names = list(results)
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.1 * len(names) + 2), 3.4))
+    fig, ax = _subplots(figsize=(max(5.0, 1.1 * len(names) + 2), 3.4))
     x = list(range(len(names)))
     worst = [results[n]["max_force_n"] for n in names]
     best = [results[n]["max_force_best_direction_n"] for n in names]
@@ -203,7 +205,7 @@ def plot_pulse_grid(results: dict, cfg, path: str | Path, ncols: int = 4) -> Non
     names = list(results)
     ncols = min(ncols, len(names))
     nrows = (len(names) + ncols - 1) // ncols
-    fig, axes = plt.subplots(nrows, ncols, figsize=(3.6 * ncols, 2.8 * nrows), squeeze=False)
+    fig, axes = _subplots(nrows, ncols, figsize=(3.6 * ncols, 2.8 * nrows), squeeze=False)
     for k, ax in enumerate(axes.flat):
         if k >= len(names):
             ax.axis("off")
