@@ -118,18 +118,21 @@ def _rollout_ratio(trainer: _Trainer, control_steps: int, collect_s: float) -> d
             "physics_to_rollout": round(inside / rollout_sps, 3)}
 
 
-def run(task: str = "skill2-reposition", envs: int = 96, iterations: int = 3, threads: int | None = None,
-        seed: int = 0, reference: TrainingSettings = REFERENCE, new: TrainingSettings = DEFAULTS) -> dict[str, Any]:
-    """Median env-steps/s of ``iterations`` PPO iterations at ``reference`` and at ``new``, one warm-up
-    iteration each first; ``speedup`` is new over reference."""
+def compare(task: str, envs: int, iterations: int, threads: int | None, seed: int,
+            settings: list[TrainingSettings]) -> tuple[dict[str, dict[str, Any]], _Trainer, float]:
+    """Median figures of ``iterations`` interleaved PPO iterations for each of ``settings`` (one warm-up
+    iteration each first), by name; also the last trainer, still open, and the timed wall time."""
     from tsigl.tasks.registry import default_config
 
     if not (isinstance(envs, int) and envs >= 1 and isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"envs and iterations must be positive integers, got {envs} and {iterations}")
     if default_config(task).gains_per_finger == 0:
         raise ValueError(f"task {task!r} has no RL gains to train")
+    names = [s.name for s in settings]
+    if len(set(names)) != len(names):
+        raise ValueError(f"settings need distinct names, got {names}")
     threads = threads or os.cpu_count() or 1
-    trainers = [_Trainer(task, s, envs, threads, seed) for s in (reference, new)]
+    trainers = [_Trainer(task, s, envs, threads, seed) for s in settings]
     try:
         for t in trainers:  # warm-up: first-call costs (thread pools, allocations) out of the timing
             t.iteration()
@@ -140,12 +143,23 @@ def run(task: str = "skill2-reposition", envs: int = 96, iterations: int = 3, th
             for t in trainers:
                 t.iteration()
         wall = time.perf_counter() - t0
-        ref, cur = (t.figures() for t in trainers)
-        ratio = _rollout_ratio(trainers[1], trainers[1].ppo.num_steps_per_env, cur["collect_s"])
     finally:
-        for t in trainers:
+        for t in trainers[:-1]:
             t.env.close()
-    return {"task": task, "envs": envs, "threads": threads, "iterations": iterations,
+    return {t.settings.name: t.figures() for t in trainers}, trainers[-1], wall
+
+
+def run(task: str = "skill2-reposition", envs: int = 96, iterations: int = 3, threads: int | None = None,
+        seed: int = 0, reference: TrainingSettings = REFERENCE, new: TrainingSettings = DEFAULTS) -> dict[str, Any]:
+    """Median env-steps/s of ``iterations`` PPO iterations at ``reference`` and at ``new``, one warm-up
+    iteration each first; ``speedup`` is new over reference."""
+    figs, last, wall = compare(task, envs, iterations, threads, seed, [reference, new])
+    try:
+        ref, cur = figs[reference.name], figs[new.name]
+        ratio = _rollout_ratio(last, last.ppo.num_steps_per_env, cur["collect_s"])
+    finally:
+        last.env.close()
+    return {"task": task, "envs": envs, "threads": last.tcfg.threads, "iterations": iterations,
             "reference": {"name": reference.name, **ref}, "new": {"name": new.name, **cur},
             "speedup": round(cur["env_steps_per_s"] / ref["env_steps_per_s"], 3),
             "collect_speedup": round(ref["collect_s"] / cur["collect_s"], 3),
