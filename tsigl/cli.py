@@ -174,7 +174,7 @@ def train_cmd(
     out: str = typer.Option("runs/skill2", help="Run folder (config.json, metrics.jsonl, tb/, checkpoints)."),
     resume: bool = typer.Option(False, help="Continue from the newest checkpoint in --out."),
     ppo: list[str] = typer.Option([], help="Override a PPO setting, KEY=VALUE, repeatable (e.g. --ppo init_std=0.3); "
-                                  "defaults: SPEC §5 (Isaac Lab's Shadow Hand config), see tsigl.rl.train.PPOConfig."),
+                                  "defaults: Isaac Lab's Shadow Hand rsl_rl config, see tsigl.rl.train.PPOConfig."),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. --set "
                                    "goal_pos_range=0.008,0.008,0.004); see tsigl.tasks.base.TaskConfig."),
 ) -> None:

@@ -4,7 +4,8 @@ Training primitives (paper §4.1.1): ``cube``, ``cuboid``, ``cylinder``, ``cone`
 :func:`sample_object` draws one size, :func:`get_object` gives the nominal (mid-range) one.
 
 Evaluation objects keep YCB proportions, scaled so that the grasped width fits the three-finger grasp
-workspace of this hand (about 40 mm between thumb and fingers; the thumb's reach limits it, SPEC §8):
+workspace of this hand (about 40 mm between thumb and fingers: at the grasp centre the thumb's THJ4 and
+THJ2 reach their limits, and inverse kinematics misses a 2.5 cm radius by 6 mm):
 
 ============== =============================== ====== ===========================================
 name           YCB source (real size)          scale  model

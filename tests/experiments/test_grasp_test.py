@@ -26,7 +26,7 @@ def test_cuboid_withstands_4_6_newtons_and_returns():
 
 
 def test_without_springs_the_object_stays_displaced():
-    """SPEC §8: u_stable alone has no restoring force."""
+    """u_stable alone has no restoring force: the joint springs bring the object back after a push."""
     springs = pulse_test("cuboid", GraspTestConfig())
     none = pulse_test("cuboid", GraspTestConfig(joint_stiffness=1e-9))
     assert none["return_error_held_directions_mm"] > springs["return_error_held_directions_mm"]

@@ -16,7 +16,8 @@ with ``v_i = e_pos`` for reposition (``k_i = P_i``, G = 3) and
 ``M_i = I`` when J_i has rank 3; keeping it makes the rows exact for rank-deficient Jacobians too.
 
 Barriers (11)-(12): ``h_min,i = p_i − F_min,i``, ``h_max,i = F_max,i − p_i``. The QP (16), with the
-``ε ≥ 0`` that SPEC §4 adds::
+``ε ≥ 0`` we add (without it the linear slack cost drives ε negative, and the filter pulls every force to
+the middle of the band)::
 
     min_{K, ε}  Σ h (K − K_RL)² + C_ε ε
     s.t.        F_min,i − ε ≤ a_i·k_i + b_i ≤ F_max,i + ε,   K_min ≤ K ≤ K_max,   ε ≥ 0

@@ -1,4 +1,4 @@
-r"""Exact batched solver for the CBF gain-filter QP (paper eq. 16, SPEC §4).
+r"""Exact batched solver for the CBF gain-filter QP (paper eq. 16, with the slack kept ε ≥ 0).
 
 Problem
 -------

@@ -31,7 +31,8 @@ Bracketed terms are used only when the object pose is sensed (else 0 / the ident
 
 (9) is not the paper's ``l_t = [ω̂_n×] ω̂_t`` (one direction shared by all fingers, which cannot make a
 moment about ω̂_t); it is the per-finger moment arm of the EPFL LASA implementation of Tahara's
-attitude control (SPEC §3). With it, the tangential fingertip forces are
+attitude control (Li, Yin, Tahara and Billard, ICRA 2014; ``AllegroHandObjImpController.cpp``). With it,
+the tangential fingertip forces are
 ``F_t,i = -O e_t (l_n,i·ŝ) r_z``: fingers on the two sides of the axis ω̂_t push in opposite
 directions along the VF normal, and the net moment about X_VF has a positive component along ω_t (it
 is exactly parallel to ω_t for a symmetric grasp, approximately otherwise).
@@ -275,7 +276,7 @@ def vf_orientation(
     frame_idx: tuple[int, int, int] = (1, 2, 0),
     palm_normal: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 1.0),
 ) -> np.ndarray:
-    """VF orientation ``R_VF = [r_x r_y r_z]`` (columns) from three fingertips (SPEC §3, LASA code).
+    """VF orientation ``R_VF = [r_x r_y r_z]`` (columns) from three fingertips (as the LASA code).
 
     tips (N, F, 3) m; frame_idx = indices (i1, i2, i3) into the finger axis of the tips x1, x2, x3
     (default (1, 2, 0) = ff, mf, th for the finger order th, ff, mf, ...); palm_normal (3,), the
@@ -404,7 +405,7 @@ def _unit_arms(d: np.ndarray) -> np.ndarray:
 def moment_arms(
     tips: np.ndarray, x_vf: np.ndarray, r_z: np.ndarray, omega_t: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Eqs. (8)-(9) with the per-finger tangential arm of SPEC §3. Returns ``(l_n, l_t)``, (N, F, 3) each.
+    """Eqs. (8)-(9) with the per-finger tangential arm of the LASA code. Returns ``(l_n, l_t)``, (N, F, 3) each.
 
     tips (N, F, 3) m; x_vf (N, 3) m; r_z (N, 3) unit VF normal; omega_t (N, 3).
     ``s = r_z × ω_t``, ``l_t,i = s (l_n,i · s)/‖s‖²``; ``l_t = 0`` where ``‖s‖ < TANGENT_EPS``
@@ -416,7 +417,7 @@ def moment_arms(
 
 
 def _tangent_arms(l_n: np.ndarray, r_z: np.ndarray, omega_t: np.ndarray) -> np.ndarray:
-    """Eq. (9) (SPEC form): l_n (N, F, 3), r_z (N, 3), omega_t (N, 3) -> l_t (N, F, 3)."""
+    """Eq. (9) in the LASA code's per-finger form: l_n (N, F, 3), r_z (N, 3), omega_t (N, 3) -> l_t (N, F, 3)."""
     xp = namespace(l_n, r_z, omega_t)
     s = cross3(r_z, omega_t)
     s2 = xp.einsum("nk,nk->n", s, s)
@@ -603,10 +604,10 @@ class FTODGConfig:
     f_d: float | tuple[float, ...] = 200.0
     """Stable-grasp stiffness f_d,i, N/m (scalar or one per finger), > 0. Also the weights of X_VF.
     Our choice (unpublished): 200 N/m held a 4.6 N, 0.67 s pulse in all six directions and 6.5-8.3 N
-    ramps sideways on the gymnasium-robotics hand (SPEC §8); torque limits do not bind up to ~400."""
+    ramps sideways on the gymnasium-robotics hand (a 50 g cylinder); torque limits do not bind up to ~400."""
     damping: float | tuple[float, ...] = 0.02
     """Joint damping C_i of eq. (2), N·m·s/rad (scalar or one per finger, same for all its joints), ≥ 0.
-    Our choice (unpublished): 0.02, the value of every grasp measurement in SPEC §8; up to 0.3 was
+    Our choice (unpublished): 0.02, the value the first grasp measurements on this hand used; up to 0.3 was
     stable there and cut the sinking under gravity about threefold."""
     sense_object_position: bool = False
     """Use the sensed object position in e_pos (eq. 4); False = sensorless (VF only)."""

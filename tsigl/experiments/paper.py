@@ -1,4 +1,4 @@
-"""The paper's reported numbers (SPEC §6), each with where the paper states it.
+"""The paper's reported numbers, the targets of our experiments, each with where the paper states it.
 
 Every table our experiments write puts these beside our own figures. Nothing here is a result of
 ours: it is a transcription of the paper (``paper/tsigl-paper.tex``), so a reader can check each value

@@ -1,4 +1,4 @@
-"""Deployment evaluation (SPEC §6): mean consecutive successes at the first reset of each of N envs.
+"""Deployment evaluation as the paper's Fig. 8: mean consecutive successes at the first reset of each of N envs.
 
 ``evaluate(run_dir, policy, task, objects, envs)``: ``policy="trained"`` runs the run's newest checkpoint
 deterministically (the run's task and method unless ``task`` is given); ``policy="ftodg"`` is the

@@ -1,6 +1,6 @@
 """rsl_rl ``VecEnv`` adapter around a batched :class:`tsigl.tasks.base.Task`.
 
-Observations are a TensorDict ``{"policy": (N, D)}``, used by actor and critic alike (SPEC §5,
+Observations are a TensorDict ``{"policy": (N, D)}``, used by actor and critic alike (as in Isaac Lab's Shadow Hand config,
 ``obs_groups = {"actor": ["policy"], "critic": ["policy"]}``). ``dones = terminated | truncated``;
 ``extras["time_outs"]`` marks the truncations (per-goal time-outs) so PPO bootstraps them.
 ``extras["log"]`` carries per-step metrics (``/reward/<name>``, ``/successes_at_reset``, drops, CBF);

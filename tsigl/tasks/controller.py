@@ -38,7 +38,8 @@ class ControllerConfig:
     """PD damping of the idle fingers, N·m·s/rad."""
     weight_feedforward: bool = False
     """Our addition, not the paper's: add J_iᵀ(−m g/|I|) so the fingers carry the object's weight.
-    u_stable alone has no net force, so without joint springs the grasp sinks along gravity (SPEC §8)."""
+    u_stable alone has no net force, so without joint springs the grasp sinks along gravity (measured on
+    this hand: 2.4 mm after 1 s and 13 mm after 7 s for 50 g at f_d = 50 N/m)."""
 
     def __post_init__(self) -> None:
         if self.idle_kp < 0 or self.idle_kd < 0:

@@ -1,4 +1,4 @@
-"""End-to-end baseline of SPEC §6 ("skill 3 vs end-to-end"): the policy outputs joint-position targets.
+"""The paper's end-to-end baseline (skill 3 vs end-to-end, Fig. 7): the policy outputs joint-position targets.
 
 Isaac Lab / OpenAI style on the same torque-controlled hand, with no FTODG and no CBF. One control step::
 

@@ -7,7 +7,7 @@ How a grasp is produced (once per object, size variant and finger set; cached on
    centre, along that finger's approach direction in the VF plane, finds the object's surface.
 2. Damped-least-squares inverse kinematics puts each tip site ``PAD_OFFSET + CLEARANCE`` outside that
    surface point (the site sits on the distal capsule's axis, the pad is ~7 mm from it), starting from
-   a pre-shape found for a 2 cm cylinder (SPEC §8). The fingers start clear of the object.
+   a pre-shape found by inverse kinematics for a 2 cm cylinder. The fingers start clear of the object.
 3. With gravity off, FTODG's stable-grasp term closes the fingers onto the object for ``CLOSE_TIME``.
 4. Gravity is switched on, the joint springs get their rest posture at the grasp, and the grasp
    settles for ``SETTLE_TIME``.
@@ -58,7 +58,8 @@ FINGER_ANGLES: dict[tuple[str, ...], dict[str, float]] = {
     ("th", "ff", "mf"): {"th": 90.0, "ff": 213.0, "mf": 327.0},
     ("th", "ff", "mf", "rf"): {"th": 90.0, "ff": 205.0, "mf": 268.0, "rf": 335.0},
 }
-#: Pre-shape seeds for the inverse kinematics (SPEC §8 for th, ff, mf; rf mirrors ff).
+#: Pre-shape seeds for the inverse kinematics: th, ff, mf hold a 2 cm cylinder at the grasp centre (found
+#: by inverse kinematics on this hand); rf mirrors ff.
 SEED_POSTURE: dict[str, tuple[float, ...]] = {
     "th": (1.027, 1.109, -0.189, 0.251, -0.020),
     "ff": (0.270, 0.499, 0.020, 0.973),

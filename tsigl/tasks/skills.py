@@ -1,4 +1,4 @@
-"""The paper's skills as :class:`TaskConfig` presets (SPEC §5); the mechanism is shared (:class:`Task`).
+"""The paper's skills as :class:`TaskConfig` presets (the paper's §4); the mechanism is shared (:class:`Task`).
 
 | name | fingers | RL gains | sensing | δ | T |
 |---|---|---|---|---|---|
