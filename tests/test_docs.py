@@ -1,0 +1,34 @@
+"""The docs hold the shipped tables as they are, every relative link resolves, and the README stays short."""
+
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+BEING_WRITTEN = ("training-speed.md", "drop-forensics.md")
+LINK = re.compile(r"\]\(([^)#\s]+)(#[^)\s]*)?\)")
+
+
+def _sync():
+    spec = importlib.util.spec_from_file_location("docs_sync", ROOT / "docs" / "sync.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_included_tables_are_current_and_links_resolve(page):
+    text = page.read_text()
+    assert _sync().synced(text) == text, f"{page.name}: stale tables, run `python docs/sync.py`"
+    for target, _ in LINK.findall(text):
+        if "://" in target or target.endswith(BEING_WRITTEN):
+            continue  # web links, and the findings pages being written beside this
+        assert (page.parent / target).exists(), f"{page.name}: broken link {target}"
+    assert "SPEC" not in text
+
+
+def test_the_readme_is_short():
+    assert len((ROOT / "README.md").read_bytes()) <= 10 * 1024
