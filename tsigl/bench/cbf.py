@@ -1,6 +1,7 @@
 """``tsigl bench cbf``: the exact batched CBF-QP solver against a per-instance DAQP loop.
 
-Both solve the same random instances (F = 3 fingers, G gains each, ``c_eps = 1e3`` as in SPEC §4;
+Both solve the same random instances (F = 3 fingers, G gains each, ``c_eps = 1e3``, which acts as an
+exact penalty on these problems;
 k_rl often outside the box, some bands unreachable at eps = 0, negative and zero force coefficients).
 The exact solver is timed on the whole batch of N; the DAQP loop, whose cost is linear in N, is timed on
 the first ``min(N, 500)`` instances and reported per instance, and the answers are compared on those.

@@ -85,11 +85,11 @@ class Experiment:
     methods: tuple[str, ...] = ()
     """Methods compared (a "training" experiment), each a key of tsigl.tasks.base.METHODS."""
     default_steps: int | None = None
-    """The paper's budget, control steps per env (SPEC §6)."""
+    """The paper's budget, control steps per env (40k for skill 2, 25k for skill 3)."""
     description: str = ""
 
 
-#: skill key -> (training task, the paper's budget in control steps per env; SPEC §6)
+#: skill key -> (training task, the paper's budget in control steps per env)
 DEPLOY_TASKS: dict[str, tuple[str, int]] = {
     "skill2": ("skill2-reposition", 40000),
     "skill3": ("skill3-reorient", 25000),

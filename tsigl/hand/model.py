@@ -6,10 +6,11 @@ too); this module loads them with :class:`mujoco.MjSpec` and edits them in memor
 * the 20 position actuators and all fixed (coupling) tendons are deleted;
 * one ``motor`` per hand joint is added (22 in all), with the original force ranges as torque limits;
 * the wrist joints are removed, so the palm is welded to the forearm;
-* the 1 mm ``robot0:V_*`` boxes that keep collisions on (a bug of the original file, SPEC §8) are made
-  non-colliding;
+* the 1 mm ``robot0:V_*`` boxes that keep collisions on (a bug of the original file: ``V_thbase`` sits
+  inside the palm and makes THJ4 chatter under torque control) are made non-colliding;
 * the contact settings under which a fingertip grasp holds (elliptic cone, impratio, noslip, finger
-  gravity compensation; SPEC §8) are applied, each from a documented :class:`HandConfig` field.
+  gravity compensation; measured: the original pyramidal cone drops a 50 g grasp in 2.4 s) are applied,
+  each from a documented :class:`HandConfig` field.
 
 In this model the palm faces +z, so gravity "away from the palm" is +9.81 z.
 """
@@ -44,7 +45,8 @@ def assets_dir() -> Path:
 
 @dataclass(frozen=True)
 class HandConfig:
-    """Physics settings of the hand model. Defaults are the settings measured to hold a grasp (SPEC §8)."""
+    """Physics settings of the hand model. Defaults: the settings measured to hold a 50 g three-finger grasp
+    under gravity."""
 
     gravity: tuple[float, float, float] = (0.0, 0.0, 9.81)
     """World gravity (m/s²). +z points away from the palm; (0, 0, 0) gives zero gravity."""
@@ -166,6 +168,29 @@ def set_step_settings(model: mujoco.MjModel, timestep: float, noslip_iterations:
         raise ValueError(f"noslip_iterations must be an integer >= 0, got {noslip_iterations!r}")
     model.opt.timestep = timestep
     model.opt.noslip_iterations = noslip_iterations
+
+
+#: Name of finger ``f``'s fingertip contact sensor (:func:`add_tip_contact_sensors`).
+TIP_CONTACT_SENSOR: str = "tip_contact:{finger}"
+
+
+def add_tip_contact_sensors(spec: mujoco.MjSpec) -> None:
+    """One MuJoCo contact sensor per finger: whether the finger touches the object, and the normal.
+
+    It stands for the tactile fingertips of a real hand: each reports, for the finger's deepest contact
+    with the object (any link of the finger, reduce ``mindist``), ``found`` and the contact normal in the
+    world frame, pointing from the finger into the object. Only these two fields are asked for, so the
+    sensor is evaluated at the position stage and is current after every step of a batch (stage VEL);
+    force data would move it to the acceleration stage, one physics step behind. Sensors are outputs
+    only: the physics is unchanged. The spec must already hold the object (:func:`tsigl.objects.add_object`).
+    """
+    found, normal = int(mujoco.mjtConDataField.mjCONDATA_FOUND), int(mujoco.mjtConDataField.mjCONDATA_NORMAL)
+    for f in C.FINGERS:
+        s = spec.add_sensor(name=TIP_CONTACT_SENSOR.format(finger=f), type=mujoco.mjtSensor.mjSENS_CONTACT)
+        s.objtype, s.objname = mujoco.mjtObj.mjOBJ_XBODY, C.PREFIX + C.FINGER_BODY_PREFIXES[f][0]  # subtree
+        s.reftype, s.refname = mujoco.mjtObj.mjOBJ_BODY, C.OBJECT_BODY
+        # intprm = (data fields as bits, reduction, slots); reduce 1 is "mindist" as the XML compiler writes it
+        s.intprm = [(1 << found) | (1 << normal), 1, 1]
 
 
 def build_hand_model(cfg: HandConfig = HandConfig()) -> mujoco.MjModel:

@@ -1,4 +1,4 @@
-"""PPO training with rsl_rl (SPEC §5's Isaac Lab Shadow Hand settings).
+"""PPO training with rsl_rl (Isaac Lab's Shadow Hand rsl_rl settings, the paper publishing none).
 
 ``train(task, method, envs, steps, seed, out, resume)``; ``steps`` is the number of control steps *per
 env* (rounded up to whole rollouts of :attr:`PPOConfig.num_steps_per_env`); the total env steps are
@@ -65,7 +65,7 @@ DISTRIBUTIONS: tuple[str, ...] = ("gaussian", "beta")
 
 @dataclass(frozen=True)
 class PPOConfig:
-    """PPO + GAE (rsl_rl), Isaac Lab Shadow Hand values (SPEC §5)."""
+    """PPO + GAE (rsl_rl). Isaac Lab's Shadow Hand values, but for the smaller MLPs (:attr:`hidden_dims`)."""
 
     num_steps_per_env: int = 16
     """Rollout length per env, control steps."""
