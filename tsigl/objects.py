@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 
 from tsigl.hand import constants as C
-from tsigl.hand.model import HandConfig, build_hand_spec
+from tsigl.hand.model import HandConfig, add_tip_contact_sensors, build_hand_spec
 
 
 @dataclass(frozen=True)
@@ -244,4 +244,5 @@ def build_scene(obj: ObjectSpec | str, hand: HandConfig = HandConfig(), pos=(0.9
         obj = get_object(obj)
     spec = build_hand_spec(hand)
     add_object(spec, obj, pos, quat)
+    add_tip_contact_sensors(spec)
     return spec.compile()

@@ -22,6 +22,7 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from tsigl.hand import constants as C
+from tsigl.hand.model import TIP_CONTACT_SENSOR
 from tsigl.rotations import quat_to_mat
 
 _STAGE_NONE = int(mujoco.mjtStage.mjSTAGE_NONE)
@@ -103,6 +104,21 @@ class HandReadout:
     obj_rot: np.ndarray
 
 
+@dataclass
+class TipContacts:
+    """Fingertip contact sensing of the fingers ``fingers`` (F of them), as tactile tips report it.
+
+    ``touching`` (N, F) bool: the finger touches the object; ``normal`` (N, F, 3): the unit normal of its
+    deepest contact, world frame, from the finger into the object (zero where it does not touch). Read
+    from the scene's contact sensors (:func:`tsigl.hand.model.add_tip_contact_sensors`) for the current
+    state.
+    """
+
+    fingers: tuple[str, ...]
+    touching: np.ndarray
+    normal: np.ndarray
+
+
 @dataclass(frozen=True)
 class _ReadoutPlan:
     """Precomputed gather indices of one finger set (see :meth:`BatchSim.readout`)."""
@@ -159,6 +175,7 @@ class BatchSim:
         self.ctrl = np.zeros((self.n, self.nu))
         self.time = np.zeros(self.n)
         self._site_xpos = np.zeros((self.n, model.nsite, 3))
+        self._sensordata = np.zeros((self.n, model.nsensordata))
         # one extra all-zero row (index njnt) that padded finger joints gather from
         self._zero_row = model.njnt
         self._xaxis = np.zeros((self.n, model.njnt + 1, 3))
@@ -194,6 +211,12 @@ class BatchSim:
             self.obj_dof_adr = int(m.jnt_dofadr[jid])
             self.obj_geom = m.geom(C.OBJECT_GEOM).id
         self.jnt_range = m.jnt_range[self._jnt_ids].copy()
+        # sensordata address of each finger's contact sensor (found, then the normal), -1 if the scene has none
+        self._contact_adr = np.full(len(C.FINGERS), -1, dtype=int)
+        for fi, f in enumerate(C.FINGERS):
+            name = TIP_CONTACT_SENSOR.format(finger=f)
+            if _has(m.sensor, name):
+                self._contact_adr[fi] = m.sensor(name).adr[0]
 
     # ---- randomization --------------------------------------------------------------------------
     def randomize(self, idx: np.ndarray) -> None:
@@ -371,6 +394,8 @@ class BatchSim:
         self.qvel[g.ids] = g.qvel
         self.time[g.ids] = g.time
         self._site_xpos[g.ids] = g.site_xpos
+        if g.sensordata is not None:
+            self._sensordata[g.ids] = g.sensordata
         self._xaxis[g.ids, : self._zero_row] = g.xaxis
         self._xanchor[g.ids, : self._zero_row] = g.xanchor
 
@@ -456,6 +481,24 @@ class BatchSim:
             obj_pos, obj_quat = np.zeros((self.n, 3)), np.tile([1.0, 0, 0, 0], (self.n, 1))
         return HandReadout(p.fingers, q, qd, tips, J, p.mask, obj_pos, obj_quat, quat_to_mat(obj_quat))
 
+    @property
+    def has_tip_contacts(self) -> bool:
+        """Whether the scene has the fingertip contact sensors that :meth:`tip_contacts` reads."""
+        return bool((self._contact_adr >= 0).all())
+
+    def tip_contacts(self, fingers: tuple[str, ...] = C.FINGERS) -> TipContacts:
+        """Fingertip contact sensing of the current state of all envs (one gather, no loop over envs).
+
+        Raises ValueError for a scene built without the sensors (:func:`tsigl.objects.build_scene` adds them).
+        """
+        fi = self.finger_indices(tuple(fingers))
+        adr = self._contact_adr[fi]
+        if (adr < 0).any():
+            raise ValueError("this scene has no fingertip contact sensors; build it with tsigl.objects.build_scene")
+        found = self._sensordata[:, adr] > 0  # (N, F)
+        normal = self._sensordata[:, adr[:, None] + np.arange(1, 4)]  # (N, F, 3)
+        return TipContacts(tuple(fingers), found, np.where(found[..., None], normal, 0.0))
+
     def torques_to_ctrl(self, fingers: tuple[str, ...], u: np.ndarray) -> np.ndarray:
         """Scatter per-finger torques (N, F, n) into the actuator vector (N, nu); other joints get 0."""
         p = self._plan(tuple(fingers))
@@ -477,6 +520,8 @@ class _Group:
         self.qpos, self.qvel, self.ctrl, self.time = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("time")
         self.xfrc = b.bind("xfrc_applied")
         self.site_xpos, self.xaxis, self.xanchor = b.bind("site_xpos"), b.bind("xaxis"), b.bind("xanchor")
+        # the fingertip contact sensors (position stage: current after every step with stage VEL)
+        self.sensordata = b.bind("sensordata") if model.nsensordata else None
 
 
 def _layout_groups(models: list[mujoco.MjModel], threads: int) -> list[_Group]:
