@@ -165,8 +165,9 @@ def _task_settings(pairs: list[str]) -> dict:
 @app.command("train")
 def train_cmd(
     task: str = typer.Option("skill2-reposition", help="Task name (see tsigl.tasks.registry)."),
-    method: str = typer.Option("tsigl", help="Method: tsigl (CBF filter); tsigl-friction, tsigl-safe (ours: + friction "
-                               "rows; + at every physics step); soft1, soft2, soft3 (no CBF, force-band penalty; soft2: "
+    method: str = typer.Option("tsigl", help="Method: tsigl (CBF filter); tsigl-friction (ours: + friction rows about "
+                               "d_i); tsigl-safe (ours: + friction rows about the sensed contact normal, goal "
+                               "ramp); soft1, soft2, soft3 (no CBF, force-band penalty; soft2: "
                                "r_drop x3, soft3: gamma 0.995); e2e, e2e-nograv (joint targets, skill 3)."),
     envs: int = typer.Option(96, help="Parallel environments."),
     steps: int = typer.Option(8000, help="Control steps per environment (rounded up to whole rollouts)."),

@@ -24,6 +24,7 @@ from tsigl.tasks.base import (
     E2E_R_DROP,
     END_TO_END_METHODS,
     FRICTION_MU,
+    SAFE_CONTACT,
     METHOD_SKILLS,
     METHODS,
     SOFT_BAND_PENALTY,
@@ -73,8 +74,22 @@ def test_method_table_values():
     fr = task_config("skill2-reposition", method="tsigl-friction")
     assert fr.use_cbf and fr.r_drop == 0.0 and fr.friction_mu == FRICTION_MU > 0
     assert fr.cbf.friction_mu == FRICTION_MU and fr.cbf.method == "reference" and fr.cbf_rate == "control"
+    # ours: the contact rows about the measured normal (DAQP) and the ramped VF target, at the control rate
     safe = task_config("skill2-reposition", method="tsigl-safe")
-    assert safe.friction_mu == FRICTION_MU and safe.cbf_rate == "physics" and cfgs["tsigl"].cbf_rate == "control"
+    assert safe.friction_mu is None and safe.cbf_rate == "control" and cfgs["tsigl"].cbf_rate == "control"
+    assert safe.contact_mu == SAFE_CONTACT["contact_mu"] and safe.goal_ramp_speed == SAFE_CONTACT["goal_ramp_speed"] > 0
+    assert safe.cbf.method == "reference" and safe.contact_rows.faces == SAFE_CONTACT["contact_faces"]
+    assert all(task_config("skill2-reposition", method=m).contact_mu is None for m in ("tsigl", "tsigl-friction", "soft1"))
+    assert all(task_config("skill2-reposition", method=m).goal_ramp_speed == 0 for m in ("tsigl", "tsigl-friction",
+                                                                                         "soft1"))
+    with pytest.raises(ValueError, match="set friction_mu or contact_mu, not both"):
+        dataclasses.replace(safe, friction_mu=0.5)
+    with pytest.raises(ValueError, match="contact_mu needs use_cbf=True"):
+        dataclasses.replace(cfgs["soft1"], contact_mu=0.5)
+    with pytest.raises(ValueError, match="faces must be an integer >= 3"):
+        dataclasses.replace(safe, contact_faces=2)
+    with pytest.raises(ValueError, match="goal_ramp_speed must be >= 0"):
+        dataclasses.replace(safe, goal_ramp_speed=-1.0)
     assert cfgs["tsigl"].friction_mu is None and cfgs["tsigl"].cbf.friction_mu is None
     assert all(task_config("skill2-reposition", method=m).friction_mu is None for m in ("soft1", "soft2", "soft3"))
     with pytest.raises(ValueError, match="friction_mu needs use_cbf=True"):
@@ -455,3 +470,43 @@ def test_bench_filters_reports_every_method_against_tsigl():
     assert r["tsigl-friction_ratio"] == pytest.approx(r["tsigl-friction_sps"] / r["tsigl_sps"], rel=0.01)
     with pytest.raises(ValueError, match="at least one method"):
         run(methods=())
+
+
+def test_tsigl_safe_reads_the_fingertip_contacts_and_ramps_the_target():
+    """The contact sensing the filter gets is MuJoCo's own contacts of the current state, the filtered
+    commanded forces meet the rows about those normals, and the VF target moves at most 2 mm per step."""
+    import mujoco
+
+    from tsigl.control import cbf as cbf_mod
+    from tsigl.control import cbf_contact as cc
+    from tsigl.hand import constants as HC
+
+    task = _task("skill2-reposition", "tsigl-safe", n=4, **QUIET)
+    task.reset()
+    step = task.config.goal_ramp_speed * task.config.control_dt
+    for _ in range(12):
+        before = task.x_ref.copy()
+        k_rl = task.gains_from_actions(np.ones((4, 9)))
+        task.step(np.ones((4, 9)))
+        moved = np.linalg.norm(task.x_ref - before, axis=1)
+        assert np.all(moved <= step + 1e-12) or task.episode_length.min() <= 1
+    tc = task.sim.tip_contacts(task.fingers)
+    for i in range(4):
+        m, d = task.sim.models[i], task.sim.data(i)
+        mujoco.mj_forward(m, d)
+        og = m.geom(HC.OBJECT_GEOM).id
+        for fi, f in enumerate(task.fingers):
+            bodies = {m.body(HC.PREFIX + b).id for b in HC.FINGER_BODY_PREFIXES[f]}
+            cons = [c for c in d.contact[:d.ncon] if og in (c.geom1, c.geom2)
+                    and m.geom_bodyid[c.geom2 if c.geom1 == og else c.geom1] in bodies]
+            assert tc.touching[i, fi] == bool(cons)
+            if cons:
+                deepest = min(cons, key=lambda c: c.dist)
+                n_in = deepest.frame[:3] * (1.0 if deepest.geom2 == og else -1.0)
+                np.testing.assert_allclose(tc.normal[i, fi], n_in, atol=1e-9)
+    # the filter's result for this state meets the contact rows about the sensed normals
+    state, terms = task._terms(task.x_ref)
+    res = task._filter(k_rl, state, terms)
+    F0, Cm = cbf_mod.grasp_force_model(state, terms, task.config.ftodg, "reposition")
+    rows, lower = cc.contact_rows(F0, Cm, cc.contact_normals(terms.l_n, tc.touching, tc.normal), task.config.contact_rows)
+    assert np.all(np.einsum("nfrg,nfg->nfr", rows, res.K) - lower >= -res.eps[:, None, None] - 1e-6)

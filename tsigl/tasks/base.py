@@ -7,7 +7,8 @@ One control step (DESIGN.md's data flow)::
 
 Every array has the environment as its leading axis; per-env Python runs only in resets.
 
-Episode logic (SPEC §5): a goal counts as reached when the error stays within δ for ``hold_time``
+Episode logic (the paper's, with the per-goal timer of Isaac Lab's in-hand env): a goal counts as reached
+when the error stays within δ for ``hold_time``
 (:class:`SuccessTracker`), then a new goal is drawn and the per-goal timer ``goal_time`` restarts. An
 episode ends at ``max_successes`` consecutive successes (terminated), at a drop (terminated) or when a
 goal's timer runs out (truncated, a time-out: PPO bootstraps it).
@@ -26,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from tsigl.control.cbf import DEFAULT_K_MAX, CBFConfig, CBFFilter, grasp_force_rows, split_reorient_gains
+from tsigl.control.cbf_contact import ContactCBFFilter, ContactRowsConfig
 from tsigl.control.ftodg import FTODGConfig, ftodg_terms
 from tsigl.hand import constants as C
 from tsigl.hand.model import NOSLIP_ITERATIONS, PHYSICS_DT, set_step_settings
@@ -53,16 +55,23 @@ E2E_R_DROP: float = -50.0
 #: friction_mu of the "tsigl-friction" method (our addition): the 4-face pyramid of 0.5 lies inside a cone of
 #: √2 × 0.5 = 0.71, under the tips' randomized friction 1.0 ± 0.1 down to 3σ.
 FRICTION_MU: float = 0.5
+#: What "tsigl-safe" sets (docs/methods-safe-filter.md has the measurements): the contact rows of
+#: :mod:`tsigl.control.cbf_contact` with μ = 0.6 (8 faces: inside a cone of 0.65, under the tips' lowest
+#: randomized friction 0.7 at 3σ) and a 1 N normal floor, and the VF target ramped to a new goal at 4 cm/s
+#: (2 mm per control step). A model margin and filtering at every physics step were measured not to help.
+SAFE_CONTACT: dict[str, Any] = {"contact_mu": 0.6, "contact_faces": 8, "contact_floor": 1.0, "contact_margin": 0.0,
+                                "goal_ramp_speed": 0.04}
 
-#: Method name -> the TaskConfig fields it sets (SPEC §6's ablations). PPO settings that a method implies
+#: Method name -> the TaskConfig fields it sets (the paper's skill-2 ablation and end-to-end baselines, and
+#: ours). PPO settings that a method implies
 #: (soft3's higher γ) are in :data:`tsigl.rl.train.METHOD_PPO`; the end-to-end task is :mod:`tsigl.tasks.e2e`.
 METHODS: dict[str, dict[str, Any]] = {
     "tsigl": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": None},
     # our addition, not the paper's: TSIGL whose CBF also keeps each commanded tip force in a friction pyramid
     "tsigl-friction": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": FRICTION_MU},
-    # ours: tsigl-friction with the filter also applied at every physics step, not only at the policy's rate
-    "tsigl-safe": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": FRICTION_MU,
-                   "cbf_rate": "physics"},
+    # ours: TSIGL whose CBF also keeps every commanded tip force inside the friction cone, and above a normal
+    # force, about the contact normal the fingertips measure (docs/methods-safe-filter.md)
+    "tsigl-safe": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, **SAFE_CONTACT},
     # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
     "soft1": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
     # soft2: soft1 with r_drop three times larger
@@ -73,8 +82,9 @@ METHODS: dict[str, dict[str, Any]] = {
     "e2e": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
     "e2e-nograv": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
 }
-for _fields in METHODS.values():  # only our tsigl variants turn the friction rows and the physics rate on
+for _fields in METHODS.values():  # only our tsigl variants turn the friction/contact rows and the physics rate on
     _fields.setdefault("friction_mu", None)
+    _fields.setdefault("contact_mu", None)
     _fields.setdefault("cbf_rate", "control")
 #: Methods whose policy outputs joint-position targets for all hand joints (:mod:`tsigl.tasks.e2e`).
 END_TO_END_METHODS: tuple[str, ...] = ("e2e", "e2e-nograv")
@@ -186,6 +196,19 @@ class TaskConfig:
     friction_mu: float | None = None
     """Our addition: the CBF's friction-pyramid coefficient (:class:`tsigl.control.cbf.CBFConfig`), None = off
     (the paper's filter). Set by the "tsigl-friction" method."""
+    contact_mu: float | None = None
+    """Our addition: the friction coefficient of the CBF's rows about the contact normal the fingertips
+    measure (:class:`tsigl.control.cbf_contact.ContactRowsConfig`), None = off. Set by "tsigl-safe"."""
+    contact_faces: int = 8
+    """Friction rows per finger of the contact rows (a regular polygon inside the cone)."""
+    contact_floor: float = 1.0
+    """Lowest commanded force along the measured contact normal, N (contact rows)."""
+    contact_margin: float = 0.0
+    """Margin Δ of the contact rows for the static force model's error, N."""
+    goal_ramp_speed: float = 0.0
+    """Our addition, skill 2 only (0 = off, the paper's goal step): the controller's VF target moves to a
+    new goal at this speed, m/s, one move per control step, instead of jumping to it; the goal, the
+    error in the observation and the success test stay the task's. The filter sees the moving target."""
     objects: str | tuple[str, ...] = "train"
     """Objects of the envs: "train" (cube, cuboid, cylinder, cone), "eval" or names."""
     randomize: bool = True
@@ -230,7 +253,8 @@ class TaskConfig:
         object.__setattr__(self, "goal_pos_range", tuple(float(v) for v in self.goal_pos_range))
         if len(self.goal_pos_range) != 3 or min(self.goal_pos_range) < 0:
             raise ValueError(f"goal_pos_range must be 3 values >= 0, got {self.goal_pos_range}")
-        for name in ("goal_rot_max", "damping", "joint_stiffness", "obs_noise_std", "action_noise_std"):
+        for name in ("goal_rot_max", "damping", "joint_stiffness", "obs_noise_std", "action_noise_std",
+                     "goal_ramp_speed"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.friction_mu is not None and not (isinstance(self.friction_mu, (int, float))
@@ -242,6 +266,12 @@ class TaskConfig:
             raise ValueError("cbf_rate='physics' needs use_cbf=True")
         if self.friction_mu is not None and not self.use_cbf:
             raise ValueError("friction_mu needs use_cbf=True: the friction rows are part of the CBF filter")
+        if self.contact_mu is not None:
+            if not self.use_cbf:
+                raise ValueError("contact_mu needs use_cbf=True: the contact rows are part of the CBF filter")
+            if self.friction_mu is not None:
+                raise ValueError("set friction_mu or contact_mu, not both: both are friction rows of the CBF")
+            _ = self.contact_rows  # validates mu, faces, floor and margin
         if self.k_max is not None and not self.k_max > 0:
             raise ValueError(f"k_max must be > 0, got {self.k_max}")
         if not 0 < self.action_filter <= 1:
@@ -299,10 +329,19 @@ class TaskConfig:
                            sense_object_orientation=self.skill == "reorient")
 
     @property
+    def contact_rows(self) -> ContactRowsConfig | None:
+        """The CBF's rows about the measured contact normal, or None (off)."""
+        if self.contact_mu is None:
+            return None
+        return ContactRowsConfig(mu=self.contact_mu, faces=self.contact_faces, normal_floor=self.contact_floor,
+                                 model_margin=self.contact_margin)
+
+    @property
     def cbf(self) -> CBFConfig | None:
         if self.skill == "grasp":
             return None
-        if self.friction_mu is not None:  # the friction rows are solved by DAQP (CBFConfig.friction_mu)
+        # the friction and contact rows are solved by DAQP (CBFConfig.friction_mu, tsigl.control.cbf_contact)
+        if self.friction_mu is not None or self.contact_mu is not None:
             return CBFConfig(skill=self.skill, f_min=self.f_min, f_max=self.f_max, k_max=self.k_upper,
                              friction_mu=self.friction_mu, method="reference")
         return CBFConfig(skill=self.skill, f_min=self.f_min, f_max=self.f_max, k_max=self.k_upper)
@@ -395,7 +434,10 @@ class Task:
         self._build_sim()
         self.controller = FTODGController(self.sim, ControllerConfig(ftodg=cfg.ftodg))
         self.sim.control_fn = self.controller
-        self.cbf = CBFFilter(cfg.cbf, cfg.ftodg) if (cfg.cbf is not None and cfg.use_cbf) else None
+        self.cbf = None
+        if cfg.cbf is not None and cfg.use_cbf:
+            self.cbf = (CBFFilter(cfg.cbf, cfg.ftodg) if cfg.contact_rows is None
+                        else ContactCBFFilter(cfg.cbf, cfg.contact_rows, cfg.ftodg))
         self.tracker = SuccessTracker(self.n, cfg.hold_steps, cfg.goal_steps)
         self.num_actions = cfg.num_actions
         r = self.sim.readout(self.fingers)
@@ -404,6 +446,7 @@ class Task:
         jidx = self.sim.finger_joint_index[fi][self._jmask]
         self._jlo, self._jhi = self.sim.jnt_range[jidx, 0], self.sim.jnt_range[jidx, 1]
         self.x_d = np.zeros((self.n, 3))
+        self.x_ref = np.zeros((self.n, 3))  # the controller's VF target: x_d, or on its way there (goal_ramp_speed)
         self.R_d = np.tile(np.eye(3), (self.n, 1, 1))
         self.anchor_pos = np.zeros((self.n, 3))
         self.anchor_rot = np.tile(np.eye(3), (self.n, 1, 1))
@@ -480,10 +523,27 @@ class Task:
             self.x_d[idx] = self.anchor_pos[idx] + u * rng_
             self.goal_size[idx] = np.abs(u).max(1) if cfg.skill == "reposition" else 0.0
 
-    def _terms(self):
+    def _terms(self, x_d: np.ndarray | None = None):
         state = self.controller.hand_state()
         R_d = self.R_d if self.config.skill == "reorient" else None
-        return state, ftodg_terms(state, self.config.ftodg, self.x_d, R_d)
+        return state, ftodg_terms(state, self.config.ftodg, self.x_d if x_d is None else x_d, R_d)
+
+    def _move_target(self, idx: np.ndarray | None = None) -> None:
+        """The controller's VF target one control step further towards the goal (all of the way when the
+        ramp is off or for ``idx``, the envs just reset: they start from their own VF, then ramp)."""
+        speed = self.config.goal_ramp_speed
+        if speed <= 0 or self.config.skill != "reposition":
+            self.x_ref = self.x_d
+            return
+        if self.x_ref is self.x_d:
+            self.x_ref = self.x_d.copy()
+        if idx is not None:
+            self.x_ref[idx] = self.anchor_pos[idx]
+            return
+        gap = self.x_d - self.x_ref
+        dist = np.linalg.norm(gap, axis=1, keepdims=True)
+        step = speed * self.config.control_dt
+        self.x_ref += np.where(dist > step, gap * (step / np.maximum(dist, 1e-300)), gap)
 
     def _errors(self, state, terms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(error vector (N, 3) for obs, per-component |e_k| (N, K), scalar distance (N,)) of the goal."""
@@ -525,6 +585,7 @@ class Task:
         self.episode_length[idx] = 0
         self.a_filt[idx] = -1.0
         self.K[idx] = 0.0
+        self._move_target(idx)
         self.act_line.reset(idx, -np.ones((len(idx), self.num_actions)))
         lat = self._lat_rng.integers(0, cfg.obs_latency_max + 1, len(idx))
         self.obs_line.latency[idx] = lat
@@ -538,7 +599,7 @@ class Task:
     # ---- gains ---------------------------------------------------------------------------------
     def _apply_gains(self, K: np.ndarray | None = None) -> None:
         c = self.controller
-        c.x_d = self.x_d
+        c.x_d = self.x_ref
         c.R_d = self.R_d if self.config.skill == "reorient" else None
         K = self.K if K is None else K
         if self.config.skill == "reposition":
@@ -548,9 +609,16 @@ class Task:
 
     def _filter_at_physics_step(self, state, terms) -> None:
         """The controller's gain_filter with ``cbf_rate="physics"``: re-filter K_RL for this physics step."""
-        res = self.cbf(self._k_rl, state, terms)
+        res = self._filter(self._k_rl, state, terms)
         np.maximum(self._substep_eps, res.eps, out=self._substep_eps)
         self._apply_gains(res.K)
+
+    def _filter(self, k_rl: np.ndarray, state, terms):
+        """The CBF on K_RL for this state; the contact rows also get the fingertips' contact sensing."""
+        if isinstance(self.cbf, ContactCBFFilter):
+            tc = self.sim.tip_contacts(self.fingers)
+            return self.cbf(k_rl, state, terms, tc.touching, tc.normal)
+        return self.cbf(k_rl, state, terms)
 
     def gains_from_actions(self, actions: np.ndarray) -> np.ndarray:
         """Actions (N, d) in [-1, 1] -> K_RL (N, F, G) in [0, K_max] (no filter)."""
@@ -598,9 +666,10 @@ class Task:
         eps = np.zeros(self.n)
         if cfg.gains_per_finger:
             k_rl = self._k_rl = self.gains_from_actions(self.a_filt)
-            state, terms = self._terms()
+            self._move_target()
+            state, terms = self._terms(self.x_ref)
             if self.cbf is not None:
-                res = self.cbf(k_rl, state, terms)
+                res = self._filter(k_rl, state, terms)
                 self.K = res.K
                 cbf_changed, eps = res.changed, res.eps
                 h_min, h_max = res.h_min_before, res.h_max_before
