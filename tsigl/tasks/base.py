@@ -55,7 +55,7 @@ E2E_R_DROP: float = -50.0
 #: friction_mu of the "tsigl-friction" method (our addition): the 4-face pyramid of 0.5 lies inside a cone of
 #: √2 × 0.5 = 0.71, under the tips' randomized friction 1.0 ± 0.1 down to 3σ.
 FRICTION_MU: float = 0.5
-#: What "tsigl-safe" sets (docs/methods-safe-filter.md has the measurements): the contact rows of
+#: What "tsigl-safe" sets (docs/findings/safe-filter.md has the measurements): the contact rows of
 #: :mod:`tsigl.control.cbf_contact` with μ = 0.6 (8 faces: inside a cone of 0.65, under the tips' lowest
 #: randomized friction 0.7 at 3σ) and a 1 N normal floor, and the VF target ramped to a new goal at 4 cm/s
 #: (2 mm per control step). A model margin and filtering at every physics step were measured not to help.
@@ -70,7 +70,7 @@ METHODS: dict[str, dict[str, Any]] = {
     # our addition, not the paper's: TSIGL whose CBF also keeps each commanded tip force in a friction pyramid
     "tsigl-friction": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": FRICTION_MU},
     # ours: TSIGL whose CBF also keeps every commanded tip force inside the friction cone, and above a normal
-    # force, about the contact normal the fingertips measure (docs/methods-safe-filter.md)
+    # force, about the contact normal the fingertips measure (docs/findings/safe-filter.md)
     "tsigl-safe": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, **SAFE_CONTACT},
     # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
     "soft1": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
