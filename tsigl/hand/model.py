@@ -152,11 +152,12 @@ def build_hand_spec(cfg: HandConfig = HandConfig()) -> mujoco.MjSpec:
 
 #: The physics step the tasks and the skill-1 tests simulate, s, and their noslip iterations. The grasps are
 #: made and cached at the hand model's own settings (:class:`HandConfig`: 2 ms, noslip 10); what is simulated
-#: on them is set by :func:`set_step_settings`. 5 ms without noslip costs about a third of 2 ms with noslip 10
-#: per simulated second, with fixed-gain FTODG's goal success rates within 0.01 and the skill-1 slip forces
-#: and return errors within 10 % (docs/findings/training-speed.md). At 5 ms the object's contact time
-#: constant is MuJoCo's floor of two steps, 10 ms, instead of the 4 ms it asks for.
-PHYSICS_DT: float = 0.005
+#: on them is set by :func:`set_step_settings`. 2.5 ms without noslip costs about half of 2 ms with noslip 10
+#: per simulated second, and keeps fixed-gain and random-gain FTODG's goal success rates within 0.005 of it;
+#: 5 ms, a third of the cost, lost 0.017 of the random-gain success rate and trained with three times the
+#: drops (docs/findings/training-speed.md). At 2.5 ms the object's contact time constant is MuJoCo's floor of
+#: two steps, 5 ms, instead of the 4 ms it asks for.
+PHYSICS_DT: float = 0.0025
 NOSLIP_ITERATIONS: int = 0
 
 

@@ -123,7 +123,7 @@ class TaskConfig:
     threads: int | None = None
     """Simulator worker threads; None = every core."""
     physics_dt: float = PHYSICS_DT
-    """Physics step, s (written into every model's ``opt.timestep``). 5 ms; the runs shipped before
+    """Physics step, s (written into every model's ``opt.timestep``). 2.5 ms; the runs shipped before
     2026-12-17 simulated 2 ms (:data:`tsigl.hand.model.PHYSICS_DT` says what was measured)."""
     noslip_iterations: int = NOSLIP_ITERATIONS
     """MuJoCo noslip post-solver iterations, written into every model's ``opt.noslip_iterations``; 0 (off)
