@@ -192,7 +192,7 @@ def test_deploy_reuses_given_runs(tmp_path):
     _fake_checkpoint(run / "model_3.pt")
     p = plan(ExperimentConfig("deploy", seeds=(1,), out=str(tmp_path / "d"), runs=parse_runs(f"skill2={run}")))
     assert [(j.key, j.reused) for j in p.runs] == [("skill2-tsigl-reused1", True), ("skill3-tsigl-s1", False)]
-    assert [(e["skill"], runner._eval_label(e)) for e in p.evals] == [
+    assert [(e.skill, runner._eval_label(e)) for e in p.evals] == [
         ("skill2", "ftodg"), ("skill2", "ftodg-kmax"), ("skill2", "skill2-tsigl-reused1"),
         ("skill3", "ftodg"), ("skill3", "ftodg-kmax"), ("skill3", "skill3-tsigl-s1")]
     with pytest.raises(ValueError, match="trained on 'skill2-reposition', but skill3 needs 'skill3-reorient'"):
@@ -220,7 +220,7 @@ def test_deploy_table_has_the_k_max_baseline(tmp_path):
     r2, r3 = _fake_run(tmp_path / "r2", "skill2-reposition"), _fake_run(tmp_path / "r3", "skill3-reorient")
     cfg = ExperimentConfig("deploy", out=str(tmp_path / "d"), runs=parse_runs(f"skill2={r2},skill3={r3}"))
     p = plan(cfg)
-    settings = {runner._eval_label(e): runner._eval_settings(e, cfg) for e in p.evals if e["skill"] == "skill2"}
+    settings = {runner._eval_label(e): runner._eval_settings(e, cfg) for e in p.evals if e.skill == "skill2"}
     # the mid-gain settings keep their old form, so evaluation files made before stay valid
     assert "ftodg_action" not in settings["ftodg"] and settings["ftodg-kmax"]["ftodg_action"] == 1.0
     value = {"ftodg": 10.0, "ftodg-kmax": 30.0}
@@ -228,7 +228,7 @@ def test_deploy_table_has_the_k_max_baseline(tmp_path):
         v = value.get(runner._eval_label(e), 20.0)
         objs = {o: {"mean_consecutive_successes": v, "std": 1.0, "drops": int(v) // 10, "goal_success_rate": 0.9}
                 for o in paper.DEPLOY_OBJECTS}
-        runner._write_json(e["file"], {"settings": {}, "result": {"objects": objs}, "wall_s": 1.0})
+        runner._write_json(e.file, {"settings": {}, "result": {"objects": objs}, "wall_s": 1.0})
     summary = runner._summarize_deploy(p)
     table = summary["tables"][0]
     assert table["columns"][1:5] == ["FTODG (ours)", "FTODG (paper)", "FTODG at K_max (ours)", "TSIGL (ours)"]

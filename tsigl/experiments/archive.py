@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from tsigl import jsonio
-from tsigl.experiments.runner import _existing_iterations
+from tsigl.experiments.plan import _existing_iterations
 
 RUN_FILES: tuple[str, ...] = ("config.json", "metrics.jsonl", "run_summary.json")
 TOP_FILES: tuple[str, ...] = ("meta.json", "summary.json", "table.md")

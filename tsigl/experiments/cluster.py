@@ -215,7 +215,7 @@ def _use_threads(threads: int) -> None:
     torch.set_num_threads(threads)
 
 
-def _train_task(job: runner.RunJob, cfg: runner.ExperimentConfig, kit: dict[str, bytes] | None,
+def _train_task(job: runner.TrainJob, cfg: runner.ExperimentConfig, kit: dict[str, bytes] | None,
                 max_iterations: int | None, board, seq: int, marker: str, token: str,
                 kill: tuple[str, int] | None = None) -> dict[str, Any]:
     """Train (resume) ``job`` on this node; ``kit`` None: in its run folder, else in a temporary folder
@@ -271,7 +271,7 @@ def _kit(d: Path, checkpoint: Path | None) -> dict[str, bytes]:
     return {n: (d / n).read_bytes() for n in names if (d / n).is_file()}
 
 
-def _segment(job: runner.RunJob, done: int) -> int:
+def _segment(job: runner.TrainJob, done: int) -> int:
     """Iterations of the next task of a run without the shared filesystem: up to its next checkpoint."""
     every = job.ppo.save_interval
     return min(job.iterations - done, every - done % every)
@@ -311,10 +311,10 @@ class RayExecutor:
                 ray.shutdown()
 
 
-def _label(kind: str, item: dict[str, Any]) -> str:
+def _label(kind: str, item: runner.EvalJob | runner.StepJob) -> str:
     if kind == "eval":
-        return f"eval {item['skill']} {runner._eval_label(item)}"
-    return f"step {item['run'].key if item['run'] is not None else 'ftodg'}"
+        return f"eval {item.skill} {runner._eval_label(item)}"
+    return f"step {item.run.key if item.run is not None else 'ftodg'}"
 
 
 class _Session:
@@ -364,7 +364,7 @@ class _Session:
         self.status[name] = "queued"
         return self.seq[name]
 
-    def _submit_run(self, job: runner.RunJob) -> None:
+    def _submit_run(self, job: runner.TrainJob) -> None:
         done = runner._existing_iterations(job.dir)
         if job.key not in self.busy:
             self.busy[job.key] = 0.0
@@ -383,21 +383,21 @@ class _Session:
                                        self.marker, self.token, kill)
         self.pending[ref] = ("train", job)
 
-    def _submit_item(self, kind: str, item: dict[str, Any]) -> None:
+    def _submit_item(self, kind: str, item: runner.EvalJob | runner.StepJob) -> None:
         s = runner._eval_settings(item, self.cfg) if kind == "eval" else runner._step_settings(item, self.cfg)
-        run, label = item["run"], _label(kind, item)
-        info = {"label": label, "policy": item["policy"], "task": item.get("task"),
+        run, label = item.run, _label(kind, item)
+        info = {"label": label, "policy": item.policy, "task": item.task,
                 "dir": None if run is None else str(run.dir.resolve())}
         # a reused run (deploy --runs PATH) may lie outside the shared folder: its checkpoint always travels
         kit = None if run is None or (self.shared and not run.reused) else _kit(run.dir, run.dir / s["checkpoint"])
         ref = self.eval_fn.remote(kind, info, s, self.cfg, kit, self.board, self._next(label), self.marker, self.token)
         self.pending[ref] = (kind, (item, s))
 
-    def _submit_items(self, after: runner.RunJob | None = None) -> None:
+    def _submit_items(self, after: runner.TrainJob | None = None) -> None:
         """The evaluations and step responses of run ``after`` (None: those that wait for no training)."""
         for kind, items in (("eval", self.p.evals), ("step", self.p.steps)):
             for item in items:
-                run = item["run"]
+                run = item.run
                 waits = run is not None and run.key in self.to_train
                 if (run is not after) if after is not None else waits:
                     continue
@@ -409,7 +409,7 @@ class _Session:
                     self._submit_item(kind, item)
 
     # -- results
-    def _finish_run(self, job: runner.RunJob, res: dict[str, Any]) -> None:
+    def _finish_run(self, job: runner.TrainJob, res: dict[str, Any]) -> None:
         self.busy[job.key] += res["wall_s"]
         if res["files"] is not None:
             _unpack(res["files"], job.dir)
@@ -430,8 +430,9 @@ class _Session:
         self.done(job.key)
         self._submit_items(after=job)
 
-    def _finish_item(self, kind: str, item: dict[str, Any], s: dict[str, Any], res: dict[str, Any]) -> None:
-        runner._write_json(item["file"], {"settings": s, "result": res["result"], "wall_s": res["wall_s"],
+    def _finish_item(self, kind: str, item: runner.EvalJob | runner.StepJob, s: dict[str, Any],
+                     res: dict[str, Any]) -> None:
+        runner._write_json(item.file, {"settings": s, "result": res["result"], "wall_s": res["wall_s"],
                                           "node": res["node"], "cpu": res["cpu"]})
         self.status[_label(kind, item)] = "finished"
         self.say(f"finished {_label(kind, item)} on {res['node']} in {runner._hms(res['wall_s'])}")

@@ -1,0 +1,102 @@
+"""Provenance of an experiment folder: ``meta.json`` (one session per call) and what shapes the numbers.
+
+:func:`versions` records python, the CPU (:func:`cpu_model`, with the vector extensions that change the
+rounding), tsigl and its libraries; :func:`_update_meta` and :func:`finish_meta` write ``meta.json`` under
+a file lock, so two calls that share a folder (one per core) keep each other's sessions.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from tsigl.experiments.files import _write_json
+
+try:
+    import fcntl
+except ImportError:  # no advisory file locks on this platform: calls on one folder should then not overlap
+    fcntl = None
+
+
+SIMD_FLAGS: tuple[str, ...] = ("avx512f", "avx2", "fma", "neon", "asimd")
+"""CPU features whose presence changes which code paths numpy, MuJoCo and torch take, and so the rounding."""
+
+
+def cpu_model(cpuinfo: str | None = None) -> str:
+    """The CPU's model name and its vector extensions among :data:`SIMD_FLAGS`, from ``/proc/cpuinfo``
+    (or the text given); the platform's processor string where that file is missing."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            return platform.processor() or "unknown"
+    fields: dict[str, str] = {}
+    for line in cpuinfo.splitlines():
+        key, sep, val = line.partition(":")
+        if sep:
+            fields.setdefault(key.strip(), val.strip())  # the first core's entry stands for all
+    name = fields.get("model name") or fields.get("Model") or fields.get("CPU part") or platform.processor()
+    flags = set((fields.get("flags") or fields.get("Features") or "").split())
+    simd = [f for f in SIMD_FLAGS if f in flags]
+    return f"{name or 'unknown'} ({' '.join(simd) or 'no listed SIMD'})"
+
+
+def versions() -> dict[str, str]:
+    """What shapes the numbers, besides the code: python, the machine's CPU, tsigl and its libraries."""
+    from importlib import metadata
+
+    out = {"python": platform.python_version(), "platform": platform.platform(), "cpus": str(os.cpu_count()),
+           "cpu": cpu_model()}
+    for pkg in ("tsigl", "numpy", "mujoco", "torch", "rsl-rl-lib", "gymnasium-robotics", "daqp", "matplotlib"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def _now() -> str:
+    return _dt.datetime.now().astimezone().isoformat(timespec="seconds")
+
+
+def _update_meta(out: Path, change: Callable[[dict[str, Any]], dict[str, Any]]) -> dict[str, Any]:
+    """Write ``out/meta.json`` as ``change`` makes it from the file's content now ({} if none); return it.
+
+    Two calls may share a folder, one per core: the read and the write happen under an exclusive lock on
+    ``out/.meta.lock`` (where the platform has ``fcntl``), so neither overwrites what the other wrote between.
+    """
+    meta_path = out / "meta.json"
+    with open(out / ".meta.lock", "a") as lock:
+        if fcntl is not None:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        meta = change(json.loads(meta_path.read_text()) if meta_path.exists() else {})
+        _write_json(meta_path, meta)
+    return meta
+
+
+def finish_meta(out: Path, meta: dict[str, Any], session: dict[str, Any]) -> dict[str, Any]:
+    """Write ``out/meta.json`` at the end of a call: ``meta`` marked done, with ``session`` (this call's) closed.
+
+    Each side-by-side call read meta.json when it started, so writing back its own copy would drop the
+    sessions another added since: the sessions are taken from the file as it is now, this call's entry
+    replaced in place. The folder's command and status become this call's, since its summary.json and
+    table.md are the ones now on disk.
+    """
+    def closed(now: dict[str, Any]) -> dict[str, Any]:
+        sessions = list(now.get("sessions", meta["sessions"]))
+        mine = [i for i, s in enumerate(sessions)
+                if s.get("start") == session["start"] and s.get("command") == session["command"]]
+        if mine:
+            sessions[mine[-1]] = session
+        else:
+            sessions.append(session)
+        return {**meta, "start": now.get("start", meta["start"]), "sessions": sessions, "status": "done",
+                "end": session["end"], "wall_s": round(sum(s.get("wall_s", 0) for s in sessions), 1)}
+
+    return _update_meta(out, closed)
+
