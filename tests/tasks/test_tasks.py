@@ -37,7 +37,15 @@ def test_skill_presets():
     assert easy.delta == 0.4 and easy.goal_time == 5.0 and easy.fingers == ("th", "ff", "mf", "rf")
     assert task_config("skill2-reposition").num_actions == 9
     assert task_config("skill3-reorient").num_actions == 24
-    assert task_config("skill2-reposition").substeps == 25
+    assert task_config("skill2-reposition").substeps == 20  # 50 ms control period of 2.5 ms steps
+
+
+def test_every_env_simulates_the_configured_step_and_noslip():
+    for dt, noslip in ((0.0025, 0), (0.002, 10)):
+        task = _make("skill2-reposition", seed=0, physics_dt=dt, noslip_iterations=noslip)
+        assert task.config.substeps == round(0.05 / dt)
+        assert {(m.opt.timestep, m.opt.noslip_iterations) for m in task.sim.models} == {(dt, noslip)}
+        task.close()
 
 
 def _rollout(name, seed, steps=4):
