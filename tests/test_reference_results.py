@@ -9,7 +9,7 @@ import torch
 from tsigl.experiments.runner import WINDOW, _window_mean
 from tsigl.jsonio import read_jsonl
 from tsigl.rl.train import policy_digest
-from tsigl.viz.report import build_report
+from tsigl.experiments.report import build_report
 
 ROOT = Path(__file__).resolve().parents[1] / "reference-results"
 EXPERIMENTS = sorted(d for d in ROOT.iterdir() if (d / "archive.json").is_file()) if ROOT.is_dir() else []

@@ -364,7 +364,7 @@ def report_cmd(
     out: str = typer.Option("report", help="Output folder: index.html, README.md and figures/."),
 ) -> None:
     """Write report/index.html and report/README.md: every experiment's tables and figures beside the paper's."""
-    from tsigl.viz.report import build_report
+    from tsigl.experiments.report import build_report
 
     typer.echo(jsonio.dumps(build_report(results, out)))
 

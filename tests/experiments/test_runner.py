@@ -13,7 +13,7 @@ from tsigl.experiments.grasp_test import GraspTestConfig
 from tsigl.experiments.runner import ExperimentConfig, parse_runs, parse_seeds, plan, run_experiment
 from tsigl.jsonio import read_jsonl
 from tsigl.rl.train import PPOConfig, train
-from tsigl.viz.report import build_report
+from tsigl.experiments.report import build_report
 
 TINY_PPO = PPOConfig(hidden_dims=(16, 16), save_interval=1)
 PNG = b"\x89PNG\r\n\x1a\n"

@@ -8,7 +8,7 @@ Reads the experiment folders under ``results/`` (each written by ``tsigl experim
   and linked by relative paths;
 
 Layout: an overview table (our headline numbers beside the paper's, with the paper's source), then one
-section per experiment in the order of :data:`tsigl.experiments.runner.EXPERIMENTS`: description, the
+section per experiment in the order of :data:`tsigl.experiments.catalog.EXPERIMENTS`: description, the
 command that produced it (and any API-only overrides), when it ran and for how long, its tables, notes,
 figures, the paper numbers it quotes with their sources, its data files and the package versions.
 
@@ -32,6 +32,8 @@ import re
 import shutil
 from pathlib import Path
 from typing import Any
+
+from tsigl.experiments.catalog import EXPERIMENTS
 
 REQUIRED: tuple[str, ...] = ("meta.json", "summary.json", "table.md")
 
@@ -101,8 +103,6 @@ def _load_experiment(d: Path, meta: dict[str, Any] | None) -> dict[str, Any]:
 def find_experiments(results: str | Path) -> tuple[list[dict[str, Any]], list[Unfinished]]:
     """The finished experiment folders under ``results`` (validated), in the order of the experiment registry,
     and the unfinished ones (skipped by the report, listed in it); each meta.json is read once."""
-    from tsigl.experiments.runner import EXPERIMENTS
-
     results = Path(results)
     if not results.is_dir():
         raise FileNotFoundError(f"results folder {str(results)!r} does not exist; run `tsigl experiment NAME` first")

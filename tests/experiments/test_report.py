@@ -13,7 +13,7 @@ import pytest
 
 from tsigl.experiments import paper
 from tsigl.experiments.runner import markdown_tables
-from tsigl.viz.report import build_report
+from tsigl.experiments.report import build_report
 
 CMD_ABL = "tsigl experiment ablation-skill2 --seeds 1,2 --steps 64 --envs 8 --out results/ablation-skill2"
 CMD_GF = "tsigl experiment grasp-force --out results/grasp-force --objects cuboid"
