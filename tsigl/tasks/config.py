@@ -1,0 +1,264 @@
+"""The settings of one batched skill task: :class:`TaskConfig`, validated when it is made, and what it implies.
+
+Besides the fields (skill, fingers, envs, timing, goals, randomization, the CBF and method settings), it
+derives the control loop's numbers (substeps, hold and goal steps, the action dimension) and the configs
+of the controller, the CBF filter and its contact rows.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from tsigl.control.cbf import DEFAULT_K_MAX, CBFConfig
+from tsigl.control.cbf_contact import ContactRowsConfig
+from tsigl.control.ftodg import FTODGConfig
+from tsigl.hand import constants as C
+from tsigl.hand.model import NOSLIP_ITERATIONS, PHYSICS_DT
+from tsigl.objects import resolve_objects
+from tsigl.tasks.methods import END_TO_END_METHODS, METHODS, SKILLS
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """One skill task over N environments. Defaults: skill 2 (VF reposition). Use ``dataclasses.replace``."""
+
+    skill: str = "reposition"
+    """"grasp" (skill 1, hold still, no RL gains), "reposition" (skill 2) or "reorient" (skill 3)."""
+    fingers: tuple[str, ...] = ("th", "ff", "mf")
+    """Fingers in the grasp: (th, ff, mf) for skills 1-2, (th, ff, mf, rf) for skill 3."""
+    n_envs: int = 96
+    """Number of parallel environments."""
+    seed: int = 0
+    """Seed of goals, grasp assignment, physics randomization, noise and latency."""
+    threads: int | None = None
+    """Simulator worker threads; None = every core."""
+    physics_dt: float = PHYSICS_DT
+    """Physics step, s (written into every model's ``opt.timestep``). 2.5 ms; the runs shipped before
+    2026-12-17 simulated 2 ms (:data:`tsigl.hand.model.PHYSICS_DT` says what was measured)."""
+    noslip_iterations: int = NOSLIP_ITERATIONS
+    """MuJoCo noslip post-solver iterations, written into every model's ``opt.noslip_iterations``; 0 (off)
+    by default. Noslip removes the residual tangential creep of soft contacts at about 40 % of the cost of
+    a physics step on the grasp scenes; the joint springs and impratio 100 hold the grasps without it. The
+    runs shipped before 2026-12-17 had the hand model's 10."""
+    control_dt: float = 0.05
+    """Control period, s (20 Hz); must be an integer multiple of ``physics_dt``."""
+    delta: float = 0.0025
+    """Success tolerance δ: m on ‖X_d − X_VF‖ (skills 1-2) or rad on the object's rotation error (3)."""
+    goal_time: float = 4.0
+    """T, time allowed per goal, s (the timer restarts at every success)."""
+    hold_time: float = 1.5
+    """Time the error must stay within δ for a success, s."""
+    max_successes: int = 50
+    """Consecutive successes that end an episode (terminated)."""
+    goal_pos_range: tuple[float, float, float] = (0.004, 0.004, 0.002)
+    """Half-widths of the uniform goal offset of X_d from the X_VF at reset, m (x, y in the VF plane, z
+    along the palm normal); unpublished, our choice. The consecutive-success count is about q / (1 − q) for
+    a per-goal success rate q, so the range must lie where the grasp reaches goals nearly always. Measured
+    with fixed-gain FTODG on the training objects (``tsigl eval --policy ftodg --task skill2-reposition
+    --objects train --envs 32 --max-steps 400 --ftodg-action A --json``, ``goal_success_rate``), mid gains
+    (A = 0) / K_max (A = 1), with ``--set goal_pos_range=...``: (8, 8, 4) mm 71 % / 84 % (the rest stall
+    ~2.5 mm short, mostly along y and z: the fingers' reach, not the joint springs or the CBF); (5, 5, 2.5)
+    mm 90 % / 96 %; (4, 4, 2) mm 95 % / 99 %. At (4, 4, 2) mm the fixed mid gains give about q/(1-q) = 20
+    consecutive successes, as the paper's FTODG baseline (14-20), and K_max more than 50, so the range
+    leaves room for learned gains."""
+    goal_rot_max: float = 0.3
+    """Largest goal rotation from the object's orientation at reset, rad, about a uniform random axis
+    (angle uniform in [0, goal_rot_max]). The skill-3 presets set 0.12, calibrated with fixed-gain FTODG on
+    the training objects (``tsigl eval --policy ftodg --task skill3-reorient --objects train --envs 16
+    --max-steps 400 --ftodg-action A --set goal_rot_max=R --json``, ``goal_success_rate``), mid gains
+    (A = 0) / K_max (A = 1), with the skill-3 springs of 0.1: 0.12 rad 95 % / 99 %, 0.15 rad 88 % / 96 %
+    (no drops in either). At 0.3 rad (this default, used before) with the springs at 0.25 and the grasps
+    of before (thumb on its joint limits) it was about 30 % / 40 %: goals past 0.15 rad were almost never
+    reached."""
+    drop_margin: float = 0.02
+    """A drop: some tip farther than (object's largest half extent + this) from the object centre, m."""
+    f_d: float = 400.0
+    """FTODG stable-grasp stiffness f_d, N/m."""
+    damping: float = 0.05
+    """FTODG joint damping C, N·m·s/rad."""
+    joint_stiffness: float = 0.25
+    """Passive joint springs, N·m/rad, with rest posture = the grasp's hand posture at every reset. The
+    skill-3 presets set 0.1 (on the same goals, K_max reached 59 % of goals up to 0.3 rad at 0.25, 72 % at
+    0.1 and 76 % at 0: the springs resist tilting the object)."""
+    k_max: float | None = None
+    """K_max of every gain (N/m for P, N for O); None = 2000 N/m for reposition, 10 N for reorient.
+    Measured (8 envs, no CBF, all gains at K_max for 3 s): P = 300 N/m closed ~40 % of a 1 cm goal
+    error, 1000 N/m ~70 %, 3000 N/m ~75 % with drops; O = 5-15 N reached 0.1 rad on some goals only."""
+    action_filter: float = 0.5
+    """Weight α of the new action in the moving average a_f ← α a + (1 − α) a_f (1 = no filter)."""
+    method: str = "tsigl"
+    """Training method, one of :data:`METHODS`; sets ``use_cbf``, ``r_drop``, ``band_penalty``, ``friction_mu``
+    and ``cbf_rate``."""
+    use_cbf: bool = True
+    """Filter the gains with the CBF QP (16)."""
+    f_min: float = 4.0
+    """CBF lower projected grasp force, N. Measured stable grasp at f_d = 400: 7-16 N per finger."""
+    f_max: float = 25.0
+    """CBF upper projected grasp force, N."""
+    r_drop: float = 0.0
+    """Reward at a drop (0 for TSIGL; negative for the soft baselines)."""
+    band_penalty: float = 0.0
+    """Soft-constraint penalty per N of predicted force outside [f_min, f_max] (0 for TSIGL)."""
+    cbf_rate: str = "control"
+    """When the CBF filters the gains: "control" (the paper: once per control step, right after the policy)
+    or "physics" (our addition: also at every physics step, for the state of that step, so the band and
+    friction rows hold between policy steps too; the policy's gains K_RL stay fixed over the period)."""
+    friction_mu: float | None = None
+    """Our addition: the CBF's friction-pyramid coefficient (:class:`tsigl.control.cbf.CBFConfig`), None = off
+    (the paper's filter). Set by the "tsigl-friction" method."""
+    contact_mu: float | None = None
+    """Our addition: the friction coefficient of the CBF's rows about the contact normal the fingertips
+    measure (:class:`tsigl.control.cbf_contact.ContactRowsConfig`), None = off. Set by "tsigl-safe"."""
+    contact_faces: int = 8
+    """Friction rows per finger of the contact rows (a regular polygon inside the cone)."""
+    contact_floor: float = 1.0
+    """Lowest commanded force along the measured contact normal, N (contact rows)."""
+    contact_margin: float = 0.0
+    """Margin Δ of the contact rows for the static force model's error, N."""
+    goal_ramp_speed: float = 0.0
+    """Our addition, skill 2 only (0 = off, the paper's goal step): the controller's VF target moves to a
+    new goal at this speed, m/s, one move per control step, instead of jumping to it; the goal, the
+    error in the observation and the success test stay the task's. The filter sees the moving target."""
+    objects: str | tuple[str, ...] = "train"
+    """Objects of the envs: "train" (cube, cuboid, cylinder, cone), "eval" or names."""
+    randomize: bool = True
+    """Physics randomization at every reset (friction, joint properties, object mass)."""
+    obs_noise_std: float = 0.01
+    """Gaussian noise on the (scaled, ~unit-range) observations."""
+    obs_latency_max: int = 1
+    """Largest observation latency, control steps (each env draws one in [0, max] at reset)."""
+    action_noise_std: float = 0.02
+    """Gaussian noise on the actions, in action units ([-1, 1])."""
+    action_latency_max: int = 1
+    """Largest action latency, control steps."""
+    rew_pos_error: float = -50.0
+    """λ_k for k = x, y, z, per m of |e_k| (skills 1-2)."""
+    rew_rot_error: float = -2.0
+    """λ_k for k = n, t, per rad of error (skill 3)."""
+    rew_maintain: float = 0.1
+    """r_maintain,k per step while |e_k| ≤ δ (per component)."""
+    rew_success: float = 25.0
+    """Bonus at each success."""
+
+    def __post_init__(self) -> None:
+        if self.skill not in SKILLS:
+            raise ValueError(f"unknown skill {self.skill!r}; valid skills: {', '.join(SKILLS)}")
+        object.__setattr__(self, "fingers", C.check_fingers(tuple(self.fingers)))
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; valid methods: {', '.join(METHODS)}")
+        if not isinstance(self.n_envs, int) or self.n_envs < 1:
+            raise ValueError(f"n_envs must be a positive integer, got {self.n_envs}")
+        for name in ("physics_dt", "control_dt", "delta", "goal_time", "hold_time", "f_d", "drop_margin"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
+        ratio = self.control_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(f"control_dt {self.control_dt} s must be an integer multiple of physics_dt "
+                             f"{self.physics_dt} s")
+        if self.hold_time > self.goal_time:
+            raise ValueError(f"hold_time {self.hold_time} s exceeds goal_time {self.goal_time} s")
+        if not isinstance(self.max_successes, int) or self.max_successes < 1:
+            raise ValueError(f"max_successes must be a positive integer, got {self.max_successes}")
+        object.__setattr__(self, "goal_pos_range", tuple(float(v) for v in self.goal_pos_range))
+        if len(self.goal_pos_range) != 3 or min(self.goal_pos_range) < 0:
+            raise ValueError(f"goal_pos_range must be 3 values >= 0, got {self.goal_pos_range}")
+        for name in ("goal_rot_max", "damping", "joint_stiffness", "obs_noise_std", "action_noise_std",
+                     "goal_ramp_speed"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.friction_mu is not None and not (isinstance(self.friction_mu, (int, float))
+                                                 and math.isfinite(self.friction_mu) and self.friction_mu > 0):
+            raise ValueError(f"friction_mu must be > 0 or None, got {self.friction_mu!r}")
+        if self.cbf_rate not in ("control", "physics"):
+            raise ValueError(f"cbf_rate must be 'control' or 'physics', got {self.cbf_rate!r}")
+        if self.cbf_rate == "physics" and not self.use_cbf:
+            raise ValueError("cbf_rate='physics' needs use_cbf=True")
+        if self.friction_mu is not None and not self.use_cbf:
+            raise ValueError("friction_mu needs use_cbf=True: the friction rows are part of the CBF filter")
+        if self.contact_mu is not None:
+            if not self.use_cbf:
+                raise ValueError("contact_mu needs use_cbf=True: the contact rows are part of the CBF filter")
+            if self.friction_mu is not None:
+                raise ValueError("set friction_mu or contact_mu, not both: both are friction rows of the CBF")
+            _ = self.contact_rows  # validates mu, faces, floor and margin
+        if self.k_max is not None and not self.k_max > 0:
+            raise ValueError(f"k_max must be > 0, got {self.k_max}")
+        if not 0 < self.action_filter <= 1:
+            raise ValueError(f"action_filter must lie in (0, 1], got {self.action_filter}")
+        if not 0 <= self.f_min < self.f_max:
+            raise ValueError(f"need 0 <= f_min < f_max, got {self.f_min}, {self.f_max}")
+        for name in ("obs_latency_max", "action_latency_max", "noslip_iterations"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
+                raise ValueError(f"{name} must be an integer >= 0")
+        if self.skill == "reorient" and len(self.fingers) < 4:
+            raise ValueError("skill 'reorient' uses four fingers (th, ff, mf, rf)")
+        if isinstance(self.objects, list):
+            object.__setattr__(self, "objects", tuple(self.objects))
+        resolve_objects(self.objects)  # validates
+
+    # ---- derived -------------------------------------------------------------------------------
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(self.control_dt / self.physics_dt))
+
+    @property
+    def hold_steps(self) -> int:
+        return int(round(self.hold_time / self.control_dt))
+
+    @property
+    def goal_steps(self) -> int:
+        return int(round(self.goal_time / self.control_dt))
+
+    @property
+    def object_names(self) -> tuple[str, ...]:
+        return resolve_objects(self.objects)
+
+    @property
+    def gains_per_finger(self) -> int:
+        return {"grasp": 0, "reposition": 3, "reorient": 6}[self.skill]
+
+    @property
+    def num_actions(self) -> int:
+        """Action dimension: the RL gains, or one joint target per hand joint for the end-to-end methods;
+        skill 1 has one dummy action (ignored) so RL libraries accept it."""
+        if self.method in END_TO_END_METHODS:
+            return len(C.HAND_JOINTS)
+        return max(1, self.gains_per_finger * len(self.fingers))
+
+    @property
+    def k_upper(self) -> float:
+        if self.k_max is not None:
+            return float(self.k_max)
+        return 0.0 if self.skill == "grasp" else DEFAULT_K_MAX[self.skill]
+
+    @property
+    def ftodg(self) -> FTODGConfig:
+        return FTODGConfig(fingers=self.fingers, f_d=self.f_d, damping=self.damping,
+                           sense_object_orientation=self.skill == "reorient")
+
+    @property
+    def contact_rows(self) -> ContactRowsConfig | None:
+        """The CBF's rows about the measured contact normal, or None (off)."""
+        if self.contact_mu is None:
+            return None
+        return ContactRowsConfig(mu=self.contact_mu, faces=self.contact_faces, normal_floor=self.contact_floor,
+                                 model_margin=self.contact_margin)
+
+    @property
+    def cbf(self) -> CBFConfig | None:
+        if self.skill == "grasp":
+            return None
+        # the friction and contact rows are solved by DAQP (CBFConfig.friction_mu, tsigl.control.cbf_contact)
+        if self.friction_mu is not None or self.contact_mu is not None:
+            return CBFConfig(skill=self.skill, f_min=self.f_min, f_max=self.f_max, k_max=self.k_upper,
+                             friction_mu=self.friction_mu, method="reference")
+        return CBFConfig(skill=self.skill, f_min=self.f_min, f_max=self.f_max, k_max=self.k_upper)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+

@@ -1,0 +1,97 @@
+"""The methods compared on a task (the paper's and ours) and the TaskConfig fields each one sets.
+
+:data:`METHODS` maps a method to its fields, :data:`METHOD_SKILLS` to the skills it fits;
+:func:`with_method` applies one to a :class:`~tsigl.tasks.config.TaskConfig`. The constants are the
+penalties, friction coefficients and contact rows the methods use, each with where its value comes from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from tsigl.tasks.config import TaskConfig
+
+SKILLS: tuple[str, ...] = ("grasp", "reposition", "reorient")
+
+#: r_drop of soft1 and soft3 (soft2 triples it); unpublished, our choice. A drop must cost more than giving up
+#: a goal: skill 2's largest goal error (8 + 8 + 4 mm) pays -50 × 0.02 = -1 per step, -80 over a 4 s goal, and
+#: skill 3's (0.3 rad) about -0.85 per step, so at -100 ending an episode by a drop never beats a time-out.
+SOFT_R_DROP: float = -100.0
+#: band_penalty of the soft methods, per N of predicted grasp force outside [f_min, f_max], per step; our choice.
+#: It is of the order of the goal-error terms (measured at random gains: about -0.2 per step in skill 2, -0.8 in
+#: skill 3), so that 1 N out of the band weighs like a large goal error; excursions measured at K_max were
+#: 0.1-1 N (skill 3) and up to 13 N (skill 2).
+SOFT_BAND_PENALTY: float = 1.0
+#: r_drop of the end-to-end methods: the fall penalty of Isaac Lab's OpenAI-style Shadow Hand config (-50),
+#: whose 50-success cap, randomization and noise our skill-3 tasks share.
+E2E_R_DROP: float = -50.0
+#: friction_mu of the "tsigl-friction" method (our addition): the 4-face pyramid of 0.5 lies inside a cone of
+#: √2 × 0.5 = 0.71, under the tips' randomized friction 1.0 ± 0.1 down to 3σ.
+FRICTION_MU: float = 0.5
+#: What "tsigl-safe" sets (docs/findings/safe-filter.md has the measurements): the contact rows of
+#: :mod:`tsigl.control.cbf_contact` with μ = 0.6 (8 faces: inside a cone of 0.65, under the tips' lowest
+#: randomized friction 0.7 at 3σ) and a 1 N normal floor, and the VF target ramped to a new goal at 4 cm/s
+#: (2 mm per control step). A model margin and filtering at every physics step were measured not to help.
+SAFE_CONTACT: dict[str, Any] = {"contact_mu": 0.6, "contact_faces": 8, "contact_floor": 1.0, "contact_margin": 0.0,
+                                "goal_ramp_speed": 0.04}
+
+#: Method name -> the TaskConfig fields it sets (the paper's skill-2 ablation and end-to-end baselines, and
+#: ours). PPO settings that a method implies
+#: (soft3's higher γ) are in :data:`tsigl.rl.train.METHOD_PPO`; the end-to-end task is :mod:`tsigl.tasks.e2e`.
+METHODS: dict[str, dict[str, Any]] = {
+    "tsigl": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": None},
+    # our addition, not the paper's: TSIGL whose CBF also keeps each commanded tip force in a friction pyramid
+    "tsigl-friction": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": FRICTION_MU},
+    # ours: TSIGL whose CBF also keeps every commanded tip force inside the friction cone, and above a normal
+    # force, about the contact normal the fingertips measure (docs/findings/safe-filter.md)
+    "tsigl-safe": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, **SAFE_CONTACT},
+    # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
+    "soft1": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+    # soft2: soft1 with r_drop three times larger
+    "soft2": {"use_cbf": False, "r_drop": 3 * SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+    # soft3: soft1 with a higher discount γ (a PPO setting: tsigl.rl.train.METHOD_PPO)
+    "soft3": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+    # end-to-end: joint-position targets through a PD, no FTODG, no CBF; e2e-nograv with zero gravity
+    "e2e": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
+    "e2e-nograv": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
+}
+for _fields in METHODS.values():  # only our tsigl variants turn the friction/contact rows and the physics rate on
+    _fields.setdefault("friction_mu", None)
+    _fields.setdefault("contact_mu", None)
+    _fields.setdefault("cbf_rate", "control")
+#: Methods whose policy outputs joint-position targets for all hand joints (:mod:`tsigl.tasks.e2e`).
+END_TO_END_METHODS: tuple[str, ...] = ("e2e", "e2e-nograv")
+#: Skills each method fits: the soft methods need RL gains, the end-to-end ones the reorientation goal.
+#: "tsigl" also fits skill 1 (FTODG with no gains, for evaluation and rendering); training needs gains.
+METHOD_SKILLS: dict[str, tuple[str, ...]] = {
+    "tsigl": SKILLS,
+    "tsigl-friction": ("reposition", "reorient"),
+    "tsigl-safe": ("reposition", "reorient"),
+    **{m: ("reposition", "reorient") for m in ("soft1", "soft2", "soft3")},
+    **{m: ("reorient",) for m in END_TO_END_METHODS},
+}
+
+#: Fixed gains of the "ftodg" baseline policy: action 0 = mid-range gains K_max / 2.
+FTODG_BASELINE_ACTION: float = 0.0
+
+
+def methods_for_skill(skill: str) -> tuple[str, ...]:
+    """The methods that fit ``skill`` (see :data:`METHOD_SKILLS`)."""
+    return tuple(m for m in METHODS if skill in METHOD_SKILLS[m])
+
+
+def check_method(method: str, skill: str | None = None) -> None:
+    """Raise ``ValueError`` if ``method`` is unknown or (given ``skill``) does not fit ``skill``."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    if skill is not None and skill not in METHOD_SKILLS[method]:
+        raise ValueError(f"method {method!r} does not fit skill {skill!r}; valid methods for it: "
+                         f"{', '.join(methods_for_skill(skill))}")
+
+
+def with_method(cfg: TaskConfig, method: str) -> TaskConfig:
+    """``cfg`` with ``method`` and the fields it implies (see :data:`METHODS`); the method must fit the skill."""
+    check_method(method, cfg.skill)
+    return dataclasses.replace(cfg, method=method, **METHODS[method])
