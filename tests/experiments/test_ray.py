@@ -68,6 +68,7 @@ def ray_cluster():
     ray.shutdown()
 
 
+@pytest.mark.slow
 def test_deploy_grid_on_ray_matches_the_local_run(local, ray_cluster, tmp_path):
     out = tmp_path / "deploy"
     logs: list[str] = []
@@ -97,6 +98,7 @@ def test_deploy_grid_on_ray_matches_the_local_run(local, ray_cluster, tmp_path):
     assert res2["trained"] == [] and res2["skipped"] == ["skill2-tsigl-s1", "skill3-tsigl-s1"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shared_fs", [True, False], ids=["shared-fs", "no-shared-fs"])
 def test_a_killed_worker_resumes_its_run_from_the_last_checkpoint(local, ray_cluster, tmp_path, shared_fs):
     # the task kills its own process once model_2.pt exists (first attempt only); Ray starts it again and the

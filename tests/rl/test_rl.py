@@ -71,6 +71,7 @@ def _assert_same_run(a, b, checkpoint):
         assert all(torch.equal(sa[k], sb[k]) for k in sb)
 
 
+@pytest.mark.slow
 def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     out = tmp_path / "run"
     # 4 iterations planned, interrupted after 3; checkpoint at iteration 1 (save_interval 2)
@@ -137,6 +138,7 @@ def _stored_friction_mu(run):
     return json.loads((run / "config.json").read_text())["task_config"]["friction_mu"]
 
 
+@pytest.mark.slow
 def test_an_interrupted_e2e_run_resumes_into_the_uninterrupted_one(tmp_path):
     # e2e carries its own episode state (the smoothed joint targets, the PD hand's latency lines): a run
     # resumed from its checkpoint goes on number for number, like TSIGL's above
@@ -248,6 +250,7 @@ def test_episode_stats_goal_success_rate_by_hand():
     assert st.goal_success_rate == pytest.approx(4 / 6) and st.summary()["goal_success_rate"] == pytest.approx(4 / 6)
 
 
+@pytest.mark.slow
 def test_ppo_overrides_parse_validate_and_reach_the_runner(tmp_path):
     from tsigl.rl.train import ppo_overrides
 
@@ -308,6 +311,7 @@ def test_beta_policy_trains_samples_inside_the_bounds_and_deploys(tmp_path):
     assert res["checkpoint"].endswith("model_1.pt") and set(res["objects"]) == {"tuna_can"}
 
 
+@pytest.mark.slow
 def test_task_settings_from_the_cli_and_resume_refuses_a_changed_task(tmp_path):
     from tsigl.cli import _task_settings
 
@@ -475,6 +479,7 @@ def test_a_sigterm_checkpoints_the_current_iteration_and_the_resume_goes_on_from
     assert lines[3]["resumed_episodes"] == "restored"
 
 
+@pytest.mark.slow
 def test_the_train_command_stops_on_sigterm_with_a_checkpoint_and_exit_code_130(tmp_path):
     import os
     import signal

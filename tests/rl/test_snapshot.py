@@ -23,6 +23,7 @@ def _actions(env, steps, seed=0):
             for _ in range(steps)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task,method", [("skill2-reposition", "tsigl"), ("skill3-reorient", "e2e")])
 def test_a_restored_env_steps_exactly_as_the_original(task, method):
     a = _env(task, method)

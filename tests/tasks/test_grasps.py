@@ -53,6 +53,7 @@ def test_jacobian_transpose_maps_tip_force_to_joint_torque():
         np.testing.assert_allclose(tau[: len(joints)], qfrc[joints], atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fingers", FINGER_SETS, ids=["3f", "4f"])
 def test_cached_grasps_touch_without_penetration_and_hold_for_3s(fingers):
     """Every cached grasp of every object: all tips touch, <1 mm penetration, held 3 s under gravity."""
