@@ -2,6 +2,7 @@
 number for number, with and without a shared filesystem; a worker killed mid-run resumes its run."""
 
 import json
+import signal
 import subprocess
 import sys
 import textwrap
@@ -63,9 +64,14 @@ def local(tmp_path_factory):
 @pytest.fixture(scope="module")
 def ray_cluster():
     ray = pytest.importorskip("ray")
+    # ray.init installs its own SIGTERM/SIGINT handlers and shutdown leaves them: put back the ones found,
+    # so later tests in this process see the signal handling they would see alone
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
     ray.init(address="local", num_cpus=2, log_to_driver=False, include_dashboard=False)
     yield
     ray.shutdown()
+    for s, h in handlers.items():
+        signal.signal(s, h)
 
 
 @pytest.mark.slow

@@ -1,6 +1,6 @@
 """Batched skill tasks: N grasped objects, goals, success/drop/time-out logic, observations and rewards.
 
-One control step (DESIGN.md's data flow)::
+One control step (docs/architecture.md has the package's data flow)::
 
     a ∈ [-1,1]^d ─► action DelayLine (latency + noise) ─► moving average ─► scale to K_RL ∈ [0, K_max]
       ─► CBF filter (tsigl) ─► FTODG gains, held for ``substeps`` physics steps ─► readout ─► obs, reward, done
