@@ -53,10 +53,9 @@ from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method
 from tsigl.tasks.registry import REGISTRY, make_task, task_config
 
 
-#: Torch threads of the PPO update. One: the default network's update takes about 0.1 s on it, and on a
-#: 2-core machine where another process is busy, two threads made the update 15 times slower (torch's
-#: threads wait on each other when one is descheduled), with no gain to set against that on a quiet one
-#: worth the risk (docs/findings/training-speed.md).
+#: Torch threads of the PPO update. One: on a 2-core machine where another process was busy, two threads
+#: made the update 15 times slower (torch's threads wait on each other when one is descheduled), and training
+#: runs here usually go two at a time (docs/findings/training-speed.md).
 UPDATE_THREADS: int = 1
 
 #: the policy's action distributions (:attr:`PPOConfig.distribution`)
@@ -65,7 +64,7 @@ DISTRIBUTIONS: tuple[str, ...] = ("gaussian", "beta")
 
 @dataclass(frozen=True)
 class PPOConfig:
-    """PPO + GAE (rsl_rl). Isaac Lab's Shadow Hand values, but for the smaller MLPs (:attr:`hidden_dims`)."""
+    """PPO + GAE (rsl_rl), Isaac Lab's Shadow Hand values (the paper publishes none)."""
 
     num_steps_per_env: int = 16
     """Rollout length per env, control steps."""
@@ -80,11 +79,12 @@ class PPOConfig:
     gamma: float = 0.99
     lam: float = 0.95
     max_grad_norm: float = 1.0
-    hidden_dims: tuple[int, ...] = (256, 128, 64)
-    """Hidden layers of the actor's and the critic's MLPs. Isaac Lab's Shadow Hand config, which every run
-    shipped before 2026-12-17 used, has [512, 512, 256, 128]; these layers update about 8 times faster on
-    one thread, and TSIGL's skill-2 learning over the first 8k steps was measured no worse with them
-    (docs/findings/training-speed.md)."""
+    hidden_dims: tuple[int, ...] = (512, 512, 256, 128)
+    """Hidden layers of the actor's and the critic's MLPs (Isaac Lab's Shadow Hand config). [256, 128, 64]
+    updates about 5 times faster on one thread, but TSIGL's skill 2 trained worse with it and 2.5 ms physics
+    over the first 8k steps (two seeds, against the shipped reference runs: success EMA 2-3 lower, per-goal
+    rate 0.015-0.02 lower, more drops; docs/findings/training-speed.md), so the paper's size stays until the
+    smaller network is shown to learn as well on its own."""
     activation: str = "elu"
     obs_normalization: bool = True
     init_std: float = 1.0
