@@ -1,6 +1,7 @@
 """``tsigl archive``: the compact copy keeps what the results need, drops the rest, and still works as a folder."""
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -29,9 +30,12 @@ def _actions(run_dir, env, obs):
 
 
 @pytest.fixture(scope="module")
-def experiment(tmp_path_factory):
+def experiment(tmp_path_factory, tiny_run):
     out = tmp_path_factory.mktemp("exp") / "ablation-skill2"
-    run_experiment(_tiny(out), log=lambda s: None)
+    # the session's tiny run has this experiment's settings: the experiment finds it finished and writes the
+    # tables from it, as from a run it trained
+    shutil.copytree(tiny_run, out / "runs" / "tsigl-s1")
+    assert run_experiment(_tiny(out), log=lambda s: None)["skipped"] == ["tsigl-s1"]
     # an unfinished run beside it: 1 of 2 iterations
     train("skill2-reposition", "soft1", seed=1, out=out / "runs" / "soft1-s1", max_iterations=1, **SETTINGS)
     return out

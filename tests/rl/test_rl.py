@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
+from typer.testing import CliRunner
 
 import tsigl.rl.gym_env  # noqa: F401  (registers the ids)
 from tsigl import jsonio
+from tsigl.cli import app
 from tsigl.rl.evaluate import evaluate
 from tsigl.rl.train import PPOConfig, make_runner, policy_digest, ppo_from_dict, train, write_policy_checkpoint
 from tsigl.rl.vecenv import TsiglVecEnv
@@ -108,10 +110,13 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
     res = evaluate(out, "trained", None, "tuna_can", envs=4, max_steps=5, threads=2)
     obj = res["objects"]["tuna_can"]
     assert res["method"] == "tsigl" and obj["mean_consecutive_successes"] >= 0 and obj["drops"] == 0
+
+
+def test_eval_command_prints_one_json_document(tiny_run):
     # the CLI's --json output is one JSON document on stdout (rsl_rl's model printout goes to stderr)
-    r = subprocess.run([sys.executable, "-m", "tsigl.cli", "eval", "--run", str(out), "--objects", "tuna_can",
-                        "--envs", "2", "--max-steps", "2", "--json"], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
+    r = CliRunner().invoke(app, ["eval", "--run", str(tiny_run), "--objects", "tuna_can", "--envs", "2",
+                                 "--max-steps", "2", "--json"])
+    assert r.exit_code == 0, r.stderr
     # strict JSON: 2 control steps end no goal, so the per-goal rate is undefined and printed as null
     printed = jsonio.loads_strict(r.stdout)["objects"]["tuna_can"]
     assert printed["drops"] == 0 and printed["goals_ended"] == 0 and printed["goal_success_rate"] is None
@@ -151,25 +156,24 @@ def test_an_interrupted_e2e_run_resumes_into_the_uninterrupted_one(tmp_path):
     _assert_same_run(tmp_path / "run", tmp_path / "whole", "model_3.pt")
 
 
-def test_evaluate_checkpoint_and_stochastic_actions(tmp_path, monkeypatch):
-    out = tmp_path / "run"
-    train("skill2-reposition", envs=8, steps=64, seed=0, out=out, ppo=SMALL, progress=False, threads=2)
+def test_evaluate_checkpoint_and_stochastic_actions(tmp_path, monkeypatch, tiny_run):
+    out = tiny_run  # 2 iterations, model_0.pt and model_1.pt
     res, newest = _first_actions(monkeypatch, out)
-    assert res["checkpoint"].endswith("model_3.pt") and res["stochastic"] is False
+    assert res["checkpoint"].endswith("model_1.pt") and res["stochastic"] is False
     digest_newest = res["policy_sha256"]
-    res, older = _first_actions(monkeypatch, out, checkpoint=out / "model_1.pt")
-    assert res["checkpoint"].endswith("model_1.pt") and not torch.allclose(newest, older)
+    res, older = _first_actions(monkeypatch, out, checkpoint=out / "model_0.pt")
+    assert res["checkpoint"].endswith("model_0.pt") and not torch.allclose(newest, older)
     # the result names the policy by its weights: another checkpoint, another digest; the same one copied
     # to a policy-only file (as archived), the same digest
-    assert res["policy_sha256"] == policy_digest(out / "model_1.pt") != digest_newest
-    write_policy_checkpoint(out / "model_3.pt", tmp_path / "archived" / "model_3.pt")
-    assert policy_digest(tmp_path / "archived" / "model_3.pt") == digest_newest
+    assert res["policy_sha256"] == policy_digest(out / "model_0.pt") != digest_newest
+    write_policy_checkpoint(out / "model_1.pt", tmp_path / "archived" / "model_1.pt")
+    assert policy_digest(tmp_path / "archived" / "model_1.pt") == digest_newest
     rng = torch.get_rng_state()
     res, noisy = _first_actions(monkeypatch, out, stochastic=True)
     _, again = _first_actions(monkeypatch, out, stochastic=True)
     assert res["stochastic"] is True and torch.equal(noisy, again)  # seeded
     assert torch.equal(torch.get_rng_state(), rng)  # the caller's RNG is left alone
-    # the samples scatter about the mean with the policy's std (1.0 after 4 tiny iterations)
+    # the samples scatter about the mean with the policy's std (1.0 after 2 tiny iterations)
     assert 0.6 < float((noisy - newest).std()) < 1.4
     # deployed under the friction filter: same policy, same first action, the filter's rows switched on
     res, fric = _first_actions(monkeypatch, out, method="tsigl-friction")

@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 import tsigl.rl.train as train_mod
-from tsigl.rl.train import PPOConfig, train
 from tsigl.rotations import quat_to_mat
 from tsigl.tasks.registry import make_task
 from tsigl.viz import render as R
@@ -23,14 +22,6 @@ TINY = {"seconds": 0.5, "fps": 20, "width": 64, "height": 48, "progress": False}
 def read_frames(path) -> list[np.ndarray]:
     with imageio.get_reader(str(path), format="FFMPEG") as reader:
         return [np.asarray(f) for f in reader]
-
-
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run")
-    train("skill2-reposition", envs=8, steps=32, seed=0, out=out, ppo=PPOConfig(hidden_dims=(32, 32), save_interval=1),
-          progress=False, threads=2)
-    return out
 
 
 @pytest.fixture()
