@@ -5,8 +5,9 @@
 The states are those of a 96-env-like skill-2 task after 20 control steps at K_max gains (fingertips in
 contact, the object held), one MjData per env, stepped single-threaded with its controls held. Every
 setting starts from the same states; the settings are timed in interleaved rounds and the best round of
-each is reported, so load from other processes hits all of them alike. ``niter`` is the mean number of
-solver iterations MuJoCo reports per step (noslip's included). The reference is the physics every run
+each is reported. The time is the process's CPU time (``time.process_time``), which a process descheduled by
+other jobs on a shared machine does not accumulate, so the figures hold with other runs beside it. ``niter``
+is the mean number of solver iterations MuJoCo reports per step (noslip's included). The reference is the physics every run
 shipped before 2026-12-17 simulated: 2 ms steps and noslip 10.
 """
 
@@ -27,7 +28,7 @@ SETTINGS = {
     "2 ms, noslip 10, tolerance 1e-5": {"timestep": 0.002, "noslip_iterations": 10, "tolerance": 1e-5},
     "2.5 ms, noslip 0": {"timestep": 0.0025, "noslip_iterations": 0},
     "5 ms, noslip 10": {"timestep": 0.005, "noslip_iterations": 10},
-    "5 ms, noslip 0 (default)": {"timestep": 0.005, "noslip_iterations": 0},
+    "5 ms, noslip 0": {"timestep": 0.005, "noslip_iterations": 0},
 }
 
 
@@ -61,11 +62,11 @@ def main() -> None:
                     setattr(m.opt, k, v)
                 d.ctrl[:] = ctrl
                 n = int(round(args.seconds / m.opt.timestep))
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 for _ in range(n):
                     mujoco.mj_step(m, d)
                     iters += int(d.solver_niter[0])
-                elapsed += time.perf_counter() - t0
+                elapsed += time.process_time() - t0
                 steps += n
             best[name] = min(best[name], elapsed)
             niter[name] = iters / steps
