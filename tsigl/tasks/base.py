@@ -19,6 +19,8 @@ half extent plus ``drop_margin`` (2 cm) from the object's centre.
 The parts a task is made of have their own modules, whose names this one re-exports:
 :mod:`tsigl.tasks.methods` (:data:`METHODS` and the method helpers), :mod:`tsigl.tasks.config`
 (:class:`TaskConfig`) and :mod:`tsigl.tasks.success` (:class:`SuccessTracker`, :func:`rotation_angle`).
+What differs between the skills (the goal's sampling, error, observation terms and the gains the actions
+set) is one goal object per skill in :mod:`tsigl.tasks.goals`.
 """
 
 from __future__ import annotations
@@ -28,16 +30,16 @@ from typing import Any
 
 import numpy as np
 
-from tsigl.control.cbf import CBFFilter, grasp_force_rows, split_reorient_gains
+from tsigl.control.cbf import CBFFilter, grasp_force_rows
 from tsigl.control.cbf_contact import ContactCBFFilter
 from tsigl.control.ftodg import ftodg_terms
 from tsigl.hand.model import set_step_settings
-from tsigl.rotations import axis_angle_to_mat
 from tsigl.objects import EVALUATION_OBJECTS, TRAINING_OBJECTS
 from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.sim.noise import DelayLine
 from tsigl.tasks.config import TaskConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
+from tsigl.tasks.goals import Goal, goal_of
 from tsigl.tasks.grasps import GRASP_CENTRE, load_or_make_grasps
 from tsigl.tasks.methods import (  # noqa: F401  (re-exported)
     E2E_R_DROP,
@@ -120,6 +122,14 @@ class Task:
         self.obs_dim = self._raw_obs().shape[1]
         self.seed(cfg.seed)
 
+    @property
+    def goal(self) -> Goal:
+        """What differs between the skills: the goal's sampling, error, observation terms and gains.
+
+        Looked up from the (frozen) config, not stored: the snapshot of a run's env state walks the task's
+        attributes, and a new one would no longer fit the checkpoints saved before."""
+        return goal_of(self.config)
+
     # ---- construction --------------------------------------------------------------------------
     def _build_sim(self) -> None:
         cfg = self.config
@@ -162,30 +172,18 @@ class Task:
 
     # ---- goals and errors ----------------------------------------------------------------------
     def _sample_goals(self, idx: np.ndarray) -> None:
-        cfg, m = self.config, len(idx)
-        if cfg.skill == "reorient":
-            axis = self.rng.normal(size=(m, 3))
-            axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-            frac = self.rng.uniform(0.0, 1.0, m)
-            self.R_d[idx] = axis_angle_to_mat(axis, frac * cfg.goal_rot_max) @ self.anchor_rot[idx]
-            self.x_d[idx] = self.anchor_pos[idx]
-            self.goal_size[idx] = frac
-        else:
-            rng_ = np.array(cfg.goal_pos_range) if cfg.skill == "reposition" else np.zeros(3)
-            u = self.rng.uniform(-1, 1, (m, 3))
-            self.x_d[idx] = self.anchor_pos[idx] + u * rng_
-            self.goal_size[idx] = np.abs(u).max(1) if cfg.skill == "reposition" else 0.0
+        self.goal.sample(self, idx)
 
     def _terms(self, x_d: np.ndarray | None = None):
         state = self.controller.hand_state()
-        R_d = self.R_d if self.config.skill == "reorient" else None
+        R_d = self.goal.rotation(self)
         return state, ftodg_terms(state, self.config.ftodg, self.x_d if x_d is None else x_d, R_d)
 
     def _move_target(self, idx: np.ndarray | None = None) -> None:
         """The controller's VF target one control step further towards the goal (all of the way when the
         ramp is off or for ``idx``, the envs just reset: they start from their own VF, then ramp)."""
         speed = self.config.goal_ramp_speed
-        if speed <= 0 or self.config.skill != "reposition":
+        if speed <= 0 or not self.goal.ramps:
             self.x_ref = self.x_d
             return
         if self.x_ref is self.x_d:
@@ -200,13 +198,7 @@ class Task:
 
     def _errors(self, state, terms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(error vector (N, 3) for obs, per-component |e_k| (N, K), scalar distance (N,)) of the goal."""
-        if self.config.skill == "reorient":
-            angle = rotation_angle(self.R_d, state.obj_rot)
-            # ω = 2 sin(θ) ω̂ -> per-component angles for the n / t reward terms
-            comp = 2 * np.arcsin(np.clip(np.stack([terms.e_n, terms.e_t], 1) / 2, 0, 1))
-            return terms.omega, comp, angle
-        e = terms.e_pos
-        return e, np.abs(e), np.linalg.norm(e, axis=1)
+        return self.goal.errors(self, state, terms)
 
     # ---- reset ---------------------------------------------------------------------------------
     def reset(self, idx: np.ndarray | None = None, seed: int | None = None) -> np.ndarray:
@@ -253,12 +245,8 @@ class Task:
     def _apply_gains(self, K: np.ndarray | None = None) -> None:
         c = self.controller
         c.x_d = self.x_ref
-        c.R_d = self.R_d if self.config.skill == "reorient" else None
-        K = self.K if K is None else K
-        if self.config.skill == "reposition":
-            c.P = K
-        elif self.config.skill == "reorient":
-            c.O_n, c.O_t = split_reorient_gains(K)
+        c.R_d = self.goal.rotation(self)
+        self.goal.set_gains(c, self.K if K is None else K)
 
     def _filter_at_physics_step(self, state, terms) -> None:
         """The controller's gain_filter with ``cbf_rate="physics"``: re-filter K_RL for this physics step."""
@@ -286,7 +274,7 @@ class Task:
         qd = r.qd[:, self._jmask]
         tipv = np.einsum("nfkj,nfj->nfk", r.J, r.qd)
         cfg = self.config
-        err_scale = 1.0 / (0.01 if cfg.skill != "reorient" else 0.5)
+        err_scale = self.goal.err_scale
         parts = [
             2 * (q - self._jlo) / (self._jhi - self._jlo) - 1,
             qd / 5.0,
@@ -295,10 +283,7 @@ class Task:
             self.err * err_scale,
             (self.err - self.err_prev) / cfg.control_dt * err_scale * 0.1,
         ]
-        if cfg.skill == "reorient":
-            parts += [self.R_d[:, :, :2].reshape(self.n, 6), r.obj_rot[:, :, :2].reshape(self.n, 6)]
-        else:
-            parts.append((self.x_d - GRASP_CENTRE) / 0.05)
+        parts += self.goal.obs_terms(self, r)
         k_up = cfg.k_upper if cfg.k_upper > 0 else 1.0
         parts.append((2 * self.K.reshape(self.n, -1) / k_up - 1) if cfg.gains_per_finger else np.zeros((self.n, 1)))
         return np.concatenate(parts, axis=1)
@@ -346,7 +331,7 @@ class Task:
         success, drop, terminated, truncated = self._track(dist <= cfg.delta, state.tips, state.obj_pos)
 
         # reward: a dict of named terms (already multiplied by their scales)
-        lam = cfg.rew_rot_error if cfg.skill == "reorient" else cfg.rew_pos_error
+        lam = self.goal.error_weight(cfg)
         rew = {
             "error": lam * comp.sum(1),
             "maintain": cfg.rew_maintain * (comp <= cfg.delta).sum(1),
