@@ -37,7 +37,7 @@ def test_skill_presets():
     assert easy.delta == 0.4 and easy.goal_time == 5.0 and easy.fingers == ("th", "ff", "mf", "rf")
     assert task_config("skill2-reposition").num_actions == 9
     assert task_config("skill3-reorient").num_actions == 24
-    assert task_config("skill2-reposition").substeps == 20  # 50 ms control period of 2.5 ms steps
+    assert task_config("skill2-reposition").substeps == 25  # 50 ms control period of 2 ms steps
 
 
 def test_every_env_simulates_the_configured_step_and_noslip():

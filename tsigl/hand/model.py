@@ -150,15 +150,15 @@ def build_hand_spec(cfg: HandConfig = HandConfig()) -> mujoco.MjSpec:
     return spec
 
 
-#: The physics step the tasks and the skill-1 tests simulate, s, and their noslip iterations. The grasps are
-#: made and cached at the hand model's own settings (:class:`HandConfig`: 2 ms, noslip 10); what is simulated
-#: on them is set by :func:`set_step_settings`. 2.5 ms without noslip costs about half of 2 ms with noslip 10
-#: per simulated second, and keeps fixed-gain and random-gain FTODG's goal success rates within 0.005 of it;
-#: 5 ms, a third of the cost, lost 0.017 of the random-gain success rate and trained with three times the
-#: drops (docs/findings/training-speed.md). At 2.5 ms the object's contact time constant is MuJoCo's floor of
-#: two steps, 5 ms, instead of the 4 ms it asks for.
-PHYSICS_DT: float = 0.0025
-NOSLIP_ITERATIONS: int = 0
+#: The physics step the tasks and the skill-1 tests simulate, s, and their noslip iterations: the hand
+#: model's own 2 ms and 10, the settings of every shipped run. The grasps are made and cached at the hand
+#: model's settings (:class:`HandConfig`); what is simulated on them is set by :func:`set_step_settings`, so
+#: the step can be changed without re-making grasps (``--set physics_dt=... --set noslip_iterations=...``).
+#: Cheaper settings were measured and not adopted: 2.5 ms without noslip costs half as much per simulated
+#: second and 5 ms without noslip 40 %, with fixed-gain FTODG's goal rates within 0.01, but TSIGL trained
+#: with more drops under them (docs/findings/training-speed.md).
+PHYSICS_DT: float = 0.002
+NOSLIP_ITERATIONS: int = 10
 
 
 def set_step_settings(model: mujoco.MjModel, timestep: float, noslip_iterations: int) -> None:

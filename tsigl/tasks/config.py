@@ -36,13 +36,13 @@ class TaskConfig:
     threads: int | None = None
     """Simulator worker threads; None = every core."""
     physics_dt: float = PHYSICS_DT
-    """Physics step, s (written into every model's ``opt.timestep``). 2.5 ms; the runs shipped before
-    2026-12-17 simulated 2 ms (:data:`tsigl.hand.model.PHYSICS_DT` says what was measured)."""
+    """Physics step, s (written into every model's ``opt.timestep``); 2 ms, the hand model's
+    (:data:`tsigl.hand.model.PHYSICS_DT` says what else was measured)."""
     noslip_iterations: int = NOSLIP_ITERATIONS
-    """MuJoCo noslip post-solver iterations, written into every model's ``opt.noslip_iterations``; 0 (off)
-    by default. Noslip removes the residual tangential creep of soft contacts at about 40 % of the cost of
-    a physics step on the grasp scenes; the joint springs and impratio 100 hold the grasps without it. The
-    runs shipped before 2026-12-17 had the hand model's 10."""
+    """MuJoCo noslip post-solver iterations, written into every model's ``opt.noslip_iterations``; 0 turns
+    the noslip solver off. 10, the hand model's: noslip removes the residual tangential creep of soft
+    contacts at about a third of the cost of a physics step on the grasp scenes, and TSIGL trained with
+    more drops without it (docs/findings/training-speed.md)."""
     control_dt: float = 0.05
     """Control period, s (20 Hz); must be an integer multiple of ``physics_dt``."""
     delta: float = 0.0025
