@@ -8,7 +8,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
-BEING_WRITTEN = ("training-speed.md", "drop-forensics.md")
 LINK = re.compile(r"\]\(([^)#\s]+)(#[^)\s]*)?\)")
 
 
@@ -24,8 +23,8 @@ def test_included_tables_are_current_and_links_resolve(page):
     text = page.read_text()
     assert _sync().synced(text) == text, f"{page.name}: stale tables, run `python docs/sync.py`"
     for target, _ in LINK.findall(text):
-        if "://" in target or target.endswith(BEING_WRITTEN):
-            continue  # web links, and the findings pages being written beside this
+        if "://" in target:
+            continue  # web links
         assert (page.parent / target).exists(), f"{page.name}: broken link {target}"
     assert "SPEC" not in text
 
