@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from tsigl.bench.physics import measure_rollout, physics_scene
+from tsigl.bench.physics import measure_rollout, physics_scene, record_torques
 from tsigl.control.ftodg import FTODGConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
 
@@ -26,21 +26,7 @@ def run(n_envs: int = 96, nstep: int = 200, threads: int | None = None, repeats:
     state0 = sim.full_state()
     ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=("th", "ff", "mf"), f_d=400.0)))
     idx = np.arange(n_envs)
-    # Record the torques of one controlled run and replay them open-loop in mujoco.rollout: both then
-    # simulate the same held grasp (same contacts, same solver work), not a hand that lets go.
-    recorded = np.zeros((n_envs, nstep, sim.nu))
-    step_k = [0]
-
-    def recording(s):
-        u = ctrl(s)
-        recorded[:, step_k[0]] = np.clip(u, -s.torque_limit, s.torque_limit)
-        step_k[0] += 1
-        return u
-
-    sim.control_fn = recording
-    sim.step(nstep)
-    sim.control_fn = None
-    sim.set_state(idx, qpos0, qvel0)
+    recorded = record_torques(sim, ctrl, nstep)
 
     def timed() -> float:
         sim.set_state(idx, qpos0, qvel0)

@@ -49,6 +49,30 @@ def measure_rollout(sim: BatchSim, state0: np.ndarray, nstep: int, threads: int,
     return sim.n * nstep / total
 
 
+def record_torques(sim: BatchSim, control_fn, nstep: int) -> np.ndarray:
+    """The torques (N, nstep, nu), clipped to the motor limits as applied, that ``control_fn`` commands over
+    ``nstep`` physics steps of ``sim`` from its current state; the state (and the hook) are put back after.
+
+    Replayed open-loop in ``mujoco.rollout`` from the same state, they make both simulate the same held
+    grasps (same contacts, same solver work), not a hand that lets go."""
+    recorded = np.zeros((sim.n, nstep, sim.nu))
+    saved, hook, k = sim.state_dict(), sim.control_fn, [0]
+
+    def recording(s):
+        u = control_fn(s)
+        recorded[:, k[0]] = np.clip(u, -s.torque_limit, s.torque_limit)
+        k[0] += 1
+        return u
+
+    sim.control_fn = recording
+    try:
+        sim.step(nstep)
+    finally:
+        sim.control_fn = hook
+        sim.load_state_dict(saved)
+    return recorded
+
+
 def measure_batchsim(sim: BatchSim, qpos0: np.ndarray, qvel0: np.ndarray, nstep: int, repeats: int,
                      substeps: int) -> float:
     """Physics steps/s of :class:`BatchSim` with zero torques, ``substeps`` physics steps per call."""

@@ -20,7 +20,6 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
 
 
 @dataclass(frozen=True)
@@ -90,28 +89,12 @@ def _rollout_ratio(trainer: _Trainer, control_steps: int, collect_s: float) -> d
     """Physics steps/s inside the trainer's rollouts against ``mujoco.rollout`` from its current states,
     replaying the torques the controller commands from there (recorded first, so both simulate the same
     grasps)."""
-    from tsigl.bench.physics import measure_rollout
+    from tsigl.bench.physics import measure_rollout, record_torques
 
     sim = trainer.env.task.sim
     nstep = control_steps * trainer.tcfg.substeps
     state0 = sim.full_state()
-    saved = sim.state_dict()
-    recorded = np.zeros((sim.n, nstep, sim.nu))
-    ctrl_fn = sim.control_fn
-    k = [0]
-
-    def recording(s):
-        u = ctrl_fn(s)
-        recorded[:, k[0]] = np.clip(u, -s.torque_limit, s.torque_limit)
-        k[0] += 1
-        return u
-
-    sim.control_fn = recording
-    try:
-        sim.step(nstep)
-    finally:
-        sim.control_fn = ctrl_fn
-        sim.load_state_dict(saved)
+    recorded = record_torques(sim, sim.control_fn, nstep)
     rollout_sps = measure_rollout(sim, state0, nstep, sim.config.n_threads, 3, control=recorded)
     inside = trainer.ppo.num_steps_per_env * sim.n * trainer.tcfg.substeps / collect_s
     return {"physics_sps_in_training": round(inside, 1), "rollout_sps": round(rollout_sps, 1),
