@@ -382,16 +382,23 @@ def _deploy_claim(r: Results, skill: str, task: str) -> ClaimRow:
                                                                for s in seeds) for o in paper.DEPLOY_OBJECTS)
         what = f"fixed-gain FTODG not shipped; TSIGL ({_seeds(sorted(seeds))}, {'/'.join(map(str, envs))} envs): {shipped}"
         return replace(_missing(key, claim, "Fig. 8", text, rule, cmds, what), sources=tuple(have))
-    pairs, parts = [], []
-    for o in paper.DEPLOY_OBJECTS:
-        ts = [seeds[s][0][o]["mean_consecutive_successes"] for s in seeds]
-        f = base[o]["mean_consecutive_successes"]
-        pairs += [t > f for t in ts]
-        parts.append(f"{OBJECT_LABELS[o]} {f:.1f} / {', '.join(f'{t:.1f}' for t in ts)}")
+    pairs, parts = _above_baseline(seeds, base)
     files = base_files + [p for _, fs in seeds.values() for p in fs]
     cmds = [r.eval_command(e) for p, e in r.evals if p in files]
     return ClaimRow(key, claim, "paper", "Fig. 8", text, "FTODG / TSIGL: " + "; ".join(parts), _parts(pairs), rule,
                     tuple(cmds), tuple(r.rel(p) for p in files))
+
+
+def _above_baseline(seeds: dict, base: dict) -> tuple[list[bool], list[str]]:
+    """Per evaluation object and seed, whether TSIGL's mean consecutive successes beat the fixed-gain
+    ``base``'s, and one "object base / seed, seed" text per object."""
+    pairs, parts = [], []
+    for o in paper.DEPLOY_OBJECTS:
+        ts = [seeds[s][0][o]["mean_consecutive_successes"] for s in seeds]
+        b = base[o]["mean_consecutive_successes"]
+        pairs += [t > b for t in ts]
+        parts.append(f"{OBJECT_LABELS[o]} {b:.1f} / {', '.join(f'{t:.1f}' for t in ts)}")
+    return pairs, parts
 
 
 def _kmax_claim(r: Results) -> ClaimRow:
@@ -405,12 +412,7 @@ def _kmax_claim(r: Results) -> ClaimRow:
         return _missing(key, claim, "—", "not in the paper", rule,
                         [f"tsigl eval --policy ftodg --task {task} --ftodg-action 1 --objects eval --envs 96 --json"],
                         "evaluations not shipped", by="ours")
-    pairs, parts = [], []
-    for o in paper.DEPLOY_OBJECTS:
-        ts = [seeds[s][0][o]["mean_consecutive_successes"] for s in seeds]
-        k = km[o]["mean_consecutive_successes"]
-        pairs += [t > k for t in ts]
-        parts.append(f"{OBJECT_LABELS[o]} {k:.1f} / {', '.join(f'{t:.1f}' for t in ts)}")
+    pairs, parts = _above_baseline(seeds, km)
     files = km_files + [p for _, fs in seeds.values() for p in fs]
     return ClaimRow(key, claim, "ours", "—", "not in the paper", "K_max / TSIGL: " + "; ".join(parts),
                     _parts(pairs), rule, tuple(r.eval_command(e) for p, e in r.evals if p in files),
