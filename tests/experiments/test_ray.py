@@ -21,8 +21,9 @@ TIMING = ("collect_time", "learn_time", "steps_per_s", "resumed", "resumed_episo
 
 TINY = dict(seeds=(1,), steps=64, envs=8, threads=1, progress=False, task_overrides=(("objects", ("cube",)),))
 """4 iterations of 8 envs on the cube (with :data:`TINY_PPO`)."""
-TINY_DEPLOY = dict(eval_envs=2, eval_max_steps=2)
-"""deploy: 2 runs (skills 2 and 3) and 6 evaluations of 2 envs x 2 steps."""
+TINY_DEPLOY = dict(eval_envs=2, eval_max_steps=2, search_levels=2, search_envs=2, search_max_steps=2)
+"""deploy: 2 runs (skills 2 and 3) and 12 evaluations of 2 envs x 2 steps: per skill mid gains, K_max, two
+best-fixed levels and the best of them, and the trained run."""
 
 
 def _tiny(name, out) -> ExperimentConfig:
@@ -86,7 +87,7 @@ def test_deploy_grid_on_ray_matches_the_local_run(local, ray_cluster, tmp_path):
         summary = json.loads((out / "runs" / key / "run_summary.json").read_text())
         assert summary["finished"] and summary["node"]
     evals = sorted(p.name for p in (local / "data" / "eval").iterdir())
-    assert len(evals) == 6 and sorted(p.name for p in (out / "data" / "eval").iterdir()) == evals
+    assert len(evals) == 12 and sorted(p.name for p in (out / "data" / "eval").iterdir()) == evals
     for name in evals:
         assert _result(out / "data" / "eval" / name) == _result(local / "data" / "eval" / name)
     # the same folder, tables and meta.json as a local call (which names its own --out)

@@ -192,9 +192,10 @@ def test_deploy_reuses_given_runs(tmp_path):
     _fake_checkpoint(run / "model_3.pt")
     p = plan(ExperimentConfig("deploy", seeds=(1,), out=str(tmp_path / "d"), runs=parse_runs(f"skill2={run}")))
     assert [(j.key, j.reused) for j in p.runs] == [("skill2-tsigl-reused1", True), ("skill3-tsigl-s1", False)]
+    grid = [f"search{a:+.3f}" for a in (-1, -0.75, -0.5, -0.25, 0, 0.25, 0.5, 0.75, 1)] + ["ftodg-best"]
     assert [(e.skill, runner._eval_label(e)) for e in p.evals] == [
-        ("skill2", "ftodg"), ("skill2", "ftodg-kmax"), ("skill2", "skill2-tsigl-reused1"),
-        ("skill3", "ftodg"), ("skill3", "ftodg-kmax"), ("skill3", "skill3-tsigl-s1")]
+        ("skill2", "ftodg"), ("skill2", "ftodg-kmax"), *(("skill2", g) for g in grid), ("skill2", "skill2-tsigl-reused1"),
+        ("skill3", "ftodg"), ("skill3", "ftodg-kmax"), *(("skill3", g) for g in grid), ("skill3", "skill3-tsigl-s1")]
     with pytest.raises(ValueError, match="trained on 'skill2-reposition', but skill3 needs 'skill3-reorient'"):
         plan(ExperimentConfig("deploy", out=str(tmp_path / "d"), runs=parse_runs(f"skill3={run}")))
     with pytest.raises(FileNotFoundError, match="no trained run"):
@@ -216,28 +217,59 @@ def _fake_run(d, task):
     return d
 
 
-def test_deploy_table_has_the_k_max_baseline(tmp_path):
+def test_deploy_table_has_the_k_max_and_best_fixed_baselines(tmp_path):
     r2, r3 = _fake_run(tmp_path / "r2", "skill2-reposition"), _fake_run(tmp_path / "r3", "skill3-reorient")
     cfg = ExperimentConfig("deploy", out=str(tmp_path / "d"), runs=parse_runs(f"skill2={r2},skill3={r3}"))
     p = plan(cfg)
-    settings = {runner._eval_label(e): runner._eval_settings(e, cfg) for e in p.evals if e.skill == "skill2"}
-    # the mid-gain settings keep their old form, so evaluation files made before stay valid
-    assert "ftodg_action" not in settings["ftodg"] and settings["ftodg-kmax"]["ftodg_action"] == 1.0
-    value = {"ftodg": 10.0, "ftodg-kmax": 30.0}
+    search = [e for e in p.evals if e.skill == "skill2" and e.is_search]
+    assert [e.ftodg_action for e in search] == [-1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0]
+    # the search runs on the training objects, at its own size; the deploy evaluations on the evaluation objects
+    s_search = runner._eval_settings(search[0], cfg)
+    assert s_search["objects"] == ["cube", "cuboid", "cylinder", "cone"]
+    assert (s_search["envs"], s_search["max_steps"]) == (16, 400)
+    best_job = next(e for e in p.evals if e.skill == "skill2" and e.best_of)
+    assert best_job.best_of == tuple(search) and runner._eval_label(best_job) == "ftodg-best"
+    assert not runner._eval_cached(best_job, cfg)  # its search has not run: its action is unknown
+    with pytest.raises(RuntimeError, match="best-fixed search of skill2 has not run yet"):
+        runner._eval_settings(best_job, cfg)
+    labels = [runner._eval_label(e) for e in p.evals if e.skill == "skill2"]
+    assert labels.index("ftodg-best") > labels.index("search+1.000")  # in-process order: the search first
+
+    def rate(a):  # a success rate that peaks at a = +0.5 on the training objects
+        return 0.95 - 0.1 * (a - 0.5) ** 2
+
+    value = {"ftodg": 10.0, "ftodg-kmax": 30.0, "ftodg-best": 25.0}
     for e in p.evals:
+        if e.best_of:
+            continue
+        a = e.ftodg_action if e.is_search else 0.0
         v = value.get(runner._eval_label(e), 20.0)
-        objs = {o: {"mean_consecutive_successes": v, "std": 1.0, "drops": int(v) // 10, "goal_success_rate": 0.9}
-                for o in paper.DEPLOY_OBJECTS}
+        objs = {o: {"mean_consecutive_successes": v, "std": 1.0, "drops": int(v) // 10, "goal_success_rate": rate(a)}
+                for o in (e.objects or paper.DEPLOY_OBJECTS)}
         runner._write_json(e.file, {"settings": {}, "result": {"objects": objs}, "wall_s": 1.0})
+    for e in p.evals:
+        if e.best_of:
+            s = runner._eval_settings(e, cfg)
+            assert s["ftodg_action"] == 0.5 and s["objects"] == list(paper.DEPLOY_OBJECTS)
+            objs = {o: {"mean_consecutive_successes": 25.0, "std": 1.0, "drops": 4, "goal_success_rate": 0.9}
+                    for o in paper.DEPLOY_OBJECTS}
+            runner._write_json(e.file, {"settings": s, "result": {"objects": objs}, "wall_s": 1.0})
     summary = runner._summarize_deploy(p)
     table = summary["tables"][0]
-    assert table["columns"][1:5] == ["FTODG (ours)", "FTODG (paper)", "FTODG at K_max (ours)", "TSIGL (ours)"]
+    assert table["columns"][1:6] == ["FTODG (ours)", "FTODG (paper)", "FTODG at K_max (ours)",
+                                     "best fixed, a = +0.50 (ours)", "TSIGL (ours)"]
     row = table["rows"][0]
-    assert row[0] == paper.DEPLOY_OBJECTS[0] and row[1] == "10.0" and row[3] == "30.0" and row[4].startswith("20.0")
-    assert row[6] == "+100 %" and row[-1] == "1 / 3 / 2"
+    assert row[0] == paper.DEPLOY_OBJECTS[0] and row[1] == "10.0" and row[3] == "30.0" and row[4] == "25.0"
+    assert row[5].startswith("20.0") and row[7] == "+100 %" and row[9] == "-5.0" and row[-1] == "1 / 3 / 4 / 2"
     assert summary["results"]["skill2"][paper.DEPLOY_OBJECTS[0]]["ftodg_kmax"] == 30.0
+    assert summary["results"]["best_fixed"]["skill2"]["action"] == 0.5
+    st = summary["tables"][1]
+    assert "best-fixed search" in st["title"] and len(st["rows"]) == 9
+    best_row = next(r for r in st["rows"] if "(best)" in r[0])
+    assert best_row[0] == "+0.50 (best)" and best_row[1] == "1500"  # K_max 2000 N/m at a = +0.5
     csv = (p.out / "data" / "deploy.csv").read_text()
     assert csv.count(",ftodg-kmax,") == 2 * len(paper.DEPLOY_OBJECTS)
+    assert csv.count(",ftodg-best(+0.50),") == 2 * len(paper.DEPLOY_OBJECTS)
 
 
 def test_bad_input_raises_one_line_errors(tmp_path, monkeypatch):

@@ -81,7 +81,9 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                description="Mean consecutive successes at the first reset of each env, per evaluation "
                            "object, for Skill 2 (skill2-reposition) and Skill 3 (skill3-reorient). FTODG: "
                            "every action 0, i.e. mid-range gains, through the same CBF filter; FTODG at K_max "
-                           "(ours): every action 1, a policy with nothing learnt."),
+                           "(ours): every action 1, a policy with nothing learnt; best fixed (ours): the "
+                           "uniform gain level, of a grid from 0 to K_max, that does best on the training "
+                           "objects."),
     Experiment("step-response", "step", "Step response: one orientation step on the tuna can", "§4.2.4, Fig. 9",
                methods=("tsigl",), default_steps=DEPLOY_TASKS["skill3"][1],
                description="The object's orientation error after one fixed goal rotation, trained Skill 3 "
@@ -158,6 +160,12 @@ class ExperimentConfig:
     """Cap on control steps per object in evaluations; None = until every env has reset once."""
     eval_seed: int = 1000
     """Seed of the evaluation tasks (the same for both policies)."""
+    search_levels: int = 9
+    """deploy: levels of the best-fixed grid, gains 0 … K_max evenly spaced (tsigl.experiments.best_fixed)."""
+    search_envs: int = 16
+    """deploy: environments per training object in each level of the best-fixed search."""
+    search_max_steps: int = 400
+    """deploy: control steps per training object in each level of the best-fixed search."""
     step_envs: int = 8
     """step-response: envs that run the same goal step (randomized physics); the plot shows their mean."""
     step_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
@@ -188,10 +196,13 @@ class ExperimentConfig:
         if not self.seeds or any(not isinstance(s, int) or s < 0 for s in self.seeds) \
                 or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"bad seeds {self.seeds!r}: give distinct integers >= 0")
-        for fname in ("steps", "envs", "eval_envs", "eval_max_steps", "step_envs", "threads"):
+        for fname in ("steps", "envs", "eval_envs", "eval_max_steps", "step_envs", "threads", "search_envs",
+                      "search_max_steps"):
             v = getattr(self, fname)
             if v is not None and (not isinstance(v, int) or v < 1):
                 raise ValueError(f"{fname} must be a positive integer, got {v!r}")
+        if not isinstance(self.search_levels, int) or self.search_levels < 2:
+            raise ValueError(f"search_levels must be an integer >= 2, got {self.search_levels!r}")
         if not (math.isfinite(self.step_angle) and self.step_angle > 0 and self.step_time > 0):
             raise ValueError("step_angle and step_time must be > 0")
         if len(self.step_axis) != 3 or not np.linalg.norm(self.step_axis) > 0:
@@ -241,6 +252,12 @@ class ExperimentConfig:
                        ("--threads", self.threads)):
             if v is not None:
                 a += [opt, str(v)]
+        if self.experiment.kind == "deploy":
+            base = ExperimentConfig(self.name)
+            for opt, f in (("--search-levels", "search_levels"), ("--search-envs", "search_envs"),
+                           ("--search-max-steps", "search_max_steps")):
+                if getattr(self, f) != getattr(base, f):
+                    a += [opt, str(getattr(self, f))]
         if self.calibrate:
             a.append("--calibrate")
         return " ".join(shlex.quote(x) for x in a)

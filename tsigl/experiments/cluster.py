@@ -398,15 +398,28 @@ class _Session:
         for kind, items in (("eval", self.p.evals), ("step", self.p.steps)):
             for item in items:
                 run = item.run
-                waits = run is not None and run.key in self.to_train
+                waits = (run is not None and run.key in self.to_train) or self._waits_for_search(item)
                 if (run is not after) if after is not None else waits:
                     continue
-                cached = runner._eval_cached(item, self.cfg) if kind == "eval" else runner._step_cached(item, self.cfg)
-                if cached:
-                    self.status[_label(kind, item)] = "cached"
-                    self.done(_label(kind, item))
-                else:
-                    self._submit_item(kind, item)
+                self._submit_or_reuse(kind, item)
+
+    def _submit_or_reuse(self, kind: str, item: runner.EvalJob | runner.StepJob) -> None:
+        cached = runner._eval_cached(item, self.cfg) if kind == "eval" else runner._step_cached(item, self.cfg)
+        if cached:
+            self.status[_label(kind, item)] = "cached"
+            self.done(_label(kind, item))
+        else:
+            self._submit_item(kind, item)
+
+    def _waits_for_search(self, item: runner.EvalJob | runner.StepJob) -> bool:
+        """A best-fixed evaluation waits until every level of its search has a result."""
+        return any(self.status.get(_label("eval", j)) not in ("finished", "cached") for j in getattr(item, "best_of", ()))
+
+    def _submit_unblocked_best(self) -> None:
+        """Submit the best-fixed evaluations whose searches have just ended."""
+        for item in self.p.evals:
+            if item.best_of and _label("eval", item) not in self.status and not self._waits_for_search(item):
+                self._submit_or_reuse("eval", item)
 
     # -- results
     def _finish_run(self, job: runner.TrainJob, res: dict[str, Any]) -> None:
@@ -437,6 +450,7 @@ class _Session:
         self.status[_label(kind, item)] = "finished"
         self.say(f"finished {_label(kind, item)} on {res['node']} in {runner._hms(res['wall_s'])}")
         self.done(_label(kind, item))
+        self._submit_unblocked_best()
 
     def _raise_first_failure(self) -> None:
         what, e = self.failures[0]

@@ -63,6 +63,17 @@ class EvalJob:
     """Where its result is cached, with the settings that produced it."""
     ftodg_action: float | None = None
     """The fixed action of an "ftodg" evaluation; None = the mid-gain baseline's."""
+    objects: tuple[str, ...] | None = None
+    """The objects it runs on; None = the evaluation objects. A best-fixed search level runs on the
+    training objects."""
+    best_of: tuple[EvalJob, ...] = ()
+    """best-fixed: the search levels (evaluations on the training objects) whose best action this one
+    deploys (:func:`tsigl.experiments.best_fixed.pick_best`); it runs once they have."""
+
+    @property
+    def is_search(self) -> bool:
+        """A level of the best-fixed search (on the training objects), not a deploy evaluation."""
+        return self.objects is not None
 
 
 @dataclass(frozen=True)
@@ -81,7 +92,8 @@ class Plan:
     config: ExperimentConfig
     runs: list[TrainJob] = field(default_factory=list)
     evals: list[EvalJob] = field(default_factory=list)
-    """deploy: the evaluations, FTODG (mid gains and K_max) then the trained runs, per skill."""
+    """deploy: the evaluations per skill: FTODG at mid gains and at K_max, the best-fixed search levels and
+    the best one, then the trained runs."""
     steps: list[StepJob] = field(default_factory=list)
     """step-response: FTODG then the trained runs."""
     objects: tuple[str, ...] = ()
@@ -169,6 +181,19 @@ def _reused_job(skill: str, path: str, k: int, cfg: ExperimentConfig) -> TrainJo
                   int(rc.get("steps_per_env", 0)), int(rc["envs"]), ppo, d, reused=True, skill=skill)
 
 
+def _best_fixed_jobs(skill: str, task: str, cfg: ExperimentConfig) -> list[EvalJob]:
+    """The best-fixed search, one evaluation per grid level on the task's training objects, then the
+    evaluation of the best level on the evaluation objects."""
+    from tsigl.experiments.best_fixed import levels
+    from tsigl.tasks.registry import task_config
+
+    train = task_config(task, **_task_overrides(cfg)).object_names
+    d = cfg.out_dir / "data" / "eval"
+    search = tuple(EvalJob(skill, task, "ftodg", None, d / f"{skill}-search{a:+.3f}.json", ftodg_action=a,
+                           objects=train) for a in levels(cfg.search_levels))
+    return [*search, EvalJob(skill, task, "ftodg", None, d / f"{skill}-ftodg-best.json", best_of=search)]
+
+
 def plan(cfg: ExperimentConfig) -> Plan:
     """Everything ``cfg`` will run, validated before any work starts (methods, run folders, tasks)."""
     exp = cfg.experiment
@@ -210,6 +235,7 @@ def plan(cfg: ExperimentConfig) -> Plan:
                 # every gain at K_max: a policy with nothing learnt, the bar a learnt policy must clear
                 p.evals.append(EvalJob(skill, task, "ftodg", None, out / "data" / "eval" / f"{skill}-ftodg-kmax.json",
                                        ftodg_action=1.0))
+                p.evals.extend(_best_fixed_jobs(skill, task, cfg))
                 for job in by_skill[skill]:
                     p.evals.append(EvalJob(skill, task, "trained", job, out / "data" / "eval" / f"{job.key}.json"))
         else:

@@ -1,0 +1,97 @@
+"""The best fixed gain, ``best-fixed``: the strongest policy with nothing learnt, chosen on the training objects.
+
+A learnt gain schedule is only worth something if it beats every constant one. The paper compares TSIGL
+with mid-range gains only; with every gain at K_max our FTODG already matches TSIGL on most evaluation
+objects. So the deploy experiment searches a grid of uniform gain levels, K = ℓ · K_max for ℓ = 0, 1/8,
+…, 1 (actions a = 2ℓ − 1 ∈ [-1, 1], :func:`levels`), through the same filter as the trained runs, on the
+task's **training** objects, and deploys the best level on the evaluation objects beside mid gains and
+K_max. The evaluation objects never pick the level, so the baseline is as honest as the learnt policy.
+
+Each level is one deploy evaluation (:class:`~tsigl.experiments.plan.EvalJob` on the training objects,
+cached like the others, a task of its own on a cluster). :func:`pick_best` ranks them by the per-goal
+success rate averaged over the training objects, then by the mean consecutive successes: the success
+rate uses every goal that ended (hundreds per object at 16 envs × 400 steps), where the consecutive
+successes of 16 envs carry a standard error of about 4. Drops count against a level through both.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+#: Levels of the search grid (fractions of K_max, evenly spaced from 0 to 1).
+DEFAULT_LEVELS = 9
+
+
+def levels(n: int = DEFAULT_LEVELS) -> tuple[float, ...]:
+    """The ``n`` actions of the grid, evenly spaced in [-1, 1] (gains 0 … K_max), rounded to 1e-6."""
+    if not isinstance(n, int) or isinstance(n, bool) or n < 2:
+        raise ValueError(f"the best-fixed grid needs at least 2 levels, got {n!r}")
+    return tuple(round(float(a), 6) for a in np.linspace(-1.0, 1.0, n))
+
+
+def score(objects: Mapping[str, Mapping[str, Any]]) -> tuple[float, float]:
+    """(mean per-goal success rate, mean consecutive successes) over the objects of one evaluation."""
+    if not objects:
+        raise ValueError("an evaluation without objects has no score")
+    # an object on which no goal ended within the evaluation's steps counts as rate 0: that level never
+    # reached a goal in time there (a too-short search ranks by the consecutive successes alone)
+    rates = [o["goal_success_rate"] or 0.0 for o in objects.values()]
+    return float(np.mean(rates)), float(np.mean([o["mean_consecutive_successes"] for o in objects.values()]))
+
+
+def pick_best(results: Mapping[float, Mapping[str, Mapping[str, Any]]]) -> float:
+    """The action whose evaluation scores highest (:func:`score`); the lower gain wins an exact tie."""
+    if not results:
+        raise ValueError("no evaluations to pick the best fixed gain from")
+    return max(sorted(results), key=lambda a: (*score(results[a]), -a))
+
+
+def _rate(r: float | None) -> str:
+    return "–" if r is None else f"{r:.3f}"
+
+
+def search_table(results: Mapping[float, Mapping[str, Mapping[str, Any]]], k_max: float,
+                 best: float) -> dict[str, Any]:
+    """The search as a table: per level its gain, the success rate and consecutive successes per
+    training object, their means and the drops; the chosen level marked."""
+    objs = list(next(iter(results.values())))
+    rows = []
+    for a in sorted(results):
+        r = results[a]
+        rate, mcs = score(r)
+        rows.append([f"{a:+.2f}" + (" (best)" if a == best else ""), f"{(a + 1) / 2 * k_max:g}",
+                     *(f"{_rate(r[o]['goal_success_rate'])} / {r[o]['mean_consecutive_successes']:.1f}" for o in objs),
+                     f"{rate:.3f} / {mcs:.1f}", str(sum(int(r[o]["drops"]) for o in objs))])
+    return {"columns": ["action", "gain (K_max · (a + 1) / 2)", *objs, "mean", "drops"], "rows": rows}
+
+
+def search(task: str, method: str | None = None, n_levels: int = DEFAULT_LEVELS, envs: int = 16,
+           max_steps: int = 400, seed: int = 1000, progress: bool = False, **task_overrides: Any) -> dict[str, Any]:
+    """Run the grid on ``task``'s training objects (``task_overrides`` may set others) through ``method``'s
+    filter (default: the paper's, "tsigl"): per action its evaluation (:func:`tsigl.rl.evaluate.evaluate`
+    output), the best action and the table. The deploy experiment runs the same levels as jobs of its own."""
+    from tqdm import tqdm
+
+    from tsigl.rl.evaluate import evaluate
+    from tsigl.tasks.registry import task_config
+
+    grid = levels(n_levels)
+    tcfg = task_config(task, **({"method": method} if method else {}), **task_overrides)  # validates
+    objects = tcfg.object_names
+    overrides = {k: v for k, v in task_overrides.items() if k != "objects"}
+    results: dict[float, dict[str, Any]] = {}
+    for a in tqdm(grid, desc=f"best-fixed {task}", unit="level", disable=not progress):
+        res = evaluate(None, policy="ftodg", task=task, objects=objects, envs=envs, seed=seed, max_steps=max_steps,
+                       ftodg_action=a, **({"method": method} if method else {}), **overrides)
+        results[a] = res["objects"]
+    best = pick_best(results)
+    return {"task": task, "method": tcfg.method, "objects": list(objects), "envs": envs, "max_steps": max_steps,
+            "seed": seed, "task_overrides": overrides, "k_max": tcfg.k_upper, "best_action": best,
+            "best_gain": (best + 1) / 2 * tcfg.k_upper, "levels": {f"{a:+.3f}": results[a] for a in grid},
+            "table": search_table(results, tcfg.k_upper, best)}
+
+
+__all__ = ["DEFAULT_LEVELS", "search", "levels", "pick_best", "score", "search_table"]
