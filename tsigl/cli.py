@@ -259,6 +259,41 @@ def stress_cmd(
     _emit(res, as_json) if as_json else typer.echo(jsonio.dumps(res, indent=2))
 
 
+@app.command("best-fixed")
+def best_fixed_cmd(
+    task: str = typer.Option("skill2-reposition", help="Task name (see tsigl.tasks.registry)."),
+    method: str = typer.Option("tsigl", help="Method whose filter the fixed gains go through."),
+    levels: int = typer.Option(9, help="Levels of the grid: uniform gains 0 … K_max, evenly spaced."),
+    objects: str = typer.Option("", help="Objects to choose on (default: the task's training objects)."),
+    envs: int = typer.Option(16, help="Environments per object and level."),
+    max_steps: int = typer.Option(400, help="Control steps per object and level."),
+    seed: int = typer.Option(1000, help="Seed of the evaluation tasks."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
+                                   "tsigl.tasks.base.TaskConfig."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    progress: bool = typer.Option(True, help="Show a progress bar over the levels (stderr)."),
+) -> None:
+    """The best constant gain: a grid of uniform gain levels on the training objects, ranked by goal success."""
+    from tsigl.experiments.best_fixed import search
+
+    _positive("envs", envs), _positive("max-steps", max_steps)
+    kw = _task_settings(set_)
+    if objects:
+        from tsigl.objects import resolve_objects
+
+        kw["objects"] = resolve_objects(objects)
+    res = search(task, method=method, n_levels=levels, envs=envs, max_steps=max_steps, seed=seed, progress=progress,
+                 **kw)
+    if as_json:
+        typer.echo(jsonio.dumps(res))
+        return
+    t = res["table"]
+    typer.echo(" | ".join(t["columns"]))
+    for row in t["rows"]:
+        typer.echo(" | ".join(row))
+    typer.echo(f"best: action {res['best_action']:+.2f} (gain {res['best_gain']:g})")
+
+
 @app.command("render")
 def render_cmd(
     out: str = typer.Option(..., help="Output MP4 file."),
@@ -295,6 +330,10 @@ def experiment_cmd(
     runs: str = typer.Option("", help="deploy / step-response: reuse trained runs, e.g. skill2=PATH,skill3=PATH."),
     eval_envs: int = typer.Option(None, help="Environments per object in evaluations (default: --envs)."),
     eval_max_steps: int = typer.Option(None, help="Cap on control steps per object in evaluations (default: none)."),
+    search_levels: int = typer.Option(9, help="deploy: levels of the best-fixed grid, gains 0 … K_max."),
+    search_envs: int = typer.Option(16, help="deploy: envs per training object in each best-fixed level."),
+    search_max_steps: int = typer.Option(400, help="deploy: control steps per training object in each best-fixed "
+                                         "level."),
     threads: int = typer.Option(None, help="Simulator threads (default: every core)."),
     calibrate: bool = typer.Option(False, help="Time a short training run per task before estimating the time."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan and the expected time; run nothing."),
@@ -326,6 +365,7 @@ def experiment_cmd(
         name, steps=steps, out=out or None, methods=tuple(m.strip() for m in methods.split(",")) if methods else None,
         objects=objects, runs=runner.parse_runs(runs) if runs else (), eval_envs=eval_envs,
         eval_max_steps=eval_max_steps, threads=threads, calibrate=calibrate, progress=progress,
+        search_levels=search_levels, search_envs=search_envs, search_max_steps=search_max_steps,
         task_overrides=tuple(_task_settings(set_).items()), **kw)
     if dry_run:
         p = runner.plan(cfg)

@@ -62,3 +62,23 @@ def test_a_short_search_is_the_plain_evaluations_of_its_levels():
         assert math.isclose(got["mean_consecutive_successes"], direct["mean_consecutive_successes"])
     assert res["best_action"] == best_fixed.pick_best({a: res["levels"][f"{a:+.3f}"] for a in (-1.0, 1.0)})
     assert res["best_gain"] == (res["best_action"] + 1) / 2 * 2000.0
+
+
+def test_bad_input_gives_one_line_errors():
+    import subprocess
+    import sys
+
+    with pytest.raises(ValueError, match="has none"):
+        best_fixed.search("skill3-reorient", method="e2e")
+    with pytest.raises(ValueError, match="has none"):
+        best_fixed.search("skill1-grasp")
+    with pytest.raises(ValueError, match="envs must be a positive integer"):
+        best_fixed.search("skill2-reposition", envs=0)
+    for args, msg in ((["--task", "nope"], "unknown task 'nope'"), (["--method", "nope"], "unknown method 'nope'"),
+                      (["--levels", "1"], "at least 2 levels"), (["--objects", "teapot"], "teapot"),
+                      (["--envs", "0"], "--envs must be a positive integer")):
+        r = subprocess.run([sys.executable, "-m", "tsigl.cli", "best-fixed", *args, "--no-progress"],
+                           capture_output=True, text=True)
+        err = r.stderr.strip()
+        assert r.returncode == 2 and err.startswith("error: ") and msg in err, (args, err)
+        assert "Traceback" not in err and len(err.splitlines()) == 1, (args, err)

@@ -78,8 +78,15 @@ def search(task: str, method: str | None = None, n_levels: int = DEFAULT_LEVELS,
     from tsigl.rl.evaluate import evaluate
     from tsigl.tasks.registry import task_config
 
+    from tsigl.tasks.methods import END_TO_END_METHODS
+
     grid = levels(n_levels)
     tcfg = task_config(task, **({"method": method} if method else {}), **task_overrides)  # validates
+    if tcfg.method in END_TO_END_METHODS or tcfg.gains_per_finger == 0:
+        raise ValueError(f"best-fixed searches FTODG's RL gains; task {task!r} with method {tcfg.method!r} has none")
+    for name, v in (("envs", envs), ("max_steps", max_steps)):
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
     objects = tcfg.object_names
     overrides = {k: v for k, v in task_overrides.items() if k != "objects"}
     results: dict[float, dict[str, Any]] = {}
