@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[2]
 KEYS = ["skill1-grasp", "skill2-tsigl-successes", "skill2-tsigl-drops", "skill2-soft-drops", "skill2-soft-successes",
         "skill2-soft-diverge", "skill3-tsigl-successes", "skill3-tsigl-drops", "skill3-e2e", "skill3-nograv",
         "skill3-easy", "deploy-skill2", "deploy-skill3", "step-response", "skill3-learnt-vs-kmax",
-        "skill2-friction-rows"]
+        "skill2-learnt-vs-best-fixed", "skill3-learnt-vs-best-fixed", "skill2-friction-rows"]
 
 
 def _method(last50, drops, steps):
@@ -62,6 +62,11 @@ def results(tmp_path):
     _eval(tmp_path, "s2", task, "trained", [41, 31, 21, 11], checkpoint="results/e2e/runs/tsigl-s2/model_9.pt")
     _eval(tmp_path, "mid", task, "ftodg", [30, 31, 10, 5], ftodg_action=0.0)
     _eval(tmp_path, "kmax", task, "ftodg", [50, 50, 50, 50], ftodg_action=1.0)
+    # the best fixed gain of the training objects, a = +0.5, and its evaluation: TSIGL (std 1, 96 envs: two
+    # standard errors of a difference are 0.29) is above it by 10.0 / 9.0, 0.2 (not enough) / 1.2, and below
+    (tmp_path / "evals" / "best-fixed-skill3.json").write_text(json.dumps(
+        {"task": task, "method": "tsigl", "objects": ["cube"], "best_action": 0.5, "k_max": 10.0}))
+    _eval(tmp_path, "best", task, "ftodg", [30, 29.8, 25, 5], ftodg_action=0.5)
     return tmp_path
 
 
@@ -82,6 +87,11 @@ def test_every_verdict_is_computed_from_the_folder(results):
     assert v["deploy-skill3"] == "partial"  # above mid gains on three objects, below on the spam can
     assert rows["deploy-skill3"].ours.startswith("FTODG / TSIGL: tuna 30.0 / 40.0, 41.0; spam 31.0 / 30.0, 31.0")
     assert v["skill3-learnt-vs-kmax"] is False
+    assert v["skill3-learnt-vs-best-fixed"] == "partial"
+    assert rows["skill3-learnt-vs-best-fixed"].ours == ("best fixed a = +0.50 (gain 7.5) / TSIGL: tuna 30.0 / 40.0, "
+                                                       "41.0; spam 29.8 / 30.0, 31.0; prism 25.0 / 20.0, 21.0; "
+                                                       "bottle 5.0 / 10.0, 11.0")
+    assert rows["skill3-learnt-vs-best-fixed"].sources[:2] == ("evals/best-fixed-skill3.json", "evals/best.json")
     # the command that gives every run: all seeds, no --methods; evaluations name their run
     assert rows["skill2-tsigl-drops"].commands == (
         "tsigl experiment ablation-skill2 --seeds 1,2 --steps 40000 --envs 96 --out results/ablation",)
@@ -92,7 +102,8 @@ def test_every_verdict_is_computed_from_the_folder(results):
 
 def test_missing_runs_give_missing_rows_never_fewer_rows(results, tmp_path_factory):
     rows = {r.key: r for r in claims(results)}
-    for k in ("skill1-grasp", "skill3-easy", "deploy-skill2", "step-response", "skill2-friction-rows"):
+    for k in ("skill1-grasp", "skill3-easy", "deploy-skill2", "step-response", "skill2-friction-rows",
+              "skill2-learnt-vs-best-fixed"):
         assert rows[k].reproduced == "missing" and rows[k].ours.startswith("missing"), k
         assert rows[k].commands, k  # the command that would make them
     # a method missing from a finished experiment

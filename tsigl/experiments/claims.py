@@ -419,6 +419,45 @@ def _kmax_claim(r: Results) -> ClaimRow:
                     tuple(r.rel(p) for p in files))
 
 
+def _best_fixed_claim(r: Results, skill: str, task: str) -> ClaimRow:
+    """TSIGL against the best fixed gain, chosen on the training objects (``tsigl best-fixed``), per object."""
+    key = f"{skill}-learnt-vs-best-fixed"
+    claim = (f"{skill.replace('skill', 'Skill ')}: TSIGL beats the best fixed gain (picked on the training objects) "
+             "on every evaluation object")
+    rule = ("per seed and object: TSIGL's mean above the best fixed gain's by more than two standard errors of the "
+            "difference (std / √envs of each); every pair: yes, some: partial")
+    search_cmd = f"tsigl best-fixed --task {task} --method tsigl --set threads=1 --json"
+    found = [(p, e) for p, e in r.evals if e.get("task") == task and "best_action" in e and e.get("method") == "tsigl"]
+    if not found:
+        return _missing(key, claim, "—", "not in the paper", rule, [search_cmd], "best-fixed search not shipped",
+                        by="ours")
+    search_file, search = found[-1]
+    a = float(search["best_action"])
+    base, base_files = r.evaluation(task, _ftodg(a))
+    seeds = {s: r.evaluation(task, _trained(s)) for s in (1, 2)}
+    seeds = {s: v for s, v in seeds.items() if all(o in v[0] for o in paper.DEPLOY_OBJECTS)}
+    eval_cmd = f"tsigl eval --policy ftodg --task {task} --ftodg-action {a:g} --objects eval --envs 96 --json"
+    if not seeds or not all(o in base for o in paper.DEPLOY_OBJECTS):
+        what = "TSIGL's evaluations not shipped" if not seeds else f"the best fixed gain (a = {a:+.2f}) not evaluated"
+        return replace(_missing(key, claim, "—", "not in the paper", rule, [search_cmd, eval_cmd], what, by="ours"),
+                       sources=(r.rel(search_file),))
+    pairs, parts = [], []
+    for o in paper.DEPLOY_OBJECTS:
+        b = base[o]
+        ts = [seeds[s][0][o] for s in seeds]
+        for t in ts:
+            se = math.sqrt(t["std"] ** 2 / t["envs"] + b["std"] ** 2 / b["envs"])
+            pairs.append(t["mean_consecutive_successes"] - b["mean_consecutive_successes"] > 2 * se)
+        parts.append(f"{OBJECT_LABELS[o]} {b['mean_consecutive_successes']:.1f} / "
+                     + ", ".join(f"{t['mean_consecutive_successes']:.1f}" for t in ts))
+    files = base_files + [p for _, fs in seeds.values() for p in fs]
+    gain = (a + 1) / 2 * float(search.get("k_max", float("nan")))
+    return ClaimRow(key, claim, "ours", "—", "not in the paper",
+                    f"best fixed a = {a:+.2f} (gain {gain:g}) / TSIGL: " + "; ".join(parts), _parts(pairs), rule,
+                    (search_cmd, *(r.eval_command(e) for p, e in r.evals if p in files)),
+                    (r.rel(search_file), *(r.rel(p) for p in files)))
+
+
 def _step_claim(r: Results) -> ClaimRow:
     key, claim = "step-response", "Skill 3: after one orientation step, TSIGL is more accurate than FTODG"
     rule = "TSIGL's mean error over the last second below FTODG's"
@@ -455,7 +494,9 @@ def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
     """Every claim of the paper (in its order) and ours, judged against the results folder ``root``."""
     r = Results.load(root)
     return [_grasp_claim(r), *_training_claims(r), _deploy_claim(r, "skill2", "skill2-reposition"),
-            _deploy_claim(r, "skill3", "skill3-reorient"), _step_claim(r), _kmax_claim(r), _friction_claim(r)]
+            _deploy_claim(r, "skill3", "skill3-reorient"), _step_claim(r), _kmax_claim(r),
+            _best_fixed_claim(r, "skill2", "skill2-reposition"), _best_fixed_claim(r, "skill3", "skill3-reorient"),
+            _friction_claim(r)]
 
 
 # ---- output ---------------------------------------------------------------------------------------
