@@ -17,7 +17,9 @@ budget span several sittings, so each would carry those dips.
 
 Any other type is a TypeError, so that new state is never dropped without a decision.
 :func:`load_env_state` checks the whole snapshot against the env first and writes nothing if any part
-does not fit (another task, or code that changed the env's state since): a ValueError names it.
+does not fit (another task, or code that changed the env's state since): a ValueError names it. A class
+may name, in ``SNAPSHOT_RETIRED``, attributes that snapshots of its earlier versions hold and that it
+dropped as dead state; a restore skips those, so that the earlier checkpoints still resume.
 """
 
 from __future__ import annotations
@@ -178,7 +180,9 @@ def _restore_object(obj: Any, snap: dict[str, Any], seen: set[int], where: str, 
                 _restore_object(cur, val, seen, at, write)
         else:
             raise ValueError(f"{at}: unknown snapshot entry {kind!r}")
-    extra = sorted(set(snap) - set(vars(obj)))
+    # state an earlier version of the class kept and this one dropped on purpose (nothing read it)
+    retired = getattr(type(obj), "SNAPSHOT_RETIRED", frozenset())
+    extra = sorted(set(snap) - set(vars(obj)) - set(retired))
     if extra:
         raise ValueError(f"{where}: the snapshot holds {', '.join(extra)}, which this env does not")
 
