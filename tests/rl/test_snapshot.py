@@ -49,6 +49,49 @@ def test_a_restored_env_steps_exactly_as_the_original(task, method):
         e.close()
 
 
+#: The task attributes in an e2e env snapshot saved while E2ETask derived from Task (commit 204bb3d, as
+#: env_state wrote them): Task's gain and FTODG state came along, unused, with the joint PD saved as ``pd``.
+E2E_TASK_STATE_WHILE_IT_DERIVED_FROM_TASK = (
+    "F", "K", "R_d", "_ended_goal_size", "_hi", "_jhi", "_jlo", "_jmask", "_k_rl", "_lat_rng", "_lo", "_obs",
+    "_substep_eps", "a_filt", "act_line", "anchor_pos", "anchor_rot", "autoreset", "cbf", "config", "controller",
+    "drops_total", "e2e", "env_object", "episode_length", "err", "err_prev", "fingers", "goal_size",
+    "grasp_hand_q", "grasp_qpos", "last_action", "n", "num_actions", "obj_reach", "obs_dim", "obs_line", "pd",
+    "rng", "sim", "tracker", "x_d", "x_ref")
+
+
+@pytest.mark.slow
+def test_an_e2e_snapshot_saved_while_e2e_derived_from_task_still_resumes_exactly():
+    # checkpoints of e2e runs from before E2ETask stopped deriving from Task hold the Task state it carried;
+    # the restore skips those names (E2ETask.SNAPSHOT_RETIRED) and goes on bit for bit
+    a = _env("skill3-reorient", "e2e")
+    acts = _actions(a, 50)
+    for x in acts[:25]:
+        a.step(x)
+    state = env_state(a)
+    task = state["task"][1]
+    n, g = a.task.n, (4, 1)
+    task.update({  # each as the old code wrote it: its kind, and a value of the old shape (nothing read it)
+        "K": ("array", np.zeros((n, *g))), "_k_rl": ("array", np.zeros((n, *g))), "a_filt": ("array", -np.ones((n, 22))),
+        "_jmask": ("array", np.ones((4, 5), bool)), "_jlo": ("array", np.zeros(16)), "_jhi": ("array", np.ones(16)),
+        "_substep_eps": ("array", np.zeros(n)), "err": ("array", np.zeros((n, 3))), "err_prev": ("array", np.zeros((n, 3))),
+        "x_ref": ("array", np.zeros((n, 3))), "cbf": ("value", None), "controller": ("skip", None)})
+    assert sorted(task) == sorted(E2E_TASK_STATE_WHILE_IT_DERIVED_FROM_TASK)
+    ours = [a.step(x) for x in acts[25:]]
+    b = _env("skill3-reorient", "e2e")
+    load_env_state(b, state)
+    theirs = [b.step(x) for x in acts[25:]]
+    assert sum(int(o[2].sum()) for o in ours) > 0
+    for o, t in zip(ours, theirs):
+        assert torch.equal(o[0]["policy"], t[0]["policy"]) and torch.equal(o[1], t[1]) and torch.equal(o[2], t[2])
+    assert b.task.controller is b.task.pd and b.task.cbf is None  # what other code reads, not state
+    # only the retired names are skipped: other state the code does not know is still refused
+    task["gone"] = ("value", 1)
+    with pytest.raises(ValueError, match="holds gone, which this env does not"):
+        load_env_state(b, state)
+    for e in (a, b):
+        e.close()
+
+
 def test_a_snapshot_that_does_not_fit_is_refused_and_writes_nothing():
     a, small = _env(n=6), _env(n=4, seed=5)
     for x in _actions(a, 5):

@@ -1,4 +1,4 @@
-"""rsl_rl ``VecEnv`` adapter around a batched :class:`tsigl.tasks.base.Task`.
+"""rsl_rl ``VecEnv`` adapter around a batched task (:class:`tsigl.tasks.base.Task` or :class:`tsigl.tasks.e2e.E2ETask`).
 
 Observations are a TensorDict ``{"policy": (N, D)}``, used by actor and critic alike (as in Isaac Lab's Shadow Hand config,
 ``obs_groups = {"actor": ["policy"], "critic": ["policy"]}``). ``dones = terminated | truncated``;
@@ -16,7 +16,7 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from tsigl.tasks.base import Task
+from tsigl.tasks.episode import HandEpisodes
 
 
 class EpisodeStats:
@@ -120,9 +120,9 @@ class EpisodeStats:
 
 
 class TsiglVecEnv(VecEnv):
-    """rsl_rl view of a :class:`Task` (autoreset on). Actions (N, d) torch; everything on CPU."""
+    """rsl_rl view of a task (autoreset on). Actions (N, d) torch; everything on CPU."""
 
-    def __init__(self, task: Task, device: str = "cpu"):
+    def __init__(self, task: HandEpisodes, device: str = "cpu"):
         if not task.autoreset:
             raise ValueError("TsiglVecEnv needs a Task with autoreset=True")
         self.task = task

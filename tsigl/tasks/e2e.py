@@ -6,10 +6,12 @@ Isaac Lab / OpenAI style on the same torque-controlled hand, with no FTODG and n
       ─► moving average of the targets ─► joint PD torques at every physics step, clipped to the motor limits
       ─► readout ─► obs, reward, done
 
-:class:`E2ETask` subclasses :class:`~tsigl.tasks.base.Task` and keeps its mechanism: the grasp pool, physics
+:class:`E2ETask` builds on :class:`~tsigl.tasks.episode.HandEpisodes`, as the FTODG task
+(:class:`~tsigl.tasks.base.Task`) does, and shares with it only that: the grasp pool, physics
 randomization, observation/action noise and latency, skill 3's goals (R_d = Rot(a, θ) R_obj at reset), the
-:class:`~tsigl.tasks.base.SuccessTracker`, the drop criterion, time-outs and autoreset. It replaces the
-action path, the observation and the reward. Two methods (:data:`tsigl.tasks.base.METHODS`) use it:
+:class:`~tsigl.tasks.success.SuccessTracker`, the drop criterion, time-outs and autoreset. Its own are the
+action path (:class:`JointPDController` on ``sim.control_fn``), the observation and the reward; it has no
+FTODG controller, no CBF filter and none of their state. Two methods (:data:`tsigl.tasks.base.METHODS`) use it:
 
 - ``e2e``: the scene's gravity (+9.81 z, away from the palm);
 - ``e2e-nograv``: every env model's gravity set to zero, the paper's gravity curriculum held at 0. The
@@ -38,14 +40,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from tsigl.hand import constants as C
 from tsigl.rotations import mat_to_quat
 from tsigl.sim.batch import BatchSim
-from tsigl.tasks.base import END_TO_END_METHODS, StepResult, Task, TaskConfig, check_method, rotation_angle
+from tsigl.tasks.config import TaskConfig
+from tsigl.tasks.episode import HandEpisodes, StepResult
 from tsigl.tasks.grasps import GRASP_CENTRE
+from tsigl.tasks.methods import END_TO_END_METHODS, check_method
+from tsigl.tasks.success import rotation_angle
 
 #: End-to-end methods run with zero gravity in every env model.
 ZERO_GRAVITY_METHODS: tuple[str, ...] = ("e2e-nograv",)
@@ -122,12 +128,23 @@ class JointPDController:
         return ctrl
 
 
-class E2ETask(Task):
+class E2ETask(HandEpisodes):
     """Skill 3 (reorientation) with joint-position-target actions for all 22 hand joints; see the module doc.
 
-    Same interface and ``info`` keys as :class:`Task`; ``cbf_changed``, ``cbf_eps`` and ``band_violation``
-    are all False / zero (there is no CBF and no force band).
+    Same interface and ``info`` keys as :class:`~tsigl.tasks.base.Task`; ``cbf_changed``, ``cbf_eps`` and
+    ``band_violation`` are all False / zero (there is no CBF and no force band).
     """
+
+    #: No gain filter. Code written for either task reads ``task.cbf is None`` as "unfiltered"; a class
+    #: attribute, so that it is no episode state.
+    cbf = None
+
+    #: Attributes that env snapshots saved while E2ETask derived from Task hold and this class no longer
+    #: has: Task's gain and FTODG state, which the e2e task carried unused. A restore skips them, so that
+    #: those checkpoints still resume (tsigl.rl.snapshot).
+    SNAPSHOT_RETIRED: ClassVar[frozenset[str]] = frozenset({
+        "K", "_jhi", "_jlo", "_jmask", "_k_rl", "_substep_eps", "a_filt", "cbf", "controller", "err", "err_prev",
+        "x_ref"})
 
     def __init__(self, config: TaskConfig, autoreset: bool = True, e2e: E2EConfig = E2EConfig()):
         if not isinstance(config, TaskConfig):
@@ -140,21 +157,27 @@ class E2ETask(Task):
             raise TypeError(f"e2e must be an E2EConfig, got {type(e2e).__name__}")
         self.e2e = e2e
         super().__init__(config, autoreset=autoreset)
-        # no FTODG and no CBF: the joint PD drives every motor
-        self.controller = self.pd
-        self.sim.control_fn = self.pd
-        self.cbf = None
+
+    @property
+    def controller(self) -> JointPDController:
+        """The hook that drives the motors, here the joint PD (the name :class:`~tsigl.tasks.base.Task`'s
+        FTODG hook has). A property: the PD is :attr:`pd`, and snapshots save it once under that name."""
+        return self.pd
 
     # ---- construction --------------------------------------------------------------------------
     def _build_sim(self) -> None:
         super()._build_sim()
-        s = self.sim
         if self.config.method in ZERO_GRAVITY_METHODS:
             # the batch re-reads every env model before each step, so this holds from the first step on
-            for m in (*s.models, *s.base_models):
+            for m in (*self.sim.models, *self.sim.base_models):
                 m.opt.gravity[:] = 0.0
+
+    def _build_action_path(self) -> None:
+        # no FTODG and no CBF: the joint PD drives every motor
+        s = self.sim
         self._lo, self._hi = s.jnt_range[:, 0].copy(), s.jnt_range[:, 1].copy()  # (22,) HAND_JOINTS order
         self.pd = JointPDController(s, self.e2e.kp, self.e2e.kd)
+        s.control_fn = self.pd
         self.last_action = np.zeros((self.n, len(C.HAND_JOINTS)))
 
     # ---- actions -------------------------------------------------------------------------------
@@ -166,29 +189,21 @@ class E2ETask(Task):
         """The inverse map, joint targets (N, 22) rad -> actions (N, 22) clipped to [-1, 1]."""
         return np.clip(2.0 * (targets - self._lo) / (self._hi - self._lo) - 1.0, -1.0, 1.0)
 
-    def _apply_gains(self) -> None:
-        """No gains: the joint targets are set in :meth:`step` and :meth:`_reset_envs`."""
-
     # ---- reset ---------------------------------------------------------------------------------
-    def _reset_envs(self, idx: np.ndarray) -> None:
-        cfg = self.config
-        self.sim.set_state(idx, self.grasp_qpos[idx], randomize=True)
-        self.sim.set_spring_reference(idx, self.grasp_hand_q[idx])
-        r = self.sim.readout(self.fingers)
+    def _goal_anchor(self) -> tuple[np.ndarray, np.ndarray]:
         # the goal position is the object's position at reset (Isaac Lab's in_hand_pos); the goal rotation
         # is drawn around the object's orientation at reset, as in skill 3
-        self.anchor_pos[idx] = r.obj_pos[idx]
-        self.anchor_rot[idx] = r.obj_rot[idx]
-        self._sample_goals(idx)
-        self.tracker.reset(idx)
-        self.episode_length[idx] = 0
+        r = self.sim.readout(self.fingers)
+        return r.obj_pos, r.obj_rot
+
+    def _reset_action_path(self, idx: np.ndarray) -> np.ndarray:
+        """The targets at the joint posture (Isaac Lab's ``prev_targets = dof_pos``); its actions are the
+        resting ones, so that a delayed first action holds the posture too."""
         q = np.clip(self.sim.qpos[np.ix_(idx, self.sim.hand_qpos_adr)], self._lo, self._hi)
         self.pd.target[idx] = q
         a0 = self.actions_from_targets(q)
         self.last_action[idx] = a0
-        self.act_line.reset(idx, a0)  # a delayed first action holds the posture too
-        self.obs_line.latency[idx] = self._lat_rng.integers(0, cfg.obs_latency_max + 1, len(idx))
-        self.act_line.latency[idx] = self._lat_rng.integers(0, cfg.action_latency_max + 1, len(idx))
+        return a0
 
     # ---- observation ---------------------------------------------------------------------------
     def _raw_obs(self) -> np.ndarray:
@@ -221,13 +236,7 @@ class E2ETask(Task):
     # ---- step ----------------------------------------------------------------------------------
     def step(self, actions: np.ndarray) -> StepResult:
         cfg, e = self.config, self.e2e
-        actions = np.asarray(actions, dtype=float)
-        if actions.shape != (self.n, self.num_actions):
-            raise ValueError(f"actions must have shape {(self.n, self.num_actions)}, got {actions.shape}")
-        if not np.isfinite(actions).all():
-            raise ValueError("actions contain NaN or inf")
-        policy_a = np.clip(actions, -1, 1)
-        a = np.clip(self.act_line.push(policy_a), -1, 1)
+        policy_a, a = self._delayed_actions(actions)
         alpha = cfg.action_filter
         self.pd.target = np.clip(alpha * self.targets_from_actions(a) + (1 - alpha) * self.pd.target,
                                  self._lo, self._hi)
@@ -235,7 +244,7 @@ class E2ETask(Task):
         self.sim.step(cfg.substeps)
         self.episode_length += 1
 
-        # the same goal bookkeeping as Task.step, with success on the object's rotation error
+        # the shared goal bookkeeping, with success on the object's rotation error
         r = self.sim.readout(self.fingers)
         angle = rotation_angle(self.R_d, r.obj_rot)
         dist = np.linalg.norm(r.obj_pos - self.x_d, axis=1)

@@ -27,6 +27,7 @@ from tsigl.tasks.success import rotation_angle
 
 if TYPE_CHECKING:
     from tsigl.tasks.base import Task
+    from tsigl.tasks.episode import HandEpisodes
     from tsigl.tasks.config import TaskConfig
 
 
@@ -41,7 +42,7 @@ class PositionGoal:
     def _range(self, config: TaskConfig) -> np.ndarray:
         raise NotImplementedError
 
-    def sample(self, task: Task, idx: np.ndarray) -> None:
+    def sample(self, task: HandEpisodes, idx: np.ndarray) -> None:
         """Draw new goals for envs ``idx`` (x_d, R_d, goal_size of the task)."""
         m = len(idx)
         # drawn for every skill, also where the range is zero, so that the goal stream is the same
@@ -106,7 +107,7 @@ class ReorientGoal:
     #: observation scale of the error: 0.5 rad
     err_scale = 1.0 / 0.5
 
-    def sample(self, task: Task, idx: np.ndarray) -> None:
+    def sample(self, task: HandEpisodes, idx: np.ndarray) -> None:
         m = len(idx)
         axis = task.rng.normal(size=(m, 3))
         axis /= np.linalg.norm(axis, axis=1, keepdims=True)

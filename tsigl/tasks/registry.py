@@ -10,8 +10,9 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
-from tsigl.tasks.base import END_TO_END_METHODS, Task, TaskConfig, check_method, methods_for_skill, with_method
+from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method, methods_for_skill, with_method
 from tsigl.tasks.e2e import make_e2e_task
+from tsigl.tasks.episode import HandEpisodes
 from tsigl.tasks.skills import (
     SKILL1_GRASP,
     SKILL2_REPOSITION,
@@ -20,7 +21,7 @@ from tsigl.tasks.skills import (
     make_skill_task,
 )
 
-TaskFactory = Callable[..., Task]
+TaskFactory = Callable[..., HandEpisodes]
 
 REGISTRY: dict[str, tuple[TaskFactory, TaskConfig]] = {
     "skill1-grasp": (make_skill_task, SKILL1_GRASP),
@@ -72,7 +73,7 @@ def task_config(name: str, method: str | None = None, **overrides: Any) -> TaskC
     return dataclasses.replace(cfg, **overrides)
 
 
-def make_task(name: str, config: TaskConfig | None = None, autoreset: bool = True, **overrides: Any) -> Task:
+def make_task(name: str, config: TaskConfig | None = None, autoreset: bool = True, **overrides: Any) -> HandEpisodes:
     """Build task ``name`` with ``config`` (default: the registered one, with ``overrides``)."""
     factory, default = _lookup(name)
     if config is None:
