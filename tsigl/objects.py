@@ -20,13 +20,23 @@ mustard_bottle 006 mustard bottle, 58×95×190 mm 0.4    convex elliptic cylinde
 Masses of the YCB objects scale with volume: the YCB mass (171 g, 340 g, 603 g) times scale³. The
 prism's 35 g is ours (a wooden prism of that size). The paper gives no masses. The cone, prism and bottle are convex meshes
 generated here, in code.
+
+Objects nobody tuned on come from JSON files (:func:`load_object_file`; schema in docs/cli.md, "Your own
+objects"). Such an object's identifier, wherever object names go (``--objects``, ``TaskConfig.objects``, a
+run's config.json, a Ray task), is the file's absolute path: :func:`get_object` reads the file on demand in
+whichever process asks, so nothing but the string has to travel.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import math
+import os
+import re
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -155,13 +165,17 @@ ALL_OBJECTS: tuple[str, ...] = TRAINING_OBJECTS + EVALUATION_OBJECTS
 
 
 def _check_name(name: str) -> None:
-    if name not in ALL_OBJECTS:
-        raise ValueError(f"unknown object {name!r}; valid names: {', '.join(ALL_OBJECTS)}")
+    if name not in ALL_OBJECTS and not is_object_file(name):
+        raise ValueError(f"unknown object {name!r}; valid names: {', '.join(ALL_OBJECTS)}, or the path of an "
+                         f"object's {OBJECT_FILE_SUFFIX} file")
 
 
 def get_object(name: str) -> ObjectSpec:
-    """The object ``name``: an evaluation object, or a training primitive at the middle of its size range."""
+    """The object ``name``: an evaluation object, a training primitive at the middle of its size range, or
+    the object described by the JSON file at the path ``name`` (:func:`load_object_file`)."""
     _check_name(name)
+    if is_object_file(name):
+        return load_object_file(name)
     if name in PRIMITIVE_RANGES:
         return _primitive(name, {k: 0.5 * (lo + hi) for k, (lo, hi) in PRIMITIVE_RANGES[name].items()})
     return _evaluation()[name]
@@ -170,13 +184,14 @@ def get_object(name: str) -> ObjectSpec:
 def sample_object(name: str, rng: np.random.Generator) -> ObjectSpec:
     """A training primitive with sizes and mass drawn uniformly from its ranges (evaluation objects are fixed)."""
     _check_name(name)
-    if name not in PRIMITIVE_RANGES:
+    if name not in PRIMITIVE_RANGES:  # evaluation objects and object files have one size
         return get_object(name)
     return _primitive(name, {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in PRIMITIVE_RANGES[name].items()})
 
 
 def resolve_objects(names: str | list[str] | tuple[str, ...]) -> tuple[str, ...]:
-    """Expand "eval", "train" and "all" and validate a comma list or sequence of object names."""
+    """Expand "eval", "train" and "all" and validate a comma list or sequence of object names and object
+    files; a file is loaded and checked here, and its identifier becomes its absolute path."""
     if isinstance(names, str):
         names = [n.strip() for n in names.split(",") if n.strip()]
     out: list[str] = []
@@ -187,12 +202,218 @@ def resolve_objects(names: str | list[str] | tuple[str, ...]) -> tuple[str, ...]
             out.extend(TRAINING_OBJECTS)
         elif n == "all":
             out.extend(ALL_OBJECTS)
+        elif is_object_file(n):
+            out.append(object_file_id(n))
+            load_object_file(n)  # every error of the file now, before any work starts
         else:
             _check_name(n)
             out.append(n)
     if not out:
         raise ValueError("no object names given")
     return tuple(dict.fromkeys(out))
+
+
+# ---- objects described by a JSON file ------------------------------------------------------------------
+#: An ``--objects`` entry ending in this is the path of an object file, anything else a catalog name.
+OBJECT_FILE_SUFFIX = ".json"
+OBJECT_FILE_FIELDS = ("name", "kind", "size", "vertices", "file", "scale", "mass", "friction")
+#: The grasp workspace, as half extents (m) of the object's bounding box in the grasp: y points from the
+#: fingers to the thumb, x across the fingers, z along the palm normal (the object's body frame as given).
+#: Measured by generating grasps of boxes, cubes and cylinders swept through sizes with three and with four
+#: fingers: beyond these bounds no grasp is found (the fingers wrap into the object or slide off it). Inside
+#: them grasps usually are; the grasp generation decides, and says so where it finds none.
+GRASP_HALF_EXTENT_RANGE: dict[str, tuple[float, float]] = {"x": (0.004, 0.060), "y": (0.005, 0.035),
+                                                           "z": (0.003, 0.030)}
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")
+_loaded: dict[tuple[str, str], ObjectSpec] = {}
+
+
+def is_object_file(ident: str) -> bool:
+    """Whether an object identifier names a JSON object file rather than a catalog object."""
+    return isinstance(ident, str) and ident.lower().endswith(OBJECT_FILE_SUFFIX)
+
+
+def object_file_id(path: str | os.PathLike) -> str:
+    """The identifier of an object file: its absolute path, so that a config holding it (a run's
+    config.json, a Ray worker's task) finds the same file from any working directory."""
+    return str(Path(path).expanduser().absolute())
+
+
+def object_label(ident: str) -> str:
+    """A short name of an object for file names and tables: the catalog name, or the file object's name."""
+    return get_object(ident).name if is_object_file(ident) else ident
+
+
+def load_object_file(path: str | os.PathLike) -> ObjectSpec:
+    """The :class:`ObjectSpec` described by the JSON file at ``path`` (schema in docs/cli.md, "Your own
+    objects"). Every problem raises a one-line ``ValueError`` (``FileNotFoundError`` for a missing file).
+
+    Loaded on demand in whichever process asks (the identifier is the path, not the object), and memoized
+    on the file's bytes, so an edited file is read again.
+    """
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise FileNotFoundError(f"object file {str(path)!r} not found")
+    raw = p.read_bytes()
+    key = (str(p.absolute()), hashlib.sha1(raw).hexdigest())
+    mesh_file = None
+    try:
+        d = json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"object file {str(path)!r}: malformed JSON: {e}") from None
+    if isinstance(d, dict) and isinstance(d.get("file"), str):
+        mesh_file = p.parent / d["file"]
+        if mesh_file.is_file():  # the mesh's bytes are part of what the object is
+            key += (hashlib.sha1(mesh_file.read_bytes()).hexdigest(),)
+    if key not in _loaded:
+        _loaded[key] = _parse_object(d, p, mesh_file)
+    return _loaded[key]
+
+
+def _parse_object(d, path: Path, mesh_file: Path | None) -> ObjectSpec:
+    where = f"object file {str(path)!r}"
+    if not isinstance(d, dict):
+        raise ValueError(f"{where}: expected a JSON object {{...}}, got {type(d).__name__}")
+    unknown = sorted(set(d) - set(OBJECT_FILE_FIELDS))
+    if unknown:
+        raise ValueError(f"{where}: unknown field(s) {', '.join(unknown)}; valid fields: {', '.join(OBJECT_FILE_FIELDS)}")
+    name = d.get("name", path.stem)
+    if not isinstance(name, str) or not _NAME.fullmatch(name) or is_object_file(name):
+        raise ValueError(f"{where}: name must be letters, digits and _.+- (not ending in .json), got {name!r}")
+    if name in ALL_OBJECTS or name in ("train", "eval", "all"):
+        raise ValueError(f"{where}: name {name!r} is taken by the catalog; give the object another name")
+    where = f"object {name!r} ({path})"
+    kind = d.get("kind")
+    if kind not in ("box", "cylinder", "mesh"):
+        raise ValueError(f"{where}: unknown kind {kind!r}; valid kinds: box, cylinder, mesh")
+    mass, friction = _positive(d, "mass", where), _positive(d, "friction", where)
+    if kind == "mesh":
+        if "size" in d:
+            raise ValueError(f"{where}: a mesh takes vertices or file, not size")
+        if ("vertices" in d) == ("file" in d):
+            raise ValueError(f"{where}: a mesh needs either vertices ([[x, y, z], ...], m) or file (OBJ or STL)")
+        scale = _positive(d, "scale", where) if "scale" in d else 1.0
+        if "file" in d:
+            verts = _mesh_file_vertices(d["file"], mesh_file, where)
+        else:
+            verts = _vertex_list(d["vertices"], where)
+        verts, _ = convex_hull_volume(verts * scale, where)
+        spec = ObjectSpec(name, "mesh", tuple(float(v) for v in np.abs(verts).max(axis=0)), mass, friction,
+                          vertices=verts)
+    else:
+        for k in ("vertices", "file", "scale"):
+            if k in d:
+                raise ValueError(f"{where}: {k} is for kind mesh, not {kind}")
+        n = 3 if kind == "box" else 2
+        what = "half extents [x, y, z]" if kind == "box" else "[radius, half height]"
+        size = d.get("size")
+        if size is None:
+            raise ValueError(f"{where}: missing size ({kind}: {what}, m)")
+        if not (isinstance(size, list) and len(size) == n and all(_is_number(s) for s in size)):
+            raise ValueError(f"{where}: size of a {kind} is {n} numbers, {what} in m; got {size!r}")
+        if not all(math.isfinite(s) and s > 0 for s in size):
+            raise ValueError(f"{where}: size must be positive and finite, got {size!r}")
+        spec = ObjectSpec(name, kind, tuple(float(s) for s in size), mass, friction)
+    check_grasp_workspace(spec, where)
+    return spec
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _positive(d: dict, key: str, where: str) -> float:
+    if key not in d:
+        raise ValueError(f"{where}: missing {key}")
+    v = d[key]
+    if not _is_number(v) or not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{where}: {key} must be a positive finite number, got {v!r}")
+    return float(v)
+
+
+def _vertex_list(v, where: str) -> np.ndarray:
+    try:
+        arr = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{where}: vertices must be a list of [x, y, z] points, m")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{where}: vertices must be finite numbers")
+    return arr
+
+
+def _mesh_file_vertices(name, mesh_file: Path | None, where: str) -> np.ndarray:
+    """The vertices of an OBJ or STL file, as MuJoCo's own mesh loader reads them (in the file's frame)."""
+    if not isinstance(name, str) or mesh_file is None:
+        raise ValueError(f"{where}: file must be the path of an OBJ or STL mesh, relative to the JSON file")
+    if mesh_file.suffix.lower() not in (".obj", ".stl"):
+        raise ValueError(f"{where}: mesh file {name!r} is not .obj or .stl")
+    if not mesh_file.is_file():
+        raise FileNotFoundError(f"{where}: mesh file {str(mesh_file)!r} not found")
+    raw = mesh_file.read_bytes()
+    spec = mujoco.MjSpec()
+    # MuJoCo caches decoded files by path and modification time (to the second): handed over as an asset
+    # named by its content, an edited file is never read from that cache
+    asset = hashlib.sha1(raw).hexdigest() + mesh_file.suffix.lower()
+    spec.assets = {asset: raw}
+    mesh = spec.add_mesh(name="m", file=asset)
+    mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX  # an open or non-convex file still loads
+    spec.worldbody.add_body().add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="m")
+    model = _compile(spec, f"{where}: mesh file {name!r}")
+    # MuJoCo moves the vertices to the mesh's inertial frame; the geom's pose takes them back to the file's
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, model.geom_quat[0])
+    return model.mesh_vert.astype(float) @ rot.reshape(3, 3).T + model.geom_pos[0]
+
+
+def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except ValueError as e:  # MuJoCo's message has several lines; its first says what is wrong
+        first = next((s for s in str(e).splitlines() if s.strip()), str(e)).removeprefix("Error: ")
+        first = first.split(". Consider")[0]  # MuJoCo's advice to use a primitive geom does not apply here
+        raise ValueError(f"{what}: {first}") from None
+
+
+def convex_hull_volume(verts: np.ndarray, where: str = "mesh") -> tuple[np.ndarray, float]:
+    """``verts`` moved so that the centroid of their convex hull is the origin, and the hull's volume (m³).
+
+    MuJoCo computes the hull (as it does for every mesh it collides): a solid of density 1 made of it has
+    its centre of mass at the hull's centroid and a mass equal to its volume. Too few or degenerate
+    (coplanar, collinear, coincident) vertices raise ``ValueError``.
+    """
+    if len(verts) < 4:
+        raise ValueError(f"{where}: a mesh needs at least 4 vertices that are not coplanar, got {len(verts)}")
+    spec = mujoco.MjSpec()
+    spec.add_mesh(name="m", uservert=verts.ravel().tolist())
+    spec.worldbody.add_body().add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="m", density=1.0)
+    model = _compile(spec, f"{where}: degenerate mesh")
+    volume = float(model.body_mass[1])
+    # nearly coplanar points compile (MuJoCo refuses only exactly flat ones) into a sliver with no volume
+    if volume <= 1e-6 * float(np.ptp(verts, axis=0).max()) ** 3:
+        raise ValueError(f"{where}: degenerate mesh: its vertices are (nearly) coplanar, volume {volume:.3g} m^3")
+    return verts - model.body_ipos[1], volume
+
+
+def check_grasp_workspace(obj: ObjectSpec, where: str | None = None) -> None:
+    """Raise ``ValueError`` if ``obj``'s bounding box, in the grasp's orientation (the body frame as given),
+    lies outside :data:`GRASP_HALF_EXTENT_RANGE`: the message names the axis and the range that works."""
+    where = where or f"object {obj.name!r}"
+    half = obj.half_extents
+    for axis, h in zip("xyz", half):
+        lo, hi = GRASP_HALF_EXTENT_RANGE[axis]
+        if not lo <= h <= hi:
+            raise ValueError(f"{where}: too {'small' if h < lo else 'large'} for the hand's grasp workspace: "
+                             f"{workspace_text(axis, h)}")
+
+
+def workspace_text(axis: str | None = None, half: float | None = None) -> str:
+    """The grasp workspace in words (full widths in mm), with the object's width along ``axis`` if given."""
+    names = {"x": "across the fingers (x)", "y": "between thumb and fingers (y)", "z": "along the palm normal (z)"}
+    have = f"its width {names[axis]} is {2e3 * half:.0f} mm; " if axis else ""
+    ranges = ", ".join(f"{names[a]} {2e3 * lo:.0f}-{2e3 * hi:.0f} mm" for a, (lo, hi) in GRASP_HALF_EXTENT_RANGE.items())
+    return f"{have}the hand grasps objects of width {ranges}"
 
 
 def add_object(spec: mujoco.MjSpec, obj: ObjectSpec, pos=(0.975, 0.82, 0.20), quat=(1.0, 0.0, 0.0, 0.0)) -> None:
