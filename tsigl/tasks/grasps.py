@@ -20,6 +20,10 @@ How a grasp is produced (once per object, size variant and finger set; cached on
    in all of them. Marginal grasps (a finger near an edge, low friction) would otherwise show up as
    drops during training that no gain filter can prevent.
 
+An object from a JSON file is grasped the same way, in the orientation its file gives; its cache key
+hashes what the object is (sizes, vertices, mass, friction, name), not its path. Where no grasp survives,
+the error says which sizes the hand does grasp.
+
 Resets then draw one cached grasp at random (varied centre, yaw and, for primitives, size), which is
 the randomization of "position and posture" around them.
 """
@@ -40,7 +44,7 @@ from tsigl.control.ftodg import FTODGConfig, virtual_frame_position
 from tsigl.hand import constants as C
 from tsigl.hand.model import HandConfig
 from tsigl.rotations import axis_angle_to_mat
-from tsigl.objects import ObjectSpec, build_scene, get_object, sample_object
+from tsigl.objects import ALL_OBJECTS, ObjectSpec, build_scene, get_object, is_object_file, sample_object
 from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
 
@@ -302,7 +306,7 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
             built.append((model, q0))
             objs.append(o)
     if not built:
-        raise RuntimeError(f"no collision-free pre-shape found for {object_name} with fingers {cfg.fingers}")
+        _no_grasp(object_name, cfg, "no collision-free pre-shape found")
     objects, n_try = objs, len(built)
     models = [b[0] for b in built]
     # close in zero gravity: the env models are copies, so gravity can be switched per env
@@ -338,11 +342,44 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
             print(object_name, cfg.fingers, "not robust:", sorted(set(keep) - set(robust)))
         keep = robust
     if not keep:
-        raise RuntimeError(f"no stable grasp found for {object_name} with fingers {cfg.fingers}")
+        _no_grasp(object_name, cfg, "no stable grasp found")
     keep = keep[: cfg.count]
     # the settled state is the one whose contacts were just verified
     return GraspSet(object_name, cfg.fingers, settled[keep], [objects[i] for i in keep],
                     closed[keep][:, sim.hand_qpos_adr])
+
+
+def _no_grasp(object_name: str, cfg: GraspConfig, what: str) -> None:
+    """Raise: a catalog object without grasps is a bug (RuntimeError), a user's object a user error
+    (ValueError, one line in the CLI) that says which sizes the hand does grasp."""
+    if not is_object_file(object_name):
+        raise RuntimeError(f"{what} for {object_name} with fingers {cfg.fingers}")
+    lo, hi = catalog_grasp_widths()
+    axes = ((1, "between thumb and fingers (y)"), (0, "across the fingers (x)"), (2, "along the palm normal (z)"))
+    sizes = ", ".join(f"{lo[i] * 1e3:.0f}-{hi[i] * 1e3:.0f} mm {axis}" for i, axis in axes)
+    raise ValueError(f"object {get_object(object_name).name!r} ({object_name}): the hand cannot grasp it: {what} "
+                     f"with fingers {', '.join(cfg.fingers)}; the catalog's objects, which it grasps, are {sizes} "
+                     f"(e.g. a box of size [0.017, 0.014, 0.012], half extents in m)")
+
+
+def catalog_grasp_widths() -> tuple[np.ndarray, np.ndarray]:
+    """The smallest and largest full width (m) along x, y, z of the catalog's nominal objects as they are
+    grasped (turned by :data:`BASE_QUAT`): a size range the hand is known to grasp."""
+    widths = []
+    ring = np.stack([np.cos(np.linspace(0, 2 * np.pi, 64)), np.sin(np.linspace(0, 2 * np.pi, 64))], axis=1)
+    for name in ALL_OBJECTS:
+        obj = get_object(name)
+        if obj.kind == "mesh":
+            pts = obj.vertices
+        elif obj.kind == "box":
+            pts = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]) * obj.size
+        else:
+            r, hh = obj.size
+            pts = np.vstack([np.column_stack([r * ring, np.full(64, z)]) for z in (-hh, hh)])
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, np.asarray(BASE_QUAT.get(name, (1, 0, 0, 0)), float))
+        widths.append(np.ptp(pts @ rot.reshape(3, 3).T, axis=0))
+    return np.min(widths, axis=0), np.max(widths, axis=0)
 
 
 def _set_excitation(ctrl: FTODGController, rng: np.random.Generator, reorient: bool) -> None:
@@ -405,14 +442,20 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
     from tsigl.objects import CONTACT_SOLIMP, CONTACT_SOLREF
 
     # everything the generated states depend on; a change to any of them regenerates the cache
-    blob = json.dumps([object_name, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
+    ident: object = object_name
+    if is_object_file(object_name):
+        # what the object is, not where its file lies: a moved file keeps its grasps, an edited one (any
+        # size, mass, friction, vertex or name) gets new ones
+        verts = None if obj.vertices is None else hashlib.sha1(np.ascontiguousarray(obj.vertices, float)).hexdigest()
+        ident = ["file", obj.name, verts]
+    blob = json.dumps([ident, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
                        dataclasses.asdict(cfg), dataclasses.asdict(hand), ROBUST_TIME,
                        ROBUST_DRAWS, ROBUST_FTODG, ROBUST_JOINT_STIFFNESS, ROBUST_GOAL_AT, ROBUST_GOAL_POS,
                        ROBUST_GOAL_ROT, ROBUST_P, ROBUST_O, 8]
                       # a zero offset adds nothing, so the keys of grasps made before offsets existed hold
                       + ([CENTRE_OFFSET[cfg.fingers]] if any(CENTRE_OFFSET[cfg.fingers]) else []),
                       sort_keys=True, default=str)
-    return f"{object_name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
+    return f"{obj.name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
 
 
 def grasp_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf")) -> str:
