@@ -123,7 +123,7 @@ def bench_cbf(
 
 @app.command("grasp-test")
 def grasp_test(
-    object_name: str = typer.Option(..., "--object", help="Object name, 'eval', 'train' or 'all'."),
+    object_name: str = typer.Option(..., "--object", help="Object name, 'eval', 'train', 'all' or object .json file."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     plot: str = typer.Option("", help="Write the displacement traces to this PNG."),
     feedforward: bool = typer.Option(False, help="Add our weight feed-forward term (not in the paper)."),
@@ -157,7 +157,7 @@ def _task_settings(pairs: list[str]) -> dict:
 
     fixed = {"skill": "it is the task's", "method": "use --method", "n_envs": "use --envs",
              "seed": "set by train's --seed; evaluation uses its own",
-             "objects": "use --objects (eval) or the task's objects"}
+             "objects": "use --objects"}
     fixed.update({k: "the method sets it (--method)" for m in METHODS.values() for k in m})
     return parse_overrides(TaskConfig, pairs, "task", fixed)
 
@@ -170,6 +170,8 @@ def train_cmd(
                                "ramp); soft1, soft2, soft3 (no CBF, force-band penalty; soft2: "
                                "r_drop x3, soft3: gamma 0.995); e2e, e2e-nograv (joint targets, skill 3)."),
     envs: int = typer.Option(96, help="Parallel environments."),
+    objects: str = typer.Option("", help="Objects: names, 'train', 'eval', 'all' or object .json files, comma-separated "
+                                "(default: the task's); a resume needs the same ones."),
     steps: int = typer.Option(8000, help="Control steps per environment (rounded up to whole rollouts)."),
     seed: int = typer.Option(0, help="Seed."),
     out: str = typer.Option("runs/skill2", help="Run folder (config.json, metrics.jsonl, tb/, checkpoints)."),
@@ -184,9 +186,14 @@ def train_cmd(
 
     _positive("envs", envs), _positive("steps", steps)
     ppo_cfg = ppo_overrides(ppo, method) if ppo else None
+    settings = _task_settings(set_)
+    if objects:  # resolved: the run's config.json keeps an object file's absolute path
+        from tsigl.objects import resolve_objects
+
+        settings["objects"] = resolve_objects(objects)
     with _interruptible():
         res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume, ppo=ppo_cfg,
-                    **_task_settings(set_))
+                    **settings)
     typer.echo(jsonio.dumps(res))
 
 
@@ -195,7 +202,8 @@ def eval_cmd(
     run: str = typer.Option("", help="Run folder of a trained policy."),
     policy: str = typer.Option("trained", help="'trained' (needs --run) or 'ftodg' (fixed gains)."),
     task: str = typer.Option("", help="Task name (default: the run's task)."),
-    objects: str = typer.Option("eval", help="Objects: names, 'eval' or 'train'."),
+    objects: str = typer.Option("eval", help="Objects: names, 'eval', 'train' or object .json files, "
+                                "comma-separated."),
     envs: int = typer.Option(96, help="Environments per object."),
     max_steps: int = typer.Option(0, help="Cap on control steps per object (0: until every env reset once)."),
     ftodg_action: float = typer.Option(0.0, help="--policy ftodg: the fixed action in [-1, 1] (0: mid-range gains, "
@@ -233,7 +241,8 @@ def stress_cmd(
     policy: str = typer.Option("kmax", help="random (uniform, redrawn every step), bang-bang (each element jumps "
                                "between -1 and 1 at random times), kmax / mid / zero (constant +1 / 0 / -1), or "
                                "run:PATH (a trained run's policy)."),
-    objects: str = typer.Option("eval", help="Objects: names, 'train', 'eval' or 'all'."),
+    objects: str = typer.Option("eval", help="Objects: names, 'train', 'eval', 'all' or object .json files, "
+                                "comma-separated."),
     envs: int = typer.Option(16, help="Environments per object."),
     steps: int = typer.Option(400, help="Control steps per object."),
     seed: int = typer.Option(0, help="Seed of the task and the policy."),
@@ -300,7 +309,7 @@ def render_cmd(
     run: str = typer.Option("", help="Run folder of a trained policy."),
     policy: str = typer.Option("", help="'trained' (the default with --run) or 'ftodg' (fixed gains, needs --task)."),
     task: str = typer.Option("", help="Task name (default: the run's task)."),
-    object_name: str = typer.Option("tuna_can", "--object", help="One object name."),
+    object_name: str = typer.Option("tuna_can", "--object", help="One object name or object .json file."),
     seconds: float = typer.Option(10.0, help="Simulated time to render, s."),
     fps: float = typer.Option(30.0, help="Frames per second of simulated time."),
     width: int = typer.Option(640, help="Frame width, pixels (even)."),
@@ -353,6 +362,10 @@ def experiment_cmd(
     from tsigl.experiments import runner
 
     exp = runner.EXPERIMENTS.get(name)
+    if any(o.strip().lower().endswith(".json") for o in objects.split(",")):
+        # its results are filed under each object's identifier, which for a file is a path
+        raise UserError("tsigl experiment takes catalog objects only; run an object file with tsigl grasp-test, "
+                        "stress or eval")
     if exp is not None and exp.kind == "grasp":
         given = [f"--{k}" for k, v in (("seeds", seeds), ("steps", steps), ("envs", envs)) if v is not None]
         if given:

@@ -23,7 +23,7 @@ from tqdm import tqdm
 from tsigl import jsonio
 from tsigl.experiments.counterfactual import VARIANTS
 from tsigl.experiments.forensics import CAUSES, DEFAULT_WINDOW, DropRecorder
-from tsigl.objects import ALL_OBJECTS, resolve_objects
+from tsigl.objects import ALL_OBJECTS, object_label, resolve_objects
 from tsigl.rl.vecenv import EpisodeStats
 from tsigl.tasks.base import END_TO_END_METHODS
 from tsigl.tasks.registry import check_task_method, default_config, make_task, task_config
@@ -188,7 +188,7 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
                               "cone": "elliptic" if t.sim.models[0].opt.cone else "pyramidal",
                               "impratio": float(t.sim.models[0].opt.impratio)}
             if out_dir is not None and forensics:
-                with open(out_dir / f"drops_{obj}.jsonl", "w") as f:
+                with open(out_dir / f"drops_{object_label(obj)}.jsonl", "w") as f:  # a file object's name, not path
                     for ev in evidence:
                         f.write(jsonio.dumps(_rounded(ev)) + "\n")
             if rec is not None:
@@ -202,8 +202,9 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
 
 def _policy_seed(seed: int, obj: str) -> int:
     """One policy stream per object, fixed by the object's name: an object's result is the same whichever
-    other objects run beside it (catalog objects by their catalog index, others by a hash of the name)."""
-    key = ALL_OBJECTS.index(obj) if obj in ALL_OBJECTS else zlib.crc32(obj.encode())
+    other objects run beside it (catalog objects by their catalog index, object files by a hash of the object's
+    name, so that the same file gives the same result wherever it lies)."""
+    key = ALL_OBJECTS.index(obj) if obj in ALL_OBJECTS else zlib.crc32(object_label(obj).encode())
     return int(np.random.SeedSequence([seed, key]).generate_state(1)[0])
 
 

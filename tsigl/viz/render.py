@@ -48,7 +48,7 @@ import torch
 
 from tsigl.control.ftodg import orientation_tip_forces, position_tip_forces
 from tsigl.hand import constants as C
-from tsigl.objects import resolve_objects
+from tsigl.objects import is_object_file, resolve_objects
 from tsigl.rotations import mat_to_quat
 from tsigl.tasks.base import FTODG_BASELINE_ACTION
 from tsigl.tasks.registry import default_config, make_task, task_config
@@ -121,9 +121,10 @@ def _resolve(run: str | Path | None, policy: str, task: str | None) -> tuple[str
 
 def _one_object(name: str) -> str:
     names = resolve_objects(name)  # unknown names raise, listing the valid ones
-    if len(names) != 1 or names[0] != name:
-        raise ValueError(f"render takes one object name, got {name!r}")
-    return name
+    # an object file resolves to its absolute path; a group ("eval") or a list is more than one object
+    if len(names) != 1 or (names[0] != name and not is_object_file(name)):
+        raise ValueError(f"render takes one object name or object file, got {name!r}")
+    return names[0]
 
 
 def tip_forces(task) -> np.ndarray:
