@@ -13,6 +13,68 @@ from tsigl.cli import app
 OUT = Path(__file__).resolve().parent / "cli.md"
 
 
+#: Written by hand (the help cannot show a file format); kept here so that regenerating keeps it.
+OWN_OBJECTS = """## Your own objects
+
+`--objects` of `stress`, `eval` and `train` (and `--object` of `render` and `grasp-test`) takes, besides
+catalog names and `train`/`eval`/`all`, the path of a JSON file describing an object, alone or in a
+comma-separated list with names: `--objects cube,examples/objects/small_box.json`. Nobody tuned on these
+objects: the hand grasps them with the grasps it generates for them on first use (about 10-25 s per object
+and finger set on one core), cached like the catalog's.
+
+```json
+{
+  "name": "small_box",
+  "kind": "box",
+  "size": [0.017, 0.014, 0.012],
+  "mass": 0.035,
+  "friction": 0.8
+}
+```
+
+| field | meaning |
+|---|---|
+| `kind` | `box`, `cylinder` or `mesh` (a convex solid; a non-convex mesh is grasped as its convex hull) |
+| `size` | box: half extents `[x, y, z]`, m; cylinder: `[radius, half height]`, m, axis along z; not for a mesh |
+| `vertices` | mesh: `[[x, y, z], ...]`, m, at least 4 points that are not coplanar |
+| `file` | mesh, instead of `vertices`: an OBJ or binary STL file, its path relative to the JSON file (read by MuJoCo) |
+| `scale` | mesh, optional: factor on the vertices or the file's coordinates (0.001 for a file in mm); default 1 |
+| `mass` | kg, > 0 |
+| `friction` | sliding friction coefficient with the fingertips, > 0 (randomized per env around it, as for the catalog) |
+| `name` | optional, default the file's stem: letters, digits and `_.+-`, not a catalog name; names its grasp file and drop log |
+
+The object is grasped as its file gives it, its mesh centred on its volume centroid: y points from the
+fingers to the thumb, x across the fingers, z along the palm normal. Turn a mesh so that flat faces look
+along y (the thumb) and roughly at 210 and 330 degrees in the xy plane (the fingers), as
+[examples/objects/hex_prism.obj](../examples/objects/hex_prism.obj) does. The grasp workspace, measured by
+generating grasps of swept boxes and cylinders, is 8-120 mm across the fingers, 10-70 mm between thumb and
+fingers and 6-60 mm along the palm normal; a file outside it is refused. Inside it the grasp generation
+decides: four fingers (skill 3) need an object at least ~24 mm across the fingers. Where it finds no stable grasp, the
+command stops with one line that says so and gives the sizes of the catalog's objects (22-44 mm between thumb
+and fingers, 37-76 mm across, 17-40 mm along the normal). Every other mistake (missing file, malformed JSON,
+unknown kind or field, missing, negative or NaN size, mass or friction, too few or coplanar vertices) is
+one line too, exit code 2.
+
+Examples: [small_box.json](../examples/objects/small_box.json) (34 x 28 x 24 mm, 35 g) and
+[hex_prism.json](../examples/objects/hex_prism.json) (a hexagonal prism from an OBJ file in mm, 33 mm across
+the flats, 30 mm long, 45 g):
+
+```bash
+tsigl stress --task skill2-reposition --method tsigl-safe --policy kmax --objects examples/objects/small_box.json --json
+tsigl train --objects examples/objects/hex_prism.json --out runs/hex --steps 4000
+tsigl eval --run runs/hex --objects examples/objects/hex_prism.json,eval --envs 16 --json
+```
+
+**Identifiers.** An object file's identifier is its absolute path: that string is what `TaskConfig.objects`,
+a run's `config.json` and its `grasp_files`, the result keys of `stress` and `eval`, and a Ray worker's task
+hold, and `tsigl.objects.get_object` reads the file again in whichever process needs the object. So a run
+trained on a file resumes and evaluates from any directory while the file stays where it was; its
+`--resume` must name the same objects. The grasp cache key hashes the object's content (sizes, vertices,
+mass, friction, name), not its path: an edited file never reuses a stale grasp, and `--resume` of a run whose
+file has changed since is refused (`grasp file of ... -> ...`). `tsigl experiment` takes catalog objects only.
+"""
+
+
 def main() -> None:
     os.environ.update({"COLUMNS": "110", "NO_COLOR": "1", "TERM": "dumb"})
     runner = CliRunner()
@@ -26,6 +88,7 @@ def main() -> None:
         text = "\n".join(line.rstrip() for line in text.splitlines()).strip("\n")
         parts.append(f"## `tsigl {' '.join(args)}`\n\n```text\n{text.rstrip()}\n```\n" if args else
                      f"```text\n{text.rstrip()}\n```\n")
+    parts.append(OWN_OBJECTS)
     OUT.write_text("\n".join(parts))
 
 
