@@ -124,3 +124,25 @@ def test_bad_torch_input_is_a_one_line_value_error(ex):
     cfg = FTODGConfig(fingers=ex.FINGERS, vf_frame_fingers=ex.VF_FRAME_FINGERS)
     with pytest.raises(ValueError, match="k_rl must have shape"):
         CBFFilter(ex.CBF_CONFIG, cfg)(torch.zeros(2, 3, 6), state, ftodg_terms(state, cfg, x_d=out["x_d"]))
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_the_namespace_selects_as_numpy_does(device):
+    # the exact QP solver's selections (tsigl.control.cbf_qp) through the torch namespace: broadcast
+    # indices and the first True of rows with ties, as numpy gives them
+    from tsigl.control._xp import namespace
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(4, 3, 7))
+    xt = torch.as_tensor(x, device=device)
+    xp = namespace(xt)
+    for idx in (rng.integers(0, 7, (4, 3, 7)), rng.integers(0, 7, (4, 1, 1)), rng.integers(0, 7, (4, 3, 2))):
+        got = xp.take_along_axis(xt, torch.as_tensor(idx, device=device), axis=-1)
+        np.testing.assert_array_equal(got.cpu().numpy(), np.take_along_axis(x, idx, axis=-1))
+    ok = rng.random((5, 9)) < 0.4
+    ok[0], ok[1] = False, True  # none and all: numpy's argmax gives 0 for both
+    for axis in (-1, 0):
+        got = xp.argmax(torch.as_tensor(ok, device=device), axis=axis)
+        np.testing.assert_array_equal(got.cpu().numpy(), np.argmax(ok, axis=axis))
+    np.testing.assert_array_equal(xp.cumsum(torch.as_tensor(ok, device=device), axis=-1).cpu().numpy(),
+                                  np.cumsum(ok, axis=-1))

@@ -4,7 +4,8 @@
 calls, bit for bit. Given a torch tensor it returns a :class:`TorchNamespace` on that tensor's device: the
 same function names with numpy's signatures (``axis=``, ``keepdims=``), computed with torch ops in
 float64 (as the numpy path computes), so a GPU batch never goes through the host. torch is imported only
-when a tensor is passed in; the core install needs numpy alone.
+when a tensor is passed in; the core install needs numpy alone. The controller, the filter's rows and the
+exact QP solver (:mod:`tsigl.control.cbf_qp`) all compute through it.
 """
 
 from __future__ import annotations
@@ -132,6 +133,33 @@ class TorchNamespace:
 
     def amin(self, x: Any, axis: int) -> Any:
         return self.t.amin(x, dim=axis)
+
+    def amax(self, x: Any, axis: int) -> Any:
+        return self.t.amax(x, dim=axis)
+
+    def cumsum(self, x: Any, axis: int) -> Any:
+        return self.t.cumsum(x, dim=axis)
+
+    # ---- sorting and selection -----------------------------------------------------------------------
+    def argsort(self, x: Any, axis: int = -1) -> Any:
+        return self.t.argsort(x, dim=axis)
+
+    def take_along_axis(self, x: Any, idx: Any, axis: int) -> Any:
+        """numpy's: ``idx`` is broadcast over ``x``'s other axes (torch.gather wants them expanded)."""
+        xs, ids = list(x.shape), list(idx.shape)
+        xs[axis] = ids[axis] = 1
+        shape = list(self.t.broadcast_shapes(xs, ids))
+        shape[axis] = idx.shape[axis]
+        return self.t.gather(x, axis, idx.expand(*shape))
+
+    def argmax(self, x: Any, axis: int) -> Any:
+        """Index of the first True of a bool tensor along ``axis``, as numpy's argmax gives it (torch's
+        does not promise the first of equal maxima)."""
+        if x.dtype != self.t.bool:
+            raise TypeError(f"argmax takes a bool tensor here, got {x.dtype}")
+        n = x.shape[axis]
+        ar = self.t.arange(n, 0, -1, device=x.device).reshape((n,) + (1,) * (x.ndim - 1 - axis % x.ndim))
+        return self.t.argmax(x.to(self.t.int64) * ar, dim=axis)
 
     # ---- predicates ----------------------------------------------------------------------------------
     def isfinite(self, x: Any) -> Any:

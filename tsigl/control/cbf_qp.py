@@ -53,8 +53,9 @@ KKT (used by the tests): ``2 h (k - k_rl) = lambda a + z`` with box multipliers 
 ``c_eps = sum_i |lambda_i| + nu`` with ``nu >= 0`` and ``nu eps = 0``, and ``lambda_i != 0`` only on an
 active band side.
 
-The algorithm is written once against a tiny array namespace, so numpy arrays and torch tensors (any
-device, computed in float64 with torch ops only) are both accepted; the output has the input's type.
+The algorithm is written once against numpy's names (:mod:`tsigl.control._xp`: numpy itself, or the same
+calls as torch ops), so numpy arrays and torch tensors (any device, computed in float64 with torch ops
+only) are both accepted; the output has the input's type.
 ``solve_cbf_qp_reference`` solves each instance with DAQP (for tests and benchmarks).
 """
 
@@ -63,6 +64,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
+from tsigl.control._xp import is_torch, namespace
 
 __all__ = ["METHODS", "solve_cbf_qp", "solve_cbf_qp_reference"]
 
@@ -76,158 +79,29 @@ _DAQP_FALLBACK = {"eps_prox": -1.0}
 
 
 # --------------------------------------------------------------------------------------------------
-# array namespace shim
+# arrays of either backend
 # --------------------------------------------------------------------------------------------------
-class _NumpyOps:
-    """The handful of array operations the solver needs, for numpy (float64)."""
-
-    @staticmethod
-    def asarray(x: Any) -> np.ndarray:
-        if _is_torch(x):
-            x = x.detach().cpu().numpy()
-        return np.asarray(x, dtype=np.float64)
-
-    where = staticmethod(np.where)
-    maximum = staticmethod(np.maximum)
-    minimum = staticmethod(np.minimum)
-
-    @staticmethod
-    def argsort(x: np.ndarray) -> np.ndarray:
-        return np.argsort(x, axis=-1)
-
-    @staticmethod
-    def gather(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
-        """``take_along_axis(x, idx, -1)``, idx broadcast over x's leading axes (one flat take)."""
-        n = x.shape[-1]
-        lead = x.shape[:-1]
-        off = np.arange(0, n * int(np.prod(lead)), n).reshape(lead + (1,))
-        return x.reshape(-1)[idx + off]
-
-    @staticmethod
-    def cat(xs: list) -> np.ndarray:
-        return np.concatenate(xs, axis=-1)
-
-    @staticmethod
-    def zeros(shape: tuple, like: np.ndarray) -> np.ndarray:
-        return np.zeros(shape)
-
-    @staticmethod
-    def argmax(x: np.ndarray) -> np.ndarray:
-        """Index of the first True along the last axis."""
-        return np.argmax(x, axis=-1)
-
-    @staticmethod
-    def amax(x: np.ndarray) -> np.ndarray:
-        return x.max(axis=-1)
-
-    @staticmethod
-    def amin(x: np.ndarray) -> np.ndarray:
-        return x.min(axis=-1)
-
-    @staticmethod
-    def cumsum(x: np.ndarray) -> np.ndarray:
-        return np.cumsum(x, axis=-1)
-
-    @staticmethod
-    def arange_int(n: int, like: np.ndarray) -> np.ndarray:
-        return np.arange(n)
-
-    @staticmethod
-    def tofloat(x: np.ndarray) -> np.ndarray:
-        return x.astype(np.float64)
-
-    @staticmethod
-    def isfinite_all(x: np.ndarray) -> bool:
-        return bool(np.isfinite(x).all())
-
-    @staticmethod
-    def any(x: np.ndarray) -> bool:
-        return bool(x.any())
-
-    @staticmethod
-    def out(x: np.ndarray, like: Any) -> np.ndarray:
-        """Cast a float64 result to ``like``'s floating dtype (float64 otherwise)."""
-        dt = like.dtype if isinstance(like, np.ndarray) and np.issubdtype(like.dtype, np.floating) else None
-        return x if dt is None or dt == np.float64 else x.astype(dt)
+def _host(x: Any) -> np.ndarray:
+    """A float64 numpy array; a torch tensor is copied to the host (DAQP and the numpy path need one)."""
+    if is_torch(x):
+        x = x.detach().cpu().numpy()
+    return np.asarray(x, dtype=np.float64)
 
 
-class _TorchOps:
-    """The same operations with torch ops only (float64 on the input's device, no host round trip)."""
-
-    def __init__(self, torch: Any, device: Any) -> None:
-        self.t = torch
-        self.device = device
-
-    def asarray(self, x: Any) -> Any:
-        if self.t.is_tensor(x):
-            x = x.detach()
-        return self.t.as_tensor(x, dtype=self.t.float64, device=self.device)
-
-    def where(self, c: Any, x: Any, y: Any) -> Any:
-        return self.t.where(c, x, y)
-
-    def maximum(self, x: Any, y: Any) -> Any:
-        return self.t.maximum(x, y) if self.t.is_tensor(y) else self.t.clamp(x, min=y)
-
-    def minimum(self, x: Any, y: Any) -> Any:
-        return self.t.minimum(x, y) if self.t.is_tensor(y) else self.t.clamp(x, max=y)
-
-    def argsort(self, x: Any) -> Any:
-        return self.t.argsort(x, dim=-1)
-
-    def gather(self, x: Any, idx: Any) -> Any:
-        return self.t.gather(x, -1, idx.expand(*x.shape[:-1], idx.shape[-1]))
-
-    def cat(self, xs: list) -> Any:
-        return self.t.cat(xs, dim=-1)
-
-    def zeros(self, shape: tuple, like: Any) -> Any:
-        return self.t.zeros(shape, dtype=like.dtype, device=like.device)
-
-    def argmax(self, x: Any) -> Any:
-        # first True along the last axis (torch.argmax does not promise the first of equal maxima)
-        ar = self.t.arange(x.shape[-1], 0, -1, device=x.device)
-        return self.t.argmax(x.to(self.t.int64) * ar, dim=-1)
-
-    def amax(self, x: Any) -> Any:
-        return self.t.amax(x, dim=-1)
-
-    def amin(self, x: Any) -> Any:
-        return self.t.amin(x, dim=-1)
-
-    def cumsum(self, x: Any) -> Any:
-        return self.t.cumsum(x, dim=-1)
-
-    def arange_int(self, n: int, like: Any) -> Any:
-        return self.t.arange(n, device=like.device)
-
-    def tofloat(self, x: Any) -> Any:
-        return x.to(self.t.float64)
-
-    def isfinite_all(self, x: Any) -> bool:
-        return bool(self.t.isfinite(x).all())
-
-    def any(self, x: Any) -> bool:
-        return bool(x.any())
-
-    def out(self, x: Any, like: Any) -> Any:
-        dt = like.dtype if self.t.is_tensor(like) and like.is_floating_point() else self.t.float64
-        return x.to(dt)
+def _as_float(xp: Any, x: Any) -> Any:
+    """``x`` as a float64 array of backend ``xp``. Tensors are detached: the filter is no differentiable
+    layer, and its output carries no graph."""
+    if xp is np:
+        return _host(x)
+    return xp.asarray(x.detach() if is_torch(x) else x)
 
 
-def _is_torch(x: Any) -> bool:
-    return type(x).__module__.split(".")[0] == "torch"
-
-
-_NP = _NumpyOps()
-
-
-def _ops_for(k_rl: Any) -> Any:
-    if _is_torch(k_rl):
-        import torch
-
-        return _TorchOps(torch, k_rl.device)
-    return _NP
+def _like(x: Any, like: Any) -> Any:
+    """Cast a float64 result to ``like``'s floating dtype (float64 otherwise)."""
+    if is_torch(x):
+        return x.to(like.dtype) if is_torch(like) and like.is_floating_point() else x
+    dt = like.dtype if isinstance(like, np.ndarray) and np.issubdtype(like.dtype, np.floating) else None
+    return x if dt is None or dt == np.float64 else x.astype(dt)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -235,12 +109,12 @@ def _ops_for(k_rl: Any) -> Any:
 # --------------------------------------------------------------------------------------------------
 def _prepare(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps):
     """Convert to float64 arrays of the backend of ``k_rl``, check shapes/values, broadcast."""
-    xp = _ops_for(k_rl)
+    xp = namespace(k_rl)
     arrs = {}
     for name, val in (("k_rl", k_rl), ("a", a), ("b", b), ("f_min", f_min), ("f_max", f_max),
                       ("k_min", k_min), ("k_max", k_max), ("h", h)):
         try:
-            arrs[name] = xp.asarray(val)
+            arrs[name] = _as_float(xp, val)
         except (TypeError, ValueError, RuntimeError) as exc:
             raise ValueError(f"{name} could not be converted to a float array: {exc}") from None
     kr = arrs["k_rl"]
@@ -264,10 +138,10 @@ def _prepare(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps):
         if not ok:
             raise ValueError(f"{name} with shape {shp} is not broadcastable to {target}")
     for name, arr in arrs.items():
-        if not xp.isfinite_all(arr):
+        if not xp.all(xp.isfinite(arr)):
             raise ValueError(f"{name} contains NaN or inf")
     try:
-        if _is_torch(c_eps):
+        if is_torch(c_eps):
             if c_eps.numel() != 1:
                 raise TypeError
             c = float(c_eps.item())
@@ -300,7 +174,7 @@ def _solve_exact(xp, kr, a, b, fmin, fmax, lo, hi, h, c):
     dlo = fmin - p0
     dhi = p0 - fmax
     d = xp.maximum(dlo, dhi)                          # violation (> 0) of the active side
-    sigma = xp.tofloat(dlo > 0) - xp.tofloat(dhi > 0)
+    sigma = xp.asarray(dlo > 0, dtype=float) - xp.asarray(dhi > 0, dtype=float)
     ap = a * sigma[..., None]                         # a with the active side flipped to "lower"
     s = ap / (2.0 * h)                                # (N, F, G) direction of k per unit lambda
     w = ap * s                                        # slope weights a^2/(2h) (0 if inactive)
@@ -308,20 +182,20 @@ def _solve_exact(xp, kr, a, b, fmin, fmax, lo, hi, h, c):
     s_safe = xp.where(s == 0, np.inf, s)
     alpha = xp.maximum((xp.where(pos, lo, hi) - kr) / s_safe, 0.0)   # gain j starts moving
     beta = xp.maximum((xp.where(pos, hi, lo) - kr) / s_safe, 0.0)    # gain j saturates
-    z1 = xp.zeros((N, F, 1), kr)
+    z1 = xp.zeros((N, F, 1))
     # Events of R: gain j starts (+w_j) at alpha_j and stops (-w_j) at beta_j.  The running sum is the
     # slope S of R after each event; a true S is 0 or >= the smallest weight w_min, while its rounding
     # error is ~ K ulp sum(w), so thresholding at w_min / 2 makes flat pieces exactly flat.
-    ev = xp.cat([z1, alpha, beta])
-    order = xp.argsort(ev) + (xp.arange_int(N * F, kr) * K).reshape(N, F, 1)   # flat indices
+    ev = xp.concatenate([z1, alpha, beta], axis=-1)
+    order = xp.argsort(ev, axis=-1) + (xp.arange(N * F) * K).reshape(N, F, 1)   # flat indices
     tau = ev.reshape(-1)[order]                                 # (N, F, K) breakpoints in lambda
-    S = xp.cumsum(xp.cat([z1, w, -w]).reshape(-1)[order])       # slope of R after tau_k
-    wmin = xp.amin(xp.where(w > 0, w, np.inf))[..., None]
+    S = xp.cumsum(xp.concatenate([z1, w, -w], axis=-1).reshape(-1)[order], axis=-1)  # slope of R after tau_k
+    wmin = xp.amin(xp.where(w > 0, w, np.inf), axis=-1)[..., None]
     S = xp.where(S > 0.5 * wmin, xp.maximum(S, wmin), 0.0)
-    R = xp.cat([z1, xp.cumsum(S[..., :-1] * (tau[..., 1:] - tau[..., :-1]))])  # R(tau_k), sums of >= 0
+    R = xp.concatenate([z1, xp.cumsum(S[..., :-1] * (tau[..., 1:] - tau[..., :-1]), axis=-1)], axis=-1)  # R(tau_k) >= 0
     inv_s = xp.where(S > 0, 1.0 / xp.where(S > 0, S, 1.0), 0.0)  # d lambda / d R on piece k
     e = d[..., None] - R                              # knot k of finger i in eps (non-increasing in k)
-    eps0 = xp.maximum(xp.amax(e[..., -1]), 0.0)       # smallest feasible eps, (N,)
+    eps0 = xp.maximum(xp.amax(e[..., -1], axis=-1), 0.0)  # smallest feasible eps, (N,)
 
     # ---- outer problem: g(eps) = sum_i lambda_i(eps) at all knots ---------------------------------
     # Sort all knots plus eps0.  cnt_i(r) = number of finger i's knots after sorted position r; on
@@ -329,27 +203,27 @@ def _solve_exact(xp, kr, a, b, fmin, fmax, lo, hi, h, c):
     # lambda_i = tau_P + (e_P - eps) / S_P.  Tables get a leading "inactive" entry: index i(K+1) + cnt,
     # flattened over (N, F, K + 1).
     M = F * K + 1
-    E = xp.cat([e.reshape(N, F * K), eps0[:, None]])
-    order = xp.argsort(E)
-    Es = xp.gather(E, order)
-    member = (order // K)[:, None, :] == xp.arange_int(F, kr)[:, None]     # (N, F, M)
+    E = xp.concatenate([e.reshape(N, F * K), eps0[:, None]], axis=-1)
+    order = xp.argsort(E, axis=-1)
+    Es = xp.take_along_axis(E, order, axis=-1)
+    member = (order // K)[:, None, :] == xp.arange(F)[:, None]     # (N, F, M)
     L = F * (K + 1)
-    base = (K + xp.arange_int(F, kr) * (K + 1))[:, None] + (xp.arange_int(N, kr) * L)[:, None, None]
-    ixf = base - xp.cumsum(member)                    # flat table index of the piece after position r
-    Tt = xp.cat([z1, tau]).reshape(-1)
-    Et = xp.cat([z1, e]).reshape(-1)
-    It = xp.cat([z1, inv_s]).reshape(-1)
+    base = (K + xp.arange(F) * (K + 1))[:, None] + (xp.arange(N) * L)[:, None, None]
+    ixf = base - xp.cumsum(member, axis=-1)           # flat table index of the piece after position r
+    Tt = xp.concatenate([z1, tau], axis=-1).reshape(-1)
+    Et = xp.concatenate([z1, e], axis=-1).reshape(-1)
+    It = xp.concatenate([z1, inv_s], axis=-1).reshape(-1)
     Qt = Tt + Et * It                                 # lambda_i = Q_P - eps * I_P on piece P
     g = Qt[ixf].sum(1) - Es * It[ixf].sum(1)          # g at every knot (right limit at the last tie)
     ok = (Es >= eps0[:, None]) & (g <= c)
     ok[:, M - 1] = True
-    r = xp.argmax(ok)[:, None]                        # first knot where g <= c
-    e_r = xp.gather(Es, r)[:, 0]
-    e_prev = xp.gather(Es, xp.maximum(r - 1, 0))[:, 0]
+    r = xp.argmax(ok, axis=-1)[:, None]               # first knot where g <= c
+    e_r = xp.take_along_axis(Es, r, axis=-1)[:, 0]
+    e_prev = xp.take_along_axis(Es, xp.maximum(r - 1, 0), axis=-1)[:, 0]
     lowb = xp.where(r[:, 0] > 0, xp.maximum(e_prev, eps0), eps0)
     # pieces on [e_(r-1), e_(r)]: finger i's knots at positions >= r, solved in the accurate form
     r3 = r[:, None, :]
-    ixr = (xp.gather(ixf, r3) + xp.gather(member, r3))[..., 0]   # (N, F) flat indices
+    ixr = (xp.take_along_axis(ixf, r3, axis=-1) + xp.take_along_axis(member, r3, axis=-1))[..., 0]  # (N, F) flat
     tP = Tt[ixr]
     eP = Et[ixr]
     iP = It[ixr]
@@ -398,10 +272,10 @@ def solve_cbf_qp(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, method: str =
                          "per finger only")
     xp, v, c = _prepare(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps)
     if v["k_rl"].shape[0] == 0:
-        return xp.out(v["k_rl"] * 1.0, k_rl), xp.out(v["b"][:, 0] * 0.0, k_rl)
+        return _like(v["k_rl"] * 1.0, k_rl), _like(v["b"][:, 0] * 0.0, k_rl)
     k, eps = _solve_exact(xp, v["k_rl"], v["a"], v["b"], v["f_min"], v["f_max"], v["k_min"],
                           v["k_max"], v["h"], c)
-    return xp.out(k, k_rl), xp.out(eps, k_rl)
+    return _like(k, k_rl), _like(eps, k_rl)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -414,7 +288,7 @@ def _check_rows(rows, lower, shape3):
     if rows is None or lower is None:
         raise ValueError("give both rows and lower, or neither")
     try:
-        rows, lower = _NP.asarray(rows), _NP.asarray(lower)  # torch tensors too (DAQP needs host arrays)
+        rows, lower = _host(rows), _host(lower)  # torch tensors too (DAQP needs host arrays)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"rows/lower could not be converted to float arrays: {exc}") from None
     N, F, G = shape3
@@ -438,7 +312,7 @@ def solve_cbf_qp_reference(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, row
     import daqp
 
     xp, v, c = _prepare(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps)
-    nv = {n: _NP.asarray(x) for n, x in v.items()}
+    nv = {n: _host(x) for n, x in v.items()}
     N, F, G = nv["k_rl"].shape
     rows, lower = _check_rows(rows, lower, (N, F, G))
     R = 0 if rows is None else rows.shape[2]
@@ -492,6 +366,4 @@ def solve_cbf_qp_reference(k_rl, a, b, f_min, f_max, k_min, k_max, h, c_eps, row
             raise RuntimeError(f"DAQP failed on instance {n} with exit flag {flag}")
         k_out[n] = np.clip(x[:nk].reshape(F, G), lo[n], hi[n])
         e_out[n] = max(x[nk], 0.0)
-    if xp is _NP:
-        return xp.out(k_out, k_rl), xp.out(e_out, k_rl)
-    return xp.out(xp.asarray(k_out), k_rl), xp.out(xp.asarray(e_out), k_rl)
+    return _like(xp.asarray(k_out), k_rl), _like(xp.asarray(e_out), k_rl)
