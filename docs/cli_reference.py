@@ -66,8 +66,9 @@ tsigl eval --run runs/hex --objects examples/objects/hex_prism.json,eval --envs 
 ```
 
 **Identifiers.** An object file's identifier is its absolute path: that string is what `TaskConfig.objects`,
-a run's `config.json` and its `grasp_files`, the result keys of `stress` and `eval`, and a Ray worker's task
-hold, and `tsigl.objects.get_object` reads the file again in whichever process needs the object. So a run
+a run's `config.json` and its `grasp_files`, and the result keys of `stress` and `eval` hold, and
+`tsigl.objects.get_object` reads the file again in whichever process needs the object (a subprocess, or a
+Ray worker that sees the same file system). So a run
 trained on a file resumes and evaluates from any directory while the file stays where it was; its
 `--resume` must name the same objects. The grasp cache key hashes the object's content (sizes, vertices,
 mass, friction, name), not its path: an edited file never reuses a stale grasp, and `--resume` of a run whose
