@@ -75,6 +75,8 @@ def test_an_e2e_snapshot_saved_while_e2e_derived_from_task_still_resumes_exactly
         "_jmask": ("array", np.ones((4, 5), bool)), "_jlo": ("array", np.zeros(16)), "_jhi": ("array", np.ones(16)),
         "_substep_eps": ("array", np.zeros(n)), "err": ("array", np.zeros((n, 3))), "err_prev": ("array", np.zeros((n, 3))),
         "x_ref": ("array", np.zeros((n, 3))), "cbf": ("value", None), "controller": ("skip", None)})
+    for k in type(a.task).SNAPSHOT_ADDED:  # newer than those checkpoints (the stagger's state)
+        del task[k]
     assert sorted(task) == sorted(E2E_TASK_STATE_WHILE_IT_DERIVED_FROM_TASK)
     ours = [a.step(x) for x in acts[25:]]
     b = _env("skill3-reorient", "e2e")

@@ -55,6 +55,9 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         raise ValueError("ftodg_action applies to policy 'ftodg' only")
     if (checkpoint is not None or stochastic) and policy != "trained":
         raise ValueError("checkpoint and stochastic apply to policy 'trained' only")
+    if task_overrides.get("stagger_starts"):
+        raise ValueError("stagger_starts cuts first episodes short; an evaluation counts the successes at the "
+                         "first reset, so it runs without it")
     if checkpoint is not None and not Path(checkpoint).is_file():
         raise FileNotFoundError(f"no checkpoint file at {str(checkpoint)!r}")
     trained_method = "tsigl"

@@ -19,7 +19,8 @@ Any other type is a TypeError, so that new state is never dropped without a deci
 :func:`load_env_state` checks the whole snapshot against the env first and writes nothing if any part
 does not fit (another task, or code that changed the env's state since): a ValueError names it. A class
 may name, in ``SNAPSHOT_RETIRED``, attributes that snapshots of its earlier versions hold and that it
-dropped as dead state; a restore skips those, so that the earlier checkpoints still resume.
+dropped as dead state; a restore skips those, so that the earlier checkpoints still resume. In
+``SNAPSHOT_ADDED`` it names attributes newer than some snapshots, which a restore from those leaves as built.
 """
 
 from __future__ import annotations
@@ -138,6 +139,8 @@ def _restore_object(obj: Any, snap: dict[str, Any], seen: set[int], where: str, 
     for name, cur in list(vars(obj).items()):
         at = f"{where}.{name}"
         if name not in snap:
+            if name in getattr(type(obj), "SNAPSHOT_ADDED", frozenset()):
+                continue  # newer than the snapshot: kept as built, which is what the class documents for it
             raise ValueError(f"{at} is not in the snapshot (the env's code changed since it was saved)")
         kind, val = snap[name]
         if kind == "skip":  # a callable, a mujoco object, or an object saved by another path

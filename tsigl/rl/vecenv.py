@@ -71,6 +71,8 @@ class EpisodeStats:
         for k, v in info.items():
             if k.startswith("reward/"):
                 self.reward_sums[k] = self.reward_sums.get(k, 0.0) + float(np.sum(v))
+        # an episode cut short to stagger the envs (TaskConfig.stagger_starts) is no outcome of the policy
+        done = done & ~np.asarray(info.get("cut", False))
         if done.any():
             s = info["final_successes"][done]
             self.episodes += int(done.sum())
@@ -158,8 +160,9 @@ class TsiglVecEnv(VecEnv):
         log = {f"/{k}": torch.as_tensor(float(np.mean(v))) for k, v in res.info.items() if k.startswith("reward/")}
         log["/cbf_changed_fraction"] = torch.as_tensor(float(np.mean(res.info["cbf_changed"])))
         log["/drops"] = torch.as_tensor(float(np.sum(res.info["drop"])))
-        if done.any():
-            log["/successes_at_reset"] = torch.as_tensor(res.info["final_successes"][done], dtype=torch.float32)
+        counted = done & ~res.info["cut"]  # a staggered first episode is no outcome of the policy
+        if counted.any():
+            log["/successes_at_reset"] = torch.as_tensor(res.info["final_successes"][counted], dtype=torch.float32)
         extras = {"time_outs": torch.as_tensor(res.truncated & ~res.terminated, device=self.device), "log": log}
         return (self._obs, torch.as_tensor(res.reward, dtype=torch.float32, device=self.device),
                 torch.as_tensor(done, device=self.device).long(), extras)

@@ -53,6 +53,13 @@ class TaskConfig:
     """Time the error must stay within δ for a success, s."""
     max_successes: int = 50
     """Consecutive successes that end an episode (terminated)."""
+    stagger_starts: bool = False
+    """Cut each env's first episode after U{1 … max_successes} successes (ours, not the paper's), so that
+    the envs' episodes stop ending together. Envs that start in step end their 50-success episodes in step,
+    and a success EMA over resets then samples the schedule, not the policy: in our training curves it
+    oscillates with a period of about 1,500 control steps. A cut episode ends truncated (PPO bootstraps it,
+    as at a time-out), counts as no time-out, and its successes are left out of the EMA. Training only:
+    an evaluation, which counts the successes at each env's first reset, refuses it."""
     goal_pos_range: tuple[float, float, float] = (0.004, 0.004, 0.002)
     """Half-widths of the uniform goal offset of X_d from the X_VF at reset, m (x, y in the VF plane, z
     along the palm normal); unpublished, our choice. The consecutive-success count is about q / (1 − q) for
@@ -161,6 +168,8 @@ class TaskConfig:
                              f"{self.physics_dt} s")
         if self.hold_time > self.goal_time:
             raise ValueError(f"hold_time {self.hold_time} s exceeds goal_time {self.goal_time} s")
+        if not isinstance(self.stagger_starts, bool):
+            raise ValueError(f"stagger_starts must be true or false, got {self.stagger_starts!r}")
         if not isinstance(self.max_successes, int) or self.max_successes < 1:
             raise ValueError(f"max_successes must be a positive integer, got {self.max_successes}")
         object.__setattr__(self, "goal_pos_range", tuple(float(v) for v in self.goal_pos_range))

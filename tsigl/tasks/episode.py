@@ -19,9 +19,13 @@ per-goal timer ``goal_time`` restarts. An episode ends at ``max_successes`` cons
 bootstraps it). Drop: the object is out of reach of a finger, i.e. some fingertip is farther than the
 object's largest half extent plus ``drop_margin`` (2 cm) from the object's centre.
 
+With :attr:`TaskConfig.stagger_starts` each env's first episode is cut (truncated, ``info["cut"]``) after a
+random number of successes, so that the envs' episodes do not end in step.
+
 A subclass adds its action path (see :class:`HandEpisodes`). The attributes stay flat on the task object,
 and the two subclasses keep the names they had when E2ETask still derived from Task: the snapshot of a
-run's env state (:mod:`tsigl.rl.snapshot`) walks them, and checkpoints saved before must still fit.
+run's env state (:mod:`tsigl.rl.snapshot`) walks them, and checkpoints saved before must still fit
+(an attribute added since is named in ``SNAPSHOT_ADDED``).
 """
 
 from __future__ import annotations
@@ -63,6 +67,10 @@ class HandEpisodes:
     and ``step``, which runs :meth:`_delayed_actions`, the physics, :meth:`_track` and :meth:`_finish_step`.
     """
 
+    #: state newer than some saved snapshots: a restore from those keeps it as built (no stagger: every
+    #: episode's cap is max_successes, what those runs had)
+    SNAPSHOT_ADDED: frozenset[str] = frozenset({"episode_cap", "_cut"})
+
     def __init__(self, config: TaskConfig, autoreset: bool = True):
         if not isinstance(config, TaskConfig):
             raise TypeError(f"config must be a TaskConfig, got {type(config).__name__}")
@@ -82,6 +90,7 @@ class HandEpisodes:
         #: goal_rot_max (reorient) or max_k |offset_k| / goal_pos_range_k (reposition); 0 for skill 1
         self.goal_size = np.zeros(self.n)
         self._ended_goal_size = self.goal_size.copy()
+        self._cut = np.zeros(self.n, dtype=bool)  # envs whose (first) episode was cut this step
         self.episode_length = np.zeros(self.n, dtype=int)
         self.drops_total = 0
         self._build_action_path()
@@ -134,6 +143,10 @@ class HandEpisodes:
         cfg = self.config
         root = np.random.SeedSequence(seed)
         g_goal, g_sim, g_obs, g_act, g_lat = (np.random.default_rng(s) for s in root.spawn(5))
+        # successes that end each env's current episode; a sixth stream, so the five above stay as they were
+        self.episode_cap = np.full(self.n, cfg.max_successes)
+        if cfg.stagger_starts:
+            self.episode_cap[:] = np.random.default_rng(root.spawn(1)[0]).integers(1, cfg.max_successes + 1, self.n)
         self.rng = g_goal
         self.sim.rng = g_sim
         self._lat_rng = g_lat
@@ -211,7 +224,8 @@ class HandEpisodes:
         reach = np.linalg.norm(tips - obj_pos[:, None, :], axis=-1).max(1)
         drop = reach > self.obj_reach
         terminated = drop | (self.tracker.successes >= self.config.max_successes)
-        return success, drop, terminated, timeout & ~terminated
+        self._cut = ~terminated & ~timeout & (self.tracker.successes >= self.episode_cap)
+        return success, drop, terminated, (timeout | self._cut) & ~terminated
 
     def _finish_step(self, rew: dict[str, np.ndarray], info: dict[str, Any], success: np.ndarray, drop: np.ndarray,
                      terminated: np.ndarray, truncated: np.ndarray) -> StepResult:
@@ -220,8 +234,9 @@ class HandEpisodes:
         done = terminated | truncated
         self.drops_total += int(drop.sum())
         info.update({f"reward/{k}": v for k, v in rew.items()})
+        cut = self._cut
         info.update(
-            success=success, drop=drop, timeout=truncated, goal_size=self._ended_goal_size,
+            success=success, drop=drop, timeout=truncated & ~cut, cut=cut, goal_size=self._ended_goal_size,
             successes=self.tracker.successes.copy(),
             final_successes=np.where(done, self.tracker.successes, -1),
         )
@@ -230,6 +245,7 @@ class HandEpisodes:
         obs = self.obs_line.push(raw)
         if self.autoreset and done.any():
             idx = np.flatnonzero(done)
+            self.episode_cap[idx] = self.config.max_successes  # only first episodes are cut
             info["terminal_obs"] = obs.astype(np.float32)
             self._reset_envs(idx)
             raw = self._raw_obs()
