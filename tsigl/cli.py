@@ -296,11 +296,9 @@ def best_fixed_cmd(
     if as_json:
         typer.echo(jsonio.dumps(res))
         return
-    t = res["table"]
-    typer.echo(" | ".join(t["columns"]))
-    for row in t["rows"]:
-        typer.echo(" | ".join(row))
-    typer.echo(f"best: action {res['best_action']:+.2f} (gain {res['best_gain']:g})")
+    from tsigl.experiments.best_fixed import markdown
+
+    typer.echo(markdown(res), nl=False)
 
 
 @app.command("render")

@@ -62,6 +62,9 @@ def test_a_short_search_is_the_plain_evaluations_of_its_levels():
         assert math.isclose(got["mean_consecutive_successes"], direct["mean_consecutive_successes"])
     assert res["best_action"] == best_fixed.pick_best({a: res["levels"][f"{a:+.3f}"] for a in (-1.0, 1.0)})
     assert res["best_gain"] == (res["best_action"] + 1) / 2 * 2000.0
+    md = best_fixed.markdown(res).splitlines()
+    assert md[2] == "| action | gain (K_max · (a + 1) / 2) | cube | mean | drops |" and len(md) == 8
+    assert md[-1] == f"Best: action {res['best_action']:+.2f}, gain {res['best_gain']:g} (K_max 2000)."
 
 
 def test_bad_input_gives_one_line_errors():

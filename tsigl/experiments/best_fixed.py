@@ -101,4 +101,16 @@ def search(task: str, method: str | None = None, n_levels: int = DEFAULT_LEVELS,
             "table": search_table(results, tcfg.k_upper, best)}
 
 
-__all__ = ["DEFAULT_LEVELS", "search", "levels", "pick_best", "score", "search_table"]
+def markdown(res: dict[str, Any]) -> str:
+    """A :func:`search` result as a markdown table, with its settings and the chosen level."""
+    t = res["table"]
+    lines = [f"Per-goal success rate / mean consecutive successes of each uniform gain level, {res['task']} "
+             f"through the `{res['method']}` filter, {res['envs']} envs × at most {res['max_steps']} control steps "
+             f"per object, seed {res['seed']}:", "",
+             "| " + " | ".join(t["columns"]) + " |", "|" + "---|" * len(t["columns"])]
+    lines += ["| " + " | ".join(r) + " |" for r in t["rows"]]
+    lines += ["", f"Best: action {res['best_action']:+.2f}, gain {res['best_gain']:g} (K_max {res['k_max']:g})."]
+    return "\n".join(lines) + "\n"
+
+
+__all__ = ["DEFAULT_LEVELS", "markdown", "search", "levels", "pick_best", "score", "search_table"]
