@@ -270,3 +270,12 @@ def test_the_papers_filter_drops_where_tsigl_safe_does_not():
     assert paper["drops"] == 3 and safe["drops"] == 0
     assert safe["env_steps"] == paper["env_steps"] == 1920
     assert safe["goal_success_rate"] >= paper["goal_success_rate"]
+
+
+def test_end_to_end_drops_are_recorded_and_replayed_too():
+    # the joint PD has no VF target or gains: the recorder takes the task's goal and records no gains
+    res = stress(task="skill3-reorient", method="e2e", policy="random", objects="cube", envs=2, steps=30, seed=1,
+                 threads=1, **PHYSICS)
+    obj = res["objects"]["cube"]
+    assert obj["drops"] > 0 and obj["replay_failed"] == 0  # random joint targets throw the cube
+    assert sum(obj["drops_by_cause"].values()) == obj["drops"]

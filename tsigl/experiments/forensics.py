@@ -24,6 +24,7 @@ from tsigl.control.cbf import grasp_force_rows, static_tip_forces
 from tsigl.control.ftodg import HandState, ftodg_terms
 from tsigl.hand import constants as C
 from tsigl.rotations import quat_to_mat
+from tsigl.tasks.methods import END_TO_END_METHODS
 
 #: Control steps kept per env: 10 × 50 ms = the 0.5 s before a drop.
 DEFAULT_WINDOW: int = 10
@@ -106,7 +107,8 @@ class DropRecorder:
         cfg = task.config
         self.W, self.S, n = window, cfg.substeps, task.n
         self.fingers = tuple(task.fingers)
-        self.G = cfg.gains_per_finger
+        # gains per finger the policy sets; none for the end-to-end methods, whose actions are joint targets
+        self.G = 0 if cfg.method in END_TO_END_METHODS else cfg.gains_per_finger
         # the simulator keeps each env's state in the rows of one of its batches (one per MjData layout);
         # reading them directly costs one copy per control step instead of an MjData copy per env
         self._where = [(g, int(np.searchsorted(g.ids, i))) for i in range(n)
@@ -156,11 +158,13 @@ class DropRecorder:
             raise ValueError(f"DropRecorder records whole control steps of {self.S} physics steps, got {nsteps}")
         s = self.k % self.W
         self.start_state[s] = self._rows()
+        # FTODG's targets (the ramped VF target of tsigl-safe); a joint PD has none: the task's goal then
         c = self.task.controller
-        if c.x_d is not None:
-            self.x_d[s] = c.x_d
-        if c.R_d is not None:
-            self.R_d[s] = c.R_d
+        x_d, R_d = getattr(c, "x_d", self.task.x_d), getattr(c, "R_d", self.task.R_d)
+        if x_d is not None:
+            self.x_d[s] = x_d
+        if R_d is not None:
+            self.R_d[s] = R_d
         if self.G and getattr(self.task, "_k_rl", None) is not None:
             self.k_rl[s] = self.task._k_rl
         self.goal_age[s] = self.since_goal + 1
