@@ -20,3 +20,12 @@ def tiny_run(tmp_path_factory):
     train("skill2-reposition", "tsigl", envs=8, steps=32, seed=1, out=out, progress=False, threads=2,
           ppo=PPOConfig(hidden_dims=(16, 16), save_interval=1), objects=("cube",))
     return out
+
+
+@pytest.fixture(scope="module")
+def fresh_grasp_cache(tmp_path_factory):
+    """An empty grasp cache for one test module: its grasps are generated, as on a user's first run."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("TSIGL_CACHE", str(tmp_path_factory.mktemp("cache")))
+    yield
+    mp.undo()

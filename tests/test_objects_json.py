@@ -28,13 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples" / "objects"
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _cache(tmp_path_factory):
-    # a fresh grasp cache: the end-to-end run below generates its object's grasps, as a user's first run does
-    mp = pytest.MonkeyPatch()
-    mp.setenv("TSIGL_CACHE", str(tmp_path_factory.mktemp("cache")))
-    yield
-    mp.undo()
+# a fresh grasp cache: the grasps here are generated, as on a user's first run
+pytestmark = pytest.mark.usefixtures("fresh_grasp_cache")
 
 
 def _write(tmp_path: Path, obj, name: str = "obj.json") -> Path:

@@ -25,12 +25,8 @@ from tsigl.tasks.grasps import (
 FINGER_SETS = [("th", "ff", "mf"), ("th", "ff", "mf", "rf")]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _cache(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("TSIGL_CACHE", str(tmp_path_factory.mktemp("cache")))
-    yield
-    mp.undo()
+# a fresh grasp cache: the grasps here are generated, as on a user's first run
+pytestmark = pytest.mark.usefixtures("fresh_grasp_cache")
 
 
 def test_jacobian_transpose_maps_tip_force_to_joint_torque():

@@ -1,0 +1,77 @@
+"""The stress tables of the filter study, from the ``result.json`` files that ``benchmarks/stress_million.sh``
+leaves (one folder per task, method and policy): ``python benchmarks/stress_table.py DIR [--out FILE]``.
+
+Per task, one row per method and policy: env-steps, drops (per object where any), the per-goal success
+rate and the drops by cause; then per method the sum over its policies. Every number is read from the files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import defaultdict
+from pathlib import Path
+
+POLICIES = ("random", "bang-bang", "kmax")
+METHODS = ("tsigl-safe", "tsigl", "tsigl-friction", "soft1")
+
+
+def load(root: Path) -> dict[tuple[str, str, str], dict]:
+    out = {}
+    for f in sorted(root.glob("*/result.json")):
+        r = json.loads(f.read_text())
+        out[(r["task"], r["method"], r["policy"])] = r
+    if not out:
+        raise SystemExit(f"no */result.json under {root}")
+    return out
+
+
+def _causes(c: dict[str, int]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in sorted(c.items(), key=lambda kv: -kv[1])) or "–"
+
+
+def table(results: dict[tuple[str, str, str], dict], task: str) -> str:
+    rows = ["| method | policy | envs × steps per object | env-steps | drops | drops per object | goal success | causes |",
+            "|---|---|---|---|---|---|---|---|"]
+    sums: dict[str, dict] = defaultdict(lambda: {"steps": 0, "drops": 0, "reached": 0, "ended": 0, "n": 0})
+    for m in METHODS:
+        for p in POLICIES:
+            r = results.get((task, m, p))
+            if r is None:
+                continue
+            t = r["total"]
+            per = ", ".join(f"{o} {v['drops']}" for o, v in r["objects"].items() if v["drops"]) or "–"
+            rows.append(f"| `{m}` | {p} | {r['envs']} × {r['steps']} | {t['env_steps']:,} | **{t['drops']}** | {per} | "
+                        f"{t['goal_success_rate']:.3f} | {_causes(t['drops_by_cause'])} |")
+            s = sums[m]
+            s["steps"] += t["env_steps"]
+            s["drops"] += t["drops"]
+            s["reached"] += t["goals_reached"]
+            s["ended"] += t["goals_ended"]
+            s["n"] += 1
+    for m, s in sums.items():
+        rows.append(f"| `{m}` | all {s['n']} | | {s['steps']:,} | **{s['drops']}** | | "
+                    f"{s['reached'] / max(s['ended'], 1):.3f} | |")
+    return "\n".join(rows) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("root", type=Path)
+    ap.add_argument("--out", type=Path, default=None, help="write the markdown here instead of printing it")
+    a = ap.parse_args()
+    res = load(a.root)
+    seeds = sorted({r["seed"] for r in res.values()})
+    phys = next(iter(res.values()))["physics"]
+    text = (f"All eight objects, seed {', '.join(map(str, seeds))}, physics {phys['physics_dt'] * 1000:g} ms with noslip "
+            f"{phys['noslip_iterations']}, randomization on; from `python benchmarks/stress_table.py {a.root}`.\n")
+    for task in sorted({k[0] for k in res}):
+        text += f"\n**{task}**\n\n" + table(res, task)
+    if a.out:
+        a.out.write_text(text)
+    else:
+        print(text, end="")
+
+
+if __name__ == "__main__":
+    main()
