@@ -17,7 +17,7 @@ from tsigl.experiments.claims import claims, marked_block, render_markdown, repl
 REPO = Path(__file__).resolve().parents[2]
 KEYS = ["skill1-grasp", "skill2-tsigl-successes", "skill2-tsigl-drops", "skill2-soft-drops", "skill2-soft-successes",
         "skill2-soft-diverge", "skill3-tsigl-successes", "skill3-tsigl-drops", "skill3-e2e", "skill3-nograv",
-        "skill3-easy", "deploy-skill2", "deploy-skill3", "step-response", "skill3-learnt-vs-kmax",
+        "skill3-easy", "deploy-skill2", "deploy-skill3", "step-response",
         "skill2-learnt-vs-best-fixed", "skill3-learnt-vs-best-fixed", "skill2-friction-rows"]
 
 
@@ -86,7 +86,6 @@ def test_every_verdict_is_computed_from_the_folder(results):
     assert v["skill3-nograv"] is True  # 1100 <= half of 3250, and 2.6 vs 1.1 apart
     assert v["deploy-skill3"] == "partial"  # above mid gains on three objects, below on the spam can
     assert rows["deploy-skill3"].ours.startswith("FTODG / TSIGL: tuna 30.0 / 40.0, 41.0; spam 31.0 / 30.0, 31.0")
-    assert v["skill3-learnt-vs-kmax"] is False
     assert v["skill3-learnt-vs-best-fixed"] == "partial"
     assert rows["skill3-learnt-vs-best-fixed"].ours == ("best fixed a = +0.50 (gain 7.5) / TSIGL: tuna 30.0 / 40.0, "
                                                        "41.0; spam 29.8 / 30.0, 31.0; prism 25.0 / 20.0, 21.0; "

@@ -401,28 +401,10 @@ def _above_baseline(seeds: dict, base: dict) -> tuple[list[bool], list[str]]:
     return pairs, parts
 
 
-def _kmax_claim(r: Results) -> ClaimRow:
-    key, task = "skill3-learnt-vs-kmax", "skill3-reorient"
-    claim = "Skill 3: TSIGL's learnt gains beat every gain held at K_max (a policy with nothing learnt)"
-    rule = "per seed and object: TSIGL's mean above K_max's; every pair: yes, some: partial"
-    km, km_files = r.evaluation(task, _ftodg(1.0))
-    seeds = {s: r.evaluation(task, _trained(s)) for s in (1, 2)}
-    seeds = {s: v for s, v in seeds.items() if all(o in v[0] for o in paper.DEPLOY_OBJECTS)}
-    if not seeds or not all(o in km for o in paper.DEPLOY_OBJECTS):
-        return _missing(key, claim, "—", "not in the paper", rule,
-                        [f"tsigl eval --policy ftodg --task {task} --ftodg-action 1 --objects eval --envs 96 --json"],
-                        "evaluations not shipped", by="ours")
-    pairs, parts = _above_baseline(seeds, km)
-    files = km_files + [p for _, fs in seeds.values() for p in fs]
-    return ClaimRow(key, claim, "ours", "—", "not in the paper", "K_max / TSIGL: " + "; ".join(parts),
-                    _parts(pairs), rule, tuple(r.eval_command(e) for p, e in r.evals if p in files),
-                    tuple(r.rel(p) for p in files))
-
-
 def _best_fixed_claim(r: Results, skill: str, task: str) -> ClaimRow:
     """TSIGL against the best fixed gain, chosen on the training objects (``tsigl best-fixed``), per object."""
     key = f"{skill}-learnt-vs-best-fixed"
-    claim = (f"{skill.replace('skill', 'Skill ')}: TSIGL beats the best fixed gain (picked on the training objects) "
+    claim = (f"{skill.replace('skill', 'Skill ')}: TSIGL beats the best fixed gain (of the training objects) "
              "on every evaluation object")
     rule = ("per seed and object: TSIGL's mean above the best fixed gain's by more than two standard errors of the "
             "difference (std / √envs of each); every pair: yes, some: partial")
@@ -494,7 +476,7 @@ def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
     """Every claim of the paper (in its order) and ours, judged against the results folder ``root``."""
     r = Results.load(root)
     return [_grasp_claim(r), *_training_claims(r), _deploy_claim(r, "skill2", "skill2-reposition"),
-            _deploy_claim(r, "skill3", "skill3-reorient"), _step_claim(r), _kmax_claim(r),
+            _deploy_claim(r, "skill3", "skill3-reorient"), _step_claim(r),
             _best_fixed_claim(r, "skill2", "skill2-reposition"), _best_fixed_claim(r, "skill3", "skill3-reorient"),
             _friction_claim(r)]
 
