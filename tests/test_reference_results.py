@@ -85,6 +85,13 @@ EVALS = sorted((ROOT / "evals").glob("*.json")) if (ROOT / "evals").is_dir() els
 def test_shipped_evaluations_name_a_shipped_policy_and_hold_whole_results(path):
     # the README's deployment figures come from these files: each must point at a policy that is here
     d = json.loads(path.read_text())
+    if "best_action" in d:  # a best-fixed search (tsigl best-fixed --json), not an evaluation
+        from tsigl.experiments.best_fixed import pick_best
+
+        levels = {float(a): objs for a, objs in d["levels"].items()}
+        assert d["best_action"] == pick_best(levels) and d["best_gain"] == (d["best_action"] + 1) / 2 * d["k_max"]
+        assert all(set(objs) == set(d["objects"]) for objs in levels.values()), path.name
+        return
     if d["policy"] == "trained":
         archived = _archived_policies()
         if "policy_sha256" in d:  # named by its weights
