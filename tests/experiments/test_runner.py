@@ -59,7 +59,9 @@ def test_tiny_ablation_resumes_an_interrupted_run_then_skips_it(tmp_path):
     assert cells[2] == "32" and cells[3] == f"{emas[-1]:.2f}"
     assert cells[4] == f"{sum(emas) / 2:.2f}"  # mean over the last 50 iterations: here both
     assert r["last50_ema_per_seed"] == [pytest.approx(sum(emas) / 2)]
-    assert cells[8] == paper.ABLATION_SKILL2["tsigl"][0].text and cells[9] == "0"
+    rates = [x["goal_success_rate"] for x in rows if x.get("goal_success_rate") is not None]
+    assert cells[6] == (f"{sum(rates) / len(rates):.3f}" if rates else "—")  # per-goal rate, last 50 iterations
+    assert cells[9] == paper.ABLATION_SKILL2["tsigl"][0].text and cells[10] == "0"
     # the learning curve as numbers: at each fifth of the 2 iterations, the window's mean EMA / drops so far
     curve = next(t for t in summary["tables"] if t["title"].endswith("learning curve"))
     assert curve["columns"] == ["method", "seed", "1/5: 16 steps", "2/5: 16 steps", "3/5: 32 steps",

@@ -90,7 +90,11 @@ def plot_training_comparison(curves: dict, path: str | Path, labels: dict[str, s
     stars where they fall inside our step range. The top axis gives total env steps when ``envs`` is set.
     """
     labels = labels or {}
-    fig, (a, b) = _subplots(1, 2, figsize=(10, 3.6))
+    rates = all("rate_mean" in c for c in curves.values()) and bool(curves)
+    if rates:  # the per-goal success rate as a third panel: the curve that does not alias with the episodes
+        fig, (a, b, r_ax) = _subplots(1, 3, figsize=(14, 3.6))
+    else:
+        fig, (a, b) = _subplots(1, 2, figsize=(10, 3.6))
     xmax = max((max(c["steps"]) for c in curves.values() if len(c["steps"])), default=1)
     marked = False
     for k, (m, c) in enumerate(curves.items()):
@@ -100,6 +104,9 @@ def plot_training_comparison(curves: dict, path: str | Path, labels: dict[str, s
         for ax, key in ((a, "ema"), (b, "drops")):
             ax.plot(x, [0.0, *c[f"{key}_mean"]], color=st["color"], ls=st["ls"], lw=1.6, label=lab)
             ax.fill_between(x, [0.0, *c[f"{key}_lo"]], [0.0, *c[f"{key}_hi"]], color=st["color"], alpha=0.18, lw=0)
+        if rates:
+            r_ax.plot(c["steps"], c["rate_mean"], color=st["color"], ls=st["ls"], lw=1.6, label=lab)
+            r_ax.fill_between(c["steps"], c["rate_lo"], c["rate_hi"], color=st["color"], alpha=0.18, lw=0)
         for sx, sy in (paper_marks or {}).get(m, []):
             if sx <= 1.05 * xmax:
                 a.plot([sx], [sy], marker="*", ms=11, color=st["color"], mec="k", mew=0.6, ls="none")
@@ -108,7 +115,11 @@ def plot_training_comparison(curves: dict, path: str | Path, labels: dict[str, s
         a.plot([], [], marker="*", ms=9, color="0.5", mec="k", ls="none", label="paper")
     a.set_ylabel("consecutive successes (EMA 0.1)")
     b.set_ylabel("object drops (cumulative)")
-    for ax in (a, b):
+    axes = (a, b)
+    if rates:
+        r_ax.set_ylabel("per-goal success rate (50-iteration mean)")
+        axes = (a, b, r_ax)
+    for ax in axes:
         ax.set_xlabel("control steps per env")
         ax.grid(alpha=0.3)
         lo, hi = ax.get_ylim()
@@ -118,6 +129,9 @@ def plot_training_comparison(curves: dict, path: str | Path, labels: dict[str, s
             top = ax.secondary_xaxis("top", functions=(lambda x, n=envs: x * n, lambda x, n=envs: x / n))
             top.set_xlabel(f"env steps ({envs} envs)", fontsize=8)
             top.tick_params(labelsize=7)
+    if rates:  # the rates that matter lie near 1: start the axis just below the lowest
+        lows = [v for c in curves.values() for v in c["rate_lo"] if v == v]
+        r_ax.set_ylim(max(0.0, min(lows, default=0.0) - 0.02), 1.0)
     a.legend(fontsize=7, loc="best")
     if title:
         fig.suptitle(title, fontsize=10)

@@ -76,6 +76,21 @@ def _train_job(job: TrainJob, cfg: ExperimentConfig, log: Log) -> bool:
     return True
 
 
+def goal_rate_curve(rows: list[dict], window: int = WINDOW) -> list[float]:
+    """Per iteration, the per-goal success rate (``goal_success_rate`` of each metric line) averaged over
+    the ``window`` iterations ending there; NaN before any goal ended.
+
+    Unlike the success EMA, which samples the episodes that end, it does not depend on when episodes end:
+    envs that start in step end their 50-success episodes in step, and the EMA then oscillates with the
+    schedule (in our runs with a period of about 1,500 control steps); the per-goal rate shows the policy."""
+    vals = np.array([np.nan if r.get("goal_success_rate") is None else float(r["goal_success_rate"]) for r in rows])
+    out = []
+    for i in range(len(vals)):
+        w = vals[max(0, i + 1 - window):i + 1]
+        out.append(float(np.nanmean(w)) if np.isfinite(w).any() else float("nan"))
+    return out
+
+
 def _curves(jobs: list[TrainJob], data: Path, metrics: dict[str, list[dict]] | None = None) -> dict[str, dict[str, Any]]:
     """Per method: EMA and cumulative drops, mean and min-max over seeds; writes data/runs/*.csv, curves.csv.
     ``metrics``: each job's metric lines, by key, where the caller has read them already."""
@@ -90,10 +105,12 @@ def _curves(jobs: list[TrainJob], data: Path, metrics: dict[str, list[dict]] | N
         steps = [runs[0][i]["steps_per_env"] for i in range(n)]
         ema = np.array([[r[i]["consecutive_successes_ema"] or 0.0 for i in range(n)] for r in runs])
         drops = np.array([[r[i]["drops_total"] for i in range(n)] for r in runs], dtype=float)
+        rate = np.array([goal_rate_curve(r[:n]) for r in runs])
         c = {"steps": steps, "env_steps": [runs[0][i]["env_steps"] for i in range(n)], "n": len(runs),
              "ema_mean": ema.mean(0).tolist(), "ema_std": ema.std(0).tolist(), "ema_lo": ema.min(0).tolist(),
              "ema_hi": ema.max(0).tolist(), "drops_mean": drops.mean(0).tolist(), "drops_std": drops.std(0).tolist(),
-             "drops_lo": drops.min(0).tolist(), "drops_hi": drops.max(0).tolist()}
+             "drops_lo": drops.min(0).tolist(), "drops_hi": drops.max(0).tolist(),
+             "rate_mean": rate.mean(0).tolist(), "rate_lo": rate.min(0).tolist(), "rate_hi": rate.max(0).tolist()}
         curves[m] = c
         for i in range(n):
             flat.append({"method": m, **{k: (v[i] if isinstance(v, list) else v) for k, v in c.items()}})
@@ -143,7 +160,8 @@ def _training_table(exp_name: str, jobs: list[TrainJob], metrics: dict[str, list
     """The ours-vs-paper table of a method comparison, its headline rows and the machine-readable results.
     ``metrics``: each job's metric lines, by key."""
     cols = ["method", "seeds", "steps/env", "success EMA, final", f"success EMA, last {WINDOW} iterations",
-            "success EMA, best", "at the paper's step", "drops in training", "paper: successes", "paper: drops",
+            "success EMA, best", f"per-goal success rate, last {WINDOW} iterations", "at the paper's step",
+            "drops in training", "paper: successes", "paper: drops",
             "paper source"]
     rows, head, results = [], [], {}
     methods = list(dict.fromkeys(j.method for j in jobs))
@@ -162,15 +180,18 @@ def _training_table(exp_name: str, jobs: list[TrainJob], metrics: dict[str, list
             at_cell = f"{_mean_std(at_vals)} at {at}"
         final = [s["consecutive_successes_ema"] for s in sums]
         last = [_window_mean(r) for r in rows_by]
+        rate = [goal_rate_curve(r)[-1] if r else float("nan") for r in rows_by]
         drops = [s["drops_total"] for s in sums]
         rows.append([METHOD_LABELS.get(m, m), ",".join(str(j.seed) for j in mj), str(sums[0]["steps_per_env"]),
-                     _mean_std(final, 2), _mean_std(last, 2), _mean_std([s["max_ema"] for s in sums], 2), at_cell,
+                     _mean_std(final, 2), _mean_std(last, 2), _mean_std([s["max_ema"] for s in sums], 2),
+                     _mean_std(rate, 3), at_cell,
                      f"{np.mean(drops):.0f} ({', '.join(str(d) for d in drops)})",
                      p_succ.cell() if p_succ else "—", p_drop.cell() if p_drop else "—",
                      _join_sources(p_succ, p_drop)])
         results[m] = {"final_ema_mean": float(np.mean(final)), "final_ema_per_seed": final,
                       f"last{WINDOW}_ema_per_seed": last,
                       "best_ema_per_seed": [s["max_ema"] for s in sums], "drops_per_seed": drops,
+                      f"last{WINDOW}_goal_rate_per_seed": rate,
                       "drops_mean": float(np.mean(drops)), "steps_per_env": sums[0]["steps_per_env"],
                       "envs": sums[0]["envs"], "seeds": [j.seed for j in mj],
                       "paper_successes": p_succ.value if p_succ else None,

@@ -1,0 +1,32 @@
+"""The training curves: the per-goal success rate beside the success EMA, as numbers and as a figure panel."""
+
+import math
+
+import numpy as np
+
+from tsigl.experiments.kinds.training import goal_rate_curve
+
+
+def test_goal_rate_curve_is_the_trailing_mean_of_the_logged_rates():
+    rows = [{"goal_success_rate": None}, {"goal_success_rate": 0.5}, {"goal_success_rate": 1.0},
+            {"goal_success_rate": 0.0}, {"goal_success_rate": 0.9}]
+    got = goal_rate_curve(rows, window=3)
+    assert math.isnan(got[0])  # no goal ended yet
+    assert got[1:] == [0.5, 0.75, 0.5, (1.0 + 0.0 + 0.9) / 3]
+    # a schedule that aliases the EMA (episodes ending in step) leaves the rate flat
+    flat = goal_rate_curve([{"goal_success_rate": 0.95}] * 200)
+    assert np.allclose(flat, 0.95)
+
+
+def test_the_training_figure_gets_the_rate_panel(tmp_path):
+    import matplotlib.image as mpimg
+
+    from tsigl.viz.plots import plot_training_comparison
+
+    steps = [16, 32, 48]
+    c = {"steps": steps, "n": 1, **{f"{k}_{s}": [1.0, 2.0, 3.0] for k in ("ema", "drops") for s in ("mean", "lo", "hi")}}
+    plot_training_comparison({"tsigl": c}, tmp_path / "two.png")
+    plot_training_comparison({"tsigl": {**c, "rate_mean": [0.9, 0.95, 0.97], "rate_lo": [0.9, 0.94, 0.96],
+                                        "rate_hi": [0.9, 0.96, 0.98]}}, tmp_path / "three.png")
+    two, three = mpimg.imread(tmp_path / "two.png"), mpimg.imread(tmp_path / "three.png")
+    assert three.shape[1] > 1.3 * two.shape[1]  # 14 inches wide against 10: the third panel is there
