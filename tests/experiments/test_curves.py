@@ -30,3 +30,19 @@ def test_the_training_figure_gets_the_rate_panel(tmp_path):
                                         "rate_hi": [0.9, 0.96, 0.98]}}, tmp_path / "three.png")
     two, three = mpimg.imread(tmp_path / "two.png"), mpimg.imread(tmp_path / "three.png")
     assert three.shape[1] > 1.3 * two.shape[1]  # 14 inches wide against 10: the third panel is there
+
+
+def test_the_shipped_curves_show_the_schedule_in_the_ema_not_in_the_rate(capsys):
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    spec = importlib.util.spec_from_file_location("curve_aliasing", root / "examples" / "curve_aliasing.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.main([str(root / "reference-results" / "ablation-skill2-paper" / "runs" / "tsigl-s1")])
+    out = capsys.readouterr().out
+    ema, rate = (float(out.split(k)[1].split()[0]) for k in ("varies by ", "q/(1-q) by "))
+    period = int(out.split("(")[1].split()[0])
+    assert ema > 2 * rate  # the EMA swings with the episodes, the per-goal rate much less
+    assert 1000 < period < 2500  # the 50-success episodes' length in control steps
