@@ -383,3 +383,18 @@ def test_cpu_model_names_the_cpu_and_its_vector_extensions():
     arm = "processor\t: 0\nFeatures\t: fp asimd evtstrm crc32\nCPU part\t: 0xd0c\n"
     assert cpu_model(arm) == "0xd0c (asimd)"
     assert cpu_model("model name\t: Old CPU\nflags\t: fpu sse2\n") == "Old CPU (no listed SIMD)"
+
+
+def test_the_estimate_counts_the_best_fixed_levels_at_their_own_size(tmp_path):
+    from tsigl.experiments.estimate import SPEED_TABLE
+
+    r2, r3 = _fake_run(tmp_path / "r2", "skill2-reposition"), _fake_run(tmp_path / "r3", "skill3-reorient")
+    kw = dict(out=str(tmp_path / "d"), runs=parse_runs(f"skill2={r2},skill3={r3}"), eval_max_steps=100, eval_envs=8)
+    full = runner.estimate(plan(ExperimentConfig("deploy", **kw)))["eval_s"]
+    small = runner.estimate(plan(ExperimentConfig("deploy", search_envs=4, search_max_steps=50, **kw)))["eval_s"]
+    # per skill 9 levels x 4 training objects: (16 x 400 - 4 x 50) env-steps each less at the smaller size
+    less = sum(9 * 4 * (16 * 400 - 4 * 50) / SPEED_TABLE[t]["eval"] for t in ("skill2-reposition", "skill3-reorient"))
+    assert full - small == pytest.approx(less)
+    text = runner.describe(plan(ExperimentConfig("deploy", **kw)), runner.estimate(plan(ExperimentConfig("deploy", **kw))))
+    assert "8 evaluations x 4 objects, 8 envs each" in text  # per skill: mid, K_max, best fixed, the run
+    assert "best-fixed search: 18 levels x 4 training objects, 16 envs x 400 steps each" in text

@@ -127,12 +127,14 @@ def estimate(p: Plan, calibrated: dict[str, float] | None = None) -> dict[str, A
         if _eval_cached(ev, cfg):
             continue
         tc = task_config(ev.task)
-        cap = cfg.eval_max_steps or tc.goal_steps * tc.max_successes + 10
-        n_obj = len(paper.DEPLOY_OBJECTS)
+        if ev.is_search:  # a best-fixed level: its own size, on the training objects
+            cap, n_obj, n_env = cfg.search_max_steps, len(ev.objects), cfg.search_envs
+        else:
+            cap, n_obj, n_env = cfg.eval_max_steps or tc.goal_steps * tc.max_successes + 10, len(paper.DEPLOY_OBJECTS), envs
         rate = SPEED_TABLE[ev.task]["eval"]
         if calibrated and ev.task in calibrated:  # collection runs faster than training by the table's ratio
             rate = calibrated[ev.task] * rate / SPEED_TABLE[ev.task]["train"]
-        out["eval_s"] += n_obj * envs * cap / rate
+        out["eval_s"] += n_obj * n_env * cap / rate
         out["sources"]["evaluation"] = ("SPEED_TABLE collection speed; upper bound: every object runs until its "
                                         "slowest env resets (at most 50 goals x T)")
     for st in p.steps:
@@ -167,9 +169,13 @@ def describe(p: Plan, est: dict[str, Any]) -> str:
     for j in p.runs:
         if j.reused:
             lines.append(f"  reusing {j.dir} ({j.task}, {j.method}, seed {j.seed})")
-    if p.evals:
-        lines.append(f"  {len(p.evals)} evaluations x {len(paper.DEPLOY_OBJECTS)} objects, "
+    search = [e for e in p.evals if e.is_search]
+    if len(p.evals) > len(search):
+        lines.append(f"  {len(p.evals) - len(search)} evaluations x {len(paper.DEPLOY_OBJECTS)} objects, "
                      f"{cfg.eval_envs or cfg.envs} envs each")
+    if search:
+        lines.append(f"  best-fixed search: {len(search)} levels x {len(search[0].objects)} training objects, "
+                     f"{cfg.search_envs} envs x {cfg.search_max_steps} steps each")
     if p.steps:
         lines.append(f"  {len(p.steps)} step responses ({cfg.step_envs} envs, {cfg.step_angle} rad)")
     parts = [f"{k} {_hms(est[k + '_s'])}" for k in ("grasp", "train", "eval") if est[k + "_s"] > 0]
