@@ -67,6 +67,11 @@ def results(tmp_path):
     (tmp_path / "evals" / "best-fixed-skill3.json").write_text(json.dumps(
         {"task": task, "method": "tsigl", "objects": ["cube"], "best_action": 0.5, "k_max": 10.0}))
     _eval(tmp_path, "best", task, "ftodg", [30, 29.8, 25, 5], ftodg_action=0.5)
+    # a search beyond the paper's range explores it; it is not the bar (sorted last, so a plain "last search" pick
+    # would take it; its best level is not evaluated here)
+    (tmp_path / "evals" / "zz-wide-search.json").write_text(json.dumps(
+        {"task": task, "method": "tsigl", "objects": ["cube"], "best_action": 0.0, "k_max": 40.0,
+         "task_overrides": {"k_max": 40.0}}))
     return tmp_path
 
 

@@ -409,7 +409,9 @@ def _best_fixed_claim(r: Results, skill: str, task: str) -> ClaimRow:
     rule = ("per seed and object: TSIGL's mean above the best fixed gain's by more than two standard errors of the "
             "difference (std / √envs of each); every pair: yes, some: partial")
     search_cmd = f"tsigl best-fixed --task {task} --method tsigl --set threads=1 --json"
-    found = [(p, e) for p, e in r.evals if e.get("task") == task and "best_action" in e and e.get("method") == "tsigl"]
+    # the search over the paper's gain range (a search with another k_max explores the range, it is not the bar)
+    found = [(p, e) for p, e in r.evals if e.get("task") == task and "best_action" in e and e.get("method") == "tsigl"
+             and "k_max" not in e.get("task_overrides", {})]
     if not found:
         return _missing(key, claim, "—", "not in the paper", rule, [search_cmd], "best-fixed search not shipped",
                         by="ours")
