@@ -150,6 +150,11 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
     kind, path = parse_policy(policy)
     if path is not None:
         _check_run(path, task, method)
+        from tsigl.rl.train import trained_task_settings
+
+        # the task the policy learnt (a wider gain range, say), unless the caller sets those fields
+        run_cfg = json.loads((path / "config.json").read_text())
+        task_overrides = {**trained_task_settings(run_cfg, task, run_cfg["method"]), **task_overrides}
     for name, v in (("envs", envs), ("steps", steps)):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
             raise ValueError(f"{name} must be a positive integer, got {v!r}")

@@ -10,6 +10,10 @@ counts every goal that ended before the stop, after first resets too; ``goal_suc
 by the goal's size as a fraction of the task's goal range (4 bins; reorient: the angle / goal_rot_max,
 reposition: the largest |offset_k| / goal_pos_range_k).
 
+A trained run is evaluated under the task settings it trained with where they differ from the defaults
+(``--set k_max=8000`` in training, say; the result names them as ``task_settings_of_the_run``), except its
+envs, seed, objects and training-only settings; explicit ``task_overrides`` win.
+
 ``checkpoint`` picks one of the run's checkpoints instead of the newest; the result names it by path and
 by ``policy_sha256`` (:func:`tsigl.rl.train.policy_digest`), equal for a run's checkpoint and its archived
 copy. ``stochastic=True`` samples the trained policy's actions from its distribution, as training does
@@ -76,7 +80,15 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         if (method in END_TO_END_METHODS) != (trained_method in END_TO_END_METHODS):
             raise ValueError(f"method {method!r} does not act as the run's method {trained_method!r} does "
                              f"(FTODG gains vs joint targets)")
+    inherited: dict[str, Any] = {}
+    if run_dir is not None:  # the task the policy learnt (e.g. a wider gain range), unless the caller overrides it
+        from tsigl.rl.train import trained_task_settings
+
+        inherited = {k: v for k, v in trained_task_settings(cfg, task, trained_method).items() if k not in task_overrides}
+        task_overrides = {**inherited, **task_overrides}
     results: dict[str, Any] = {"task": task, "policy": policy, "method": method, "envs": envs, "objects": {}}
+    if inherited:
+        results["task_settings_of_the_run"] = inherited
     if method != trained_method and policy == "trained":
         results["trained_method"] = trained_method
     if policy == "ftodg":

@@ -283,6 +283,34 @@ def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str
     return lines
 
 
+#: Task settings a run's own evaluation does not take from its training: the size and seed of the run, its
+#: objects (an evaluation names its own), speed, and what only training uses.
+NOT_INHERITED_BY_EVALUATION: frozenset[str] = frozenset({"n_envs", "seed", "objects", "threads", "stagger_starts"})
+
+
+def trained_task_settings(old_config: dict[str, Any], task: str, method: str) -> dict[str, Any]:
+    """The task settings a run trained under that differ from ``task``'s defaults under ``method`` (for
+    example ``--set k_max=8000``), with their values, so that an evaluation of its policy runs the task it
+    learnt, not the defaults; {} for a run of another task. Fields the run's file lacks are the defaults."""
+    from tsigl.tasks.registry import task_config
+
+    if old_config.get("task") != task:
+        return {}
+    base = task_config(task, method=method)
+    stored = old_config.get("task_config", {})
+    out = {}
+    for f in dataclasses.fields(TaskConfig):
+        if f.name in NOT_INHERITED_BY_EVALUATION or f.name not in stored:
+            continue
+        default = getattr(base, f.name)
+        value = stored[f.name]
+        if isinstance(default, tuple) and isinstance(value, list):
+            value = tuple(tuple(v) if isinstance(v, list) else v for v in value)
+        if json.loads(json.dumps(value, default=list)) != json.loads(json.dumps(default, default=list)):
+            out[f.name] = value
+    return out
+
+
 def grasp_files(tcfg: TaskConfig) -> dict[str, str]:
     """Per object of the task, the name of the grasp file it starts from (a hash of what made it)."""
     from tsigl.tasks.grasps import grasp_file

@@ -291,7 +291,13 @@ def render(out: str | Path, run: str | Path | None = None, policy: str | None = 
 
     from tsigl.rl.vecenv import TsiglVecEnv
 
-    overrides = {"threads": 1, **task_overrides}
+    inherited = {}
+    if run is not None:  # the task the policy learnt (a wider gain range, say), unless the caller sets those fields
+        from tsigl.rl.train import trained_task_settings
+
+        run_cfg = json.loads((Path(run) / "config.json").read_text())
+        inherited = trained_task_settings(run_cfg, task_name, run_cfg["method"])
+    overrides = {"threads": 1, **inherited, **task_overrides}
     from tsigl.tasks.base import END_TO_END_METHODS
 
     if forces and method in END_TO_END_METHODS:
