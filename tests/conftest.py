@@ -5,6 +5,8 @@ per test file cost several seconds each, so the whole session trains this one on
 training itself (resume, SIGTERM, a method's gains, a PPO setting) still train their own.
 """
 
+import sys
+
 import pytest
 
 
@@ -29,3 +31,19 @@ def fresh_grasp_cache(tmp_path_factory):
     mp.setenv("TSIGL_CACHE", str(tmp_path_factory.mktemp("cache")))
     yield
     mp.undo()
+
+
+@pytest.fixture
+def tsigl_cli(monkeypatch, capsys):
+    """``tsigl_cli(*args)`` runs ``tsigl ARGS`` in this process through the real entry point (``main()`` turns
+    user errors into one line and exit code 2) and returns (exit code, stdout, stderr)."""
+    from tsigl.cli import main
+
+    def run(*args: str) -> tuple[int, str, str]:
+        monkeypatch.setattr(sys, "argv", ["tsigl", *args])
+        with pytest.raises(SystemExit) as e:
+            main()
+        out = capsys.readouterr()
+        return e.value.code or 0, out.out, out.err
+
+    return run

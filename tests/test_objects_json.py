@@ -149,22 +149,11 @@ def test_bad_object_files_raise_one_line_naming_the_problem(tmp_path, content, m
     assert message in str(e.value) and "\n" not in str(e.value)
 
 
-def run_main(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
-    """``tsigl ARGS`` through the real entry point (main() turns user errors into one line, exit code 2)."""
-    from tsigl.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["tsigl", *args])
-    with pytest.raises(SystemExit) as e:
-        main()
-    out = capsys.readouterr()
-    return e.value.code or 0, out.out, out.err
-
-
 STRESS = ["stress", "--task", "skill2-reposition", "--method", "tsigl-safe", "--policy", "kmax", "--envs", "4",
           "--steps", "20", "--seed", "1", "--threads", "1", "--json", "--no-progress"]
 
 
-def test_the_cli_reports_each_bad_file_in_one_line(tmp_path, monkeypatch, capsys):
+def test_the_cli_reports_each_bad_file_in_one_line(tmp_path, tsigl_cli):
     missing = str(tmp_path / "missing.json")
     cases = [(str(_write(tmp_path, c, f"bad{i}.json")), m) for i, (_, c, m) in enumerate(BAD)]
     cases.append((missing, f"object file {missing!r} not found"))
@@ -174,15 +163,14 @@ def test_the_cli_reports_each_bad_file_in_one_line(tmp_path, monkeypatch, capsys
         # every case through eval; a few through stress and render too (the same loader, a slower start)
         for cmd in commands if i in (0, 2, len(cases) - 1) else commands[:1]:
             flag = "--object" if cmd[0] == "render" else "--objects"
-            code, out, err = run_main(monkeypatch, capsys, *cmd, flag, path)
+            code, out, err = tsigl_cli(*cmd, flag, path)
             assert code == 2 and out == "", (cmd[0], path, out)
             assert err.startswith("error: ") and message in err and err.count("\n") == 1, (cmd[0], err)
     # typer's runner (no main()): a failed command, the error's message one line
     res = CliRunner().invoke(app, ["train", "--objects", cases[2][0], "--out", str(tmp_path / "run")])
     assert res.exit_code != 0 and "unknown kind 'sphere'" in str(res.exception) and "\n" not in str(res.exception)
     assert not (tmp_path / "run").exists()
-    code, _, err = run_main(monkeypatch, capsys, "experiment", "grasp-force", "--objects", str(EXAMPLES / "small_box.json"),
-                            "--dry-run")
+    code, _, err = tsigl_cli("experiment", "grasp-force", "--objects", str(EXAMPLES / "small_box.json"), "--dry-run")
     assert code == 2 and "tsigl experiment takes catalog objects only" in err
 
 
@@ -225,14 +213,14 @@ def test_the_grasp_cache_key_follows_the_content_not_the_path(tmp_path):
 
 # ---- end to end ---------------------------------------------------------------------------------------
 @pytest.mark.slow
-def test_stress_runs_on_an_example_object_and_a_run_trained_on_it_resumes(tmp_path, monkeypatch, capsys):
+def test_stress_runs_on_an_example_object_and_a_run_trained_on_it_resumes(tmp_path, monkeypatch, tsigl_cli):
     from tsigl.tasks import grasps
 
     path = "examples/objects/small_box.json"
     monkeypatch.chdir(ROOT)
     # 2 grasps kept (6 candidates) instead of 8 (24): the same generation, a quarter of its ~11 s
     monkeypatch.setattr(grasps, "GraspConfig", functools.partial(grasps.GraspConfig, count=2))
-    code, out, err = run_main(monkeypatch, capsys, *STRESS, "--objects", f"cube,{path}")
+    code, out, err = tsigl_cli(*STRESS, "--objects", f"cube,{path}")
     assert code == 0, err
     res = json.loads(out)
     ident = str(ROOT / path)

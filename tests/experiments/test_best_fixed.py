@@ -67,10 +67,7 @@ def test_a_short_search_is_the_plain_evaluations_of_its_levels():
     assert md[-1] == f"Best: action {res['best_action']:+.2f}, gain {res['best_gain']:g} (K_max 2000)."
 
 
-def test_bad_input_gives_one_line_errors():
-    import subprocess
-    import sys
-
+def test_bad_input_gives_one_line_errors(tsigl_cli):
     with pytest.raises(ValueError, match="has none"):
         best_fixed.search("skill3-reorient", method="e2e")
     with pytest.raises(ValueError, match="has none"):
@@ -80,8 +77,7 @@ def test_bad_input_gives_one_line_errors():
     for args, msg in ((["--task", "nope"], "unknown task 'nope'"), (["--method", "nope"], "unknown method 'nope'"),
                       (["--levels", "1"], "at least 2 levels"), (["--objects", "teapot"], "teapot"),
                       (["--envs", "0"], "--envs must be a positive integer")):
-        r = subprocess.run([sys.executable, "-m", "tsigl.cli", "best-fixed", *args, "--no-progress"],
-                           capture_output=True, text=True)
-        err = r.stderr.strip()
-        assert r.returncode == 2 and err.startswith("error: ") and msg in err, (args, err)
+        code, _, err = tsigl_cli("best-fixed", *args, "--no-progress")
+        err = err.strip()
+        assert code == 2 and err.startswith("error: ") and msg in err, (args, err)
         assert "Traceback" not in err and len(err.splitlines()) == 1, (args, err)

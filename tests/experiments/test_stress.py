@@ -9,7 +9,6 @@ the goal step and not without it.
 
 import dataclasses
 import json
-import sys
 from types import SimpleNamespace
 
 import numpy as np
@@ -88,17 +87,7 @@ def test_parse_policy(tmp_path):
 
 
 # ---- command line -------------------------------------------------------------------------------------
-def run_cli(monkeypatch, capsys, *args):
-    from tsigl.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["tsigl", "stress", *args])
-    with pytest.raises(SystemExit) as e:
-        main()
-    out = capsys.readouterr()
-    return e.value.code or 0, out.out, out.err
-
-
-def test_cli_bad_input_gets_one_line(tmp_path, monkeypatch, capsys):
+def test_cli_bad_input_gets_one_line(tmp_path, tsigl_cli):
     run = tmp_path / "run"
     run.mkdir()
     (run / "config.json").write_text(json.dumps({"task": "skill3-reorient", "method": "tsigl"}))
@@ -122,7 +111,7 @@ def test_cli_bad_input_gets_one_line(tmp_path, monkeypatch, capsys):
                                      "task 'skill2-reposition'"),
     ]
     for args, message in cases:
-        code, out, err = run_cli(monkeypatch, capsys, "--threads", "1", "--no-progress", *args)
+        code, out, err = tsigl_cli("stress", "--threads", "1", "--no-progress", *args)
         lines = err.strip().splitlines()
         assert code == 2 and len(lines) == 1 and lines[0].startswith("error: "), (args, err)
         if message is not None:

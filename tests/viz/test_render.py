@@ -2,7 +2,6 @@
 
 import json
 import os
-import sys
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -228,20 +227,9 @@ def test_bad_run_and_output_raise(tmp_path, tiny_run):
             R.render(ro / "x.mp4", **ftodg)
 
 
-def run_cli(monkeypatch, capsys, *args: str) -> tuple[int, str, str]:
-    """``tsigl ARGS`` in this process (main() maps user errors to one line and exit code 2)."""
-    from tsigl.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["tsigl", *args])
-    with pytest.raises(SystemExit) as e:
-        main()
-    out = capsys.readouterr()
-    return e.value.code or 0, out.out, out.err
-
-
-def test_cli_renders_and_reports_errors_in_one_line(tmp_path, monkeypatch, capsys):
+def test_cli_renders_and_reports_errors_in_one_line(tmp_path, tsigl_cli):
     out = tmp_path / "cli.mp4"
-    code, stdout, stderr = run_cli(monkeypatch, capsys, "render", "--policy", "ftodg", "--task", "skill2-reposition",
+    code, stdout, stderr = tsigl_cli("render", "--policy", "ftodg", "--task", "skill2-reposition",
                                    "--object", "tuna_can", "--seconds", "0.2", "--fps", "10", "--width", "32",
                                    "--height", "24", "--forces", "--out", str(out))
     assert code == 0, stderr
@@ -254,7 +242,7 @@ def test_cli_renders_and_reports_errors_in_one_line(tmp_path, monkeypatch, capsy
         (["--run", str(tmp_path / "nope")], f"no trained run at '{tmp_path / 'nope'}' (config.json missing)"),
         (["--policy", "ftodg", "--task", "skill2-reposition", "--seconds", "-1"], "seconds must be > 0, got -1.0"),
     ]:
-        code, _, stderr = run_cli(monkeypatch, capsys, "render", *args, "--out", str(out))
+        code, _, stderr = tsigl_cli("render", *args, "--out", str(out))
         assert code == 2 and stderr.strip().splitlines() == [f"error: {message}"]
 
 
