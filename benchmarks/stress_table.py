@@ -3,6 +3,8 @@ leaves (one folder per task, method and policy): ``python benchmarks/stress_tabl
 
 Per task, one row per method and policy: env-steps, drops (per object where any), the per-goal success
 rate and the drops by cause; then per method the sum over its policies. Every number is read from the files.
+A run of a method with the grasp screen set by hand (``--set grasp_screen=true``, which only ``tsigl-safe``
+sets itself) is its own row, "METHOD, screened grasps".
 """
 
 from __future__ import annotations
@@ -14,13 +16,19 @@ from pathlib import Path
 
 POLICIES = ("random", "bang-bang", "kmax")
 METHODS = ("tsigl-safe", "tsigl", "tsigl-friction", "soft1")
+SCREENED = ", screened grasps"
+
+
+def label(r: dict) -> str:
+    """The row's method: its name, marked where the grasp screen was set by hand."""
+    return r["method"] + (SCREENED if r.get("task_overrides", {}).get("grasp_screen") else "")
 
 
 def load(root: Path) -> dict[tuple[str, str, str], dict]:
     out = {}
     for f in sorted(root.glob("*/result.json")):
         r = json.loads(f.read_text())
-        out[(r["task"], r["method"], r["policy"])] = r
+        out[(r["task"], label(r), r["policy"])] = r
     if not out:
         raise SystemExit(f"no */result.json under {root}")
     return out
@@ -34,7 +42,7 @@ def table(results: dict[tuple[str, str, str], dict], task: str) -> str:
     rows = ["| method | policy | envs × steps per object | env-steps | drops | drops per object | goal success | causes |",
             "|---|---|---|---|---|---|---|---|"]
     sums: dict[str, dict] = defaultdict(lambda: {"steps": 0, "drops": 0, "reached": 0, "ended": 0, "n": 0})
-    for m in METHODS:
+    for m in [m + s for m in METHODS for s in ("", SCREENED)]:
         for p in POLICIES:
             r = results.get((task, m, p))
             if r is None:

@@ -251,7 +251,8 @@ def test_recorder_leaves_the_task_as_it_was():
 def test_the_papers_filter_drops_where_tsigl_safe_does_not():
     """A short seeded case at the 5 ms physics without noslip (pinned, so a change of the defaults cannot
     move it): 16 envs on the mustard bottle at K_max for 120 control steps drop 3 times under the paper's
-    filter and never under tsigl-safe, whose goal success stays at least as high."""
+    filter and never under tsigl-safe, whose goal success stays at least as high; its filter alone (the
+    grasp screen off: all four of the bottle's grasps, as the paper's filter has) drops none either."""
     kw = {"task": "skill2-reposition", "policy": "kmax", "objects": "mustard_bottle", "envs": 16, "steps": 120,
           "seed": 7, "threads": 1, "forensics": False, "physics_dt": 0.005, "noslip_iterations": 0}
     paper = stress(method="tsigl", **kw)["total"]
@@ -259,6 +260,7 @@ def test_the_papers_filter_drops_where_tsigl_safe_does_not():
     assert paper["drops"] == 3 and safe["drops"] == 0
     assert safe["env_steps"] == paper["env_steps"] == 1920
     assert safe["goal_success_rate"] >= paper["goal_success_rate"]
+    assert stress(method="tsigl-safe", grasp_screen=False, **kw)["total"]["drops"] == 0
 
 
 def test_end_to_end_drops_are_recorded_and_replayed_too():

@@ -312,10 +312,13 @@ def trained_task_settings(old_config: dict[str, Any], task: str, method: str) ->
 
 
 def grasp_files(tcfg: TaskConfig) -> dict[str, str]:
-    """Per object of the task, the name of the grasp file it starts from (a hash of what made it)."""
+    """Per object of the task, the name of the grasp file it starts from (a hash of what made it), or with
+    :attr:`TaskConfig.grasp_screen` that of the screen that chose among its grasps (it names the grasp file)."""
+    from tsigl.tasks.grasp_screen import screen_file
     from tsigl.tasks.grasps import grasp_file
 
-    return {o: grasp_file(o, tcfg.fingers) for o in tcfg.object_names}
+    name = screen_file if tcfg.grasp_screen else grasp_file
+    return {o: name(o, tcfg.fingers) for o in tcfg.object_names}
 
 
 def check_same_task(old_config: dict[str, Any], tcfg: TaskConfig, what: str) -> None:

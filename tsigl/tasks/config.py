@@ -129,6 +129,10 @@ class TaskConfig:
     """Our addition, skill 2 only (0 = off, the paper's goal step): the controller's VF target moves to a
     new goal at this speed, m/s, one move per control step, instead of jumping to it; the goal, the
     error in the observation and the success test stay the task's. The filter sees the moving target."""
+    grasp_screen: bool = False
+    """Our addition (False = the paper's pool of every cached grasp): start only from the cached grasps that
+    K_max through the paper's filter did not drop in the grasp screen (:mod:`tsigl.tasks.grasp_screen`).
+    Set by "tsigl-safe"."""
     objects: str | tuple[str, ...] = "train"
     """Objects of the envs: "train" (cube, cuboid, cylinder, cone), "eval" or names."""
     randomize: bool = True
@@ -168,6 +172,8 @@ class TaskConfig:
                              f"{self.physics_dt} s")
         if self.hold_time > self.goal_time:
             raise ValueError(f"hold_time {self.hold_time} s exceeds goal_time {self.goal_time} s")
+        if not isinstance(self.grasp_screen, bool):
+            raise ValueError(f"grasp_screen must be true or false, got {self.grasp_screen!r}")
         if not isinstance(self.stagger_starts, bool):
             raise ValueError(f"stagger_starts must be true or false, got {self.stagger_starts!r}")
         if not isinstance(self.max_successes, int) or self.max_successes < 1:

@@ -36,6 +36,9 @@ FRICTION_MU: float = 0.5
 #: (2 mm per control step). A model margin and filtering at every physics step were measured not to help.
 SAFE_CONTACT: dict[str, Any] = {"contact_mu": 0.6, "contact_faces": 8, "contact_floor": 1.0, "contact_margin": 0.0,
                                 "goal_ramp_speed": 0.04}
+#: ...and the grasp screen (:mod:`tsigl.tasks.grasp_screen`): only grasps that K_max through the paper's
+#: filter did not drop, since the drops that the rows left were those of a few grasps.
+SAFE_GRASPS: dict[str, Any] = {"grasp_screen": True}
 
 #: Method name -> the TaskConfig fields it sets (the paper's skill-2 ablation and end-to-end baselines, and
 #: ours). PPO settings that a method implies
@@ -46,7 +49,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "tsigl-friction": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": FRICTION_MU},
     # ours: TSIGL whose CBF also keeps every commanded tip force inside the friction cone, and above a normal
     # force, about the contact normal the fingertips measure (docs/findings/safe-filter.md)
-    "tsigl-safe": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, **SAFE_CONTACT},
+    "tsigl-safe": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, **SAFE_CONTACT, **SAFE_GRASPS},
     # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
     "soft1": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
     # soft2: soft1 with r_drop three times larger
@@ -61,6 +64,7 @@ for _fields in METHODS.values():  # only our tsigl variants turn the friction/co
     _fields.setdefault("friction_mu", None)
     _fields.setdefault("contact_mu", None)
     _fields.setdefault("cbf_rate", "control")
+    _fields.setdefault("grasp_screen", False)
 #: Methods whose policy outputs joint-position targets for all hand joints (:mod:`tsigl.tasks.e2e`).
 END_TO_END_METHODS: tuple[str, ...] = ("e2e", "e2e-nograv")
 #: Skills each method fits: the soft methods need RL gains, the end-to-end ones the reorientation goal.

@@ -1,0 +1,117 @@
+"""The grasp screen: which cached grasps K_max through the paper's filter drops, and a task that keeps only
+the others."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from tsigl.rl.train import grasp_files
+from tsigl.tasks.grasp_screen import ScreenConfig, run_screen, screen_file, screened_grasps
+from tsigl.tasks.grasps import cache_dir, load_or_make_grasps
+from tsigl.tasks.registry import make_task, task_config
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+BOTTLE = "mustard_bottle"
+SMALL = ScreenConfig(envs_per_grasp=4, steps=150)
+
+
+def _write_screen(obj: str, kept: list[int], drops: list[int], fingers=("th", "ff", "mf")) -> None:
+    """A screen result in the cache (it is read before the package's), as if the screen had run."""
+    path = cache_dir() / screen_file(obj, fingers)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"object": obj, "drops": drops, "kept": kept}))
+
+
+@pytest.fixture
+def tmp_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("TSIGL_CACHE", str(tmp_path))
+    # the grasps themselves come from the package (same key), only the screens are written here
+    return tmp_path
+
+
+def test_the_screen_rejects_the_bottle_grasp_that_drops():
+    # per grasp, K_max through the paper's filter dropped the bottle 0, 3, 0 and 59 times in 16 envs x 400
+    # steps (seed 7); at 4 envs x 150 steps the screen still finds grasp 3, and only it
+    r = run_screen(BOTTLE, cfg=SMALL, progress=False)
+    assert len(r["drops"]) == len(load_or_make_grasps(BOTTLE)) == 4
+    assert r["drops"][3] > 0 and r["drops"][0] == r["drops"][2] == 0
+    assert r["kept"] == [i for i, d in enumerate(r["drops"]) if d == 0]
+    # every env reached goals: K_max moves the object, the screen is no idle hold
+    assert min(r["goals_reached"]) >= 8
+    assert all(e >= g + d for e, g, d in zip(r["goals_ended"], r["goals_reached"], r["drops"]))
+
+
+def test_a_screen_name_hashes_its_settings():
+    assert screen_file(BOTTLE) == screen_file(BOTTLE, cfg=ScreenConfig())
+    assert screen_file(BOTTLE) != screen_file(BOTTLE, cfg=SMALL)
+    assert screen_file(BOTTLE) != screen_file("spam_can")
+    assert screen_file(BOTTLE) != screen_file(BOTTLE, ("th", "ff", "mf", "rf"))
+    assert screen_file(BOTTLE).startswith("screen-" + load_or_make_grasps(BOTTLE).object_name)
+
+
+def test_a_screened_task_starts_only_from_kept_grasps(tmp_cache):
+    gs = load_or_make_grasps(BOTTLE)
+    _write_screen(BOTTLE, kept=[1, 2], drops=[4, 0, 0, 9])
+    sub = screened_grasps(BOTTLE)
+    assert np.array_equal(sub.qpos, gs.qpos[[1, 2]]) and np.array_equal(sub.spring_ref, gs.spring_ref[[1, 2]])
+    cfg = task_config("skill2-reposition", method="tsigl-safe", n_envs=8, objects=(BOTTLE,), threads=1)
+    assert cfg.grasp_screen
+    t = make_task("skill2-reposition", config=cfg)
+    try:
+        used = {int(np.flatnonzero((gs.qpos == q).all(1))[0]) for q in t.grasp_qpos}
+    finally:
+        t.close()
+    assert used == {1, 2}
+    # the paper's method keeps its pool of every grasp
+    t = make_task("skill2-reposition", config=task_config("skill2-reposition", method="tsigl", n_envs=8,
+                                                          objects=(BOTTLE,), threads=1))
+    try:
+        assert {int(np.flatnonzero((gs.qpos == q).all(1))[0]) for q in t.grasp_qpos} == {0, 1, 2, 3}
+    finally:
+        t.close()
+
+
+def test_no_grasp_passing_is_an_error(tmp_cache, tmp_path, monkeypatch):
+    _write_screen(BOTTLE, kept=[], drops=[1, 2, 3, 4])
+    with pytest.raises(RuntimeError, match="every one of its 4 grasps"):
+        screened_grasps(BOTTLE)
+    # a user's object: a one-line ValueError
+    from tsigl.objects import get_object
+
+    f = tmp_path / "box.json"
+    f.write_text(json.dumps({"name": "small_box", "kind": "box", "size": [0.017, 0.014, 0.012], "mass": 0.04, "friction": 1.0}))
+    obj = str(f.resolve())
+    import tsigl.tasks.grasp_screen as gscreen
+
+    # the message is what is tested, not the box's grasps: stand the bottle's in for them
+    monkeypatch.setattr(gscreen, "load_or_make_grasps", lambda name, fingers: load_or_make_grasps(BOTTLE, fingers))
+    _write_screen(obj, kept=[], drops=[1, 1, 1, 1])
+    with pytest.raises(ValueError, match="'small_box'.*dropped it under the grasp screen") as e:
+        screened_grasps(obj)
+    assert "\n" not in str(e.value) and get_object(obj).name == "small_box"
+
+
+def test_a_run_records_the_screen_it_started_from():
+    safe = task_config("skill2-reposition", method="tsigl-safe", objects=(BOTTLE,))
+    paper = task_config("skill2-reposition", method="tsigl", objects=(BOTTLE,))
+    assert grasp_files(safe) == {BOTTLE: screen_file(BOTTLE)}
+    assert grasp_files(paper)[BOTTLE].endswith(".npz")
+    # the screen's file names the grasp file it chose among
+    assert grasp_files(paper)[BOTTLE].removesuffix(".npz") in grasp_files(safe)[BOTTLE]
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"envs_per_grasp": 0}, "envs_per_grasp"), ({"steps": 2.5}, "steps"), ({"action": 1.5}, "action"),
+])
+def test_bad_screen_settings(bad, match):
+    with pytest.raises(ValueError, match=match):
+        ScreenConfig(**bad)
+
+
+def test_grasp_screen_must_be_a_bool():
+    with pytest.raises(ValueError, match="grasp_screen must be true or false"):
+        task_config("skill2-reposition", grasp_screen="yes")

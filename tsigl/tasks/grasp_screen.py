@@ -1,0 +1,202 @@
+"""The grasp screen: a cached grasp is used only if the harshest constant action does not drop it.
+
+Why: the drops that were left under ``tsigl-safe`` (12 in 10⁶ skill-2 stress env-steps, 11 on the mustard
+bottle) came from a few grasps, not from the filter. Per cached grasp, K_max through the paper's filter
+(16 envs × 400 steps, seed 7) dropped the bottle 0, 3, 0 and 59 times on its four grasps, and the spam
+can 10 and 5 times on two of its eight, the others never (docs/findings/safe-filter.md). No static measure
+of a grasp separated them: the thumb's distance to its THJ4 limit did not, and neither did the angle
+between FTODG's grasp force and the sensed contact normal. So the screen measures what matters directly.
+
+The screen, per object and finger set: every cached grasp of it gets ``envs_per_grasp`` envs of the skill's
+task preset (skill 2 for three fingers, skill 3 for four), with the physics randomization on; all gains
+are held at K_max (action +1) through ``method``'s filter (the paper's) for ``steps`` control steps, goals
+and autoreset as in training. A grasp that drops the object even once is left out of the pool. The result,
+per grasp the drops and the goals reached and ended, is cached beside the grasps (a JSON file whose name
+hashes the grasp file and every setting of the screen) and shipped for the catalog's objects; an object
+from a JSON file is screened on first use, as its grasps are generated.
+
+The screen is a task setting, :attr:`~tsigl.tasks.config.TaskConfig.grasp_screen`, off by default so the
+paper's reproduction keeps every grasp; the ``tsigl-safe`` method turns it on. It tests the grasp at the
+preset's K_max whatever the task that uses it sets (``--set k_max=...``): it is a property of the grasp.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tsigl.tasks.grasps import PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
+from tsigl.objects import get_object, is_object_file
+
+#: Bump when the screen's procedure changes in a way its settings do not show (it is part of the hash).
+SCREEN_VERSION = 1
+
+
+@dataclass(frozen=True)
+class ScreenConfig:
+    """How hard each grasp is tested."""
+
+    envs_per_grasp: int = 16
+    """Envs per cached grasp, each with its own physics draw at every reset."""
+    steps: int = 600
+    """Control steps (30 s of simulated time at 20 Hz); about 12 goal steps per env at K_max."""
+    seed: int = 4242
+    """Seed of the screen's task (not one the evaluations or stress runs use)."""
+    method: str = "tsigl"
+    """The filter the K_max gains go through: the paper's."""
+    action: float = 1.0
+    """The constant action of every gain: +1 = K_max."""
+
+    def __post_init__(self) -> None:
+        for name in ("envs_per_grasp", "steps"):
+            v = getattr(self, name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise ValueError(f"screen {name} must be an integer >= 1, got {v!r}")
+        if not (isinstance(self.action, (int, float)) and -1.0 <= self.action <= 1.0):
+            raise ValueError(f"screen action must lie in [-1, 1], got {self.action!r}")
+
+
+def _preset(fingers: tuple[str, ...]):
+    """The task preset whose grasps these are: skill 2 for three fingers, skill 3 for four."""
+    from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT
+
+    for preset in (SKILL2_REPOSITION, SKILL3_REORIENT):
+        if tuple(fingers) == preset.fingers:
+            return preset
+    raise ValueError(f"no task preset screens grasps of fingers {tuple(fingers)}; valid: "
+                     f"{SKILL2_REPOSITION.fingers}, {SKILL3_REORIENT.fingers}")
+
+
+def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenConfig, n_envs: int):
+    from tsigl.tasks.methods import with_method
+
+    base = with_method(_preset(fingers), cfg.method)
+    return dataclasses.replace(base, n_envs=n_envs, seed=cfg.seed, objects=(object_name,), threads=1,
+                               grasp_screen=False)
+
+
+def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
+                cfg: ScreenConfig = ScreenConfig()) -> str:
+    """The file name of the screen of ``object_name``'s default grasps: it hashes the grasp file, the
+    screen's settings and the task it runs, so a change to any of them screens again."""
+    grasps = grasp_file(object_name, fingers)
+    task = dataclasses.asdict(_screen_task_config(object_name, tuple(fingers), cfg, 1))
+    for k in ("n_envs", "objects", "threads"):  # what the screen sets per object; the grasp file names them
+        task.pop(k)
+    blob = json.dumps([SCREEN_VERSION, grasps, dataclasses.asdict(cfg), task], sort_keys=True, default=str)
+    return f"screen-{grasps.removesuffix('.npz')}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.json"
+
+
+def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
+               cfg: ScreenConfig = ScreenConfig(), progress: bool | None = None) -> dict[str, Any]:
+    """Screen every cached grasp of ``object_name`` (see the module docstring). Returns per grasp (in the
+    grasp file's order) ``drops``, ``goals_reached`` and ``goals_ended``, and ``kept``, the indices of the
+    grasps without a drop."""
+    from tqdm import tqdm
+
+    from tsigl.tasks.skills import make_skill_task
+
+    fingers = tuple(fingers)
+    gs = load_or_make_grasps(object_name, fingers)
+    k = len(gs)
+    task = make_skill_task(_screen_task_config(object_name, fingers, cfg, k * cfg.envs_per_grasp))
+    try:
+        # every env keeps one (object, grasp) for its lifetime, and the pool spreads one object's grasps evenly
+        env_grasp = np.array([int(np.flatnonzero((gs.qpos == q).all(1))[0]) for q in task.grasp_qpos])
+        drops, reached, ended = np.zeros(k, int), np.zeros(k, int), np.zeros(k, int)
+        actions = np.full((task.n, task.num_actions), float(cfg.action))
+        task.reset()
+        label = get_object(object_name).name
+        for _ in tqdm(range(cfg.steps), desc=f"grasp screen {label}", unit="step", leave=False,
+                      disable=(None if progress is None else not progress)):
+            info = task.step(actions).info
+            np.add.at(drops, env_grasp, info["drop"])
+            np.add.at(reached, env_grasp, info["success"])
+            np.add.at(ended, env_grasp, info["success"] | info["drop"] | info["timeout"])
+    finally:
+        task.close()
+    return {"object": object_name, "fingers": list(fingers), "grasp_file": grasp_file(object_name, fingers),
+            "config": dataclasses.asdict(cfg), "drops": drops.tolist(), "goals_reached": reached.tolist(),
+            "goals_ended": ended.tolist(), "kept": [int(i) for i in np.flatnonzero(drops == 0)]}
+
+
+def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
+                       cfg: ScreenConfig = ScreenConfig()) -> dict[str, Any]:
+    """The cached screen of ``object_name``'s grasps (the package's, else ``cache_dir()``'s), run on first use."""
+    name = screen_file(object_name, fingers, cfg)
+    for path in (cache_dir() / name, PACKAGED_DIR / name):
+        if path.exists():
+            return json.loads(path.read_text())
+    res = run_screen(object_name, fingers, cfg)
+    path = cache_dir() / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(res, indent=1) + "\n")
+    os.replace(tmp, path)
+    return res
+
+
+def screened_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
+                    cfg: ScreenConfig = ScreenConfig()) -> GraspSet:
+    """The cached grasps of ``object_name`` that pass the screen. None passing is an error: a one-line
+    ``ValueError`` for an object from a file (a user's object the hand cannot hold), a ``RuntimeError``
+    (a bug) for a catalog object."""
+    gs = load_or_make_grasps(object_name, fingers)
+    res = load_or_run_screen(object_name, fingers, cfg)
+    kept = res["kept"]
+    if not kept:
+        what = (f"object {get_object(object_name).name!r} ({object_name}): every one of its {len(gs)} grasps "
+                f"dropped it under the grasp screen (K_max through the paper's filter; drops per grasp "
+                f"{res['drops']}), so no grasp is safe to start from")
+        raise (ValueError if is_object_file(object_name) else RuntimeError)(what)
+    return GraspSet(gs.object_name, gs.fingers, gs.qpos[kept], [gs.objects[i] for i in kept], gs.spring_ref[kept])
+
+
+def _refresh_packaged() -> None:
+    """Screen the packaged grasps of every catalog object and both finger sets, into the package."""
+    from tsigl.objects import resolve_objects
+    from tsigl.tasks.grasps import FINGER_ANGLES
+
+    for fingers in FINGER_ANGLES:
+        for name in resolve_objects("all"):
+            res = load_or_run_screen(name, fingers)
+            path = PACKAGED_DIR / screen_file(name, fingers)
+            path.write_text(json.dumps(res, indent=1) + "\n")
+            print(path.name, "drops per grasp", res["drops"], "kept", res["kept"], flush=True)
+
+
+def table(fingers_sets: tuple[tuple[str, ...], ...] | None = None) -> str:
+    """The packaged screens as a markdown table: per object and finger set, the drops of each grasp and the
+    grasps kept."""
+    from tsigl.objects import resolve_objects
+    from tsigl.tasks.grasps import FINGER_ANGLES
+
+    rows = ["| fingers | object | drops per grasp | kept | goals reached / ended |", "|---|---|---|---|---|"]
+    for fingers in fingers_sets or tuple(FINGER_ANGLES):
+        for name in resolve_objects("all"):
+            path = PACKAGED_DIR / screen_file(name, fingers)
+            if not path.exists():
+                rows.append(f"| {', '.join(fingers)} | {name} | (not screened) | | |")
+                continue
+            r = json.loads(path.read_text())
+            rows.append(f"| {', '.join(fingers)} | {name} | {', '.join(map(str, r['drops']))} | "
+                        f"{len(r['kept'])} of {len(r['drops'])} | {sum(r['goals_reached']):,} / {sum(r['goals_ended']):,} |")
+    return "\n".join(rows) + "\n"
+
+
+if __name__ == "__main__":
+    import sys
+
+    # refresh: screen every catalog object into the package (minutes); table: print the packaged screens
+    if sys.argv[1:] == ["refresh"]:
+        _refresh_packaged()
+    elif sys.argv[1:] == ["table"]:
+        print(table(), end="")
+    else:
+        raise SystemExit("usage: python -m tsigl.tasks.grasp_screen refresh|table")
