@@ -154,11 +154,12 @@ def _task_settings(pairs: list[str]) -> dict:
     """``--set KEY=VALUE`` pairs -> TaskConfig overrides; the fields other options or the method own are refused."""
     from tsigl.overrides import parse_overrides
     from tsigl.tasks.base import METHODS, TaskConfig
+    from tsigl.tasks.methods import USER_SETTABLE
 
     fixed = {"skill": "it is the task's", "method": "use --method", "n_envs": "use --envs",
              "seed": "set by train's --seed; evaluation uses its own",
              "objects": "use --objects"}
-    fixed.update({k: "the method sets it (--method)" for m in METHODS.values() for k in m})
+    fixed.update({k: "the method sets it (--method)" for m in METHODS.values() for k in m if k not in USER_SETTABLE})
     return parse_overrides(TaskConfig, pairs, "task", fixed)
 
 

@@ -83,7 +83,8 @@ def test_no_grasp_passing_is_an_error(tmp_cache, tmp_path, monkeypatch):
     from tsigl.objects import get_object
 
     f = tmp_path / "box.json"
-    f.write_text(json.dumps({"name": "small_box", "kind": "box", "size": [0.017, 0.014, 0.012], "mass": 0.04, "friction": 1.0}))
+    f.write_text(json.dumps({"name": "small_box", "kind": "box", "size": [0.017, 0.014, 0.012], "mass": 0.04,
+                             "friction": 1.0}))
     obj = str(f.resolve())
     import tsigl.tasks.grasp_screen as gscreen
 
@@ -115,3 +116,16 @@ def test_bad_screen_settings(bad, match):
 def test_grasp_screen_must_be_a_bool():
     with pytest.raises(ValueError, match="grasp_screen must be true or false"):
         task_config("skill2-reposition", grasp_screen="yes")
+
+
+def test_any_method_may_take_or_leave_the_screened_grasps_from_the_cli(tsigl_cli):
+    base = ["stress", "--task", "skill2-reposition", "--policy", "kmax", "--objects", BOTTLE, "--envs", "2",
+            "--steps", "3", "--threads", "1", "--no-forensics", "--no-progress", "--json"]
+    code, out, err = tsigl_cli(*base, "--method", "tsigl", "--set", "grasp_screen=true")
+    assert code == 0, err
+    assert json.loads(out)["task_overrides"] == {"grasp_screen": True}
+    code, out, err = tsigl_cli(*base, "--method", "tsigl-safe", "--set", "grasp_screen=false")
+    assert code == 0, err
+    # the method's other fields stay its own
+    code, _, err = tsigl_cli(*base, "--method", "tsigl", "--set", "goal_ramp_speed=0.04")
+    assert code == 2 and "task setting 'goal_ramp_speed' cannot be overridden here: the method sets it" in err

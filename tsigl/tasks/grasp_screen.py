@@ -1,11 +1,11 @@
 """The grasp screen: a cached grasp is used only if the harshest constant action does not drop it.
 
 Why: the drops that were left under ``tsigl-safe`` (12 in 10⁶ skill-2 stress env-steps, 11 on the mustard
-bottle) came from a few grasps, not from the filter. Per cached grasp, K_max through the paper's filter
-(16 envs × 400 steps, seed 7) dropped the bottle 0, 3, 0 and 59 times on its four grasps, and the spam
-can 10 and 5 times on two of its eight, the others never (docs/findings/safe-filter.md). No static measure
-of a grasp separated them: the thumb's distance to its THJ4 limit did not, and neither did the angle
-between FTODG's grasp force and the sensed contact normal. So the screen measures what matters directly.
+bottle) came from a few grasps, not from the filter. In this screen (``python -m tsigl.tasks.grasp_screen
+table``), K_max through the paper's filter dropped the bottle 1, 7, 0 and 106 times on its four grasps, and
+four of the eight objects never, on any grasp (docs/findings/safe-filter.md). No static measure of a grasp
+separated them: the thumb's distance to its THJ4 limit did not, and neither did the angle between FTODG's
+grasp force and the sensed contact normal. So the screen measures what matters directly.
 
 The screen, per object and finger set: every cached grasp of it gets ``envs_per_grasp`` envs of the skill's
 task preset (skill 2 for three fingers, skill 3 for four), with the physics randomization on; all gains

@@ -65,6 +65,11 @@ for _fields in METHODS.values():  # only our tsigl variants turn the friction/co
     _fields.setdefault("contact_mu", None)
     _fields.setdefault("cbf_rate", "control")
     _fields.setdefault("grasp_screen", False)
+#: Fields a method sets that a user may still set for any method (``--set``): which cached grasps the envs
+#: start from is a choice of the task's grasp pool, not of the method's filter, and comparing methods on the
+#: same grasps (or ``tsigl-safe`` on all of them) is how the screen's share is measured. Every other field
+#: of :data:`METHODS` is the method's own and is refused.
+USER_SETTABLE: tuple[str, ...] = ("grasp_screen",)
 #: Methods whose policy outputs joint-position targets for all hand joints (:mod:`tsigl.tasks.e2e`).
 END_TO_END_METHODS: tuple[str, ...] = ("e2e", "e2e-nograv")
 #: Skills each method fits: the soft methods need RL gains, the end-to-end ones the reorientation goal.
