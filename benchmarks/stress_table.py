@@ -38,6 +38,32 @@ def _causes(c: dict[str, int]) -> str:
     return ", ".join(f"{k} {v}" for k, v in sorted(c.items(), key=lambda kv: -kv[1])) or "–"
 
 
+def _shown(m: str) -> str:
+    return f"`{m.removesuffix(SCREENED)}`" + (SCREENED if m.endswith(SCREENED) else "")
+
+
+def ratios(results: dict[tuple[str, str, str], dict], task: str, policy: str = "kmax") -> str:
+    """Per object, the per-goal success rate of ``policy`` through ``tsigl-safe`` over that through the paper's
+    filter, on every grasp and (where it ran) on the screened grasps: the test that the filter holds the
+    object without freezing the hand."""
+    safe = results.get((task, "tsigl-safe", policy))
+    paper = results.get((task, "tsigl", policy))
+    if safe is None or paper is None:
+        return ""
+    screened = results.get((task, "tsigl" + SCREENED, policy))
+    head = "| object | `tsigl-safe` | `tsigl` | ratio |" + (" `tsigl`, screened grasps | ratio |" if screened else "")
+    rows = [head, "|" + "---|" * (head.count("|") - 1)]
+    for o, v in safe["objects"].items():
+        a, b = v["goal_success_rate"], paper["objects"][o]["goal_success_rate"]
+        row = f"| {o} | {a:.3f} | {b:.3f} | {a / b:.3f} |"
+        if screened:
+            c = screened["objects"][o]["goal_success_rate"]
+            row += f" {c:.3f} | {a / c:.3f} |"
+        rows.append(row)
+    return (f"\nPer-goal success rate of `{policy}`, per object, and `tsigl-safe`'s over the paper filter's:\n\n"
+            + "\n".join(rows) + "\n")
+
+
 def table(results: dict[tuple[str, str, str], dict], task: str) -> str:
     rows = ["| method | policy | envs × steps per object | env-steps | drops | drops per object | goal success | causes |",
             "|---|---|---|---|---|---|---|---|"]
@@ -49,7 +75,8 @@ def table(results: dict[tuple[str, str, str], dict], task: str) -> str:
                 continue
             t = r["total"]
             per = ", ".join(f"{o} {v['drops']}" for o, v in r["objects"].items() if v["drops"]) or "–"
-            rows.append(f"| `{m}` | {p} | {r['envs']} × {r['steps']} | {t['env_steps']:,} | **{t['drops']}** | {per} | "
+            rows.append(f"| {_shown(m)} | {p} | {r['envs']} × {r['steps']} | {t['env_steps']:,} | **{t['drops']}** "
+                        f"| {per} | "
                         f"{t['goal_success_rate']:.3f} | {_causes(t['drops_by_cause'])} |")
             s = sums[m]
             s["steps"] += t["env_steps"]
@@ -58,7 +85,7 @@ def table(results: dict[tuple[str, str, str], dict], task: str) -> str:
             s["ended"] += t["goals_ended"]
             s["n"] += 1
     for m, s in sums.items():
-        rows.append(f"| `{m}` | all {s['n']} | | {s['steps']:,} | **{s['drops']}** | | "
+        rows.append(f"| {_shown(m)} | all {s['n']} | | {s['steps']:,} | **{s['drops']}** | | "
                     f"{s['reached'] / max(s['ended'], 1):.3f} | |")
     return "\n".join(rows) + "\n"
 
@@ -74,7 +101,7 @@ def main() -> None:
     text = (f"All eight objects, seed {', '.join(map(str, seeds))}, physics {phys['physics_dt'] * 1000:g} ms with noslip "
             f"{phys['noslip_iterations']}, randomization on; from `python benchmarks/stress_table.py {a.root}`.\n")
     for task in sorted({k[0] for k in res}):
-        text += f"\n**{task}**\n\n" + table(res, task)
+        text += f"\n**{task}**\n\n" + table(res, task) + ratios(res, task)
     if a.out:
         a.out.write_text(text)
     else:

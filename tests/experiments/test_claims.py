@@ -18,7 +18,8 @@ REPO = Path(__file__).resolve().parents[2]
 KEYS = ["skill1-grasp", "skill2-tsigl-successes", "skill2-tsigl-drops", "skill2-soft-drops", "skill2-soft-successes",
         "skill2-soft-diverge", "skill3-tsigl-successes", "skill3-tsigl-drops", "skill3-e2e", "skill3-nograv",
         "skill3-easy", "deploy-skill2", "deploy-skill3", "step-response",
-        "skill2-learnt-vs-best-fixed", "skill3-learnt-vs-best-fixed", "skill2-friction-rows"]
+        "skill2-learnt-vs-best-fixed", "skill3-learnt-vs-best-fixed", "skill2-friction-rows",
+        "safe-stress"]
 
 
 def _method(last50, drops, steps):
@@ -72,6 +73,21 @@ def results(tmp_path):
     (tmp_path / "evals" / "zz-wide-search.json").write_text(json.dumps(
         {"task": task, "method": "tsigl", "objects": ["cube"], "best_action": 0.0, "k_max": 40.0,
          "task_overrides": {"k_max": 40.0}}))
+    # stress, both skills: tsigl-safe holds 0 drops in 3 x 340,000 env-steps but K_max loses 6 % of the paper
+    # filter's goal rate on the spam can (0.92 / 0.98); a run with the grasp screen set by hand is not the method's
+    rates = {"tuna_can": (0.99, 1.0), "spam_can": (0.92, 0.98), "triangular_prism": (0.96, 0.99),
+             "mustard_bottle": (0.97, 0.92), "cube": (0.5, 0.99)}
+    for method, policy, drops, overrides in [("tsigl-safe", "random", 0, {}), ("tsigl-safe", "bang-bang", 0, {}),
+                                             ("tsigl-safe", "kmax", 0, {}), ("tsigl", "kmax", 20, {}),
+                                             ("tsigl", "kmax", 0, {"grasp_screen": True})]:
+        for stask in ("skill2-reposition", "skill3-reorient"):
+            d = tmp_path / "stress-1e6" / f"{stask}-{method}-{policy}-{len(overrides)}"
+            d.mkdir(parents=True)
+            col = 0 if method == "tsigl-safe" else 1
+            (d / "result.json").write_text(json.dumps({
+                "task": stask, "method": method, "policy": policy, "task_overrides": overrides,
+                "total": {"env_steps": 340_000, "drops": drops},
+                "objects": {o: {"goal_success_rate": r[col] if not overrides else 0.92} for o, r in rates.items()}}))
     return tmp_path
 
 
@@ -102,6 +118,12 @@ def test_every_verdict_is_computed_from_the_folder(results):
     assert "tsigl eval --run results/e2e/runs/tsigl-s1 --objects tuna_can,spam_can,triangular_prism,mustard_bottle" \
            " --envs 96 --json" in rows["deploy-skill3"].commands
     assert "evals/mid.json" in rows["deploy-skill3"].sources
+    # both skills 0 drops in 1,020,000 env-steps; K_max's rate shares 0.99, 0.939, 0.970, 1.054 (the cube is no
+    # evaluation object, and the screened tsigl run is not the paper's filter on its grasps)
+    assert v["safe-stress"] == "partial"
+    assert rows["safe-stress"].ours == ("drops; K_max rate over tsigl's: " + "; ".join(
+        f"skill {k}: 0 in 1,020,000, tuna 0.990, spam 0.939, prism 0.970, bottle 1.054" for k in (2, 3)))
+    assert len(rows["safe-stress"].sources) == 8
 
 
 def test_missing_runs_give_missing_rows_never_fewer_rows(results, tmp_path_factory):
@@ -121,6 +143,12 @@ def test_missing_runs_give_missing_rows_never_fewer_rows(results, tmp_path_facto
     s["results"]["tsigl"]["steps_per_env"] = 600
     (results / "ablation" / "summary.json").write_text(json.dumps(s))
     assert {r.key: r for r in claims(results)}["skill2-tsigl-drops"].reproduced == "missing"
+    # one drop in the stress runs: no
+    f = next((results / "stress-1e6").glob("skill3-reorient-tsigl-safe-random-*/result.json"))
+    res = json.loads(f.read_text())
+    res["total"]["drops"] = 1
+    f.write_text(json.dumps(res))
+    assert {r.key: r for r in claims(results)}["safe-stress"].reproduced is False
     # an empty folder: every row, each missing
     empty = claims(tmp_path_factory.mktemp("empty"))
     assert [r.key for r in empty] == KEYS and {r.reproduced for r in empty} == {"missing"}

@@ -474,13 +474,63 @@ def _friction_claim(r: Results) -> ClaimRow:
                     (_experiment_command(s),), (r.rel(folder / "summary.json"),))
 
 
+#: what the stress claim needs: per skill, every policy on all eight objects, through tsigl-safe
+STRESS_POLICIES: tuple[str, ...] = ("random", "bang-bang", "kmax")
+STRESS_STEPS: int = 1_000_000
+#: K_max through tsigl-safe keeps at least this share of the paper filter's per-goal rate, per object
+STRESS_RATE_SHARE: float = 0.95
+
+
+def _stress_runs(r: Results, task: str) -> dict[tuple[str, str], tuple[Path, dict]]:
+    """(method, policy) -> the shipped stress run of ``task`` at the method's own settings (no ``--set``)."""
+    runs = {}
+    for f in sorted((r.root / "stress-1e6").glob("*/result.json")):
+        res = json.loads(f.read_text())
+        if res.get("task") == task and not res.get("task_overrides"):
+            runs[(res["method"], res["policy"])] = (f, res)
+    return runs
+
+
+def _stress_claim(r: Results) -> ClaimRow:
+    key = "safe-stress"
+    claim = f"tsigl-safe: 0 drops in 10⁶ stress env-steps per skill, ≥ {STRESS_RATE_SHARE:.0%} of tsigl's K_max goal rate"
+    rule = (f"per skill: 0 drops in >= {STRESS_STEPS:,} env-steps of random, bang-bang and K_max gains on all eight "
+            f"objects, and per evaluation object K_max's per-goal rate through tsigl-safe >= {STRESS_RATE_SHARE} x "
+            f"tsigl's")
+    cmds, sources, ok, held, parts = [], [], [], [], []
+    for skill, task in (("skill 2", "skill2-reposition"), ("skill 3", "skill3-reorient")):
+        cmds += [f"benchmarks/stress_million.sh tsigl-safe 48 870 reference-results/stress-1e6 {task}",
+                 f"tsigl stress --task {task} --method tsigl --policy kmax --objects all --envs 16 --steps 435 "
+                 f"--seed 1 --threads 1 --json"]
+        runs = _stress_runs(r, task)
+        safe = [runs.get(("tsigl-safe", p)) for p in STRESS_POLICIES]
+        base = runs.get(("tsigl", "kmax"))
+        if not all(safe) or base is None:
+            return _missing(key, claim, "—", "not in the paper", rule, cmds, f"no {skill} stress runs of tsigl-safe "
+                            "and tsigl", by="ours")
+        steps = sum(x[1]["total"]["env_steps"] for x in safe)
+        drops = sum(x[1]["total"]["drops"] for x in safe)
+        kmax = runs[("tsigl-safe", "kmax")][1]["objects"]
+        shares = {o: kmax[o]["goal_success_rate"] / base[1]["objects"][o]["goal_success_rate"]
+                  for o in paper.DEPLOY_OBJECTS if o in kmax and o in base[1]["objects"]}
+        held.append(drops == 0 and steps >= STRESS_STEPS)
+        ok += [held[-1]] + [v >= STRESS_RATE_SHARE for v in shares.values()]
+        parts.append(f"{skill}: {drops} in {steps:,}, "
+                     + ", ".join(f"{OBJECT_LABELS[o]} {v:.3f}" for o, v in shares.items()))
+        sources += [r.rel(x[0]) for x in (*safe, base)]
+    # a drop anywhere is a no, however the goal rates compare
+    verdict = _parts(ok) if all(held) else False
+    return ClaimRow(key, claim, "ours", "—", "not in the paper", "drops; K_max rate over tsigl's: " + "; ".join(parts),
+                    verdict, rule, tuple(cmds), tuple(sources))
+
+
 def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
     """Every claim of the paper (in its order) and ours, judged against the results folder ``root``."""
     r = Results.load(root)
     return [_grasp_claim(r), *_training_claims(r), _deploy_claim(r, "skill2", "skill2-reposition"),
             _deploy_claim(r, "skill3", "skill3-reorient"), _step_claim(r),
             _best_fixed_claim(r, "skill2", "skill2-reposition"), _best_fixed_claim(r, "skill3", "skill3-reorient"),
-            _friction_claim(r)]
+            _friction_claim(r), _stress_claim(r)]
 
 
 # ---- output ---------------------------------------------------------------------------------------
