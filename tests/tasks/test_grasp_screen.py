@@ -34,11 +34,12 @@ def tmp_cache(tmp_path, monkeypatch):
 
 
 def test_the_screen_rejects_the_bottle_grasp_that_drops():
-    # per grasp, K_max through the paper's filter dropped the bottle 0, 3, 0 and 59 times in 16 envs x 400
-    # steps (seed 7); at 4 envs x 150 steps the screen still finds grasp 3, and only it
+    # the shipped screen (16 envs x 600 steps per grasp) dropped the bottle 1, 7, 0 and 106 times on its four
+    # grasps; at 4 envs x 150 steps the screen still finds grasp 3 (a drop every ~90 env-steps) and keeps
+    # grasp 2 (none in 9,600); grasps 0 and 1 drop too rarely for a screen this small to be sure of them
     r = run_screen(BOTTLE, cfg=SMALL, progress=False)
     assert len(r["drops"]) == len(load_or_make_grasps(BOTTLE)) == 4
-    assert r["drops"][3] > 0 and r["drops"][0] == r["drops"][2] == 0
+    assert r["drops"][3] > 0 and r["drops"][2] == 0 and 3 not in r["kept"] and 2 in r["kept"]
     assert r["kept"] == [i for i, d in enumerate(r["drops"]) if d == 0]
     # every env reached goals: K_max moves the object, the screen is no idle hold
     assert min(r["goals_reached"]) >= 8
