@@ -130,3 +130,21 @@ def test_any_method_may_take_or_leave_the_screened_grasps_from_the_cli(tsigl_cli
     # the method's other fields stay its own
     code, _, err = tsigl_cli(*base, "--method", "tsigl", "--set", "goal_ramp_speed=0.04")
     assert code == 2 and "task setting 'goal_ramp_speed' cannot be overridden here: the method sets it" in err
+
+
+def test_every_catalog_object_has_its_screen_in_the_package():
+    """A change to the screen's task renames every screen; without the package's, each first use would screen
+    again for minutes (``python -m tsigl.tasks.grasp_screen refresh`` writes them)."""
+    from tsigl.objects import ALL_OBJECTS
+    from tsigl.tasks.grasps import FINGER_ANGLES, PACKAGED_DIR
+
+    missing = [screen_file(o, f) for f in FINGER_ANGLES for o in ALL_OBJECTS
+               if not (PACKAGED_DIR / screen_file(o, f)).is_file()]
+    assert not missing, f"run `python -m tsigl.tasks.grasp_screen refresh`: missing {missing}"
+    # and each names the grasp file it screened, with a verdict per grasp
+    for f in FINGER_ANGLES:
+        for o in ALL_OBJECTS:
+            r = json.loads((PACKAGED_DIR / screen_file(o, f)).read_text())
+            assert r["grasp_file"] == grasp_files(task_config(
+                "skill2-reposition" if len(f) == 3 else "skill3-reorient", objects=(o,)))[o]
+            assert len(r["drops"]) == len(load_or_make_grasps(o, f)) and r["kept"]

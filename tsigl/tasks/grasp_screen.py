@@ -12,8 +12,11 @@ task preset (skill 2 for three fingers, skill 3 for four), with the physics rand
 are held at K_max (action +1) through ``method``'s filter (the paper's) for ``steps`` control steps, goals
 and autoreset as in training. A grasp that drops the object even once is left out of the pool. The result,
 per grasp the drops and the goals reached and ended, is cached beside the grasps (a JSON file whose name
-hashes the grasp file and every setting of the screen) and shipped for the catalog's objects; an object
-from a JSON file is screened on first use, as its grasps are generated.
+hashes the grasp file and every setting of the screen, the whole task config included) and shipped for the
+catalog's objects; an object from a JSON file is screened on first use, as its grasps are generated. A
+change to the screen's task (a new TaskConfig field, a new default) renames every screen: then
+``python -m tsigl.tasks.grasp_screen refresh`` screens the catalog again into the package (about an hour
+on one core), and a test names the screens that are missing.
 
 The screen is a task setting, :attr:`~tsigl.tasks.config.TaskConfig.grasp_screen`, off by default so the
 paper's reproduction keeps every grasp; the ``tsigl-safe`` method turns it on. It tests the grasp at the
