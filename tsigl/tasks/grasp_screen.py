@@ -139,7 +139,7 @@ def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff",
     res = run_screen(object_name, fingers, cfg)
     path = cache_dir() / name
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # two processes screening at once never share one
     tmp.write_text(json.dumps(res, indent=1) + "\n")
     os.replace(tmp, path)
     return res
