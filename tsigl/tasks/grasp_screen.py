@@ -48,7 +48,7 @@ class ScreenConfig:
     envs_per_grasp: int = 16
     """Envs per cached grasp, each with its own physics draw at every reset."""
     steps: int = 600
-    """Control steps (30 s of simulated time at 20 Hz); about 12 goal steps per env at K_max."""
+    """Control steps (30 s of simulated time at 20 Hz); K_max reaches 14-19 goals per env in them."""
     seed: int = 4242
     """Seed of the screen's task (not one the evaluations or stress runs use)."""
     method: str = "tsigl"
