@@ -20,7 +20,10 @@ OWN_OBJECTS = """## Your own objects
 catalog names and `train`/`eval`/`all`, the path of a JSON file describing an object, alone or in a
 comma-separated list with names: `--objects cube,examples/objects/small_box.json`. Nobody tuned on these
 objects: the hand grasps them with the grasps it generates for them on first use (about 10-25 s per object
-and finger set on one core), cached like the catalog's.
+and finger set on one core), cached like the catalog's. Under `--method tsigl-safe` (or `--set
+grasp_screen=true`) the grasps are also screened on first use: each is held at K_max through the paper's
+filter in 16 randomized envs for 600 control steps, and those that drop the object are left out (1-3 min
+per object on one core, cached too). If every grasp drops it, that is a one-line error.
 
 ```json
 {

@@ -324,10 +324,17 @@ def render_cmd(
     typer.echo(jsonio.dumps(res))
 
 
+def _experiment_names() -> str:
+    """The catalog's experiments, for the help (the catalog imports nothing heavy)."""
+    from tsigl.experiments.catalog import EXPERIMENTS
+
+    *head, last = EXPERIMENTS
+    return ", ".join(head) + f" or {last}."
+
+
 @app.command("experiment")
 def experiment_cmd(
-    name: str = typer.Argument(..., help="grasp-force, ablation-skill2, e2e-skill3, e2e-skill3-easy, "
-                                         "safety-skill2, deploy or step-response."),
+    name: str = typer.Argument(..., help=_experiment_names()),
     seeds: str = typer.Option(None, help="Training seeds, comma-separated (default 1,2)."),
     steps: int = typer.Option(None, help="Control steps per env of every training run (default: the paper's "
                                          "budget, 40000 for skill 2 and 25000 for skill 3)."),

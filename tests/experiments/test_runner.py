@@ -309,7 +309,7 @@ def test_cli_errors_are_one_line():
     r = subprocess.run([sys.executable, "-m", "tsigl.cli", "experiment", "nope"], capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert r.stderr.strip() == ("error: unknown experiment 'nope'; valid experiments: grasp-force, ablation-skill2, "
-                                "e2e-skill3, e2e-skill3-easy, safety-skill2, deploy, step-response")
+                                "e2e-skill3, e2e-skill3-easy, safety-skill2, safety-skill3, deploy, step-response")
     r = subprocess.run([sys.executable, "-m", "tsigl.cli", "experiment", "deploy", "--seeds", "1,x", "--dry-run"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.startswith("error: bad seed list '1,x'")

@@ -76,6 +76,13 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                            "4 cm/s (docs/findings/safe-filter.md). Drops under the paper's filter came right "
                            "after goal steps, with commanded forces outside the friction cone about the real "
                            "contact normal."),
+    Experiment("safety-skill3", "training", "Skill 3: the paper's CBF vs our contact-normal filter (not in the paper)",
+               "not in the paper", task="skill3-reorient", methods=("tsigl", "tsigl-safe"), default_steps=25000,
+               description="Our extension, same Skill 3 training as the paper's: the paper's force band alone "
+                           "(tsigl) and the contact-normal filter (tsigl-safe): friction rows (μ = 0.6, 8 faces) "
+                           "and a 1 N normal-force floor about the contact normal the fingertips sense, started "
+                           "from the screened grasps (every four-finger grasp passes the screen). Skill 3's goals "
+                           "are rotations, so the goal ramp of skill 2 does not apply."),
     Experiment("deploy", "deploy", "Deployment: trained TSIGL vs fixed-gain FTODG", "§4.2.4, Fig. 8",
                methods=("tsigl",), default_steps=None,
                description="Mean consecutive successes at the first reset of each env, per evaluation "
