@@ -500,7 +500,7 @@ def _stress_claim(r: Results) -> ClaimRow:
     cmds, sources, ok, held, parts = [], [], [], [], []
     for skill, task in (("skill 2", "skill2-reposition"), ("skill 3", "skill3-reorient")):
         cmds += [f"benchmarks/stress_million.sh tsigl-safe 48 870 reference-results/stress-1e6 {task}",
-                 f"tsigl stress --task {task} --method tsigl --policy kmax --objects all --envs 16 --steps 435 "
+                 f"tsigl stress --task {task} --method tsigl --policy kmax --objects all --envs 48 --steps 870 "
                  f"--seed 1 --threads 1 --json"]
         runs = _stress_runs(r, task)
         safe = [runs.get(("tsigl-safe", p)) for p in STRESS_POLICIES]
