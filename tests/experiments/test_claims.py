@@ -19,7 +19,7 @@ KEYS = ["skill1-grasp", "skill2-tsigl-successes", "skill2-tsigl-drops", "skill2-
         "skill2-soft-diverge", "skill3-tsigl-successes", "skill3-tsigl-drops", "skill3-e2e", "skill3-nograv",
         "skill3-easy", "deploy-skill2", "deploy-skill3", "step-response",
         "skill2-learnt-vs-best-fixed", "skill3-learnt-vs-best-fixed", "skill2-friction-rows",
-        "safe-stress"]
+        "safe-stress", "safe-training"]
 
 
 def _method(last50, drops, steps):
@@ -88,6 +88,16 @@ def results(tmp_path):
                 "task": stask, "method": method, "policy": policy, "task_overrides": overrides,
                 "total": {"env_steps": 340_000, "drops": drops},
                 "objects": {o: {"goal_success_rate": r[col] if not overrides else 0.92} for o, r in rates.items()}}))
+    # tsigl-safe at the paper's budget: skill 2, two seeds without a drop in training; deployed, seed 1 drops
+    # nothing and seed 2 once; no skill-3 runs. Mid gains through tsigl-safe are not the paper's baseline.
+    _experiment(tmp_path, "safety", "safety-skill2", 40000, {"tsigl-safe": ([30.0, 31.0], [0, 0])})
+    for seed, drops in ((1, 0), (2, 1)):
+        _eval(tmp_path, f"safe-s{seed}", "skill2-reposition", "trained", [30, 30, 30, 30], method="tsigl-safe",
+              checkpoint=f"results/safety/runs/tsigl-safe-s{seed}/model_9.pt")
+        e = json.loads((tmp_path / "evals" / f"safe-s{seed}.json").read_text())
+        e["objects"]["mustard_bottle"]["drops"] = drops
+        (tmp_path / "evals" / f"safe-s{seed}.json").write_text(json.dumps(e))
+    _eval(tmp_path, "safe-mid", task, "ftodg", [1, 1, 1, 1], ftodg_action=0.0, method="tsigl-safe")
     return tmp_path
 
 
@@ -124,6 +134,15 @@ def test_every_verdict_is_computed_from_the_folder(results):
     assert rows["safe-stress"].ours == ("drops; K_max rate over tsigl's: " + "; ".join(
         f"skill {k}: 0 in 1,020,000, tuna 0.990, spam 0.939, prism 0.970, bottle 1.054" for k in (2, 3)))
     assert len(rows["safe-stress"].sources) == 8
+    # the tsigl-safe deployments are not tsigl's (checkpoint folder tsigl-safe-sN, the filter's name in "method")
+    assert rows["deploy-skill3"].ours.startswith("FTODG / TSIGL: tuna 30.0 / 40.0, 41.0")
+    assert rows["safe-training"].reproduced is False  # skill 2: seed 2 drops once deployed; skill 3: no runs
+    assert rows["safe-training"].ours == ("drops: skill 2: training 0, 0 (seeds 1, 2) against tsigl's 0, 0, "
+                                          "deployment 0, 1 (seeds 1, 2); skill 3: no runs")
+    e = json.loads((results / "evals" / "safe-s2.json").read_text())
+    e["objects"]["mustard_bottle"]["drops"] = 0
+    (results / "evals" / "safe-s2.json").write_text(json.dumps(e))
+    assert {r.key: r for r in claims(results)}["safe-training"].reproduced == "partial"  # skill 2 holds
 
 
 def test_missing_runs_give_missing_rows_never_fewer_rows(results, tmp_path_factory):

@@ -353,12 +353,15 @@ def _grasp_claim(r: Results) -> ClaimRow:
                     (r.rel(found[-1][0] / "summary.json"),))
 
 
-def _trained(seed: int) -> Callable[[dict], bool]:
-    return lambda e: e.get("policy") == "trained" and f"/tsigl-s{seed}/" in e.get("checkpoint", "")
+def _trained(seed: int, method: str = "tsigl") -> Callable[[dict], bool]:
+    """Evaluations of the trained ``method`` run of ``seed`` (run folders are named METHOD-sSEED)."""
+    return lambda e: e.get("policy") == "trained" and f"/{method}-s{seed}/" in e.get("checkpoint", "")
 
 
-def _ftodg(action: float) -> Callable[[dict], bool]:
-    return lambda e: e.get("policy") == "ftodg" and float(e.get("ftodg_action") or 0.0) == action
+def _ftodg(action: float, method: str = "tsigl") -> Callable[[dict], bool]:
+    """Evaluations of constant FTODG gains ``action`` through ``method``'s filter."""
+    return lambda e: (e.get("policy") == "ftodg" and float(e.get("ftodg_action") or 0.0) == action
+                      and e.get("method", "tsigl") == method)
 
 
 def _deploy_claim(r: Results, skill: str, task: str) -> ClaimRow:
@@ -474,6 +477,46 @@ def _friction_claim(r: Results) -> ClaimRow:
                     (_experiment_command(s),), (r.rel(folder / "summary.json"),))
 
 
+#: the paper-budget training of tsigl-safe per skill: its experiment, budget and the shipped tsigl runs it stands beside
+SAFE_TRAINING: tuple[tuple[str, str, str, int, str], ...] = (
+    ("skill 2", "skill2-reposition", "safety-skill2", 40000, "ablation-skill2"),
+    ("skill 3", "skill3-reorient", "safety-skill3", 25000, "e2e-skill3"),
+)
+
+
+def _safe_training_claim(r: Results) -> ClaimRow:
+    key = "safe-training"
+    claim = "tsigl-safe: 0 drops at the paper's budget, in training and deployment, skills 2 and 3"
+    rule = ("per skill: every tsigl-safe seed (two per skill) drops nothing in training, nor its policy in the "
+            "shipped deployments on the evaluation objects; both skills: yes, some: partial")
+    cmds, sources, held, parts = [], [], [], []
+    for skill, task, experiment, budget, paper_experiment in SAFE_TRAINING:
+        cmds.append(f"tsigl experiment {experiment} --methods tsigl-safe --seeds 1,2 --steps {budget} --envs 96")
+        found = r.training(experiment, budget)
+        safe = (found[1]["results"].get("tsigl-safe") if found else None) or {}
+        if not safe:
+            held.append(False)
+            parts.append(f"{skill}: no runs")
+            continue
+        base = r.training(paper_experiment, budget)
+        t = (base[1]["results"].get("tsigl") if base else None) or {}
+        deployed = {s: r.evaluation(task, _trained(s, "tsigl-safe")) for s in safe["seeds"]}
+        dep = {s: sum(int(v["drops"]) for v in objs.values()) for s, (objs, _) in deployed.items() if objs}
+        held.append(len(safe["seeds"]) >= 2 and all(d == 0 for d in safe["drops_per_seed"])
+                    and len(dep) == len(safe["seeds"]) and all(d == 0 for d in dep.values()))
+        text = (f"{skill}: training {', '.join(map(str, safe['drops_per_seed']))} ({_seeds(safe['seeds'])})"
+                + (f" against tsigl's {', '.join(map(str, t['drops_per_seed']))}" if t else ""))
+        text += (f", deployment {', '.join(str(dep[s]) for s in sorted(dep))} ({_seeds(sorted(dep))})" if dep
+                 else ", deployment not shipped")
+        parts.append(text)
+        sources += [r.rel(found[0] / "summary.json"), *(r.rel(p) for _, fs in deployed.values() for p in fs)]
+        cmds += [r.eval_command(e) for p, e in r.evals if any(p in fs for _, fs in deployed.values())]
+    if all(p.endswith(": no runs") for p in parts):
+        return _missing(key, claim, "—", "not in the paper", rule, cmds, "no paper-budget tsigl-safe runs", by="ours")
+    return ClaimRow(key, claim, "ours", "—", "not in the paper", "drops: " + "; ".join(parts), _parts(held), rule,
+                    tuple(cmds), tuple(sources))
+
+
 #: what the stress claim needs: per skill, every policy on all eight objects, through tsigl-safe
 STRESS_POLICIES: tuple[str, ...] = ("random", "bang-bang", "kmax")
 STRESS_STEPS: int = 1_000_000
@@ -530,7 +573,7 @@ def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
     return [_grasp_claim(r), *_training_claims(r), _deploy_claim(r, "skill2", "skill2-reposition"),
             _deploy_claim(r, "skill3", "skill3-reorient"), _step_claim(r),
             _best_fixed_claim(r, "skill2", "skill2-reposition"), _best_fixed_claim(r, "skill3", "skill3-reorient"),
-            _friction_claim(r), _stress_claim(r)]
+            _friction_claim(r), _stress_claim(r), _safe_training_claim(r)]
 
 
 # ---- output ---------------------------------------------------------------------------------------
