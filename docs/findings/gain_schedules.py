@@ -1,7 +1,7 @@
 """Does any gain *schedule* beat the best constant gain? The study behind best-fixed.md's "Schedules".
 
     python docs/findings/gain_schedules.py [--method tsigl-safe] [--k-max 8000] [--envs 16] [--steps 400]
-                                          [--seed 1000] [--objects train|eval]
+                                          [--seed 1000] [--objects train|eval] [--schedules A,B]
                                           [--out FILE.json]
 
 A learnt policy can only beat the best constant gain by varying the gains with the state. Before asking
@@ -88,8 +88,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=400)
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--objects", default="train", help="train, eval or comma-separated names")
+    p.add_argument("--schedules", default="", help="comma-separated names of SCHEDULES (default: all)")
     p.add_argument("--out", default=None, help="write the results as JSON here")
     args = p.parse_args(argv)
+    names = [n.strip() for n in args.schedules.split(",") if n.strip()] or list(SCHEDULES)
+    unknown = [n for n in names if n not in SCHEDULES]
+    if unknown:
+        p.error(f"unknown schedule {unknown[0]!r}; valid schedules: {', '.join(SCHEDULES)}")
     objects = task_config("skill2-reposition", objects=args.objects if args.objects in ("train", "eval")
                           else tuple(args.objects.split(","))).object_names
     res: dict[str, dict] = {"method": args.method, "objects": list(objects), "k_max": args.k_max,
@@ -98,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
                             + " ".join(argv if argv is not None else sys.argv[1:]), "schedules": {}}
     print("| schedule | " + " | ".join(objects) + " | mean | goals | drops | mean gain |")
     print("|---|" + "---|" * (len(objects) + 4))
-    for name, sched in SCHEDULES.items():
+    for name in names:
+        sched = SCHEDULES[name]
         per = {o: run(name, sched, o, args.method, args.k_max, args.envs, args.steps, args.seed) for o in objects}
         rate = float(np.mean([v["goal_success_rate"] for v in per.values()]))
         res["schedules"][name] = {"objects": per, "mean_rate": rate}
