@@ -143,6 +143,12 @@ def test_every_verdict_is_computed_from_the_folder(results):
     e["objects"]["mustard_bottle"]["drops"] = 0
     (results / "evals" / "safe-s2.json").write_text(json.dumps(e))
     assert {r.key: r for r in claims(results)}["safe-training"].reproduced == "partial"  # skill 2 holds
+    # one seed, no drop yet: still partial, not no
+    s = json.loads((results / "safety" / "summary.json").read_text())
+    s["results"]["tsigl-safe"] |= {"seeds": [1], "drops_per_seed": [0]}
+    (results / "safety" / "summary.json").write_text(json.dumps(s))
+    row = {r.key: r for r in claims(results)}["safe-training"]
+    assert row.reproduced == "partial" and row.ours.startswith("drops: skill 2: training 0 (seed 1) against")
 
 
 def test_missing_runs_give_missing_rows_never_fewer_rows(results, tmp_path_factory):

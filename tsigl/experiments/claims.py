@@ -488,22 +488,24 @@ def _safe_training_claim(r: Results) -> ClaimRow:
     key = "safe-training"
     claim = "tsigl-safe: 0 drops at the paper's budget, in training and deployment, skills 2 and 3"
     rule = ("per skill: every tsigl-safe seed (two per skill) drops nothing in training, nor its policy in the "
-            "shipped deployments on the evaluation objects; both skills: yes, some: partial")
-    cmds, sources, held, parts = [], [], [], []
+            "shipped deployments on the evaluation objects; any drop: no; none so far with runs missing: partial")
+    cmds, sources, parts = [], [], []
+    held: list[bool | None] = []  # per skill: None while its runs or deployments are missing
     for skill, task, experiment, budget, paper_experiment in SAFE_TRAINING:
         cmds.append(f"tsigl experiment {experiment} --methods tsigl-safe --seeds 1,2 --steps {budget} --envs 96")
         found = r.training(experiment, budget)
         safe = (found[1]["results"].get("tsigl-safe") if found else None) or {}
         if not safe:
-            held.append(False)
+            held.append(None)
             parts.append(f"{skill}: no runs")
             continue
         base = r.training(paper_experiment, budget)
         t = (base[1]["results"].get("tsigl") if base else None) or {}
         deployed = {s: r.evaluation(task, _trained(s, "tsigl-safe")) for s in safe["seeds"]}
         dep = {s: sum(int(v["drops"]) for v in objs.values()) for s, (objs, _) in deployed.items() if objs}
-        held.append(len(safe["seeds"]) >= 2 and all(d == 0 for d in safe["drops_per_seed"])
-                    and len(dep) == len(safe["seeds"]) and all(d == 0 for d in dep.values()))
+        dropped = any(d > 0 for d in (*safe["drops_per_seed"], *dep.values()))
+        complete = len(safe["seeds"]) >= 2 and len(dep) == len(safe["seeds"])
+        held.append(False if dropped else (True if complete else None))
         text = (f"{skill}: training {', '.join(map(str, safe['drops_per_seed']))} ({_seeds(safe['seeds'])})"
                 + (f" against tsigl's {', '.join(map(str, t['drops_per_seed']))}" if t else ""))
         text += (f", deployment {', '.join(str(dep[s]) for s in sorted(dep))} ({_seeds(sorted(dep))})" if dep
@@ -513,7 +515,9 @@ def _safe_training_claim(r: Results) -> ClaimRow:
         cmds += [r.eval_command(e) for p, e in r.evals if any(p in fs for _, fs in deployed.values())]
     if all(p.endswith(": no runs") for p in parts):
         return _missing(key, claim, "—", "not in the paper", rule, cmds, "no paper-budget tsigl-safe runs", by="ours")
-    return ClaimRow(key, claim, "ours", "—", "not in the paper", "drops: " + "; ".join(parts), _parts(held), rule,
+    # a drop anywhere is a no; no drop so far, with runs or deployments still missing, is partial
+    verdict: Verdict = False if False in held else (True if all(held) else "partial")
+    return ClaimRow(key, claim, "ours", "—", "not in the paper", "drops: " + "; ".join(parts), verdict, rule,
                     tuple(cmds), tuple(sources))
 
 
