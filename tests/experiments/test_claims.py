@@ -137,7 +137,7 @@ def test_every_verdict_is_computed_from_the_folder(results):
     # the tsigl-safe deployments are not tsigl's (checkpoint folder tsigl-safe-sN, the filter's name in "method")
     assert rows["deploy-skill3"].ours.startswith("FTODG / TSIGL: tuna 30.0 / 40.0, 41.0")
     assert rows["safe-training"].reproduced is False  # skill 2: seed 2 drops once deployed; skill 3: no runs
-    assert rows["safe-training"].ours == ("drops: skill 2: training 0, 0 (seeds 1, 2) against tsigl's 0, 0, "
+    assert rows["safe-training"].ours == ("drops: skill 2: training 0, 0 (seeds 1, 2) (tsigl: 0, 0), "
                                           "deployment 0, 1 (seeds 1, 2); skill 3: no runs")
     e = json.loads((results / "evals" / "safe-s2.json").read_text())
     e["objects"]["mustard_bottle"]["drops"] = 0
@@ -148,7 +148,7 @@ def test_every_verdict_is_computed_from_the_folder(results):
     s["results"]["tsigl-safe"] |= {"seeds": [1], "drops_per_seed": [0]}
     (results / "safety" / "summary.json").write_text(json.dumps(s))
     row = {r.key: r for r in claims(results)}["safe-training"]
-    assert row.reproduced == "partial" and row.ours.startswith("drops: skill 2: training 0 (seed 1) against")
+    assert row.reproduced == "partial" and row.ours.startswith("drops: skill 2: training 0 (seed 1) (tsigl: 0, 0)")
 
 
 def test_missing_runs_give_missing_rows_never_fewer_rows(results, tmp_path_factory):

@@ -486,7 +486,7 @@ SAFE_TRAINING: tuple[tuple[str, str, str, int, str], ...] = (
 
 def _safe_training_claim(r: Results) -> ClaimRow:
     key = "safe-training"
-    claim = "tsigl-safe: 0 drops at the paper's budget, in training and deployment, skills 2 and 3"
+    claim = "tsigl-safe: 0 drops at the paper's budget, training and deployment, skills 2 and 3"
     rule = ("per skill: every tsigl-safe seed (two per skill) drops nothing in training, nor its policy in the "
             "shipped deployments on the evaluation objects; any drop: no; none so far with runs missing: partial")
     cmds, sources, parts = [], [], []
@@ -507,7 +507,7 @@ def _safe_training_claim(r: Results) -> ClaimRow:
         complete = len(safe["seeds"]) >= 2 and len(dep) == len(safe["seeds"])
         held.append(False if dropped else (True if complete else None))
         text = (f"{skill}: training {', '.join(map(str, safe['drops_per_seed']))} ({_seeds(safe['seeds'])})"
-                + (f" against tsigl's {', '.join(map(str, t['drops_per_seed']))}" if t else ""))
+                + (f" (tsigl: {', '.join(map(str, t['drops_per_seed']))})" if t else ""))
         text += (f", deployment {', '.join(str(dep[s]) for s in sorted(dep))} ({_seeds(sorted(dep))})" if dep
                  else ", deployment not shipped")
         parts.append(text)
