@@ -73,7 +73,8 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                            "direction, solved by DAQP (tsigl-friction); and the contact-normal filter "
                            "(tsigl-safe): friction rows (μ = 0.6, 8 faces) and a 1 N normal-force floor about "
                            "the contact normal the fingertips sense, with the VF target ramped to a new goal at "
-                           "4 cm/s (docs/findings/safe-filter.md). Drops under the paper's filter came right "
+                           "4 cm/s, started from the grasps that pass the grasp screen "
+                           "(docs/findings/safe-filter.md). Drops under the paper's filter came right "
                            "after goal steps, with commanded forces outside the friction cone about the real "
                            "contact normal."),
     Experiment("safety-skill3", "training", "Skill 3: the paper's CBF vs our contact-normal filter (not in the paper)",
@@ -100,7 +101,7 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
 METHOD_LABELS: dict[str, str] = {
     "tsigl": "TSIGL",
     "tsigl-friction": "TSIGL + friction rows (ours)",
-    "tsigl-safe": "TSIGL + contact-normal rows, goal ramp (ours)",
+    "tsigl-safe": "TSIGL + contact-normal rows, goal ramp, grasp screen (ours)",
     "soft1": "Soft 1 (penalty)",
     "soft2": "Soft 2 (penalty, r_drop x3)",
     "soft3": "Soft 3 (penalty, higher γ)",
