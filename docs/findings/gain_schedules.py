@@ -58,7 +58,7 @@ SCHEDULES: dict[str, Schedule] = {
 }
 
 
-def run(name: str, sched: Schedule, obj: str, method: str, k_max: float, envs: int, steps: int,
+def run(sched: Schedule, obj: str, method: str, k_max: float, envs: int, steps: int,
         seed: int) -> dict:
     """One schedule on one object: per-goal success rate, goals ended, drops and mean gain."""
     tcfg = task_config("skill2-reposition", method=method, n_envs=envs, seed=seed, objects=(obj,), k_max=k_max,
@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|" + "---|" * (len(objects) + 4))
     for name in names:
         sched = SCHEDULES[name]
-        per = {o: run(name, sched, o, args.method, args.k_max, args.envs, args.steps, args.seed) for o in objects}
+        per = {o: run(sched, o, args.method, args.k_max, args.envs, args.steps, args.seed) for o in objects}
         rate = float(np.mean([v["goal_success_rate"] for v in per.values()]))
         res["schedules"][name] = {"objects": per, "mean_rate": rate}
         print(f"| {name} | " + " | ".join(f"{per[o]['goal_success_rate']:.3f}" for o in objects)
