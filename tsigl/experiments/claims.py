@@ -511,8 +511,9 @@ def _safe_training_claim(r: Results) -> ClaimRow:
         text += (f", deployment {', '.join(str(dep[s]) for s in sorted(dep))} ({_seeds(sorted(dep))})" if dep
                  else ", deployment not shipped")
         parts.append(text)
-        sources += [r.rel(found[0] / "summary.json"), *(r.rel(p) for _, fs in deployed.values() for p in fs)]
-        cmds += [r.eval_command(e) for p, e in r.evals if any(p in fs for _, fs in deployed.values())]
+        files = [p for _, fs in deployed.values() for p in fs]
+        sources += [r.rel(found[0] / "summary.json"), *(r.rel(p) for p in files)]
+        cmds += [r.eval_command(e) for p, e in r.evals if p in files]
     if all(p.endswith(": no runs") for p in parts):
         return _missing(key, claim, "—", "not in the paper", rule, cmds, "no paper-budget tsigl-safe runs", by="ours")
     # a drop anywhere is a no; no drop so far, with runs or deployments still missing, is partial
