@@ -432,16 +432,21 @@ def report_cmd(
 def claims_cmd(
     results: str = typer.Option("reference-results", help="Folder of experiment folders and evals/ to judge."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON list, a row per claim."),
-    markdown: bool = typer.Option(False, "--markdown", help="Print the markdown table the README holds."),
-    commands: bool = typer.Option(False, "--commands", help="--markdown: add the commands that made each figure."),
-    write: list[str] = typer.Option([], help="Rewrite the tables between <!-- claims:begin/end --> (and "
-                                    "claims-commands) markers in this file, repeatable (README.md, docs/...)."),
+    markdown: bool = typer.Option(False, "--markdown", help="Print the claims as a markdown table."),
+    style: str = typer.Option("full", help="--markdown: the table's columns: summary (claim, figure, verdict: "
+                              "the README's), full (with the paper's figure and ours) or commands (full, with "
+                              "the commands that made each figure)."),
+    write: list[str] = typer.Option([], help="Rewrite the tables between <!-- NAME:begin/end --> markers in this "
+                                    "file (NAME: claims-summary, claims or claims-commands, each in its style), "
+                                    "repeatable (README.md, docs/...)."),
 ) -> None:
     """The paper's claims, and ours, each with the paper's figure, ours from RESULTS and whether it is reproduced."""
-    from tsigl.experiments.claims import claims, render_markdown, verdict_text, write_tables
+    from tsigl.experiments.claims import STYLES, claims, render_markdown, verdict_text, write_tables
 
     if as_json and markdown:
         raise UserError("give --json or --markdown, not both")
+    if style not in STYLES:
+        raise UserError(f"unknown --style {style!r}; choose from {', '.join(STYLES)}")
     rows = claims(results)
     for path in write:
         typer.echo(f"{path}: {', '.join(write_tables(path, rows))} table(s) rewritten", err=True)
@@ -450,7 +455,7 @@ def claims_cmd(
     if as_json:
         typer.echo(jsonio.dumps([r.as_dict() for r in rows]))
     elif markdown:
-        typer.echo(render_markdown(rows, commands=commands), nl=False)
+        typer.echo(render_markdown(rows, style), nl=False)
     else:
         for r in rows:
             typer.echo(f"{verdict_text(r.reproduced):>8}  {r.claim} ({r.figure})\n"

@@ -180,11 +180,11 @@ def test_missing_runs_give_missing_rows_never_fewer_rows(results, tmp_path_facto
 
 
 def test_the_readme_claims_table_is_the_generated_one():
-    generated = render_markdown(claims(REPO / "reference-results"))
+    generated = render_markdown(claims(REPO / "reference-results"), "summary")
     readme = (REPO / "README.md").read_text()
-    assert marked_block(readme) == generated, "README.md's claims table is stale: run `tsigl claims --write README.md`"
+    assert marked_block(readme, "claims-summary") == generated, "README.md's claims table is stale: run `tsigl claims --write README.md`"
     doc = (REPO / "docs" / "results" / "claims.md").read_text()
-    assert marked_block(doc, "claims-commands") == render_markdown(claims(REPO / "reference-results"), commands=True), \
+    assert marked_block(doc, "claims-commands") == render_markdown(claims(REPO / "reference-results"), "commands"), \
         "docs/results/claims.md is stale: run `tsigl claims --write docs/results/claims.md`"
 
 
@@ -194,12 +194,18 @@ def test_write_rewrites_between_the_markers_only(results, tmp_path):
     with pytest.raises(ValueError, match="markers"):
         replace_block("no markers", "x")
     doc = tmp_path / "doc.md"
-    doc.write_text(text + "<!-- claims-commands:begin -->\n<!-- claims-commands:end -->\n")
+    doc.write_text(text + "<!-- claims-commands:begin -->\n<!-- claims-commands:end -->\n"
+                   "<!-- claims-summary:begin -->\n<!-- claims-summary:end -->\n")
     out = CliRunner().invoke(app, ["claims", "--results", str(results), "--write", str(doc)])
     assert out.exit_code == 0, out.output
     rows = claims(results)
     assert marked_block(doc.read_text()) == render_markdown(rows)
-    assert marked_block(doc.read_text(), "claims-commands") == render_markdown(rows, commands=True)
+    assert marked_block(doc.read_text(), "claims-commands") == render_markdown(rows, "commands")
+    assert marked_block(doc.read_text(), "claims-summary") == render_markdown(rows, "summary")
+    summary = render_markdown(rows, "summary").splitlines()
+    assert summary[0] == "| claim | paper's figure | reproduced |" and len(summary) == len(rows) + 2
+    with pytest.raises(ValueError, match="unknown table style 'wide'"):
+        render_markdown(rows, "wide")
     assert doc.read_text().startswith("a\n") and "\nb\n" in doc.read_text()
 
 
@@ -210,6 +216,11 @@ def test_cli_json_markdown_and_one_line_errors(results):
     assert [r["key"] for r in json.loads(out.output)] == KEYS
     out = runner.invoke(app, ["claims", "--results", str(results), "--markdown"])
     assert out.output == render_markdown(claims(results))
+    out = runner.invoke(app, ["claims", "--results", str(results), "--markdown", "--style", "summary"])
+    assert out.output == render_markdown(claims(results), "summary")
     bad = subprocess.run([sys.executable, "-m", "tsigl.cli", "claims", "--results", str(results / "nope")],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "no results folder" in bad.stderr
+    bad = subprocess.run([sys.executable, "-m", "tsigl.cli", "claims", "--results", str(results), "--markdown",
+                          "--style", "wide"], capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "unknown --style 'wide'" in bad.stderr

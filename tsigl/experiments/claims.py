@@ -590,16 +590,25 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|").replace("\n", " ")
 
 
-def render_markdown(rows: list[ClaimRow], commands: bool = False) -> str:
-    """The claims as a markdown table (``commands``: a column with the commands that made each figure)."""
-    head = ["claim", "paper's figure", "paper", "ours", "reproduced"] + (["made by"] if commands else [])
+#: table styles: the columns each has (``summary`` for the README, ``commands`` for docs/results/claims.md)
+STYLES: dict[str, tuple[str, ...]] = {
+    "summary": ("claim", "paper's figure", "reproduced"),
+    "full": ("claim", "paper's figure", "paper", "ours", "reproduced"),
+    "commands": ("claim", "paper's figure", "paper", "ours", "reproduced", "made by"),
+}
+
+
+def render_markdown(rows: list[ClaimRow], style: str = "full") -> str:
+    """The claims as a markdown table, with the columns of ``style`` (see :data:`STYLES`)."""
+    if style not in STYLES:
+        raise ValueError(f"unknown table style {style!r}; choose from {', '.join(STYLES)}")
+    head = STYLES[style]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for x in rows:
-        cells = [x.claim + (" (ours)" if x.by == "ours" else ""), x.figure, x.paper, x.ours,
-                 f"**{verdict_text(x.reproduced)}**"]
-        if commands:
-            cells.append("<br>".join(f"`{c}`" for c in x.commands))
-        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+        cell = {"claim": x.claim + (" (ours)" if x.by == "ours" else ""), "paper's figure": x.figure,
+                "paper": x.paper, "ours": x.ours, "reproduced": f"**{verdict_text(x.reproduced)}**",
+                "made by": "<br>".join(f"`{c}`" for c in x.commands)}
+        lines.append("| " + " | ".join(_cell(cell[c]) for c in head) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -617,23 +626,23 @@ def replace_block(text: str, block: str, name: str = "claims") -> str:
                   text, flags=re.S)
 
 
-#: marker name -> whether that table has the commands column
-MARKERS: dict[str, bool] = {"claims": False, "claims-commands": True}
+#: marker name -> the style of the table between its markers
+MARKERS: dict[str, str] = {"claims-summary": "summary", "claims": "full", "claims-commands": "commands"}
 
 
 def write_tables(path: str | Path, rows: list[ClaimRow]) -> list[str]:
-    """Rewrite every marked claims table in the file ``path`` (``<!-- claims:begin -->`` ... ``end``, and
-    ``claims-commands`` for the table with commands); returns the marker names found, ValueError if none."""
+    """Rewrite every marked claims table in the file ``path`` (``<!-- NAME:begin -->`` ... ``<!-- NAME:end -->``
+    for each NAME of :data:`MARKERS`); returns the marker names found, ValueError if none."""
     path = Path(path)
     text = path.read_text()
     found = [name for name in MARKERS if marked_block(text, name) is not None]
     if not found:
-        raise ValueError(f"{path}: no <!-- claims:begin --> or <!-- claims-commands:begin --> markers")
+        raise ValueError(f"{path}: no claims table markers (<!-- NAME:begin --> with NAME one of {', '.join(MARKERS)})")
     for name in found:
-        text = replace_block(text, render_markdown(rows, commands=MARKERS[name]), name)
+        text = replace_block(text, render_markdown(rows, MARKERS[name]), name)
     path.write_text(text)
     return found
 
 
-__all__ = ["ClaimRow", "Results", "claims", "marked_block", "render_markdown", "replace_block", "verdict_text",
+__all__ = ["MARKERS", "STYLES", "ClaimRow", "Results", "claims", "marked_block", "render_markdown", "replace_block", "verdict_text",
            "write_tables"]
