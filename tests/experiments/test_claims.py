@@ -18,7 +18,8 @@ REPO = Path(__file__).resolve().parents[2]
 KEYS = ["skill1-grasp", "skill2-tsigl-successes", "skill2-tsigl-drops", "skill2-soft-drops", "skill2-soft-successes",
         "skill2-soft-diverge", "skill3-tsigl-successes", "skill3-tsigl-drops", "skill3-e2e", "skill3-nograv",
         "skill3-easy", "deploy-skill2", "deploy-skill3", "step-response",
-        "skill2-learnt-vs-best-fixed", "skill3-learnt-vs-best-fixed", "skill2-friction-rows",
+        "skill2-learnt-vs-best-fixed", "skill3-learnt-vs-best-fixed", "skill2-learnt-vs-best-fixed-tsigl-safe",
+        "skill3-learnt-vs-best-fixed-tsigl-safe", "skill2-friction-rows",
         "safe-stress", "safe-training"]
 
 
@@ -98,6 +99,13 @@ def results(tmp_path):
         e["objects"]["mustard_bottle"]["drops"] = drops
         (tmp_path / "evals" / f"safe-s{seed}.json").write_text(json.dumps(e))
     _eval(tmp_path, "safe-mid", task, "ftodg", [1, 1, 1, 1], ftodg_action=0.0, method="tsigl-safe")
+    # skill 2's best fixed gain through tsigl-safe is K_max: the learnt seeds (30 everywhere) beat it on the tuna
+    # can and the prism, tie the spam can within two standard errors and lose on the bottle
+    (tmp_path / "evals" / "best-fixed-skill2-safe.json").write_text(json.dumps(
+        {"task": "skill2-reposition", "method": "tsigl-safe", "objects": ["cube"], "best_action": 1.0,
+         "k_max": 2000.0}))
+    _eval(tmp_path, "safe-kmax", "skill2-reposition", "ftodg", [29, 29.8, 20, 40], ftodg_action=1.0,
+          method="tsigl-safe")
     return tmp_path
 
 
@@ -122,6 +130,16 @@ def test_every_verdict_is_computed_from_the_folder(results):
                                                        "41.0; spam 29.8 / 30.0, 31.0; prism 25.0 / 20.0, 21.0; "
                                                        "bottle 5.0 / 10.0, 11.0")
     assert rows["skill3-learnt-vs-best-fixed"].sources[:2] == ("evals/best-fixed-skill3.json", "evals/best.json")
+    # the same comparison through tsigl-safe reads only tsigl-safe's search, fixed gains and runs
+    safe = rows["skill2-learnt-vs-best-fixed-tsigl-safe"]
+    assert safe.reproduced == "partial"
+    assert safe.ours == ("best fixed a = +1.00 (gain 2000) / tsigl-safe: tuna 29.0 / 30.0, 30.0; spam 29.8 / 30.0, "
+                         "30.0; prism 20.0 / 30.0, 30.0; bottle 40.0 / 30.0, 30.0")
+    assert safe.sources[:2] == ("evals/best-fixed-skill2-safe.json", "evals/safe-kmax.json")
+    assert ("tsigl eval --policy ftodg --task skill2-reposition --method tsigl-safe --ftodg-action 1 --objects "
+            "tuna_can,spam_can,triangular_prism,mustard_bottle --envs 96 --json") in safe.commands
+    assert v["skill2-learnt-vs-best-fixed"] == "missing"  # no search through the paper's filter in skill 2
+    assert v["skill3-learnt-vs-best-fixed-tsigl-safe"] == "missing"
     # the command that gives every run: all seeds, no --methods; evaluations name their run
     assert rows["skill2-tsigl-drops"].commands == (
         "tsigl experiment ablation-skill2 --seeds 1,2 --steps 40000 --envs 96 --out results/ablation",)
@@ -182,7 +200,8 @@ def test_missing_runs_give_missing_rows_never_fewer_rows(results, tmp_path_facto
 def test_the_readme_claims_table_is_the_generated_one():
     generated = render_markdown(claims(REPO / "reference-results"), "summary")
     readme = (REPO / "README.md").read_text()
-    assert marked_block(readme, "claims-summary") == generated, "README.md's claims table is stale: run `tsigl claims --write README.md`"
+    assert marked_block(readme, "claims-summary") == generated, \
+        "README.md's claims table is stale: run `tsigl claims --write README.md`"
     doc = (REPO / "docs" / "results" / "claims.md").read_text()
     assert marked_block(doc, "claims-commands") == render_markdown(claims(REPO / "reference-results"), "commands"), \
         "docs/results/claims.md is stale: run `tsigl claims --write docs/results/claims.md`"

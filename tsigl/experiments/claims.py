@@ -135,6 +135,8 @@ class Results:
         objs = ",".join(e.get("objects", {}))
         if e.get("policy") == "ftodg":
             head = f"tsigl eval --policy ftodg --task {e['task']}"
+            if e.get("method", "tsigl") != "tsigl":
+                head += f" --method {e['method']}"
             if e.get("ftodg_action"):
                 head += f" --ftodg-action {e['ftodg_action']:g}"
         else:
@@ -404,28 +406,32 @@ def _above_baseline(seeds: dict, base: dict) -> tuple[list[bool], list[str]]:
     return pairs, parts
 
 
-def _best_fixed_claim(r: Results, skill: str, task: str) -> ClaimRow:
-    """TSIGL against the best fixed gain, chosen on the training objects (``tsigl best-fixed``), per object."""
-    key = f"{skill}-learnt-vs-best-fixed"
-    claim = (f"{skill.replace('skill', 'Skill ')}: TSIGL beats the best fixed gain (of the training objects) "
-             "on every evaluation object")
-    rule = ("per seed and object: TSIGL's mean above the best fixed gain's by more than two standard errors of the "
+def _best_fixed_claim(r: Results, skill: str, task: str, method: str = "tsigl") -> ClaimRow:
+    """The learnt gains of ``method`` against the best fixed gain through the same filter, chosen on the
+    training objects (``tsigl best-fixed``), per evaluation object."""
+    name = "TSIGL" if method == "tsigl" else method
+    key = f"{skill}-learnt-vs-best-fixed" + ("" if method == "tsigl" else f"-{method}")
+    who = "TSIGL beats" if method == "tsigl" else f"{method}'s learnt gains beat"
+    claim = (f"{skill.replace('skill', 'Skill ')}: {who} the best fixed gain"
+             + ("" if method == "tsigl" else f" through {method}") + " (of the training objects) on every evaluation object")
+    rule = (f"per seed and object: {name}'s mean above the best fixed gain's by more than two standard errors of the "
             "difference (std / √envs of each); every pair: yes, some: partial")
-    search_cmd = f"tsigl best-fixed --task {task} --method tsigl --set threads=1 --json"
+    search_cmd = f"tsigl best-fixed --task {task} --method {method} --set threads=1 --json"
     # the search over the paper's gain range (a search with another k_max explores the range, it is not the bar)
-    found = [(p, e) for p, e in r.evals if e.get("task") == task and "best_action" in e and e.get("method") == "tsigl"
+    found = [(p, e) for p, e in r.evals if e.get("task") == task and "best_action" in e and e.get("method") == method
              and "k_max" not in e.get("task_overrides", {})]
     if not found:
         return _missing(key, claim, "—", "not in the paper", rule, [search_cmd], "best-fixed search not shipped",
                         by="ours")
     search_file, search = found[-1]
     a = float(search["best_action"])
-    base, base_files = r.evaluation(task, _ftodg(a))
-    seeds = {s: r.evaluation(task, _trained(s)) for s in (1, 2)}
+    base, base_files = r.evaluation(task, _ftodg(a, method))
+    seeds = {s: r.evaluation(task, _trained(s, method)) for s in (1, 2)}
     seeds = {s: v for s, v in seeds.items() if all(o in v[0] for o in paper.DEPLOY_OBJECTS)}
-    eval_cmd = f"tsigl eval --policy ftodg --task {task} --ftodg-action {a:g} --objects eval --envs 96 --json"
+    eval_cmd = (f"tsigl eval --policy ftodg --task {task}" + ("" if method == "tsigl" else f" --method {method}")
+                + f" --ftodg-action {a:g} --objects eval --envs 96 --json")
     if not seeds or not all(o in base for o in paper.DEPLOY_OBJECTS):
-        what = "TSIGL's evaluations not shipped" if not seeds else f"the best fixed gain (a = {a:+.2f}) not evaluated"
+        what = f"{name}'s evaluations not shipped" if not seeds else f"the best fixed gain (a = {a:+.2f}) not evaluated"
         return replace(_missing(key, claim, "—", "not in the paper", rule, [search_cmd, eval_cmd], what, by="ours"),
                        sources=(r.rel(search_file),))
     pairs, parts = [], []
@@ -439,9 +445,10 @@ def _best_fixed_claim(r: Results, skill: str, task: str) -> ClaimRow:
                      + ", ".join(f"{t['mean_consecutive_successes']:.1f}" for t in ts))
     files = base_files + [p for _, fs in seeds.values() for p in fs]
     gain = (a + 1) / 2 * float(search.get("k_max", float("nan")))
+    seeds_text = "" if len(seeds) == 2 else f" ({_seeds(sorted(seeds))})"
     return ClaimRow(key, claim, "ours", "—", "not in the paper",
-                    f"best fixed a = {a:+.2f} (gain {gain:g}) / TSIGL: " + "; ".join(parts), _parts(pairs), rule,
-                    (search_cmd, *(r.eval_command(e) for p, e in r.evals if p in files)),
+                    f"best fixed a = {a:+.2f} (gain {gain:g}) / {name}{seeds_text}: " + "; ".join(parts),
+                    _parts(pairs), rule, (search_cmd, *(r.eval_command(e) for p, e in r.evals if p in files)),
                     (r.rel(search_file), *(r.rel(p) for p in files)))
 
 
@@ -466,10 +473,10 @@ def _friction_claim(r: Results) -> ClaimRow:
     rule = "tsigl-friction's mean drops below tsigl's at the paper's budget"
     budget = paper.ABLATION_SKILL2["tsigl"][0].at_steps or 0
     found = r.training("safety-skill2", budget)
-    cmd = f"tsigl experiment safety-skill2 --seeds 1,2 --steps {budget} --envs 96"
+    cmd = f"tsigl experiment safety-skill2 --methods tsigl,tsigl-friction --seeds 1,2 --steps {budget} --envs 96"
     if found is None or not {"tsigl", "tsigl-friction"} <= set(found[1]["results"]):
         return _missing(key, claim, "—", "not in the paper", rule, [cmd],
-                        f"no safety-skill2 runs of {budget} steps per env", by="ours")
+                        f"no safety-skill2 runs of tsigl and tsigl-friction at {budget} steps per env", by="ours")
     folder, s = found
     t, f = s["results"]["tsigl"], s["results"]["tsigl-friction"]
     return ClaimRow(key, claim, "ours", "—", "not in the paper",
@@ -578,6 +585,8 @@ def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
     return [_grasp_claim(r), *_training_claims(r), _deploy_claim(r, "skill2", "skill2-reposition"),
             _deploy_claim(r, "skill3", "skill3-reorient"), _step_claim(r),
             _best_fixed_claim(r, "skill2", "skill2-reposition"), _best_fixed_claim(r, "skill3", "skill3-reorient"),
+            _best_fixed_claim(r, "skill2", "skill2-reposition", "tsigl-safe"),
+            _best_fixed_claim(r, "skill3", "skill3-reorient", "tsigl-safe"),
             _friction_claim(r), _stress_claim(r), _safe_training_claim(r)]
 
 
@@ -644,5 +653,5 @@ def write_tables(path: str | Path, rows: list[ClaimRow]) -> list[str]:
     return found
 
 
-__all__ = ["MARKERS", "STYLES", "ClaimRow", "Results", "claims", "marked_block", "render_markdown", "replace_block", "verdict_text",
-           "write_tables"]
+__all__ = ["MARKERS", "STYLES", "ClaimRow", "Results", "claims", "marked_block", "render_markdown", "replace_block",
+           "verdict_text", "write_tables"]
