@@ -340,7 +340,8 @@ def experiment_cmd(
                                          "budget, 40000 for skill 2 and 25000 for skill 3)."),
     envs: int = typer.Option(None, help="Parallel environments per training run (default 96)."),
     out: str = typer.Option("", help="Experiment folder (default results/NAME)."),
-    methods: str = typer.Option("", help="Restrict a method comparison to these methods, comma-separated."),
+    methods: str = typer.Option("", help="Restrict a method comparison to these methods, comma-separated; deploy: "
+                                "the one method whose learnt and fixed gains it compares (default tsigl)."),
     objects: str = typer.Option("all", help="grasp-force: object names, 'train', 'eval' or 'all'."),
     runs: str = typer.Option("", help="deploy / step-response: reuse trained runs, e.g. skill2=PATH,skill3=PATH."),
     eval_envs: int = typer.Option(None, help="Environments per object in evaluations (default: --envs)."),

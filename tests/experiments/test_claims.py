@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from tsigl.cli import app
 from tsigl.experiments import paper
-from tsigl.experiments.claims import claims, marked_block, render_markdown, replace_block
+from tsigl.experiments.claims import Results, claims, marked_block, render_markdown, replace_block
 
 REPO = Path(__file__).resolve().parents[2]
 KEYS = ["skill1-grasp", "skill2-tsigl-successes", "skill2-tsigl-drops", "skill2-soft-drops", "skill2-soft-successes",
@@ -243,3 +243,22 @@ def test_cli_json_markdown_and_one_line_errors(results):
     bad = subprocess.run([sys.executable, "-m", "tsigl.cli", "claims", "--results", str(results), "--markdown",
                           "--style", "wide"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "unknown --style 'wide'" in bad.stderr
+
+
+def test_eval_commands_name_the_shipped_copy_of_a_run(tmp_path):
+    # results/safety-skill2 shipped as safety-skill2-paper: the command names the copy, found by its experiment
+    _experiment(tmp_path, "safety-skill2-paper", "safety-skill2", 40000, {"tsigl-safe": ([30.0], [0])})
+    (tmp_path / "safety-skill2-paper" / "runs" / "tsigl-safe-s1").mkdir(parents=True)
+    r = Results.load(tmp_path)
+    e = {"task": "skill2-reposition", "policy": "trained", "envs": 96, "objects": {"tuna_can": {}},
+         "checkpoint": "results/safety-skill2/runs/tsigl-safe-s1/model_9.pt"}
+    assert r.eval_command(e) == (f"tsigl eval --run {tmp_path.name}/safety-skill2-paper/runs/tsigl-safe-s1 "
+                                 "--objects tuna_can --envs 96 --json")
+    # a run not shipped keeps the path it was evaluated at; fixed gains name their filter unless it is the paper's
+    assert r.eval_command(e | {"checkpoint": "results/other/runs/tsigl-s1/model_9.pt"}).startswith(
+        "tsigl eval --run results/other/runs/tsigl-s1 ")
+    ftodg = {"task": "skill3-reorient", "policy": "ftodg", "ftodg_action": 1.0, "envs": 96, "objects": {"spam_can": {}}}
+    assert r.eval_command(ftodg | {"method": "tsigl-safe"}) == (
+        "tsigl eval --policy ftodg --task skill3-reorient --method tsigl-safe --ftodg-action 1 --objects spam_can "
+        "--envs 96 --json")
+    assert "--method" not in r.eval_command(ftodg | {"method": "tsigl"})

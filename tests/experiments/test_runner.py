@@ -204,6 +204,52 @@ def test_deploy_reuses_given_runs(tmp_path):
         plan(ExperimentConfig("deploy", out=str(tmp_path / "d"), runs=parse_runs(f"skill2={tmp_path / 'nope'}")))
 
 
+def test_deploy_compares_one_method_through_its_own_filter(tmp_path):
+    run = tmp_path / "safe"
+    run.mkdir()
+    (run / "config.json").write_text(json.dumps({"task": "skill2-reposition", "method": "tsigl-safe", "envs": 96,
+                                                 "seed": 1, "steps_per_env": 64, "ppo": {}}))
+    _fake_checkpoint(run / "model_3.pt")
+    cfg = ExperimentConfig("deploy", seeds=(2,), out=str(tmp_path / "d"), methods=("tsigl-safe",),
+                           runs=parse_runs(f"skill2={run}"))
+    p = plan(cfg)
+    # skill 3 has no run given: it trains tsigl-safe; every fixed gain goes through tsigl-safe's filter
+    assert [(j.key, j.method, j.reused) for j in p.runs] == [("skill2-tsigl-safe-reused1", "tsigl-safe", True),
+                                                             ("skill3-tsigl-safe-s2", "tsigl-safe", False)]
+    assert {e.method for e in p.evals} == {"tsigl-safe"}
+    mid = runner._eval_settings(p.evals[0], cfg)
+    assert mid["method"] == "tsigl-safe" and mid["policy"] == "ftodg" and "ftodg_action" not in mid
+    # the paper's filter keeps the settings it had before methods were a choice (cached files stay valid)
+    base = ExperimentConfig("deploy", seeds=(1,), out=str(tmp_path / "e"))
+    assert "method" not in runner._eval_settings(plan(base).evals[0], base)
+    assert "--methods tsigl-safe" in cfg.command()
+    # a run of another method, two methods, a method deploy does not compare: one-line errors
+    with pytest.raises(ValueError, match="trained with method 'tsigl-safe', but this deploy compares 'tsigl'"):
+        plan(ExperimentConfig("deploy", out=str(tmp_path / "d"), runs=parse_runs(f"skill2={run}")))
+    with pytest.raises(ValueError, match="give one --methods, got tsigl, tsigl-safe"):
+        plan(ExperimentConfig("deploy", out=str(tmp_path / "d"), methods=("tsigl", "tsigl-safe")))
+    with pytest.raises(ValueError, match="compares methods tsigl, tsigl-friction, tsigl-safe; got soft1"):
+        ExperimentConfig("deploy", methods=("soft1",))
+
+
+def test_deploy_evaluations_run_through_the_method(tmp_path, monkeypatch):
+    import tsigl.rl.evaluate
+
+    seen = []
+
+    def fake_evaluate(run, **kw):
+        seen.append((run, kw["policy"], kw["method"], kw.get("ftodg_action")))
+        return {"objects": {}}
+
+    monkeypatch.setattr(tsigl.rl.evaluate, "evaluate", fake_evaluate)
+    for method in ("tsigl-safe", "tsigl"):
+        cfg = ExperimentConfig("deploy", seeds=(1,), out=str(tmp_path / method), methods=(method,))
+        p = plan(cfg)
+        assert runner._run_eval(p.evals[1], cfg)  # K_max
+    # the paper's filter is evaluate's default (None: the run's method, "tsigl" without a run)
+    assert seen == [(None, "ftodg", "tsigl-safe", 1.0), (None, "ftodg", None, 1.0)]
+
+
 def _fake_checkpoint(path):
     """A checkpoint with a stand-in actor: enough for the policy digest that keys cached evaluations."""
     import torch
@@ -211,17 +257,21 @@ def _fake_checkpoint(path):
     torch.save({"actor_state_dict": {"w": torch.zeros(2)}}, path)
 
 
-def _fake_run(d, task):
+def _fake_run(d, task, method="tsigl"):
     d.mkdir()
-    (d / "config.json").write_text(json.dumps({"task": task, "method": "tsigl", "envs": 96, "seed": 1,
+    (d / "config.json").write_text(json.dumps({"task": task, "method": method, "envs": 96, "seed": 1,
                                                "steps_per_env": 64, "ppo": {}}))
     _fake_checkpoint(d / "model_3.pt")
     return d
 
 
-def test_deploy_table_has_the_k_max_and_best_fixed_baselines(tmp_path):
-    r2, r3 = _fake_run(tmp_path / "r2", "skill2-reposition"), _fake_run(tmp_path / "r3", "skill3-reorient")
-    cfg = ExperimentConfig("deploy", out=str(tmp_path / "d"), runs=parse_runs(f"skill2={r2},skill3={r3}"))
+@pytest.mark.parametrize("method", ["tsigl", "tsigl-safe"])
+def test_deploy_table_has_the_k_max_and_best_fixed_baselines(tmp_path, method):
+    r2, r3 = (_fake_run(tmp_path / "r2", "skill2-reposition", method),
+              _fake_run(tmp_path / "r3", "skill3-reorient", method))
+    cfg = ExperimentConfig("deploy", out=str(tmp_path / "d"), runs=parse_runs(f"skill2={r2},skill3={r3}"),
+                           methods=(method,))
+    name = "TSIGL" if method == "tsigl" else method
     p = plan(cfg)
     search = [e for e in p.evals if e.skill == "skill2" and e.is_search]
     assert [e.ftodg_action for e in search] == [-1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0]
@@ -259,7 +309,7 @@ def test_deploy_table_has_the_k_max_and_best_fixed_baselines(tmp_path):
     summary = runner._summarize_deploy(p)
     table = summary["tables"][0]
     assert table["columns"][1:6] == ["FTODG (ours)", "FTODG (paper)", "FTODG at K_max (ours)",
-                                     "best fixed, a = +0.50 (ours)", "TSIGL (ours)"]
+                                     "best fixed, a = +0.50 (ours)", f"{name} (ours)"]
     row = table["rows"][0]
     assert row[0] == paper.DEPLOY_OBJECTS[0] and row[1] == "10.0" and row[3] == "30.0" and row[4] == "25.0"
     assert row[5].startswith("20.0") and row[7] == "+100 %" and row[9] == "-5.0" and row[-1] == "1 / 3 / 4 / 2"
@@ -272,6 +322,7 @@ def test_deploy_table_has_the_k_max_and_best_fixed_baselines(tmp_path):
     csv = (p.out / "data" / "deploy.csv").read_text()
     assert csv.count(",ftodg-kmax,") == 2 * len(paper.DEPLOY_OBJECTS)
     assert csv.count(",ftodg-best(+0.50),") == 2 * len(paper.DEPLOY_OBJECTS)
+    assert csv.count(f"\n{'skill2'},{method},") == len(paper.DEPLOY_OBJECTS) and summary["results"]["method"] == method
 
 
 def test_bad_input_raises_one_line_errors(tmp_path, monkeypatch):

@@ -37,7 +37,8 @@ class Experiment:
     task: str | None = None
     """The training task of a "training" experiment."""
     methods: tuple[str, ...] = ()
-    """Methods compared (a "training" experiment), each a key of tsigl.tasks.base.METHODS."""
+    """Methods compared (a "training" experiment), each a key of tsigl.tasks.base.METHODS; a "deploy"
+    experiment runs one of them, the first by default."""
     default_steps: int | None = None
     """The paper's budget, control steps per env (40k for skill 2, 25k for skill 3)."""
     description: str = ""
@@ -85,13 +86,14 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                            "from the screened grasps (every four-finger grasp passes the screen). Skill 3's goals "
                            "are rotations, so the goal ramp of skill 2 does not apply."),
     Experiment("deploy", "deploy", "Deployment: trained TSIGL vs fixed-gain FTODG", "§4.2.4, Fig. 8",
-               methods=("tsigl",), default_steps=None,
+               methods=("tsigl", "tsigl-friction", "tsigl-safe"), default_steps=None,
                description="Mean consecutive successes at the first reset of each env, per evaluation "
                            "object, for Skill 2 (skill2-reposition) and Skill 3 (skill3-reorient). FTODG: "
                            "every action 0, i.e. mid-range gains, through the same CBF filter; FTODG at K_max "
                            "(ours): every action 1, a policy with nothing learnt; best fixed (ours): the "
                            "uniform gain level, of a grid from 0 to K_max, that does best on the training "
-                           "objects."),
+                           "objects. One method at a time (--methods, default tsigl, the paper's filter): its "
+                           "learnt gains against fixed gains through its own filter."),
     Experiment("step-response", "step", "Step response: one orientation step on the tuna can", "§4.2.4, Fig. 9",
                methods=("tsigl",), default_steps=DEPLOY_TASKS["skill3"][1],
                description="The object's orientation error after one fixed goal rotation, trained Skill 3 "
@@ -157,7 +159,8 @@ class ExperimentConfig:
     out: str | None = None
     """Experiment folder; None = results/NAME."""
     methods: tuple[str, ...] | None = None
-    """Restrict a training experiment to these of its methods; None = all of them."""
+    """Restrict a training experiment to these of its methods; None = all of them. deploy: the one method
+    whose learnt gains and fixed gains it compares; None = the paper's "tsigl"."""
     objects: str | tuple[str, ...] = "all"
     """grasp-force: objects to test ("all" = the training and evaluation objects, or names)."""
     runs: tuple[tuple[str, str], ...] = ()

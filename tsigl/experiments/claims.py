@@ -144,9 +144,12 @@ class Results:
             parts = run.parts
             if "runs" in parts:  # results/EXP/runs/KEY -> the shipped copy, the same policy by its digest
                 i = parts.index("runs")
-                shipped = self.root / parts[i - 1] / "runs" / parts[i + 1]
-                if shipped.is_dir():
-                    run = Path(self.root.name) / parts[i - 1] / "runs" / parts[i + 1]
+                # the copy keeps the folder's name, or is a folder of the same experiment (EXP-paper)
+                folders = [parts[i - 1], *(d.name for d, _ in self.experiments.get(parts[i - 1], []))]
+                for name in folders:
+                    if (self.root / name / "runs" / parts[i + 1]).is_dir():
+                        run = Path(self.root.name) / name / "runs" / parts[i + 1]
+                        break
             head = f"tsigl eval --run {run.as_posix()}"
         return f"{head} --objects {objs} --envs {e.get('envs')} --json"
 

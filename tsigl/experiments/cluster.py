@@ -255,7 +255,7 @@ def _eval_task(kind: str, item: dict[str, Any], s: dict[str, Any], cfg: runner.E
             from tsigl.rl.evaluate import evaluate
 
             res = evaluate(run, policy=item["policy"], task=item["task"], objects=tuple(s["objects"]), envs=s["envs"],
-                           seed=s["seed"], max_steps=s["max_steps"], progress=False,
+                           seed=s["seed"], max_steps=s["max_steps"], progress=False, method=s.get("method"),
                            **({"ftodg_action": s["ftodg_action"]} if "ftodg_action" in s else {}),
                            **runner._task_overrides(cfg, objects=False))
             if "checkpoint" in res:  # as a local call names it: in the run folder the driver knows

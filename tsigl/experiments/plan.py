@@ -69,6 +69,8 @@ class EvalJob:
     best_of: tuple[EvalJob, ...] = ()
     """best-fixed: the search levels (evaluations on the training objects) whose best action this one
     deploys (:func:`tsigl.experiments.best_fixed.pick_best`); it runs once they have."""
+    method: str = "tsigl"
+    """The method whose filter the gains go through (fixed gains) or that trained the run."""
 
     @property
     def is_search(self) -> bool:
@@ -163,6 +165,15 @@ def _run_seeds(root: Path, method: str) -> list[int]:
     return sorted(int(n[len(prefix):]) for n in names if n.startswith(prefix) and n[len(prefix):].isdigit())
 
 
+def deploy_method(cfg: ExperimentConfig) -> str:
+    """The one method a deploy (or step-response) experiment compares with fixed gains through its filter."""
+    methods = cfg.methods or cfg.experiment.methods
+    if len(methods) != 1 and cfg.methods:
+        raise ValueError(f"{cfg.name} compares one method's learnt gains with fixed gains through its filter; "
+                         f"give one --methods, got {', '.join(methods)}")
+    return methods[0]
+
+
 def _reused_job(skill: str, path: str, k: int, cfg: ExperimentConfig) -> TrainJob:
     from tsigl.rl.train import latest_checkpoint, ppo_from_dict
 
@@ -176,22 +187,27 @@ def _reused_job(skill: str, path: str, k: int, cfg: ExperimentConfig) -> TrainJo
     task = DEPLOY_TASKS[skill][0]
     if rc.get("task") != task:
         raise ValueError(f"run {path!r} was trained on {rc.get('task')!r}, but {skill} needs {task!r}")
+    method = deploy_method(cfg)
+    if rc.get("method") != method:
+        raise ValueError(f"run {path!r} was trained with method {rc.get('method')!r}, but this {cfg.name} compares "
+                         f"{method!r} (--methods {rc.get('method')} compares that one)")
     ppo = ppo_from_dict(rc["ppo"])
     return TrainJob(f"{skill}-{rc['method']}-reused{k}", task, rc["method"], int(rc.get("seed", 0)),
                   int(rc.get("steps_per_env", 0)), int(rc["envs"]), ppo, d, reused=True, skill=skill)
 
 
-def _best_fixed_jobs(skill: str, task: str, cfg: ExperimentConfig) -> list[EvalJob]:
-    """The best-fixed search, one evaluation per grid level on the task's training objects, then the
-    evaluation of the best level on the evaluation objects."""
+def _best_fixed_jobs(skill: str, task: str, cfg: ExperimentConfig, method: str) -> list[EvalJob]:
+    """The best-fixed search through ``method``'s filter, one evaluation per grid level on the task's
+    training objects, then the evaluation of the best level on the evaluation objects."""
     from tsigl.experiments.best_fixed import levels
     from tsigl.tasks.registry import task_config
 
     train = task_config(task, **_task_overrides(cfg)).object_names
     d = cfg.out_dir / "data" / "eval"
     search = tuple(EvalJob(skill, task, "ftodg", None, d / f"{skill}-search{a:+.3f}.json", ftodg_action=a,
-                           objects=train) for a in levels(cfg.search_levels))
-    return [*search, EvalJob(skill, task, "ftodg", None, d / f"{skill}-ftodg-best.json", best_of=search)]
+                           objects=train, method=method) for a in levels(cfg.search_levels))
+    return [*search, EvalJob(skill, task, "ftodg", None, d / f"{skill}-ftodg-best.json", best_of=search,
+                             method=method)]
 
 
 def plan(cfg: ExperimentConfig) -> Plan:
@@ -216,6 +232,7 @@ def plan(cfg: ExperimentConfig) -> Plan:
                 p.runs.append(_training_job(cfg, m, s))
     else:
         skills = ("skill2", "skill3") if exp.kind == "deploy" else ("skill3",)
+        method = deploy_method(cfg)
         by_skill: dict[str, list[TrainJob]] = {}
         for skill in skills:
             task, budget = DEPLOY_TASKS[skill]
@@ -223,21 +240,22 @@ def plan(cfg: ExperimentConfig) -> Plan:
             if reused:
                 jobs = [_reused_job(skill, path, k + 1, cfg) for k, path in enumerate(reused)]
             else:
-                jobs = [TrainJob(f"{skill}-tsigl-s{s}", task, "tsigl", s, cfg.steps or budget, cfg.envs,
-                               _ppo_for(cfg, "tsigl"), out / "runs" / f"{skill}-tsigl-s{s}", skill=skill)
+                jobs = [TrainJob(f"{skill}-{method}-s{s}", task, method, s, cfg.steps or budget, cfg.envs,
+                               _ppo_for(cfg, method), out / "runs" / f"{skill}-{method}-s{s}", skill=skill)
                         for s in cfg.seeds]
             by_skill[skill] = jobs
             p.runs.extend(jobs)
         if exp.kind == "deploy":
             for skill in skills:
                 task = DEPLOY_TASKS[skill][0]
-                p.evals.append(EvalJob(skill, task, "ftodg", None, out / "data" / "eval" / f"{skill}-ftodg.json"))
+                d = out / "data" / "eval"
+                p.evals.append(EvalJob(skill, task, "ftodg", None, d / f"{skill}-ftodg.json", method=method))
                 # every gain at K_max: a policy with nothing learnt, the bar a learnt policy must clear
-                p.evals.append(EvalJob(skill, task, "ftodg", None, out / "data" / "eval" / f"{skill}-ftodg-kmax.json",
-                                       ftodg_action=1.0))
-                p.evals.extend(_best_fixed_jobs(skill, task, cfg))
+                p.evals.append(EvalJob(skill, task, "ftodg", None, d / f"{skill}-ftodg-kmax.json", ftodg_action=1.0,
+                                       method=method))
+                p.evals.extend(_best_fixed_jobs(skill, task, cfg, method))
                 for job in by_skill[skill]:
-                    p.evals.append(EvalJob(skill, task, "trained", job, out / "data" / "eval" / f"{job.key}.json"))
+                    p.evals.append(EvalJob(skill, task, "trained", job, d / f"{job.key}.json", method=method))
         else:
             p.steps.append(StepJob("ftodg", None, out / "data" / "step" / "ftodg.json"))
             for job in by_skill["skill3"]:

@@ -1,4 +1,5 @@
-"""The "deploy" kind: trained TSIGL against fixed-gain FTODG (mid gains and K_max) on the evaluation objects.
+"""The "deploy" kind: trained TSIGL (or another gain method) against fixed-gain FTODG (mid gains, K_max and the
+best fixed gain) through the same filter, on the evaluation objects.
 
 Each evaluation (:class:`~tsigl.experiments.plan.EvalJob`) is cached in ``data/eval/`` with the settings
 that produced it (the policy's weights by digest, not the file's time), and redone only when they change.
@@ -18,7 +19,7 @@ from tsigl.experiments.best_fixed import search_table
 from tsigl.experiments.catalog import DEPLOY_TASKS, METHOD_LABELS, ExperimentConfig, _task_overrides
 from tsigl.experiments.files import _jsonable, _write_csv, _write_json
 from tsigl.experiments.kinds.training import _curves
-from tsigl.experiments.plan import EvalJob, Plan, StepJob
+from tsigl.experiments.plan import EvalJob, Plan, StepJob, deploy_method
 from tsigl.experiments.tables import _budget_notes, _fmt, _mean_std
 
 
@@ -37,7 +38,9 @@ def _eval_settings(ev: EvalJob | StepJob, cfg: ExperimentConfig) -> dict[str, An
          "max_steps": cfg.search_max_steps if search else cfg.eval_max_steps, "seed": cfg.eval_seed,
          "task_overrides": _task_overrides(cfg, objects=False),
          # only where it is not the default, so the files of mid-gain evaluations made before stay valid
-         **({} if (a := _other_ftodg_action(ev)) is None else {"ftodg_action": a})}
+         **({} if (a := _other_ftodg_action(ev)) is None else {"ftodg_action": a}),
+         # only where it is not the paper's filter, so the files made before methods were a choice stay valid
+         **({} if getattr(ev, "method", "tsigl") == "tsigl" else {"method": ev.method})}
     if isinstance(ev, EvalJob) and ev.best_of:
         s["ftodg_action"] = best_fixed_action(ev)
         s["chosen_on"] = list(ev.best_of[0].objects)
@@ -91,7 +94,7 @@ def _run_eval(ev: EvalJob, cfg: ExperimentConfig) -> bool:
     t0 = time.time()
     res = evaluate(s["run"], policy=ev.policy, task=ev.task, objects=tuple(s["objects"]), envs=s["envs"],
                    seed=s["seed"], max_steps=s["max_steps"], progress=cfg.progress,
-                   **({"ftodg_action": s["ftodg_action"]} if "ftodg_action" in s else {}),
+                   method=s.get("method"), **({"ftodg_action": s["ftodg_action"]} if "ftodg_action" in s else {}),
                    **_task_overrides(cfg, objects=False))
     _write_json(ev.file, {"settings": s, "result": res, "wall_s": time.time() - t0})
     return True
@@ -107,7 +110,9 @@ def _summarize_deploy(p: Plan) -> dict[str, Any]:
     from tsigl.viz.plots import plot_deploy_bars, plot_training_comparison
 
     cfg = p.config
-    results: dict[str, Any] = {}
+    method = deploy_method(cfg)
+    name = "TSIGL" if method == "tsigl" else method  # the learnt gains' column
+    results: dict[str, Any] = {"method": method}
     csv_rows, tables, head, bars, figures, data = [], [], [], {}, [], ["data/deploy.csv"]
     for skill in ("skill2", "skill3"):
         evs = {_eval_label(e): e for e in p.evals if e.skill == skill}
@@ -128,7 +133,7 @@ def _summarize_deploy(p: Plan) -> dict[str, Any]:
             csv_rows.append({"skill": skill, "policy": f"ftodg-best({best_action:+.2f})", "run": "", "object": obj,
                              **b})
             for k in tr:
-                csv_rows.append({"skill": skill, "policy": "tsigl", "run": k, "object": obj, **tr[k][obj]})
+                csv_rows.append({"skill": skill, "policy": method, "run": k, "object": obj, **tr[k][obj]})
             pf, pt = paper.DEPLOY[(skill, "ftodg", obj)], paper.DEPLOY[(skill, "tsigl", obj)]
             t_mean = float(np.mean(ts))
             gain = 100 * (t_mean / f["mean_consecutive_successes"] - 1) if f["mean_consecutive_successes"] > 0 else None
@@ -147,7 +152,7 @@ def _summarize_deploy(p: Plan) -> dict[str, Any]:
                                    "ftodg_best": b["mean_consecutive_successes"], "best_fixed_action": best_action,
                                    "tsigl_per_run": ts, "tsigl_mean": t_mean,
                                    "gain_percent": gain, "paper_ftodg": pf.value, "paper_tsigl": pt.value}
-            head.append({"what": f"{skill.replace('skill', 'Skill ')} {obj}: FTODG / TSIGL",
+            head.append({"what": f"{skill.replace('skill', 'Skill ')} {obj}: FTODG / {name}",
                          "ours": f"{_fmt(f['mean_consecutive_successes'])} / {_fmt(t_mean)}",
                          "paper": f"{pf.value} / {pt.value}", "source": pt.source.split(",")[0]})
         st = search_table(search, _k_max(evs["ftodg-best"].task, cfg), best_action)
@@ -162,15 +167,15 @@ def _summarize_deploy(p: Plan) -> dict[str, Any]:
             "title": f"{skill.replace('skill', 'Skill ')} ({DEPLOY_TASKS[skill][0]}): mean consecutive successes at "
                      f"the first reset of each env",
             "columns": ["object", "FTODG (ours)", "FTODG (paper)", "FTODG at K_max (ours)",
-                        f"best fixed, a = {best_action:+.2f} (ours)", "TSIGL (ours)", "TSIGL (paper)", "gain (ours)",
-                        "gain (paper)", "TSIGL − best fixed (ours)",
-                        "drops FTODG / K_max / best fixed / TSIGL runs (ours)"],
+                        f"best fixed, a = {best_action:+.2f} (ours)", f"{name} (ours)", "TSIGL (paper)",
+                        "gain (ours)", "gain (paper)", f"{name} − best fixed (ours)",
+                        f"drops FTODG / K_max / best fixed / {name} runs (ours)"],
             "rows": rows,
             "notes": ["FTODG: fixed mid-range gains (the paper's baseline); FTODG at K_max: every gain at its "
                       "largest value, a policy with nothing learnt; best fixed: the uniform action a (gains "
                       "K_max · (a + 1) / 2) that did best on the training objects in the search below, deployed "
-                      "here. Gains are TSIGL over mid-gain FTODG.",
-                      f"TSIGL: mean ± std over {len(tr)} trained run(s) ({', '.join(tr)}); "
+                      f"here, each through the {method} filter. Gains are {name} over mid-gain FTODG.",
+                      f"{name}: mean ± std over {len(tr)} trained run(s) ({', '.join(tr)}); "
                       f"{cfg.eval_envs or cfg.envs} envs per object, evaluation seed {cfg.eval_seed}"
                       + (f", at most {cfg.eval_max_steps} control steps" if cfg.eval_max_steps else "") + ".",
                       f"Paper: Fig. 8 table; {paper.DEPLOY_GAIN[skill].text} ({paper.DEPLOY_GAIN[skill].source})."]})
@@ -180,8 +185,8 @@ def _summarize_deploy(p: Plan) -> dict[str, Any]:
             curves = _curves(new, p.out / "data" / skill)
             fig = f"learning_curves_{skill}.png"
             plot_training_comparison(curves, p.out / fig, labels=METHOD_LABELS, envs=cfg.envs,
-                                     title=f"TSIGL training, {DEPLOY_TASKS[skill][0]}")
-            figures.append({"file": fig, "caption": f"Training of the {skill} TSIGL runs that were evaluated."})
+                                     title=f"{name} training, {DEPLOY_TASKS[skill][0]}")
+            figures.append({"file": fig, "caption": f"Training of the {skill} {name} runs that were evaluated."})
             data += [f"data/{skill}/curves.csv"] + [f"data/{skill}/runs/{j.key}.csv" for j in new]
     _write_csv(p.out / "data" / "deploy.csv", csv_rows)
     plot_deploy_bars(bars, p.out / "deploy.png", title="Deployment on the evaluation objects")
