@@ -205,11 +205,7 @@ def test_deploy_reuses_given_runs(tmp_path):
 
 
 def test_deploy_compares_one_method_through_its_own_filter(tmp_path):
-    run = tmp_path / "safe"
-    run.mkdir()
-    (run / "config.json").write_text(json.dumps({"task": "skill2-reposition", "method": "tsigl-safe", "envs": 96,
-                                                 "seed": 1, "steps_per_env": 64, "ppo": {}}))
-    _fake_checkpoint(run / "model_3.pt")
+    run = _fake_run(tmp_path / "safe", "skill2-reposition", "tsigl-safe")
     cfg = ExperimentConfig("deploy", seeds=(2,), out=str(tmp_path / "d"), methods=("tsigl-safe",),
                            runs=parse_runs(f"skill2={run}"))
     p = plan(cfg)
