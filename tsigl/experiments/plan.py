@@ -174,7 +174,8 @@ def deploy_method(cfg: ExperimentConfig) -> str:
     return methods[0]
 
 
-def _reused_job(skill: str, path: str, k: int, cfg: ExperimentConfig) -> TrainJob:
+def _reused_job(skill: str, path: str, k: int, cfg: ExperimentConfig, method: str) -> TrainJob:
+    """Run folder ``path`` as the ``k``-th reused run of ``skill``; it must be a run of ``method``."""
     from tsigl.rl.train import latest_checkpoint, ppo_from_dict
 
     d = Path(path)
@@ -187,7 +188,6 @@ def _reused_job(skill: str, path: str, k: int, cfg: ExperimentConfig) -> TrainJo
     task = DEPLOY_TASKS[skill][0]
     if rc.get("task") != task:
         raise ValueError(f"run {path!r} was trained on {rc.get('task')!r}, but {skill} needs {task!r}")
-    method = deploy_method(cfg)
     if rc.get("method") != method:
         raise ValueError(f"run {path!r} was trained with method {rc.get('method')!r}, but this {cfg.name} compares "
                          f"{method!r} (--methods {rc.get('method')} compares that one)")
@@ -238,7 +238,7 @@ def plan(cfg: ExperimentConfig) -> Plan:
             task, budget = DEPLOY_TASKS[skill]
             reused = [path for s, path in cfg.runs if s == skill]
             if reused:
-                jobs = [_reused_job(skill, path, k + 1, cfg) for k, path in enumerate(reused)]
+                jobs = [_reused_job(skill, path, k + 1, cfg, method) for k, path in enumerate(reused)]
             else:
                 jobs = [TrainJob(f"{skill}-{method}-s{s}", task, method, s, cfg.steps or budget, cfg.envs,
                                _ppo_for(cfg, method), out / "runs" / f"{skill}-{method}-s{s}", skill=skill)
