@@ -2,7 +2,7 @@
 
     python docs/findings/gain_schedules.py [--method tsigl-safe] [--k-max 8000] [--envs 16] [--steps 400]
                                           [--seed 1000] [--objects train|eval] [--schedules A,B]
-                                          [--out FILE.json]
+                                          [--weights] [--out FILE.json]
 
 A learnt policy can only beat the best constant gain by varying the gains with the state. Before asking
 PPO to find such a schedule, this asks whether one exists: a few hand-written, state-dependent schedules of
@@ -17,12 +17,19 @@ Each schedule maps |e_k| (m) to a gain in N/m:
   const G          every gain at G;
   far-near H L d   H while |e_k| > d, L within d (stiff to travel, soft to settle; or the reverse);
   linear L H d     L + (H - L) * min(1, |e_k| / d).
+Any such string is a schedule (d in mm, e.g. "far-near 2000 1000 1mm"); the default list is SCHEDULES.
+
+Each row also records the reward's terms per env-step without their weights: the summed goal error
+Σ_k |e_k| (m), the count of components within δ, and the successes. The reward is linear in its weights
+(λ, r_maintain, r_success), so ``--weights`` ranks the same rows under other weightings without running
+them again: does any weighting make a row other than the best constant earn the most reward?
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from collections.abc import Callable
 
@@ -47,6 +54,25 @@ def linear(lo: float, hi: float, d: float) -> Schedule:
     return lambda e: lo + (hi - lo) * np.minimum(1.0, e / d)
 
 
+def parse_schedule(name: str) -> Schedule:
+    """'const G' | 'far-near H L Dmm' | 'linear L H Dmm' -> the schedule; ValueError names a bad string."""
+    parts = name.split()
+    try:
+        if len(parts) == 2 and parts[0] == "const":
+            return const(float(parts[1]))
+        if len(parts) == 4 and parts[0] in ("far-near", "linear") and parts[3].endswith("mm"):
+            a, b, d = float(parts[1]), float(parts[2]), float(parts[3][:-2]) / 1000.0
+            return far_near(a, b, d) if parts[0] == "far-near" else linear(a, b, d)
+    except ValueError:
+        pass
+    raise ValueError(f"bad schedule {name!r}: expected 'const G', 'far-near H L Dmm' or 'linear L H Dmm'")
+
+
+# reward weightings that --weights ranks the rows under: (λ per m, r_maintain, r_success); the task's is -50, 0.1, 25
+WEIGHTINGS = [(lam, rm, rs) for lam in (0.0, -50.0, -200.0, -1000.0) for rm in (0.0, 0.1, 1.0) for rs in (0.0, 25.0)
+              if (lam, rm, rs) != (0.0, 0.0, 0.0)]
+
+
 SCHEDULES: dict[str, Schedule] = {
     "const 3000": const(3000), "const 4000": const(4000), "const 5000": const(5000),
     "far-near 8000 4000 1mm": far_near(8000, 4000, 0.001),
@@ -66,6 +92,12 @@ def run(sched: Schedule, obj: str, method: str, k_max: float, envs: int, steps: 
     env = TsiglVecEnv(make_task("skill2-reposition", config=tcfg))
     task = env.task
     fingers = task.F
+    cfg = task.config
+    # the logged terms carry their weights; divide them out to get the raw quantities
+    weights = {"error": cfg.rew_pos_error, "maintain": cfg.rew_maintain, "success": cfg.rew_success}
+    if not all(weights.values()):
+        raise ValueError(f"the task's reward weights must be nonzero to record the raw terms, got {weights}")
+    raw = {k: 0.0 for k in weights}
     gains = []
     env.get_observations()
     torch.manual_seed(seed)
@@ -73,11 +105,36 @@ def run(sched: Schedule, obj: str, method: str, k_max: float, envs: int, steps: 
         g = np.clip(sched(np.abs(task.err)), 0.0, k_max)  # (N, 3)
         gains.append(g.mean())
         a = 2.0 * g / k_max - 1.0
-        env.step(torch.as_tensor(np.tile(a, (1, fingers)), dtype=torch.float32))
+        log = env.step(torch.as_tensor(np.tile(a, (1, fingers)), dtype=torch.float32))[3]["log"]
+        for k, w in weights.items():
+            raw[k] += float(log[f"/reward/{k}"]) / w / steps
     out = {"goal_success_rate": env.stats.goal_success_rate, "goals_ended": env.stats.goals_ended,
-           "drops": int(env.stats.drops_total), "mean_gain": float(np.mean(gains))}
+           "drops": int(env.stats.drops_total), "mean_gain": float(np.mean(gains)),
+           # per env-step: Σ_k |e_k| in m, components within δ, successes
+           "per_step": {"abs_error_m": raw["error"], "within_delta": raw["maintain"], "successes": raw["success"]}}
     env.close()
     return out
+
+
+def reward_per_step(row: dict, lam: float, r_maintain: float, r_success: float) -> float:
+    """Mean reward per env-step of a result row (averaged over its objects) under the given weights."""
+    per = [v["per_step"] for v in row["objects"].values()]
+    return float(np.mean([lam * q["abs_error_m"] + r_maintain * q["within_delta"] + r_success * q["successes"]
+                          for q in per]))
+
+
+def weightings_table(res: dict) -> str:
+    """Markdown: for each weighting of WEIGHTINGS, the row that earns the most reward and the best-rated row's rank."""
+    rows = res["schedules"]
+    best_rate = max(rows, key=lambda n: rows[n]["mean_rate"])
+    lines = [f"Reward per env-step under other weightings; the best per-goal success rate is {best_rate!r}:", "",
+             "| λ (per m) | r_maintain | r_success | most reward | its reward | rank of the best rate |",
+             "|---|---|---|---|---|---|"]
+    for lam, rm, rs in WEIGHTINGS:
+        r = {n: reward_per_step(v, lam, rm, rs) for n, v in rows.items()}
+        order = sorted(r, key=r.get, reverse=True)
+        lines.append(f"| {lam:g} | {rm:g} | {rs:g} | {order[0]} | {r[order[0]]:.4f} | {order.index(best_rate) + 1} |")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -89,22 +146,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--objects", default="train", help="train, eval or comma-separated names")
     p.add_argument("--schedules", default="", help="comma-separated names of SCHEDULES (default: all)")
+    p.add_argument("--weights", action="store_true", help="rank the rows under other reward weightings")
     p.add_argument("--out", default=None, help="write the results as JSON here")
     args = p.parse_args(argv)
     names = [n.strip() for n in args.schedules.split(",") if n.strip()] or list(SCHEDULES)
-    unknown = [n for n in names if n not in SCHEDULES]
-    if unknown:
-        p.error(f"unknown schedule {unknown[0]!r}; valid schedules: {', '.join(SCHEDULES)}")
+    try:
+        scheds = {n: SCHEDULES.get(n) or parse_schedule(n) for n in names}
+    except ValueError as e:
+        p.error(str(e))
     objects = task_config("skill2-reposition", objects=args.objects if args.objects in ("train", "eval")
                           else tuple(args.objects.split(","))).object_names
     res: dict[str, dict] = {"method": args.method, "objects": list(objects), "k_max": args.k_max,
                             "envs": args.envs, "steps": args.steps,
                             "seed": args.seed, "command": "python docs/findings/gain_schedules.py "
-                            + " ".join(argv if argv is not None else sys.argv[1:]), "schedules": {}}
+                            + shlex.join(argv if argv is not None else sys.argv[1:]), "schedules": {}}
     print("| schedule | " + " | ".join(objects) + " | mean | goals | drops | mean gain |")
     print("|---|" + "---|" * (len(objects) + 4))
     for name in names:
-        sched = SCHEDULES[name]
+        sched = scheds[name]
         per = {o: run(sched, o, args.method, args.k_max, args.envs, args.steps, args.seed) for o in objects}
         rate = float(np.mean([v["goal_success_rate"] for v in per.values()]))
         res["schedules"][name] = {"objects": per, "mean_rate": rate}
@@ -112,6 +171,9 @@ def main(argv: list[str] | None = None) -> int:
               + f" | {rate:.3f} | {sum(v['goals_ended'] for v in per.values())}"
               + f" | {sum(v['drops'] for v in per.values())}"
               + f" | {np.mean([v['mean_gain'] for v in per.values()]):.0f} |", flush=True)
+    if args.weights:
+        print()
+        print(weightings_table(res))
     if args.out:
         with open(args.out, "w") as f:
             json.dump(res, f, indent=1)

@@ -1,0 +1,70 @@
+"""The study scripts of docs/findings: schedule parsing and the reward re-weighting of gain_schedules.py."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "docs" / "findings" / "gain_schedules.py"
+
+
+@pytest.fixture(scope="module")
+def gs():
+    spec = importlib.util.spec_from_file_location("gain_schedules", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_parse_schedule_matches_the_hand_written_ones(gs):
+    e = np.array([[0.0005, 0.0015, 0.003]])
+    np.testing.assert_allclose(gs.parse_schedule("const 1500")(e), [[1500, 1500, 1500]])
+    np.testing.assert_allclose(gs.parse_schedule("far-near 2000 1000 1mm")(e), [[1000, 2000, 2000]])
+    # linear 1000 -> 2000 over 2 mm: 0.5 mm -> 1250, 1.5 mm -> 1750, beyond 2 mm -> 2000
+    np.testing.assert_allclose(gs.parse_schedule("linear 1000 2000 2mm")(e), [[1250, 1750, 2000]])
+    for bad in ("const", "const x", "far-near 1 2 3", "ramp 1 2 1mm", ""):
+        with pytest.raises(ValueError, match="bad schedule"):
+            gs.parse_schedule(bad)
+
+
+def test_reward_per_step_is_linear_in_the_weights(gs):
+    row = {"objects": {"a": {"per_step": {"abs_error_m": 0.004, "within_delta": 2.0, "successes": 0.01}},
+                       "b": {"per_step": {"abs_error_m": 0.002, "within_delta": 3.0, "successes": 0.03}}}}
+    # mean over objects of -50*e + 0.1*m + 25*s: a = -0.2 + 0.2 + 0.25 = 0.25, b = -0.1 + 0.3 + 0.75 = 0.95
+    assert gs.reward_per_step(row, -50.0, 0.1, 25.0) == pytest.approx(0.6)
+    assert gs.reward_per_step(row, 0.0, 0.0, 25.0) == pytest.approx(0.5)
+
+
+def test_weightings_table_names_the_row_with_most_reward(gs):
+    def row(rate, e, m, s):
+        return {"mean_rate": rate, "objects": {"x": {"per_step": {"abs_error_m": e, "within_delta": m, "successes": s}}}}
+    # "fast" succeeds more; "calm" has more components within δ: r_maintain = 1 without r_success favours calm
+    res = {"schedules": {"fast": row(0.99, 0.002, 1.0, 0.02), "calm": row(0.90, 0.003, 2.5, 0.01)}}
+    lines = {tuple(c.strip() for c in ln.strip("|").split("|")[:3]): ln for ln in gs.weightings_table(res).splitlines()
+             if ln.startswith("| ") and not ln.startswith("| λ")}
+    assert "| calm |" in lines[("0", "1", "0")] and lines[("0", "1", "0")].endswith("| 2 |")
+    assert "| fast |" in lines[("0", "0", "25")] and lines[("0", "0", "25")].endswith("| 1 |")
+
+
+def test_recorded_terms_rebuild_the_task_reward(gs, monkeypatch):
+    """The raw terms times the task's weights give back the reward the env logged, on a short real run."""
+    from tsigl.rl.vecenv import TsiglVecEnv
+
+    totals = []
+    step = TsiglVecEnv.step
+
+    def spy(self, actions):
+        out = step(self, actions)
+        totals.append(float(out[1].mean()))
+        return out
+
+    monkeypatch.setattr(TsiglVecEnv, "step", spy)
+    out = gs.run(gs.parse_schedule("const 1500"), "cube", "tsigl", 2000.0, envs=2, steps=12, seed=3)
+    q = out["per_step"]
+    rebuilt = -50.0 * q["abs_error_m"] + 0.1 * q["within_delta"] + 25.0 * q["successes"]
+    assert rebuilt == pytest.approx(np.mean(totals), rel=1e-5, abs=1e-7)
+    # three axes, so at most 3 components within δ per step (float32 logs)
+    assert q["abs_error_m"] > 0 and 0 <= q["within_delta"] <= 3 + 1e-5
