@@ -161,3 +161,32 @@ def test_goal_size_is_the_ended_goals_fraction_of_the_range(name):
     np.testing.assert_allclose(task.goal_size, size_now(), atol=1e-9)  # the new goal
     assert not np.allclose(task.goal_size, before)
     task.close()
+
+
+def test_obs_contacts_appends_the_sensed_contacts():
+    """obs_contacts adds ±1 per finger for touching and the unit contact normal, as the sensors read them."""
+    kw = dict(seed=2, obs_noise_std=0.0, obs_latency_max=0, action_latency_max=0)
+    plain, tactile = _make("skill2-reposition", **kw), _make("skill2-reposition", obs_contacts=True, **kw)
+    F = tactile.F
+    assert tactile.obs_dim == plain.obs_dim + 4 * F
+    for task in (plain, tactile):
+        task.reset()
+    a = np.zeros((N, plain.num_actions))
+    r0, r1 = plain.step(a), tactile.step(a)
+    start = plain.obs_dim - plain.num_actions  # the previous gains close the observation, one per action
+    np.testing.assert_allclose(r1.obs[:, :start], r0.obs[:, :start], atol=1e-6)
+    np.testing.assert_allclose(r1.obs[:, start + 4 * F:], r0.obs[:, start:], atol=1e-6)
+    tc = tactile.sim.tip_contacts(tactile.fingers)
+    extra = r1.obs[:, start:start + 4 * F]
+    touching = extra[:, :F]
+    np.testing.assert_array_equal(touching, np.where(tc.touching, 1.0, -1.0))
+    assert tc.touching.all()  # a settled grasp touches with every finger
+    normals = extra[:, F:].reshape(N, F, 3)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=2), 1.0, atol=1e-5)
+    np.testing.assert_allclose(normals, tc.normal, atol=1e-6)
+    for task in (plain, tactile):
+        task.close()
+    with pytest.raises(ValueError, match="obs_contacts must be true or false"):
+        TaskConfig(obs_contacts="yes")
+    with pytest.raises(ValueError, match="obs_contacts adds to the FTODG tasks"):
+        _make("skill3-reorient", method="e2e", obs_contacts=True)

@@ -172,6 +172,9 @@ class Task(HandEpisodes):
             (self.err - self.err_prev) / cfg.control_dt * err_scale * 0.1,
         ]
         parts += self.goal.obs_terms(self, r)
+        if cfg.obs_contacts:
+            tc = self.sim.tip_contacts(self.fingers)
+            parts += [2.0 * tc.touching - 1.0, tc.normal.reshape(self.n, -1)]
         k_up = cfg.k_upper if cfg.k_upper > 0 else 1.0
         parts.append((2 * self.K.reshape(self.n, -1) / k_up - 1) if cfg.gains_per_finger else np.zeros((self.n, 1)))
         return np.concatenate(parts, axis=1)

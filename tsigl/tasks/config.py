@@ -137,6 +137,11 @@ class TaskConfig:
     """Objects of the envs: "train" (cube, cuboid, cylinder, cone), "eval" or names."""
     randomize: bool = True
     """Physics randomization at every reset (friction, joint properties, object mass)."""
+    obs_contacts: bool = False
+    """Our addition (False = the paper's observation): append the fingertips' contact sensing, as tactile
+    tips report it, per finger whether it touches the object (±1) and the unit normal of its deepest
+    contact, world frame (zero where it does not touch). It gives a policy what the gains alone cannot
+    tell it: where each contact sits on the tip and when one is lost."""
     obs_noise_std: float = 0.01
     """Gaussian noise on the (scaled, ~unit-range) observations."""
     obs_latency_max: int = 1
@@ -174,6 +179,8 @@ class TaskConfig:
             raise ValueError(f"hold_time {self.hold_time} s exceeds goal_time {self.goal_time} s")
         if not isinstance(self.grasp_screen, bool):
             raise ValueError(f"grasp_screen must be true or false, got {self.grasp_screen!r}")
+        if not isinstance(self.obs_contacts, bool):
+            raise ValueError(f"obs_contacts must be true or false, got {self.obs_contacts!r}")
         if not isinstance(self.stagger_starts, bool):
             raise ValueError(f"stagger_starts must be true or false, got {self.stagger_starts!r}")
         if not isinstance(self.max_successes, int) or self.max_successes < 1:

@@ -153,6 +153,8 @@ class E2ETask(HandEpisodes):
             raise ValueError(f"E2ETask needs an end-to-end method ({', '.join(END_TO_END_METHODS)}), "
                              f"got {config.method!r}")
         check_method(config.method, config.skill)
+        if config.obs_contacts:
+            raise ValueError("obs_contacts adds to the FTODG tasks' observation; the end-to-end task's is Isaac Lab's")
         if not isinstance(e2e, E2EConfig):
             raise TypeError(f"e2e must be an E2EConfig, got {type(e2e).__name__}")
         self.e2e = e2e
