@@ -37,6 +37,10 @@ import numpy as np
 from tsigl.tasks.grasps import PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
 from tsigl.objects import get_object, is_object_file
 
+#: Task settings that change only what the policy observes, left out of the screen's hash, so that adding
+#: one does not rename every shipped screen (the screen holds a constant action, whatever it would observe).
+OBSERVATION_ONLY: tuple[str, ...] = ("obs_contacts",)
+
 #: Bump when the screen's procedure changes in a way its settings do not show (it is part of the hash).
 SCREEN_VERSION = 1
 
@@ -91,6 +95,8 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
     grasps = grasp_file(object_name, fingers)
     task = dataclasses.asdict(_screen_task_config(object_name, tuple(fingers), cfg, 1))
     for k in ("n_envs", "objects", "threads"):  # what the screen sets per object; the grasp file names them
+        task.pop(k)
+    for k in OBSERVATION_ONLY:  # a constant action reads no observation: these cannot change the screen
         task.pop(k)
     blob = json.dumps([SCREEN_VERSION, grasps, dataclasses.asdict(cfg), task], sort_keys=True, default=str)
     return f"screen-{grasps.removesuffix('.npz')}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.json"
