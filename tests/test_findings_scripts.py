@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
+from tests.scripts import load_script
 
-SCRIPT = Path(__file__).resolve().parents[1] / "docs" / "findings" / "gain_schedules.py"
 
 
 @pytest.fixture(scope="module")
 def gs():
-    spec = importlib.util.spec_from_file_location("gain_schedules", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("docs/findings/gain_schedules.py")
 
 
 def test_parse_schedule_matches_the_hand_written_ones(gs):

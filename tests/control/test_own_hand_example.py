@@ -3,26 +3,21 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tsigl.control.cbf import CBFFilter, grasp_force_rows
 from tsigl.control.cbf_qp import solve_cbf_qp_reference
+from tests.scripts import load_script
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "own_hand.py"
 TOL = 1e-8
 
 
 @pytest.fixture(scope="module")
 def ex():
     """The example module, loaded by path (``examples/`` is not a package)."""
-    spec = importlib.util.spec_from_file_location("own_hand_example", EXAMPLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("examples/own_hand.py")
 
 
 @pytest.fixture(scope="module")

@@ -4,8 +4,6 @@ device (no copy to numpy on the exact path), on the CPU always and on CUDA where
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,18 +11,15 @@ import torch
 
 from tsigl.control.cbf import CBFConfig, CBFFilter, split_reorient_gains, static_tip_forces
 from tsigl.control.ftodg import FTODGConfig, HandState, ftodg_apply, ftodg_terms, ftodg_torques
+from tests.scripts import load_script
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "own_hand.py"
 TOL = 1e-10
 DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA"))]
 
 
 @pytest.fixture(scope="module")
 def ex():
-    spec = importlib.util.spec_from_file_location("own_hand_example", EXAMPLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("examples/own_hand.py")
 
 
 @pytest.fixture

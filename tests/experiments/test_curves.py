@@ -5,6 +5,7 @@ import math
 import numpy as np
 
 from tsigl.experiments.kinds.training import goal_rate_curve
+from tests.scripts import load_script
 
 
 def test_goal_rate_curve_is_the_trailing_mean_of_the_logged_rates():
@@ -33,13 +34,10 @@ def test_the_training_figure_gets_the_rate_panel(tmp_path):
 
 
 def test_the_shipped_curves_show_the_schedule_in_the_ema_not_in_the_rate(capsys):
-    import importlib.util
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
-    spec = importlib.util.spec_from_file_location("curve_aliasing", root / "examples" / "curve_aliasing.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("examples/curve_aliasing.py")
     mod.main([str(root / "reference-results" / "ablation-skill2-paper" / "runs" / "tsigl-s1")])
     out = capsys.readouterr().out
     ema, rate = (float(out.split(k)[1].split()[0]) for k in ("varies by ", "q/(1-q) by "))

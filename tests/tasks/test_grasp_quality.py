@@ -1,17 +1,13 @@
 """examples/grasp_quality.py: the angle between FTODG's grasp force and the sensed normals, per cached grasp."""
 
-import importlib.util
-from pathlib import Path
 
 import numpy as np
+from tests.scripts import load_script
 
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_round_objects_are_grasped_along_their_normals_and_the_bottle_is_not():
-    spec = importlib.util.spec_from_file_location("grasp_quality", ROOT / "examples" / "grasp_quality.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("examples/grasp_quality.py")
     tuna = mod.grasp_angles("tuna_can", envs=8)
     bottle = mod.grasp_angles("mustard_bottle", envs=8)
     assert len(tuna) >= 4 and len(bottle) >= 2 and all(0 <= m < 1.0 for _, _, m in tuna + bottle)
