@@ -25,19 +25,24 @@ ROOT = HERE.parents[1] / "reference-results"
 FIGURE = HERE / "learning-study-curves.png"
 TABLE = ROOT / "studies" / "learning-study.md"
 
-# label -> (run folder under reference-results, the lever it measures, the deterministic evaluation file or None)
+# label -> (run folder, the lever it measures, its deterministic evaluation at iteration 250 or None), under
+# reference-results; a paper-budget baseline's evaluation is of its checkpoint 249, kept in studies/
+S = "studies/"
 RUNS: dict[str, tuple[str, str, str | None]] = {
     "paper's range, tsigl, Gaussian": ("ablation-skill2-paper/runs/tsigl-s1", "baseline (paper's PPO)", None),
     "paper's range, tsigl-safe, Gaussian": ("safety-skill2-paper/runs/tsigl-safe-s1", "baseline (recommended filter)",
-                                            None),
-    "paper's range, tsigl-safe, Gaussian, tactile obs": ("studies/safe-contacts-s1", "observation", "eval-train.json"),
-    "paper's range, tsigl-safe, Gaussian, λ = 0": ("studies/safe-nolambda-s1", "reward terms", "eval-train.json"),
-    "K_max 8000, tsigl, Gaussian": ("studies/k8000-s1", "action range", "eval-train.json"),
-    "K_max 8000, tsigl-safe, Gaussian": ("studies/safe-k8000-s1", "action range through tsigl-safe",
-                                         "eval-train.json"),
-    "K_max 8000, tsigl-safe, Beta": ("studies/safe-k8000-beta-s1", "bounded distribution", "eval-train.json"),
-    "K_max 8000, tsigl-safe, Beta, tactile obs": ("studies/safe-k8000-beta-contacts-s1", "observation",
-                                                  "eval-train.json"),
+                                            S + "safe-s1-iteration-249-eval-train.json"),
+    "paper's range, tsigl-safe, Gaussian, tactile obs": (S + "safe-contacts-s1", "observation",
+                                                         S + "safe-contacts-s1/eval-train.json"),
+    "paper's range, tsigl-safe, Gaussian, λ = 0": (S + "safe-nolambda-s1", "reward terms",
+                                                   S + "safe-nolambda-s1/eval-train.json"),
+    "K_max 8000, tsigl, Gaussian": (S + "k8000-s1", "action range", S + "k8000-s1/eval-train.json"),
+    "K_max 8000, tsigl-safe, Gaussian": (S + "safe-k8000-s1", "action range through tsigl-safe",
+                                         S + "safe-k8000-s1/eval-train.json"),
+    "K_max 8000, tsigl-safe, Beta": (S + "safe-k8000-beta-s1", "bounded distribution",
+                                     S + "safe-k8000-beta-s1/eval-train.json"),
+    "K_max 8000, tsigl-safe, Beta, tactile obs": (S + "safe-k8000-beta-contacts-s1", "observation",
+                                                  S + "safe-k8000-beta-contacts-s1/eval-train.json"),
 }
 
 
@@ -78,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         rate = goal_rate_curve(rows)
         drops = [r["drops_total"] for r in rows]
         std = [r["action_std"] for r in rows]
-        per, mean = eval_rate(folder / ev) if ev and (folder / ev).exists() else ("", "")
+        per, mean = eval_rate(ROOT / ev) if ev and (ROOT / ev).exists() else ("", "")
         lines.append(f"| {label} | {lever} | {rate[-1]:.3f} | {drops[-1]} "
               f"| {std[0]:.2f} → {std[-1]:.2f} | {per} | {mean} |")
         steps = [r["steps_per_env"] for r in rows]
