@@ -1,7 +1,8 @@
-"""The study scripts of docs/findings: schedule parsing and the reward re-weighting of gain_schedules.py."""
+"""The study scripts of docs/findings: gain_schedules.py's schedules and reward re-weighting, learning_study.py's table."""
 
 from __future__ import annotations
 
+import json
 
 import numpy as np
 import pytest
@@ -63,3 +64,15 @@ def test_recorded_terms_rebuild_the_task_reward(gs, monkeypatch):
     assert rebuilt == pytest.approx(np.mean(totals), rel=1e-5, abs=1e-7)
     # three axes, so at most 3 components within δ per step (float32 logs)
     assert q["abs_error_m"] > 0 and 0 <= q["within_delta"] <= 3 + 1e-5
+
+
+def test_learning_study_table_is_the_shipped_runs():
+    """The shipped table of docs/findings/learning-study.md is what the script computes from the shipped runs."""
+    ls = load_script("docs/findings/learning_study.py")
+    lines, curves = ls.study()
+    assert "\n".join(lines) + "\n" == ls.TABLE.read_text()
+    # a hand check of one row: the λ = 0 run's drops and std come from its metrics.jsonl
+    rows = [json.loads(x) for x in (ls.ROOT / "studies" / "safe-nolambda-s1" / "metrics.jsonl").read_text().splitlines()]
+    row = next(ln for ln in lines if "λ = 0" in ln)
+    assert f"| {rows[249]['drops_total']} | {rows[0]['action_std']:.2f} → {rows[249]['action_std']:.2f} |" in row
+    assert all(len(c["steps"]) == 250 and c["steps"][-1] == 4000 for c in curves.values())

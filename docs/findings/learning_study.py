@@ -1,6 +1,6 @@
 """Table and figure of docs/findings/learning-study.md from the shipped short-budget runs.
 
-    python docs/findings/learning_study.py [--iterations 250]
+    python docs/findings/learning_study.py
 
 Each lever of the study trained skill 2 for 4000 control steps per env (250 PPO iterations of 96 envs), seed 1.
 A lever is compared with the run that differs from it in that setting alone; where the baseline is a
@@ -62,35 +62,40 @@ def eval_rate(path: Path) -> tuple[str, str]:
     return " / ".join(f"{r:.3f}" for r in rates), f"{np.mean(rates):.3f} ({drops})"
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--iterations", type=int, default=250)
-    args = p.parse_args(argv)
-    if args.iterations < 50:
-        p.error(f"--iterations must be at least 50 (the rate averages the last 50), got {args.iterations}")
+ITERATIONS = 250  # 4000 control steps per env of 16-step rollouts
+
+
+def study() -> tuple[list[str], dict[str, dict]]:
+    """The table's markdown lines and the figure's curves, from the shipped runs' first ITERATIONS iterations."""
     curves = {}
     lines = ["Skill 2, seed 1, 96 envs, the first 250 PPO iterations (4000 control steps per env) of each run "
-             "(`python docs/findings/learning_study.py`):", ""]
-    lines.append("| run | lever | per-goal rate, iterations 201-250 | drops in training | action std, start → end "
-          "| deterministic, training objects: cube / cuboid / cylinder / cone | mean (drops) |")
-    lines.append("|---|---|---|---|---|---|---|")
+             "(`python docs/findings/learning_study.py`):", "",
+             "| run | lever | per-goal rate, iterations 201-250 | drops in training | action std, start → end "
+             "| deterministic, training objects: cube / cuboid / cylinder / cone | mean (drops) |",
+             "|---|---|---|---|---|---|---|"]
     for label, (rel, lever, ev) in RUNS.items():
         folder = ROOT / rel
         if not (folder / "metrics.jsonl").exists():
             lines.append(f"| {label} | {lever} | not shipped | | | | |")
             continue
-        rows = load(folder, args.iterations)
+        rows = load(folder, ITERATIONS)
         rate = goal_rate_curve(rows)
         drops = [r["drops_total"] for r in rows]
         std = [r["action_std"] for r in rows]
         per, mean = eval_rate(ROOT / ev) if ev and (ROOT / ev).exists() else ("", "")
-        lines.append(f"| {label} | {lever} | {rate[-1]:.3f} | {drops[-1]} "
-              f"| {std[0]:.2f} → {std[-1]:.2f} | {per} | {mean} |")
+        lines.append(f"| {label} | {lever} | {rate[-1]:.3f} | {drops[-1]} | {std[0]:.2f} → {std[-1]:.2f} "
+                     f"| {per} | {mean} |")
         steps = [r["steps_per_env"] for r in rows]
         ema = [r["consecutive_successes_ema"] or 0.0 for r in rows]
         curves[label] = {"steps": steps, "n": 1, "ema_mean": ema, "ema_lo": ema, "ema_hi": ema,
                          "drops_mean": drops, "drops_lo": drops, "drops_hi": drops,
                          "rate_mean": rate, "rate_lo": rate, "rate_hi": rate}
+    return lines, curves
+
+
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args(argv)
+    lines, curves = study()
     print("\n".join(lines))
     TABLE.write_text("\n".join(lines) + "\n")
     from tsigl.viz.plots import plot_training_comparison
