@@ -6,12 +6,16 @@ from pathlib import Path
 import pytest
 import torch
 
+from tsigl.experiments.catalog import EXPERIMENTS as CATALOG
 from tsigl.experiments.runner import WINDOW, _window_mean
 from tsigl.jsonio import read_jsonl
 from tsigl.rl.train import policy_digest
 from tsigl.experiments.report import build_report
 
 ROOT = Path(__file__).resolve().parents[1] / "reference-results"
+#: experiment kinds that may ship without training runs of their own: skill 1 trains nothing, and a step
+#: response can reuse a shipped policy (--runs)
+UNTRAINED_KINDS = ("grasp", "step")
 EXPERIMENTS = sorted(d for d in ROOT.iterdir() if (d / "archive.json").is_file()) if ROOT.is_dir() else []
 
 
@@ -23,6 +27,11 @@ def test_reference_results_are_shipped():
 def test_tables_agree_with_the_runs_raw_data(exp):
     record = json.loads((exp / "archive.json").read_text())
     assert record["experiment"] == json.loads((exp / "meta.json").read_text())["experiment"]
+    if CATALOG[record["experiment"]].kind in UNTRAINED_KINDS and not record["runs"]:
+        assert not record.get("unfinished"), exp.name
+        summary = json.loads((exp / "summary.json").read_text())
+        assert summary["experiment"] == record["experiment"] and summary["results"], exp.name
+        return
     assert record["runs"] or record.get("unfinished"), f"{exp.name}: an archive without runs"
     for key, info in record.get("unfinished", {}).items():  # kept whole, to resume
         run = exp / "runs" / key
