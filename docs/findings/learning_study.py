@@ -39,6 +39,8 @@ RUNS: dict[str, tuple[str, str, str | None]] = {
     "K_max 8000, tsigl, Gaussian": (S + "k8000-s1", "action range", S + "k8000-s1/eval-train.json"),
     "K_max 8000, tsigl-safe, Gaussian": (S + "safe-k8000-s1", "action range through tsigl-safe",
                                          S + "safe-k8000-s1/eval-train.json"),
+    "K_max 8000, tsigl-safe, Gaussian, entropy 0": (S + "safe-k8000-noent-s1", "entropy bonus off",
+                                                    S + "safe-k8000-noent-s1/eval-train.json"),
     "K_max 8000, tsigl-safe, Beta": (S + "safe-k8000-beta-s1", "bounded distribution",
                                      S + "safe-k8000-beta-s1/eval-train.json"),
     "K_max 8000, tsigl-safe, Beta, tactile obs": (S + "safe-k8000-beta-contacts-s1", "observation",
