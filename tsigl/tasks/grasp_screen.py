@@ -14,7 +14,8 @@ and autoreset as in training. A grasp that drops the object even once is left ou
 per grasp the drops and the goals reached and ended, is cached beside the grasps (a JSON file whose name
 hashes the grasp file and every setting of the screen, the whole task config included) and shipped for the
 catalog's objects; an object from a JSON file is screened on first use, as its grasps are generated. A
-change to the screen's task (a new TaskConfig field, a new default) renames every screen: then
+change to the screen's task (a new TaskConfig field, a new default; settings that only change what a policy
+observes, OBSERVATION_ONLY, excepted) renames every screen: then
 ``python -m tsigl.tasks.grasp_screen refresh`` screens the catalog again into the package (about an hour
 on one core), and a test names the screens that are missing.
 
