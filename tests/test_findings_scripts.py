@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 from tests.scripts import load_script
 
+from tsigl.jsonio import read_jsonl
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +71,7 @@ def test_learning_study_table_is_the_shipped_runs():
     lines, curves = ls.study()
     assert "\n".join(lines) + "\n" == ls.TABLE.read_text()
     # a hand check of one row: the λ = 0 run's drops and std come from its metrics.jsonl
-    rows = [json.loads(x) for x in (ls.ROOT / "studies" / "safe-nolambda-s1" / "metrics.jsonl").read_text().splitlines()]
+    rows = read_jsonl(ls.ROOT / "studies" / "safe-nolambda-s1" / "metrics.jsonl")
     row = next(ln for ln in lines if "λ = 0" in ln)
     assert f"| {rows[249]['drops_total']} | {rows[0]['action_std']:.2f} → {rows[249]['action_std']:.2f} |" in row
     assert all(len(c["steps"]) == 250 and c["steps"][-1] == 4000 for c in curves.values())
