@@ -3,10 +3,12 @@
 # one skill at a time. Usage: benchmarks/stress_million.sh METHOD ENVS STEPS OUT [TASK ...]
 # 48 envs x 870 control steps x 8 objects x 3 policies = 1,002,240 env-steps per skill.
 # SCREEN=1 also sets the grasp screen (for the methods other than tsigl-safe, which sets it itself); the
-# folders then end in -screened.
+# folders then end in -screened. SETS="KEY=VALUE ..." passes each as --set (a task setting, e.g. SETS=k_max=8000);
+# the folders then end in -KEYVALUE for each (-k_max8000).
 set -euo pipefail
 extra=() suffix=""
 if [ "${SCREEN:-0}" = 1 ]; then extra=(--set grasp_screen=true) suffix="-screened"; fi
+for kv in ${SETS:-}; do extra+=(--set "$kv") suffix="$suffix-${kv//=/}"; done
 method=$1 envs=$2 steps=$3 out=$4; shift 4
 tasks=("${@:-skill2-reposition skill3-reorient}")
 for task in ${tasks[@]}; do

@@ -4,7 +4,8 @@ leaves (one folder per task, method and policy): ``python benchmarks/stress_tabl
 Per task, one row per method and policy: env-steps, drops (per object where any), the per-goal success
 rate and the drops by cause; then per method the sum over its policies. Every number is read from the files.
 A run of a method with the grasp screen set by hand (``--set grasp_screen=true``, which only ``tsigl-safe``
-sets itself) is its own row, "METHOD, screened grasps".
+sets itself) is its own row, "METHOD, screened grasps"; so is a run with any other task setting
+(``SETS=k_max=8000``), "METHOD, k_max=8000".
 """
 
 from __future__ import annotations
@@ -20,8 +21,17 @@ SCREENED = ", screened grasps"
 
 
 def label(r: dict) -> str:
-    """The row's method: its name, marked where the grasp screen was set by hand."""
-    return r["method"] + (SCREENED if r.get("task_overrides", {}).get("grasp_screen") else "")
+    """The row's method: its name, marked where the grasp screen or another task setting was set by hand."""
+    overrides = dict(r.get("task_overrides", {}))
+    screened = SCREENED if overrides.pop("grasp_screen", False) else ""
+    return r["method"] + screened + "".join(f", {k}={v:g}" if isinstance(v, float) else f", {k}={v}"
+                                           for k, v in sorted(overrides.items()))
+
+
+def _order(m: str) -> tuple[int, str]:
+    """Rows by method as :data:`METHODS` lists them, each plain run before its variants."""
+    base = m.split(",")[0]
+    return (METHODS.index(base) if base in METHODS else len(METHODS), m)
 
 
 def load(root: Path) -> dict[tuple[str, str, str], dict]:
@@ -39,7 +49,8 @@ def _causes(c: dict[str, int]) -> str:
 
 
 def _shown(m: str) -> str:
-    return f"`{m.removesuffix(SCREENED)}`" + (SCREENED if m.endswith(SCREENED) else "")
+    name, sep, rest = m.partition(",")
+    return f"`{name}`" + sep + rest
 
 
 def ratios(results: dict[tuple[str, str, str], dict], task: str, policy: str = "kmax") -> str:
@@ -68,7 +79,7 @@ def table(results: dict[tuple[str, str, str], dict], task: str) -> str:
     rows = ["| method | policy | envs × steps per object | env-steps | drops | drops per object | goal success | causes |",
             "|---|---|---|---|---|---|---|---|"]
     sums: dict[str, dict] = defaultdict(lambda: {"steps": 0, "drops": 0, "reached": 0, "ended": 0, "n": 0})
-    for m in [m + s for m in METHODS for s in ("", SCREENED)]:
+    for m in sorted({k[1] for k in results if k[0] == task}, key=_order):
         for p in POLICIES:
             r = results.get((task, m, p))
             if r is None:
