@@ -404,7 +404,8 @@ def experiment_cmd(
 
 @app.command("archive")
 def archive_cmd(
-    src: str = typer.Argument(..., help="Experiment folder written by `tsigl experiment` (results/NAME)."),
+    src: str = typer.Argument(..., help="Experiment folder written by `tsigl experiment` (results/NAME), or "
+                              "a finished training run folder (`tsigl train --out RUN`)."),
     out: str = typer.Option(..., help="Folder for the compact copy (must not exist unless --replace)."),
     replace: bool = typer.Option(False, "--replace", help="Replace an earlier archive of the same experiment "
                                  "(refused if it holds a run that SRC lacks or has not got as far)."),
@@ -412,9 +413,18 @@ def archive_cmd(
                                  "checkpoint whole (~13 MB), so that the experiment can resume from the copy."),
 ) -> None:
     """Copy an experiment folder without TensorBoard files or intermediate checkpoints, each finished run's
-    final checkpoint reduced to its policy: small enough to keep, still read by report, eval and experiment."""
-    from tsigl.experiments.archive import archive_experiment
+    final checkpoint reduced to its policy: small enough to keep, still read by report, eval and experiment.
+    A single training run folder is copied the same way (its files, evaluations and policy)."""
+    from pathlib import Path
 
+    from tsigl.experiments.archive import archive_experiment, archive_run
+
+    path = Path(src)
+    if (path / "config.json").is_file() and not (path / "meta.json").is_file():
+        if partial:
+            raise ValueError("--partial is for experiment folders; a single run is archived finished")
+        typer.echo(jsonio.dumps(archive_run(path, out, replace=replace)))
+        return
     typer.echo(jsonio.dumps(archive_experiment(src, out, replace=replace, partial=partial)))
 
 

@@ -8,7 +8,7 @@ import sys
 import pytest
 import torch
 
-from tsigl.experiments.archive import archive_experiment
+from tsigl.experiments.archive import archive_experiment, archive_run
 from tests.experiments.test_runner import TINY_PPO, _tiny
 from tsigl.experiments.runner import run_experiment
 from tsigl.jsonio import read_jsonl
@@ -129,3 +129,35 @@ def test_a_partial_archive_resumes_where_the_run_stopped(experiment, tmp_path):
     assert [r["iteration"] for r in got] == [0, 1] and got[1]["resumed_episodes"] == "restored"
     for a, b in zip(got, ref, strict=True):
         assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
+
+
+def test_a_single_run_is_archived_with_its_policy_and_evaluations(tiny_run, experiment, tmp_path):
+    src = tmp_path / "run"
+    shutil.copytree(tiny_run, src)
+    (src / "eval-train.json").write_text('{"objects": {}}')
+    dst = tmp_path / "arch"
+    res = archive_run(src, dst)
+    assert res["checkpoint"] == "model_1.pt" and 0 < res["bytes"] < res["source_bytes"]
+    assert sorted(p.name for p in dst.iterdir()) == ["archive.json", "config.json", "eval-train.json",
+                                                     "metrics.jsonl", "model_1.pt"]
+    rec = json.loads((dst / "archive.json").read_text())
+    assert rec["run"] == "run" and rec["policy_sha256"] == policy_digest(src / "model_1.pt")
+    env = _env()
+    obs = env.get_observations()
+    assert torch.equal(_actions(dst, env, obs), _actions(src, env, obs))
+    with pytest.raises(FileExistsError, match="--replace"):
+        archive_run(src, dst)
+    assert archive_run(src, dst, replace=True)["checkpoint"] == "model_1.pt"
+    with pytest.raises(ValueError, match="not an archive of a training run"):
+        archive_run(src, experiment, replace=True)  # an experiment folder is never replaced by a run
+    with pytest.raises(ValueError, match="has not finished"):
+        archive_run(experiment / "runs" / "soft1-s1", tmp_path / "b")
+    with pytest.raises(FileNotFoundError, match="no training run"):
+        archive_run(tmp_path / "nothing", tmp_path / "c")
+    # the command tells a run from an experiment, and refuses --partial for a run in one line
+    cmd = [sys.executable, "-m", "tsigl.cli", "archive", str(src), "--out", str(tmp_path / "d"), "--partial"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip() == "error: --partial is for experiment folders; a single run is archived finished"
+    r = subprocess.run(cmd[:-1], capture_output=True, text=True)
+    assert r.returncode == 0 and json.loads(r.stdout)["checkpoint"] == "model_1.pt"

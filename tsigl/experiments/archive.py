@@ -15,6 +15,11 @@ returned summary name what was left out. With ``partial=True`` (``--partial``) a
 with its newest checkpoint whole (about 13 MB: resuming needs the critic, the optimizer and the env's
 state), so the experiment can go on elsewhere, exactly where it stopped.
 
+A single training run that no experiment wrote (``tsigl train --out RUN``: a study's run) is archived the
+same way by :func:`archive_run` (``tsigl archive RUN --out DST``, which tells the two apart by ``meta.json``):
+its run files, its final checkpoint reduced to the policy, its evaluations (``eval*.json``) and
+``archive.json``; it must have finished.
+
 The copy is still an experiment folder. ``tsigl report`` reads it; ``tsigl eval --run DST/runs/KEY`` and
 ``tsigl experiment deploy --runs skill2=DST/runs/KEY`` evaluate its policies; and
 ``tsigl experiment NAME --out DST`` (or a copy of DST) treats every archived run as finished, so it trains
@@ -159,3 +164,41 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
     return {"experiment": name, "out": str(dst), "runs": sorted(runs), "unfinished": sorted(kept_unfinished),
             "left_out": left_out,
             "source_bytes": before, "bytes": after}
+
+
+def archive_run(src: str | Path, dst: str | Path, *, replace: bool = False) -> dict[str, Any]:
+    """Write the compact copy of a finished training run folder ``src`` (``tsigl train --out``) to ``dst``:
+    :data:`RUN_FILES`, its evaluations ``eval*.json``, the final checkpoint reduced to the policy, and
+    ``archive.json``. ``dst`` must not exist unless ``replace``; then it must hold an archive of a run."""
+    from tsigl.rl.train import policy_digest, write_policy_checkpoint
+
+    src, dst = Path(src), Path(dst)
+    if not (src / "config.json").is_file():
+        raise FileNotFoundError(f"no training run at {src} (config.json missing)")
+    if src.resolve() == dst.resolve():
+        raise ValueError(f"--out {dst} is the run folder itself; archive to another folder")
+    ck = _finished_checkpoint(src)
+    if ck is None:
+        raise ValueError(f"{src} has not finished (no final checkpoint); finish it with `tsigl train ... --resume`"
+                         " first")
+    if dst.exists():
+        if not replace:
+            raise FileExistsError(f"{dst} exists; pass --replace to replace it with a fresh archive of {src}")
+        old = dst / "archive.json"
+        if not old.is_file() or "run" not in json.loads(old.read_text()):
+            raise ValueError(f"{dst} is not an archive of a training run; use another --out")
+        shutil.rmtree(dst)
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    _copy_run_files(src, tmp)
+    for ev in sorted(src.glob("eval*.json")):
+        shutil.copy2(ev, tmp / ev.name)
+    kept = write_policy_checkpoint(ck, tmp / ck.name)
+    record = {"run": src.name, "source": str(src), "archived": _dt.datetime.now().astimezone().isoformat(
+        timespec="seconds"), "checkpoint": ck.name, "policy_sha256": policy_digest(kept)}
+    (tmp / "archive.json").write_text(jsonio.dumps(record, indent=2) + "\n")
+    tmp.replace(dst)
+    return {"run": src.name, "out": str(dst), "checkpoint": ck.name,
+            "source_bytes": sum(p.stat().st_size for p in src.rglob("*") if p.is_file()),
+            "bytes": sum(p.stat().st_size for p in dst.rglob("*") if p.is_file())}
