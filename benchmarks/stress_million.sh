@@ -10,6 +10,7 @@ extra=() suffix=""
 if [ "${SCREEN:-0}" = 1 ]; then extra=(--set grasp_screen=true) suffix="-screened"; fi
 for kv in ${SETS:-}; do extra+=(--set "$kv") suffix="$suffix-${kv//=/}"; done
 method=$1 envs=$2 steps=$3 out=$4; shift 4
+mkdir -p "$out"
 tasks=("${@:-skill2-reposition skill3-reorient}")
 for task in ${tasks[@]}; do
   for policy in random bang-bang kmax; do
