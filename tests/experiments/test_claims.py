@@ -106,6 +106,9 @@ def results(tmp_path):
          "k_max": 2000.0}))
     _eval(tmp_path, "safe-kmax", "skill2-reposition", "ftodg", [29, 29.8, 20, 40], ftodg_action=1.0,
           method="tsigl-safe")
+    # the same action over a wider gain range is another task: read last, it would replace the row above
+    _eval(tmp_path, "zz-safe-kmax-wide", "skill2-reposition", "ftodg", [0, 0, 0, 0], ftodg_action=1.0,
+          method="tsigl-safe", task_overrides={"k_max": 8000.0})
     return tmp_path
 
 

@@ -38,6 +38,8 @@ def test_evaluate_takes_the_runs_gain_range_and_the_caller_still_wins(tiny_run, 
     assert res["task_settings_of_the_run"] == {"k_max": 500.0}
     mine = evaluate(run, k_max=2000.0, **kw)
     assert "task_settings_of_the_run" not in mine
+    assert mine["task_overrides"] == {"k_max": 2000.0}  # the caller's settings are named; the threads are not
+    assert "task_overrides" not in res
     assert evaluate(tiny_run, **kw).get("task_settings_of_the_run") is None  # a run at the defaults takes nothing
 
 

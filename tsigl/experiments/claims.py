@@ -121,10 +121,13 @@ class Results:
 
     def evaluation(self, task: str, match: Callable[[dict], bool]) -> tuple[dict[str, dict], list[Path]]:
         """Per-object results of the evaluations of ``task`` on the paper's evaluation objects that ``match``,
-        merged over files, and the files."""
+        merged over files, and the files. An evaluation with task settings of its own (``--set k_max=...``,
+        recorded as ``task_overrides``) is of another task than the claims', and is left out."""
         objs: dict[str, dict] = {}
         files = []
         for p, e in self.evals:
+            if e.get("task_overrides"):
+                continue
             if e.get("task") == task and match(e) and set(e.get("objects", {})) & set(paper.DEPLOY_OBJECTS):
                 objs.update({o: r | {"envs": e.get("envs")} for o, r in e.get("objects", {}).items()})
                 files.append(p)

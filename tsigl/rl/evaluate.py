@@ -80,6 +80,9 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         if (method in END_TO_END_METHODS) != (trained_method in END_TO_END_METHODS):
             raise ValueError(f"method {method!r} does not act as the run's method {trained_method!r} does "
                              f"(FTODG gains vs joint targets)")
+    # the caller's task settings that change the task (the thread count changes only the speed), recorded so
+    # that a reader of the result can tell an evaluation at another gain range from the paper's task
+    settings = {k: v for k, v in task_overrides.items() if k != "threads"}
     inherited: dict[str, Any] = {}
     if run_dir is not None:  # the task the policy learnt (e.g. a wider gain range), unless the caller overrides it
         from tsigl.rl.train import trained_task_settings
@@ -87,6 +90,8 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         inherited = {k: v for k, v in trained_task_settings(cfg, task, trained_method).items() if k not in task_overrides}
         task_overrides = {**inherited, **task_overrides}
     results: dict[str, Any] = {"task": task, "policy": policy, "method": method, "envs": envs, "objects": {}}
+    if settings:
+        results["task_overrides"] = settings
     if inherited:
         results["task_settings_of_the_run"] = inherited
     if method != trained_method and policy == "trained":
