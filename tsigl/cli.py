@@ -415,17 +415,9 @@ def archive_cmd(
     """Copy an experiment folder without TensorBoard files or intermediate checkpoints, each finished run's
     final checkpoint reduced to its policy: small enough to keep, still read by report, eval and experiment.
     A single training run folder is copied the same way (its files, evaluations and policy)."""
-    from pathlib import Path
+    from tsigl.experiments.archive import archive
 
-    from tsigl.experiments.archive import archive_experiment, archive_run
-
-    path = Path(src)
-    if (path / "config.json").is_file() and not (path / "meta.json").is_file():
-        if partial:
-            raise ValueError("--partial is for experiment folders; a single run is archived finished")
-        typer.echo(jsonio.dumps(archive_run(path, out, replace=replace)))
-        return
-    typer.echo(jsonio.dumps(archive_experiment(src, out, replace=replace, partial=partial)))
+    typer.echo(jsonio.dumps(archive(src, out, replace=replace, partial=partial)))
 
 
 @app.command("report")

@@ -16,7 +16,7 @@ with its newest checkpoint whole (about 13 MB: resuming needs the critic, the op
 state), so the experiment can go on elsewhere, exactly where it stopped.
 
 A single training run that no experiment wrote (``tsigl train --out RUN``: a study's run) is archived the
-same way by :func:`archive_run` (``tsigl archive RUN --out DST``, which tells the two apart by ``meta.json``):
+same way by :func:`archive_run` (``tsigl archive RUN --out DST``; :func:`archive` tells the two apart by ``meta.json``):
 its run files, its final checkpoint reduced to the policy, its evaluations (``eval*.json``) and
 ``archive.json``; it must have finished.
 
@@ -75,6 +75,25 @@ def _copy_run_files(run_src: Path, run_dst: Path) -> None:
             shutil.copy2(run_src / f, run_dst / f)
 
 
+def _fresh_tmp(dst: Path) -> Path:
+    """The staging folder beside ``dst`` (not yet made), cleared of an earlier attempt's leftovers."""
+    tmp = dst.with_name(f".{dst.name}.tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    return tmp
+
+
+def _publish(tmp: Path, dst: Path, record: dict[str, Any]) -> None:
+    """Write ``record`` (with the time of archiving) as ``tmp/archive.json`` and move ``tmp`` to ``dst``."""
+    record = {**record, "archived": _dt.datetime.now().astimezone().isoformat(timespec="seconds")}
+    (tmp / "archive.json").write_text(jsonio.dumps(record, indent=2) + "\n")
+    tmp.replace(dst)
+
+
+def _folder_bytes(d: Path) -> int:
+    return sum(p.stat().st_size for p in d.rglob("*") if p.is_file())
+
+
 def _experiment_name(d: Path) -> str:
     if not d.is_dir():
         raise FileNotFoundError(f"no experiment folder at {d}")
@@ -126,9 +145,7 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
                              f"{', '.join(behind)}; pass --partial, or copy them into {src}/runs first")
         shutil.rmtree(dst)
 
-    tmp = dst.with_name(f".{dst.name}.tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
+    tmp = _fresh_tmp(dst)
     tmp.mkdir(parents=True)
     for f in TOP_FILES:
         if (src / f).is_file():
@@ -142,8 +159,7 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
         run_src, run_dst = ck.parent, tmp / "runs" / key
         _copy_run_files(run_src, run_dst)
         kept = write_policy_checkpoint(ck, run_dst / ck.name)
-        source_bytes = sum(p.stat().st_size for p in run_src.rglob("*") if p.is_file())
-        runs[key] = {"checkpoint": ck.name, "policy_sha256": policy_digest(kept), "source_bytes": source_bytes,
+        runs[key] = {"checkpoint": ck.name, "policy_sha256": policy_digest(kept), "source_bytes": _folder_bytes(run_src),
                      "bytes": sum(p.stat().st_size for p in run_dst.iterdir())}
     kept_unfinished: dict[str, Any] = {}
     for key in unfinished if partial else []:
@@ -155,15 +171,11 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
         shutil.copy2(ck, run_dst / ck.name)
         kept_unfinished[key] = {"checkpoint": ck.name, "iterations_done": _existing_iterations(run_src)}
     left_out = [f"{k} (unfinished)" for k in unfinished if k not in kept_unfinished]
-    record = {"experiment": name, "source": str(src), "archived": _dt.datetime.now().astimezone().isoformat(
-        timespec="seconds"), "runs": runs, "unfinished": kept_unfinished, "left_out": left_out}
-    (tmp / "archive.json").write_text(jsonio.dumps(record, indent=2) + "\n")
-    tmp.replace(dst)
-    before = sum(p.stat().st_size for p in src.rglob("*") if p.is_file())
-    after = sum(p.stat().st_size for p in dst.rglob("*") if p.is_file())
+    _publish(tmp, dst, {"experiment": name, "source": str(src), "runs": runs, "unfinished": kept_unfinished,
+                        "left_out": left_out})
     return {"experiment": name, "out": str(dst), "runs": sorted(runs), "unfinished": sorted(kept_unfinished),
             "left_out": left_out,
-            "source_bytes": before, "bytes": after}
+            "source_bytes": _folder_bytes(src), "bytes": _folder_bytes(dst)}
 
 
 def archive_run(src: str | Path, dst: str | Path, *, replace: bool = False) -> dict[str, Any]:
@@ -188,17 +200,23 @@ def archive_run(src: str | Path, dst: str | Path, *, replace: bool = False) -> d
         if not old.is_file() or "run" not in json.loads(old.read_text()):
             raise ValueError(f"{dst} is not an archive of a training run; use another --out")
         shutil.rmtree(dst)
-    tmp = dst.with_name(f".{dst.name}.tmp")
-    if tmp.exists():
-        shutil.rmtree(tmp)
+    tmp = _fresh_tmp(dst)
     _copy_run_files(src, tmp)
     for ev in sorted(src.glob("eval*.json")):
         shutil.copy2(ev, tmp / ev.name)
     kept = write_policy_checkpoint(ck, tmp / ck.name)
-    record = {"run": src.name, "source": str(src), "archived": _dt.datetime.now().astimezone().isoformat(
-        timespec="seconds"), "checkpoint": ck.name, "policy_sha256": policy_digest(kept)}
-    (tmp / "archive.json").write_text(jsonio.dumps(record, indent=2) + "\n")
-    tmp.replace(dst)
+    _publish(tmp, dst, {"run": src.name, "source": str(src), "checkpoint": ck.name,
+                        "policy_sha256": policy_digest(kept)})
     return {"run": src.name, "out": str(dst), "checkpoint": ck.name,
-            "source_bytes": sum(p.stat().st_size for p in src.rglob("*") if p.is_file()),
-            "bytes": sum(p.stat().st_size for p in dst.rglob("*") if p.is_file())}
+            "source_bytes": _folder_bytes(src), "bytes": _folder_bytes(dst)}
+
+
+def archive(src: str | Path, dst: str | Path, *, replace: bool = False, partial: bool = False) -> dict[str, Any]:
+    """``tsigl archive``: :func:`archive_run` for a training run folder (``config.json``, no ``meta.json``),
+    else :func:`archive_experiment`."""
+    src = Path(src)
+    if (src / "config.json").is_file() and not (src / "meta.json").is_file():
+        if partial:
+            raise ValueError("--partial is for experiment folders; a single run is archived finished")
+        return archive_run(src, dst, replace=replace)
+    return archive_experiment(src, dst, replace=replace, partial=partial)
