@@ -18,6 +18,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from tsigl.experiments.catalog import parse_seeds
 from tsigl.experiments.stress import stress
 from tsigl.tasks import base
 
@@ -40,11 +41,14 @@ def gain_rate_bound(rate: float) -> Iterator[None]:
         base.Task.gains_from_actions = original
 
 
-def _numbers(text: str, kind: type) -> list:
+def _rates(text: str) -> list[float]:
     try:
-        return [kind(v) for v in text.split(",") if v.strip()]
+        rates = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise SystemExit(f"expected comma-separated numbers, got {text!r}") from None
+        rates = []
+    if not rates or any(not (np.isfinite(r) and r >= 0) for r in rates):
+        raise SystemExit(f"--rates: give comma-separated numbers >= 0, got {text!r}")
+    return rates
 
 
 def main() -> None:
@@ -57,9 +61,11 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=16)
     ap.add_argument("--steps", type=int, default=435)
     a = ap.parse_args()
-    rates, seeds = _numbers(a.rates, float), _numbers(a.seeds, int)
-    if any(r < 0 for r in rates):
-        raise SystemExit(f"--rates must be >= 0, got {a.rates!r}")
+    rates = _rates(a.rates)
+    try:
+        seeds = parse_seeds(a.seeds)
+    except ValueError as e:
+        raise SystemExit(str(e)) from None
     print("| rate (N/m per step) | seed | drops | goal success | causes |\n|---|---|---|---|---|")
     for rate in rates:
         for seed in seeds:
