@@ -1,4 +1,5 @@
-"""The probe scripts of examples/: the gain-rate bound of gain_rate_probe.py."""
+"""The probe scripts of examples/: the gain-rate bound of gain_rate_probe.py, the windows of
+joint_limit_base_rate.py."""
 
 from __future__ import annotations
 
@@ -29,3 +30,25 @@ def test_gain_rate_bound_clips_k_rl_about_the_applied_gains_and_is_undone():
             with probe.gain_rate_bound(bad):
                 pass
     task.close()
+
+
+def test_joint_limit_windows_stay_inside_episodes_and_split_drops_from_the_rest():
+    probe = load_script("examples/joint_limit_base_rate.py")
+    # 5 control steps, 2 envs, 2 joints, windows of 2 steps. Env 0 ends an episode at step 1 (a time-out)
+    # and drops at step 4; env 1 drops at step 2.
+    at = np.zeros((5, 2, 2), bool)
+    at[:, 0, 0] = [1, 1, 0, 1, 1]  # env 0, joint 0
+    at[:, 1, 1] = [0, 1, 1, 0, 0]  # env 1, joint 1
+    drop = np.zeros((5, 2), bool)
+    drop[4, 0] = drop[2, 1] = True
+    done = drop.copy()
+    done[1, 0] = True
+    first, stand, is_drop = probe.windows(at, drop, done, 2)
+    # by window end t, env 0 before env 1: t=1 env 1; t=2 env 1 (its drop); t=3 env 0 (steps 2-3, after the
+    # time-out); t=4 env 0 (its drop) and env 1 (steps 3-4, its new episode). Left out: env 0 at 1 (ends in
+    # a time-out) and 2 (spans it), env 1 at 3 (spans its drop's reset).
+    assert is_drop.tolist() == [False, True, False, True, False]
+    assert first[:, 0].tolist() == [False, False, False, True, False]
+    assert stand[:, 0].tolist() == [False, False, False, True, False]
+    assert first[:, 1].tolist() == [False, True, False, False, False]
+    assert stand[:, 1].tolist() == [False, True, False, False, False]
