@@ -144,6 +144,84 @@ def test_rows_match_finite_differences_of_the_controllers_commanded_force(skill,
     np.testing.assert_allclose(lower, _rows_by_loops(F0, Cm, n, 0.6, 8, 2.0, 0.5)[1], atol=1e-12)
 
 
+@pytest.mark.parametrize("skill", ["reposition", "reorient"])
+def test_slack_decay_is_the_row_at_the_gains_extrapolated_past_the_change(skill):
+    """With γ = 1/(1+α), the decayed row at k is the plain row on the force the FTODG torques command at
+    k + α (k − k_prev), wherever the previous gains met the row; held gains keep their slack."""
+    rng, st, cfg, terms = setup(skill, n_env=6, seed=4)
+    G = cbf.GAINS_PER_FINGER[skill]
+    n = _normals(rng, terms.l_n)
+    alpha = 1.5
+    rc = cc.ContactRowsConfig(mu=0.6, faces=6, normal_floor=2.0, model_margin=0.5, decay=1 / (1 + alpha))
+    plain = cc.ContactRowsConfig(mu=0.6, faces=6, normal_floor=2.0, model_margin=0.5)
+    F0, Cm = cbf.grasp_force_model(st, terms, cfg, skill)
+    K, K_prev = (rng.uniform(0, K_TOP[skill], (6, st.num_fingers, G)) for _ in range(2))
+    rows, lower = cc.contact_rows(F0, Cm, n, rc, K_prev)
+    rows0, lower0 = cc.contact_rows(F0, Cm, n, plain)
+    np.testing.assert_array_equal(rows, rows0)  # same row vectors, higher bounds
+    W = cc.contact_row_normals(n, rc.mu, rc.faces)
+
+    def row_values(K):
+        u = fg.ftodg_apply(st, terms, **gains_to_kwargs(skill, K)).u
+        return np.einsum("nfrk,nfk->nfr", W, cbf.static_tip_forces(st.J, u))
+
+    at0 = row_values(np.zeros_like(K))
+    target = np.concatenate((0.5 * np.linalg.norm(W[..., :-1, :], axis=-1), np.full(at0.shape[:2] + (1,), 2.5)), -1)
+    floor = np.minimum(target, at0)
+    prev_ok = row_values(K_prev) - floor >= 0  # the previous gains met the row
+    assert 0 < prev_ok.sum() < prev_ok.size
+    ahead = K + alpha * (K - K_prev)  # may be negative: the force model is affine in k all the same
+    slack = np.einsum("nfrg,nfg->nfr", rows, K) - lower
+    # where s(k_prev) >= 0 the decayed slack is the plain slack of the extrapolated force over (1 + α)
+    np.testing.assert_allclose(slack[prev_ok], ((row_values(ahead) - floor) / (1 + alpha))[prev_ok], atol=1e-7)
+    np.testing.assert_allclose(lower[~prev_ok], lower0[~prev_ok])  # elsewhere the plain row
+    held = np.einsum("nfrg,nfg->nfr", rows, K_prev) - lower  # k = k_prev: slack γ s(k_prev) >= 0 where it was
+    assert np.all(held[prev_ok] >= -1e-9)
+    with pytest.raises(ValueError, match="needs k_prev"):
+        cc.contact_rows(F0, Cm, n, rc)
+    np.testing.assert_array_equal(cc.contact_rows(F0, Cm, n, plain, K_prev)[1], lower0)  # γ = 1: k_prev unused
+
+
+def test_decay_filter_equals_daqp_and_leaves_held_gains_as_the_plain_rows_do():
+    skill = "reposition"
+    rng, st, cfg, terms = setup(skill, n_env=30, seed=6, goal_offset=0.03, qd_scale=0.1)
+    G = cbf.GAINS_PER_FINGER[skill]
+    n = _normals(rng, terms.l_n)
+    touching = np.ones(n.shape[:2], bool)
+    rc = cc.ContactRowsConfig(mu=0.5, faces=8, normal_floor=1.5, decay=0.5)
+    plain = cc.ContactCBFFilter(_config(skill), cc.ContactRowsConfig(mu=0.5, faces=8, normal_floor=1.5), cfg)
+    filt = cc.ContactCBFFilter(_config(skill), rc, cfg)
+    # gains applied before: what the plain filter let through (every row holds where its ε is 0)
+    first = plain(rng.uniform(0, K_TOP[skill], (30, st.num_fingers, G)), st, terms, touching, n)
+    k_prev = first.K
+    k_rl = np.where(rng.random(k_prev.shape) < 0.5, 0.0, K_TOP[skill])  # bang-bang: large changes
+    res = filt(k_rl, st, terms, touching, n, k_prev)
+    F0, Cm = cbf.grasp_force_model(st, terms, cfg, skill)
+    rows, lower = cc.contact_rows(F0, Cm, n, rc, k_prev)
+    a, b = cbf.grasp_force_rows(st, terms, cfg, skill)
+    ccfg = _config(skill)
+    k, eps = solve_cbf_qp_reference(k_rl, a, b, 1.0, 8.0, 0.0, ccfg.k_upper, ccfg.weights, ccfg.c_eps,
+                                    rows=rows, lower=lower)
+    np.testing.assert_allclose(res.K / K_TOP[skill], k / K_TOP[skill], atol=1e-7)
+    np.testing.assert_allclose(res.eps, eps, atol=1e-7)
+    # the decay binds where the plain rows do not: the plain filter's gains break it in some envs, the
+    # decay filter's hold it up to its ε
+    res_plain = plain(k_rl, st, terms, touching, n)
+    decayed_slack = lambda K: (np.einsum("nfrg,nfg->nfr", rows, K) - lower).min(axis=(1, 2))  # noqa: E731
+    assert (decayed_slack(res_plain.K) < -1e-3).sum() >= 3
+    assert np.all(decayed_slack(res.K) >= -res.eps - 1e-6)
+    # held gains that meet the plain rows pass the decay filter unchanged too
+    ok = (first.eps == 0) & ~plain(k_prev, st, terms, touching, n).changed
+    assert ok.sum() >= 5
+    held = filt(k_prev, st, terms, touching, n, k_prev)
+    assert not held.changed[ok].any()
+    np.testing.assert_allclose(held.K[ok], k_prev[ok])
+    with pytest.raises(ValueError, match="needs k_prev"):
+        filt(k_rl, st, terms, touching, n)
+    with pytest.raises(ValueError, match="k_prev must be finite with shape"):
+        filt(k_rl, st, terms, touching, n, k_prev[:2])
+
+
 # --------------------------------------------------------------------------------------------------
 # the filter
 # --------------------------------------------------------------------------------------------------
@@ -272,7 +350,9 @@ def test_config_errors_are_one_line():
     for kw, msg in [({"mu": 0.0}, "mu must be > 0"), ({"mu": float("nan")}, "mu must be a finite number"),
                     ({"faces": 2}, "faces must be an integer >= 3"), ({"faces": 4.0}, "faces must be an integer"),
                     ({"normal_floor": -1.0}, "normal_floor and model_margin must be >= 0"),
-                    ({"model_margin": -0.1}, "normal_floor and model_margin must be >= 0")]:
+                    ({"model_margin": -0.1}, "normal_floor and model_margin must be >= 0"),
+                    ({"decay": 0.0}, r"decay must be in \(0, 1\]"), ({"decay": 1.5}, r"decay must be in \(0, 1\]"),
+                    ({"decay": float("nan")}, "decay must be a finite number")]:
         with pytest.raises(ValueError, match=msg) as e:
             cc.ContactRowsConfig(**kw)
         assert "\n" not in str(e.value)

@@ -245,6 +245,33 @@ def test_tsigl_friction_filters_gains_into_the_pyramid_in_the_loop(monkeypatch):
     task.close()
 
 
+def test_tsigl_safe_slack_decay_gets_the_gains_applied_before_each_step(monkeypatch):
+    from tsigl.control.cbf_contact import ContactCBFFilter
+
+    seen = []
+    real = ContactCBFFilter.__call__
+
+    def spy(self, k_rl, state, terms, touching=None, normal=None, k_prev=None):
+        seen.append((np.array(k_prev, copy=True), real(self, k_rl, state, terms, touching, normal, k_prev)))
+        return seen[-1][1]
+
+    monkeypatch.setattr(ContactCBFFilter, "__call__", spy)
+    rng = np.random.default_rng(5)
+    task = _task("skill2-reposition", "tsigl-safe", contact_decay=0.5, k_max=8000.0, **QUIET)
+    assert task.cbf.rows.decay == 0.5
+    task.reset()
+    applied = [task.K.copy()]
+    for _ in range(5):  # bang-bang gains over the whole wider range
+        task.step(rng.choice([-1.0, 1.0], (N, task.num_actions)))
+        applied.append(task.K.copy())
+    assert len(seen) == 5
+    for t, (k_prev, res) in enumerate(seen):
+        np.testing.assert_allclose(k_prev, applied[t])  # the gains of the step before, not K_RL
+        np.testing.assert_allclose(applied[t + 1], res.K)
+    assert not np.allclose(applied[1], applied[2])  # the gains did change between the steps checked
+    task.close()
+
+
 def _substep_forces(task, steps, actions_fn):
     """Per physics step: (projected grasp force (N, F) applied by FTODG, the CBF's ε of that step)."""
     from tsigl.control.cbf import static_tip_forces

@@ -24,6 +24,15 @@ stable grasp gives, ``l = min(target, row · F0_i)``: the gains may not make it 
 every new row and the new rows never make the QP infeasible on their own; ε > 0 still comes only from
 the band and the gain box, as in the paper's filter.
 
+**Slack decay** (``decay`` γ < 1, our addition for gain ranges wider than the paper's): a discrete-time CBF
+condition on the rows in the gains. Each row's slack ``s(k) = rows·k − lower`` may fall per control step
+to no less than ``(1 − γ)`` times its slack at the gains applied before, ``s(k_prev)`` (at the current
+state): ``s(k) ≥ (1 − γ) max(s(k_prev), 0)``. Equivalently, the row holds at the gains extrapolated past
+the change, ``k + α (k − k_prev)`` with ``α = (1 − γ)/γ``: the real force of a stiff, suddenly changed
+command overshoots it, and measured, the drops outside the paper's range come with changing gains, not
+with stiff ones. Held gains keep their slack and see no tighter row; γ = 1 is the plain rows. Only the
+lower bounds change (same row vectors), but ``k = 0`` no longer always satisfies them: ε > 0 may follow.
+
 All rows share the paper's slack ε and go to the DAQP path of :func:`tsigl.control.cbf_qp.solve_cbf_qp`
 (``method="reference"``), which solves the stacked QP exactly; environments whose K_RL already satisfies
 every row skip the solver (K_RL is then the unique minimiser).
@@ -57,9 +66,12 @@ class ContactRowsConfig:
     """Lowest commanded force along the measured normal, N (before the model margin)."""
     model_margin: float = 0.0
     """Δ, N: the rows hold for every real force within Δ of the commanded one (the static model's error)."""
+    decay: float = 1.0
+    """γ in (0, 1] of the slack decay (1 = off): ``s(k) ≥ (1 − γ) max(s(k_prev), 0)`` per row (see the
+    module docstring); below 1 the filter needs the gains applied before, ``k_prev``."""
 
     def __post_init__(self) -> None:
-        for name in ("mu", "normal_floor", "model_margin"):
+        for name in ("mu", "normal_floor", "model_margin", "decay"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f"{name} must be a finite number, got {v!r}")
@@ -68,6 +80,8 @@ class ContactRowsConfig:
         if self.normal_floor < 0 or self.model_margin < 0:
             raise ValueError(f"normal_floor and model_margin must be >= 0, got {self.normal_floor}, "
                              f"{self.model_margin}")
+        if not 0 < self.decay <= 1:
+            raise ValueError(f"decay must be in (0, 1] (1 = off), got {self.decay}")
         if not (isinstance(self.faces, int) and not isinstance(self.faces, bool) and self.faces >= 3):
             raise ValueError(f"faces must be an integer >= 3, got {self.faces!r}")
 
@@ -119,13 +133,14 @@ def contact_normals(d: np.ndarray, touching: np.ndarray | None, normal: np.ndarr
     return np.where(use[..., None], normal / np.where(use, norm, 1.0)[..., None], d)
 
 
-def contact_rows(F0: np.ndarray, Cm: np.ndarray, n: np.ndarray, rows_cfg: ContactRowsConfig
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def contact_rows(F0: np.ndarray, Cm: np.ndarray, n: np.ndarray, rows_cfg: ContactRowsConfig,
+                 k_prev: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The extra QP rows ``rows · k + ε ≥ lower`` of every finger, (N, F, R, G) and (N, F, R).
 
     F0 (N, F, 3) and Cm (N, F, 3, G): the commanded force ``F = F0 + Cm k``; n (N, F, 3) unit normals
     (:func:`contact_normals`). Row r of finger i is ``W_r · (F0 + Cm k) ≥ target_r`` rewritten in k, with
-    ``target_r`` capped at what ``k = 0`` gives (``W_r · F0``).
+    ``target_r`` capped at what ``k = 0`` gives (``W_r · F0``). With ``rows_cfg.decay`` γ < 1, ``k_prev``
+    (N, F, G) raises each lower bound by ``(1 − γ) max(s(k_prev), 0)``, ``s`` the row's slack.
     """
     W = contact_row_normals(n, rows_cfg.mu, rows_cfg.faces)  # (N, F, R, 3)
     delta = rows_cfg.model_margin
@@ -134,15 +149,22 @@ def contact_rows(F0: np.ndarray, Cm: np.ndarray, n: np.ndarray, rows_cfg: Contac
     target[..., -1] = rows_cfg.normal_floor + delta
     at_zero = np.einsum("nfrk,nfk->nfr", W, F0)
     lower = np.minimum(target, at_zero) - at_zero  # rows·k ≥ lower - ε
-    return np.einsum("nfrk,nfkg->nfrg", W, Cm), lower
+    rows = np.einsum("nfrk,nfkg->nfrg", W, Cm)
+    if rows_cfg.decay == 1:
+        return rows, lower
+    if k_prev is None:
+        raise ValueError("the slack decay (decay < 1) needs k_prev, the gains applied before")
+    slack_prev = np.einsum("nfrg,nfg->nfr", rows, k_prev) - lower
+    return rows, lower + (1.0 - rows_cfg.decay) * np.maximum(slack_prev, 0.0)
 
 
 class ContactCBFFilter(CBFFilter):
     """The paper's band and gain box plus :func:`contact_rows`, one QP per environment.
 
-    ``ContactCBFFilter(config, rows, ftodg_config)(k_rl, state, terms, touching, normal)``: arguments as
-    :meth:`CBFFilter.filter`, plus the fingertip contact sensing (:func:`contact_normals`; None and None:
-    the rows use ``d_i``). ``config.method`` must be "reference" (the extra rows need DAQP).
+    ``ContactCBFFilter(config, rows, ftodg_config)(k_rl, state, terms, touching, normal, k_prev)``: arguments
+    as :meth:`CBFFilter.filter`, plus the fingertip contact sensing (:func:`contact_normals`; None and None:
+    the rows use ``d_i``) and, for the slack decay (``rows.decay < 1``), the gains applied before (N, F, G).
+    ``config.method`` must be "reference" (the extra rows need DAQP).
     :attr:`CBFResult.friction_before` / ``friction_after`` hold each finger's smallest row slack
     ``rows·k − lower`` at K_RL and at K (≥ −ε once solved), N.
     """
@@ -159,10 +181,12 @@ class ContactCBFFilter(CBFFilter):
                              "band rows per finger only")
         self.rows = rows
 
-    def __call__(self, k_rl, state: HandState, terms: FTODGTerms, touching=None, normal=None) -> CBFResult:
-        return self.filter(k_rl, state, terms, touching, normal)
+    def __call__(self, k_rl, state: HandState, terms: FTODGTerms, touching=None, normal=None,
+                 k_prev=None) -> CBFResult:
+        return self.filter(k_rl, state, terms, touching, normal, k_prev)
 
-    def filter(self, k_rl, state: HandState, terms: FTODGTerms, touching=None, normal=None) -> CBFResult:
+    def filter(self, k_rl, state: HandState, terms: FTODGTerms, touching=None, normal=None,
+               k_prev=None) -> CBFResult:
         """Solve the QP with the band, the box and the contact rows per environment; see :class:`CBFResult`."""
         cfg = self.config
         N, F, G = state.num_envs, state.num_fingers, cfg.num_gains
@@ -172,11 +196,17 @@ class ContactCBFFilter(CBFFilter):
                              f"got {k_rl.shape}")
         if not np.isfinite(k_rl).all():
             raise ValueError("k_rl contains NaN or inf")
+        if self.rows.decay < 1:
+            if k_prev is None:
+                raise ValueError("the slack decay (rows.decay < 1) needs k_prev, the gains applied before")
+            k_prev = np.asarray(k_prev, dtype=float)
+            if k_prev.shape != (N, F, G) or not np.isfinite(k_prev).all():
+                raise ValueError(f"k_prev must be finite with shape ({N}, {F}, {G}), got {k_prev.shape}")
         f_min, f_max = cfg.force_bounds(F)
         F0, Cm = grasp_force_model(state, terms, self.ftodg_config, cfg.skill)
         d = terms.l_n
         a, b = np.einsum("nfk,nfkg->nfg", d, Cm), np.einsum("nfk,nfk->nf", d, F0)
-        rows, lower = contact_rows(F0, Cm, contact_normals(d, touching, normal), self.rows)
+        rows, lower = contact_rows(F0, Cm, contact_normals(d, touching, normal), self.rows, k_prev)
         p_before = np.einsum("nfg,nfg->nf", a, k_rl) + b
         slack_before = np.einsum("nfrg,nfg->nfr", rows, k_rl) - lower
         # K_RL satisfying every row with ε = 0 is the QP's unique minimiser: only the others are solved

@@ -143,10 +143,11 @@ class Task(HandEpisodes):
         self._apply_gains(res.K)
 
     def _filter(self, k_rl: np.ndarray, state, terms):
-        """The CBF on K_RL for this state; the contact rows also get the fingertips' contact sensing."""
+        """The CBF on K_RL for this state; the contact rows also get the fingertips' contact sensing and the
+        gains applied until now (their slack decay)."""
         if isinstance(self.cbf, ContactCBFFilter):
             tc = self.sim.tip_contacts(self.fingers)
-            return self.cbf(k_rl, state, terms, tc.touching, tc.normal)
+            return self.cbf(k_rl, state, terms, tc.touching, tc.normal, self.K)
         return self.cbf(k_rl, state, terms)
 
     def gains_from_actions(self, actions: np.ndarray) -> np.ndarray:

@@ -125,6 +125,10 @@ class TaskConfig:
     """Lowest commanded force along the measured contact normal, N (contact rows)."""
     contact_margin: float = 0.0
     """Margin Δ of the contact rows for the static force model's error, N."""
+    contact_decay: float = 1.0
+    """Our addition, γ in (0, 1] of the contact rows' slack decay (1 = off): per control step each row's
+    slack may fall to no less than 1 − γ of its slack at the gains applied before, a discrete-time CBF
+    condition in the gains (:class:`tsigl.control.cbf_contact.ContactRowsConfig`)."""
     goal_ramp_speed: float = 0.0
     """Our addition, skill 2 only (0 = off, the paper's goal step): the controller's VF target moves to a
     new goal at this speed, m/s, one move per control step, instead of jumping to it; the goal, the
@@ -269,7 +273,7 @@ class TaskConfig:
         if self.contact_mu is None:
             return None
         return ContactRowsConfig(mu=self.contact_mu, faces=self.contact_faces, normal_floor=self.contact_floor,
-                                 model_margin=self.contact_margin)
+                                 model_margin=self.contact_margin, decay=self.contact_decay)
 
     @property
     def cbf(self) -> CBFConfig | None:

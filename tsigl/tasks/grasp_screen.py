@@ -14,8 +14,8 @@ and autoreset as in training. A grasp that drops the object even once is left ou
 per grasp the drops and the goals reached and ended, is cached beside the grasps (a JSON file whose name
 hashes the grasp file and every setting of the screen, the whole task config included) and shipped for the
 catalog's objects; an object from a JSON file is screened on first use, as its grasps are generated. A
-change to the screen's task (a new TaskConfig field, a new default; settings that only change what a policy
-observes, OBSERVATION_ONLY, excepted) renames every screen: then
+change to the screen's task (a new TaskConfig field, a new default; settings it cannot read,
+NOT_IN_SCREEN_HASH, excepted) renames every screen: then
 ``python -m tsigl.tasks.grasp_screen refresh`` screens the catalog again into the package (about an hour
 on one core), and a test names the screens that are missing.
 
@@ -38,9 +38,11 @@ import numpy as np
 from tsigl.tasks.grasps import PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
 from tsigl.objects import get_object, is_object_file
 
-#: Task settings that change only what the policy observes, left out of the screen's hash, so that adding
-#: one does not rename every shipped screen (the screen holds a constant action, whatever it would observe).
-OBSERVATION_ONLY: tuple[str, ...] = ("obs_contacts",)
+#: Task settings the screen cannot depend on, left out of its hash so that adding one does not rename every
+#: shipped screen: what the policy observes (the screen holds a constant action, whatever it would observe),
+#: and contact-row settings added after the screens were made (the screen filters with the paper's CBF,
+#: which has no contact rows; :func:`_screen_task_config` checks that it stays so).
+NOT_IN_SCREEN_HASH: tuple[str, ...] = ("obs_contacts", "contact_decay")
 
 #: Bump when the screen's procedure changes in a way its settings do not show (it is part of the hash).
 SCREEN_VERSION = 1
@@ -85,6 +87,9 @@ def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenC
     from tsigl.tasks.methods import with_method
 
     base = with_method(_preset(fingers), cfg.method)
+    if base.contact_mu is not None and base.contact_decay != 1:  # it would change the screen; the hash omits it
+        raise ValueError(f"the screen's method {cfg.method!r} sets a slack decay (contact_decay), which the "
+                         "screen's file name does not record")
     return dataclasses.replace(base, n_envs=n_envs, seed=cfg.seed, objects=(object_name,), threads=1,
                                grasp_screen=False)
 
@@ -97,7 +102,7 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
     task = dataclasses.asdict(_screen_task_config(object_name, tuple(fingers), cfg, 1))
     for k in ("n_envs", "objects", "threads"):  # what the screen sets per object; the grasp file names them
         task.pop(k)
-    for k in OBSERVATION_ONLY:  # a constant action reads no observation: these cannot change the screen
+    for k in NOT_IN_SCREEN_HASH:  # settings the screen's task cannot read
         task.pop(k)
     blob = json.dumps([SCREEN_VERSION, grasps, dataclasses.asdict(cfg), task], sort_keys=True, default=str)
     return f"screen-{grasps.removesuffix('.npz')}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.json"
