@@ -45,6 +45,12 @@ RUNS: dict[str, tuple[str, str, str | None]] = {
                                      S + "safe-k8000-beta-s1/eval-train.json"),
     "K_max 8000, tsigl-safe, Beta, tactile obs": (S + "safe-k8000-beta-contacts-s1", "observation",
                                                   S + "safe-k8000-beta-contacts-s1/eval-train.json"),
+    "K_max 8000, tsigl-safe, Beta, tactile obs, slack decay 0.5": (
+        S + "safe-k8000-beta-contacts-decay05-s1", "filter: slack decay γ = 0.5",
+        S + "safe-k8000-beta-contacts-decay05-s1/eval-train.json"),
+    "K_max 8000, tsigl-safe, Beta, tactile obs, slack decay 0.1": (
+        S + "safe-k8000-beta-contacts-decay01-s1", "filter: slack decay γ = 0.1",
+        S + "safe-k8000-beta-contacts-decay01-s1/eval-train.json"),
 }
 
 

@@ -270,6 +270,10 @@ def test_tsigl_safe_slack_decay_gets_the_gains_applied_before_each_step(monkeypa
         np.testing.assert_allclose(applied[t + 1], res.K)
     assert not np.allclose(applied[1], applied[2])  # the gains did change between the steps checked
     task.close()
+    with pytest.raises(ValueError, match="contact_decay=0.5 needs the contact rows"):
+        task_config("skill2-reposition", method="tsigl", contact_decay=0.5)
+    with pytest.raises(ValueError, match=r"decay must be in \(0, 1\]"):
+        task_config("skill2-reposition", method="tsigl-safe", contact_decay=0.0)
 
 
 def _substep_forces(task, steps, actions_fn):

@@ -210,7 +210,10 @@ class TaskConfig:
                 raise ValueError("contact_mu needs use_cbf=True: the contact rows are part of the CBF filter")
             if self.friction_mu is not None:
                 raise ValueError("set friction_mu or contact_mu, not both: both are friction rows of the CBF")
-            _ = self.contact_rows  # validates mu, faces, floor and margin
+            _ = self.contact_rows  # validates mu, faces, floor, margin and decay
+        elif self.contact_decay != 1:
+            raise ValueError(f"contact_decay={self.contact_decay} needs the contact rows (method tsigl-safe); "
+                             "without them it would change nothing")
         if self.k_max is not None and not self.k_max > 0:
             raise ValueError(f"k_max must be > 0, got {self.k_max}")
         if not 0 < self.action_filter <= 1:
