@@ -145,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=400)
     p.add_argument("--seed", type=int, default=1000)
     p.add_argument("--objects", default="train", help="train, eval or comma-separated names")
-    p.add_argument("--schedules", default="", help="comma-separated schedules: names of SCHEDULES or strings as above (default: SCHEDULES)")
+    p.add_argument("--schedules", default="",
+                   help="comma-separated schedules: names of SCHEDULES or strings as above (default: SCHEDULES)")
     p.add_argument("--weights", action="store_true", help="rank the rows under other reward weightings")
     p.add_argument("--out", default=None, help="write the results as JSON here")
     args = p.parse_args(argv)

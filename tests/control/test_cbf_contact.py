@@ -32,6 +32,16 @@ def _config(skill):
     return CBFConfig(skill=skill, f_min=1.0, f_max=8.0, method="reference")
 
 
+def _assert_daqp_solution(res, k_rl, st, terms, cfg, skill, rows, lower):
+    """The filter's K and ε are DAQP's on the band, the box and the given rows."""
+    a, b = cbf.grasp_force_rows(st, terms, cfg, skill)
+    ccfg = _config(skill)
+    k, eps = solve_cbf_qp_reference(k_rl, a, b, 1.0, 8.0, 0.0, ccfg.k_upper, ccfg.weights, ccfg.c_eps,
+                                    rows=rows, lower=lower)
+    np.testing.assert_allclose(res.K / K_TOP[skill], k / K_TOP[skill], atol=1e-7)
+    np.testing.assert_allclose(res.eps, eps, atol=1e-7)
+
+
 def _rows_by_loops(F0, Cm, n, mu, faces, floor, delta):
     """The rows of every finger built one at a time from their definition (an independent construction):
     a tangent basis by rotating the axis least aligned with n, then W_k·(F0 + C k) ≥ min(target, W_k·F0)."""
@@ -198,12 +208,7 @@ def test_decay_filter_equals_daqp_and_leaves_held_gains_as_the_plain_rows_do():
     res = filt(k_rl, st, terms, touching, n, k_prev)
     F0, Cm = cbf.grasp_force_model(st, terms, cfg, skill)
     rows, lower = cc.contact_rows(F0, Cm, n, rc, k_prev)
-    a, b = cbf.grasp_force_rows(st, terms, cfg, skill)
-    ccfg = _config(skill)
-    k, eps = solve_cbf_qp_reference(k_rl, a, b, 1.0, 8.0, 0.0, ccfg.k_upper, ccfg.weights, ccfg.c_eps,
-                                    rows=rows, lower=lower)
-    np.testing.assert_allclose(res.K / K_TOP[skill], k / K_TOP[skill], atol=1e-7)
-    np.testing.assert_allclose(res.eps, eps, atol=1e-7)
+    _assert_daqp_solution(res, k_rl, st, terms, cfg, skill, rows, lower)
     # the decay binds where the plain rows do not: the plain filter's gains break it in some envs, the
     # decay filter's hold it up to its ε
     res_plain = plain(k_rl, st, terms, touching, n)
@@ -238,12 +243,7 @@ def test_filter_equals_daqp_on_independently_built_rows(skill):
     F0, Cm = cbf.grasp_force_model(st, terms, cfg, skill)
     n_used = np.where(touching[..., None], n, terms.l_n)
     rows, lower = _rows_by_loops(F0, Cm, n_used, 0.5, 8, 1.5, 0.3)
-    a, b = cbf.grasp_force_rows(st, terms, cfg, skill)
-    ccfg = _config(skill)
-    k, eps = solve_cbf_qp_reference(k_rl, a, b, 1.0, 8.0, 0.0, ccfg.k_upper, ccfg.weights, ccfg.c_eps,
-                                    rows=rows, lower=lower)
-    np.testing.assert_allclose(res.K / K_TOP[skill], k / K_TOP[skill], atol=1e-7)
-    np.testing.assert_allclose(res.eps, eps, atol=1e-7)
+    _assert_daqp_solution(res, k_rl, st, terms, cfg, skill, rows, lower)
     assert res.changed.sum() >= 10  # the rows did bind
     # every row holds up to the shared slack
     slack = np.einsum("nfrg,nfg->nfr", rows, res.K) - lower
