@@ -52,3 +52,37 @@ def test_joint_limit_windows_stay_inside_episodes_and_split_drops_from_the_rest(
     assert stand[:, 0].tolist() == [False, False, False, True, False]
     assert first[:, 1].tolist() == [False, True, False, False, False]
     assert stand[:, 1].tolist() == [False, True, False, False, False]
+
+
+def test_action_saturation_reads_the_beta_std_in_action_units():
+    """Var of Beta(a, b) is ab / ((a + b)^2 (a + b + 1)); on [-1, 1] the std doubles. Raw outputs 0 give
+    a = b = softplus(0) + 1 = 1 + ln 2."""
+    import torch
+    from rsl_rl.modules.distribution import BetaDistribution
+
+    probe = load_script("examples/action_saturation.py")
+
+    class Policy:  # the three attributes of rsl_rl's MLPModel the helper uses
+        distribution = BetaDistribution(2)
+
+        @staticmethod
+        def get_latent(obs):
+            return obs
+
+        @staticmethod
+        def mlp(latent):
+            return latent
+
+    raw = torch.zeros(3, 2, 2)
+    raw[1, 0, 1] = 2.0  # env 1, action 1: alpha = softplus(2) + 1
+    std = probe._beta_std(Policy, raw)
+    a0 = 1.0 + np.log(2.0)
+    a1 = 1.0 + np.log1p(np.exp(2.0))
+
+    def beta_std(a, b):
+        return 2.0 * np.sqrt(a * b / ((a + b) ** 2 * (a + b + 1.0)))
+
+    assert std.shape == (3, 2)
+    np.testing.assert_allclose(std[0], beta_std(a0, a0), rtol=1e-6)
+    np.testing.assert_allclose(std[1, 1], beta_std(a1, a0), rtol=1e-6)
+    assert std[1, 1] < std[1, 0]  # a sharper Beta
