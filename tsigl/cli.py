@@ -241,7 +241,8 @@ def stress_cmd(
     method: str = typer.Option("tsigl", help="Method whose filter the actions go through (see train --method)."),
     policy: str = typer.Option("kmax", help="random (uniform, redrawn every step), bang-bang (each element jumps "
                                "between -1 and 1 at random times), kmax / mid / zero (constant +1 / 0 / -1), or "
-                               "run:PATH (a trained run's policy)."),
+                               "run:PATH (a trained run's deterministic policy), or sample:PATH (its actions sampled "
+                               "from its distribution, as in training)."),
     objects: str = typer.Option("eval", help="Objects: names, 'train', 'eval', 'all' or object .json files, "
                                 "comma-separated."),
     envs: int = typer.Option(16, help="Environments per object."),

@@ -13,6 +13,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import torch
 
 from tsigl.experiments import forensics as FX
 from tsigl.experiments.stress import (
@@ -24,6 +25,7 @@ from tsigl.experiments.stress import (
 )
 from tsigl.rl.evaluate import evaluate
 from tsigl.tasks.base import TaskConfig
+from tsigl.tasks.registry import make_task
 
 # The physics of the seeded runs, pinned so that a change of the task's defaults cannot move the drop: a
 # 2 ms step with the noslip solver's 10 iterations (the hand model's own settings)
@@ -78,12 +80,32 @@ def test_bang_bang_switches_each_element_at_random_times():
 def test_parse_policy(tmp_path):
     assert parse_policy("kmax") == ("kmax", None)
     with pytest.raises(ValueError, match="unknown policy 'max'; valid policies: random, bang-bang, kmax, mid, "
-                                         "zero, run:PATH"):
+                                         "zero, run:PATH, sample:PATH"):
         parse_policy("max")
     with pytest.raises(FileNotFoundError, match="no trained run at"):
         parse_policy(f"run:{tmp_path}")
     (tmp_path / "config.json").write_text(json.dumps({"task": "skill2-reposition", "method": "tsigl"}))
     assert parse_policy(f"run:{tmp_path}") == ("run", tmp_path)
+    assert parse_policy(f"sample:{tmp_path}") == ("sample", tmp_path)
+    with pytest.raises(FileNotFoundError, match="no trained run at ''"):
+        parse_policy("sample:")
+
+
+def test_a_sampled_run_policy_scatters_about_its_deterministic_actions_and_repeats(tiny_run):
+    """sample:PATH steps the envs with the actions PPO trains on: the deterministic mean plus the policy's
+    noise (std 1.0 after two tiny iterations), the same samples for the same seed, others for another."""
+    task = make_task("skill2-reposition", n_envs=4, threads=1, objects=("cube",), seed=1)
+    obs = task.reset()
+    mean = make_policy(f"run:{tiny_run}", task)(obs)
+    rng = torch.get_rng_state()
+    a = make_policy(f"sample:{tiny_run}", task, seed=3)
+    first, second = a(obs), a(obs)
+    assert torch.equal(torch.get_rng_state(), rng)  # the caller's generator is left alone
+    np.testing.assert_array_equal(first, make_policy(f"sample:{tiny_run}", task, seed=3)(obs))
+    assert not np.array_equal(first, second)  # a new draw every step
+    assert not np.array_equal(first, make_policy(f"sample:{tiny_run}", task, seed=4)(obs))
+    noise = np.concatenate([first - mean, second - mean])
+    assert 0.6 < noise.std() < 1.4 and abs(noise.mean()) < 0.3
 
 
 # ---- command line -------------------------------------------------------------------------------------
@@ -92,7 +114,9 @@ def test_cli_bad_input_gets_one_line(tmp_path, tsigl_cli):
     run.mkdir()
     (run / "config.json").write_text(json.dumps({"task": "skill3-reorient", "method": "tsigl"}))
     cases = [
-        (["--policy", "nope"], "unknown policy 'nope'; valid policies: random, bang-bang, kmax, mid, zero, run:PATH"),
+        (["--policy", "nope"], "unknown policy 'nope'; valid policies: random, bang-bang, kmax, mid, zero, run:PATH, "
+                               "sample:PATH"),
+        (["--policy", f"sample:{tmp_path / 'nope'}"], f"no trained run at '{tmp_path / 'nope'}' (config.json missing)"),
         (["--task", "skill9"], "unknown task 'skill9'; valid tasks: skill1-grasp, skill2-reposition, "
                                "skill3-reorient, skill3-reorient-easy"),
         (["--method", "soft9"], "unknown method 'soft9'; valid methods: tsigl, tsigl-friction, tsigl-safe, soft1, "

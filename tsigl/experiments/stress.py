@@ -1,12 +1,12 @@
 """Adversarial stress test of a method's action space: does *any* action sequence keep the object in hand?
 
-The paper's claim is that every action of the filtered gain space keeps the object grasped, so a policy
-with nothing learnt must not drop it either. :func:`stress` runs a task under a method's filter with a
-policy chosen to probe that space (uniform random, bang-bang, the constant corners K_max / mid / 0, or a
-trained run), with the physics randomization on, for a fixed number of control steps per object, and
-counts drops, env-steps and the goal success rate. With ``forensics`` on (the default) every drop is
-replayed from the recorded physics and classified by :mod:`tsigl.experiments.forensics`; ``out`` writes
-the per-drop evidence as JSON lines.
+The paper's claim is that every action of the filtered gain space keeps the object grasped, so a policy with
+nothing learnt must not drop it either. :func:`stress` runs a task under a method's filter with a policy
+chosen to probe that space (uniform random, bang-bang, the constant corners K_max / mid / 0, or a trained run,
+deterministic or sampled as PPO samples it in training), with the physics randomization on, for a fixed number
+of control steps per object, and counts drops, env-steps and the goal success rate. With ``forensics`` on (the
+default) every drop is replayed from the recorded physics and classified by
+:mod:`tsigl.experiments.forensics`; ``out`` writes the per-drop evidence as JSON lines.
 """
 
 from __future__ import annotations
@@ -30,7 +30,9 @@ from tsigl.tasks.registry import check_task_method, default_config, make_task, t
 
 #: The constant policies and their action (every element): +1 = K_max, 0 = mid-range gains, -1 = all 0.
 CONSTANT_ACTIONS: dict[str, float] = {"kmax": 1.0, "mid": 0.0, "zero": -1.0}
-POLICIES: tuple[str, ...] = ("random", "bang-bang", *CONSTANT_ACTIONS, "run:PATH")
+POLICIES: tuple[str, ...] = ("random", "bang-bang", *CONSTANT_ACTIONS, "run:PATH", "sample:PATH")
+#: Policy specs naming a trained run: its deterministic policy, or actions sampled from its distribution.
+RUN_PREFIXES: dict[str, bool] = {"run:": False, "sample:": True}
 #: Per-element, per-control-step probability that the bang-bang policy flips an action element: a mean
 #: dwell of 10 control steps (0.5 s), longer than the action filter's settling (2-3 steps), so the gains
 #: do reach both ends, and short enough that a 4 s goal sees several switches of every element.
@@ -73,9 +75,11 @@ class BangBangPolicy:
 
 
 class RunPolicy:
-    """A trained run's deterministic policy (its newest checkpoint), on the task's observations."""
+    """A trained run's policy (its newest checkpoint), on the task's observations: its deterministic actions,
+    or with ``stochastic`` actions sampled from its distribution, the actions training steps the envs with
+    (seeded by ``seed``)."""
 
-    def __init__(self, run_dir: Path, task):
+    def __init__(self, run_dir: Path, task, stochastic: bool = False, seed: int = 0):
         import torch
         from tensordict import TensorDict
 
@@ -84,24 +88,35 @@ class RunPolicy:
 
         self._torch, self._td = torch, TensorDict
         self.n = task.n
-        self.policy = load_policy(run_dir, TsiglVecEnv(task))  # the adapter resets the task; stress resets again
+        self.stochastic = bool(stochastic)
+        # rsl_rl builds the networks and samples from torch's global generator: the policy keeps its own
+        # state of it, so its samples repeat per seed and the caller's generator is left as it was
+        with torch.random.fork_rng():
+            self.policy = load_policy(run_dir, TsiglVecEnv(task))  # the adapter resets the task; stress resets again
+            torch.manual_seed(seed)
+            self._rng_state = torch.get_rng_state()
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         torch = self._torch
         td = self._td({"policy": torch.as_tensor(obs, dtype=torch.float32)}, batch_size=[self.n])
-        with torch.inference_mode():
-            return self.policy(td).numpy().astype(np.float64)
+        with torch.inference_mode(), torch.random.fork_rng():
+            torch.set_rng_state(self._rng_state)
+            a = self.policy(td, stochastic_output=self.stochastic)
+            self._rng_state = torch.get_rng_state()
+        return a.numpy().astype(np.float64)
 
 
 def parse_policy(spec: str) -> tuple[str, Path | None]:
-    """``spec`` -> (kind, run folder or None); a one-line ValueError for an unknown policy or a missing run."""
+    """``spec`` -> (kind, run folder or None); kind "run" or "sample" for a trained run. A one-line
+    ValueError for an unknown policy or a missing run."""
     if not isinstance(spec, str):
         raise ValueError(f"policy must be a string, got {spec!r}")
-    if spec.startswith("run:"):
-        path = Path(spec[4:])
-        if not spec[4:] or not (path / "config.json").is_file():
-            raise FileNotFoundError(f"no trained run at {spec[4:]!r} (config.json missing)")
-        return "run", path
+    for prefix in RUN_PREFIXES:
+        if spec.startswith(prefix):
+            folder = spec[len(prefix):]
+            if not folder or not (Path(folder) / "config.json").is_file():
+                raise FileNotFoundError(f"no trained run at {folder!r} (config.json missing)")
+            return prefix[:-1], Path(folder)
     if spec not in ("random", "bang-bang", *CONSTANT_ACTIONS):
         raise ValueError(f"unknown policy {spec!r}; valid policies: {', '.join(POLICIES)}")
     return spec, None
@@ -117,7 +132,7 @@ def make_policy(spec: str, task, seed: int = 0):
         return RandomPolicy(n, d, np.random.default_rng(seed))
     if kind == "bang-bang":
         return BangBangPolicy(n, d, np.random.default_rng(seed))
-    return RunPolicy(path, task)
+    return RunPolicy(path, task, stochastic=RUN_PREFIXES[kind + ":"], seed=seed)
 
 
 def _check_run(path: Path, task: str, method: str) -> None:
