@@ -2,7 +2,8 @@
 
     python docs/findings/learning_study.py
 
-Each lever of the study trained skill 2 for 4000 control steps per env (250 PPO iterations of 96 envs), seed 1.
+Each lever of the study trained skill 2 for 4000 control steps per env (250 PPO iterations of 96 envs), seed 1
+(seed 2 where a row's label says so).
 A lever is compared with the run that differs from it in that setting alone; where the baseline is a
 paper-budget run, its first 250 iterations are the same computation as a 4000-step run of the same seed.
 Prints the markdown table, writes it to reference-results/studies/learning-study.md (which the page
@@ -51,6 +52,12 @@ RUNS: dict[str, tuple[str, str, str | None]] = {
     "K_max 8000, tsigl-safe, Beta, tactile obs, slack decay 0.1": (
         S + "safe-k8000-beta-contacts-decay01-s1", "filter: slack decay γ = 0.1",
         S + "safe-k8000-beta-contacts-decay01-s1/eval-train.json"),
+    "K_max 8000, tsigl-safe, Beta, tactile obs, seed 2": (
+        S + "safe-k8000-beta-contacts-s2", "the filter's baseline, another seed",
+        S + "safe-k8000-beta-contacts-s2/eval-train.json"),
+    "K_max 8000, tsigl-safe, Beta, tactile obs, slack decay 0.1, seed 2": (
+        S + "safe-k8000-beta-contacts-decay01-s2", "filter: slack decay γ = 0.1, another seed",
+        S + "safe-k8000-beta-contacts-decay01-s2/eval-train.json"),
 }
 
 
@@ -76,7 +83,8 @@ ITERATIONS = 250  # 4000 control steps per env of 16-step rollouts
 def study() -> tuple[list[str], dict[str, dict]]:
     """The table's markdown lines and the figure's curves, from the shipped runs' first ITERATIONS iterations."""
     curves = {}
-    lines = ["Skill 2, seed 1, 96 envs, the first 250 PPO iterations (4000 control steps per env) of each run "
+    lines = ["Skill 2, seed 1 (seed 2 where the run says so), 96 envs, the first 250 PPO iterations (4000 control "
+             "steps per env) of each run "
              "(`python docs/findings/learning_study.py`):", "",
              "| run | lever | per-goal rate, iterations 201-250 | drops in training | action std, start → end "
              "| deterministic, training objects: cube / cuboid / cylinder / cone | mean (drops) |",
@@ -108,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     TABLE.write_text("\n".join(lines) + "\n")
     from tsigl.viz.plots import plot_training_comparison
 
-    plot_training_comparison(curves, FIGURE, title="skill 2, seed 1, the study's short runs", envs=96)
+    plot_training_comparison(curves, FIGURE, title="skill 2, the study's short runs (seed 1 unless labelled)",
+                             envs=96)
     print(f"\nwrote {TABLE.relative_to(HERE.parents[1])} and {FIGURE.relative_to(HERE.parents[1])}")
     return 0
 

@@ -44,3 +44,13 @@ def test_the_shipped_curves_show_the_schedule_in_the_ema_not_in_the_rate(capsys)
     period = int(out.split("(")[1].split()[0])
     assert ema > 2 * rate  # the EMA swings with the episodes, the per-goal rate much less
     assert 1000 < period < 2500  # the 50-success episodes' length in control steps
+
+
+def test_every_unnamed_curve_of_a_comparison_has_its_own_look():
+    """Past the ten default colours the line style changes, so a 12-run study does not repeat runs 1-2."""
+    from tsigl.viz.plots import METHOD_STYLES, _style
+
+    looks = [(_style(f"run {k}", k)["color"], _style(f"run {k}", k)["ls"]) for k in range(40)]
+    assert len(set(looks)) == 40
+    assert looks[0] == ("C0", "-") and looks[10] == ("C0", "--") and looks[11] == ("C1", "--")
+    assert _style("tsigl", 12) == METHOD_STYLES["tsigl"]  # a method keeps its colour wherever it is drawn

@@ -69,8 +69,13 @@ METHOD_STYLES: dict[str, dict] = {
 }
 
 
+#: Line styles of the k-th unnamed curve, one per pass through the ten default colours, so that up to forty
+#: curves on one axis each look different.
+CYCLE_LINESTYLES: tuple[str, ...] = ("-", "--", "-.", ":")
+
+
 def _style(key: str, k: int) -> dict:
-    return METHOD_STYLES.get(key, {"color": f"C{k}", "ls": "-"})
+    return METHOD_STYLES.get(key, {"color": f"C{k % 10}", "ls": CYCLE_LINESTYLES[(k // 10) % len(CYCLE_LINESTYLES)]})
 
 
 def _save(fig, path: str | Path) -> None:
