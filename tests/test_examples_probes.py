@@ -86,3 +86,34 @@ def test_action_saturation_reads_the_beta_std_in_action_units():
     np.testing.assert_allclose(std[0], beta_std(a0, a0), rtol=1e-6)
     np.testing.assert_allclose(std[1, 1], beta_std(a1, a0), rtol=1e-6)
     assert std[1, 1] < std[1, 0]  # a sharper Beta
+
+
+def test_base_rate_probe_flags_clipped_torques_per_control_step():
+    """A limit of ~0 clips every commanded torque of every step; a huge one none; joint-limit flags are the
+    joint positions within the forensics' tolerance of a limit, read after the step."""
+    from tsigl.experiments.forensics import LIMIT_TOL
+    from tsigl.hand import constants as C
+
+    probe = load_script("examples/joint_limit_base_rate.py")
+    names = [j for f in ("th", "ff", "mf") for j in C.FINGER_JOINTS[f]]
+    cols = np.array([C.HAND_JOINTS.index(j) for j in names])
+    out = {}
+    for label, limit in (("tiny", 1e-12), ("huge", 1e9)):
+        task = make_task("skill2-reposition", n_envs=2, threads=1, objects=("cube",), seed=1)
+        task.sim.torque_limit = np.full_like(task.sim.torque_limit, limit)
+        flags = probe.attach(task, cols, "torque-saturation")
+        task.reset()
+        for _ in range(3):
+            task.step(np.zeros((2, task.num_actions)))
+        out[label] = np.array(flags)
+        task.close()
+    assert out["tiny"].shape == (3, 2, len(cols))
+    assert out["tiny"].mean() > 0.9 and not out["huge"].any()
+    task = make_task("skill2-reposition", n_envs=2, threads=1, objects=("cube",), seed=1)
+    flags = probe.attach(task, cols, "joint-limit")
+    task.reset()
+    task.step(np.zeros((2, task.num_actions)))
+    q = task.sim.qpos[:, task.sim.hand_qpos_adr[cols]]
+    lo, hi = task.sim.jnt_range[cols, 0], task.sim.jnt_range[cols, 1]
+    np.testing.assert_array_equal(flags[0], (q - lo < LIMIT_TOL) | (hi - q < LIMIT_TOL))
+    task.close()
