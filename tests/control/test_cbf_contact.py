@@ -227,6 +227,77 @@ def test_decay_filter_equals_daqp_and_leaves_held_gains_as_the_plain_rows_do():
         filt(k_rl, st, terms, touching, n, k_prev[:2])
 
 
+@pytest.mark.parametrize("skill", ["reposition", "reorient"])
+def test_torque_rows_are_finite_differences_of_the_controllers_torques(skill):
+    """The torque rows are ∓ the derivative of FTODG's actual torques u(k) in each gain; their slack is
+    φ τ_max ∓ u(k), with the bound capped at u(0) where the stable grasp alone exceeds it; k = 0 meets them."""
+    rng, st, cfg, terms = setup(skill, n_env=6, seed=3)
+    G, F = cbf.GAINS_PER_FINGER[skill], st.num_fingers
+    n_j = st.J.shape[-1]
+    n = _normals(rng, terms.l_n)
+    limit = rng.uniform(0.2, 1.0, (F, n_j))
+    rc = cc.ContactRowsConfig(mu=0.6, faces=5, torque_fraction=0.8)
+    F0, Cm = cbf.grasp_force_model(st, terms, cfg, skill)
+    rows, lower = cc.contact_rows(F0, Cm, n, rc, torque=(st.J, terms.u_stable, limit))
+    plain_rows, plain_lower = cc.contact_rows(F0, Cm, n, cc.ContactRowsConfig(mu=0.6, faces=5))
+    R = plain_rows.shape[2]
+    assert rows.shape == (6, F, R + 2 * n_j, G)
+    np.testing.assert_array_equal(rows[:, :, :R], plain_rows)  # the contact rows first, unchanged
+    np.testing.assert_array_equal(lower[:, :, :R], plain_lower)
+
+    def torques(K):
+        return fg.ftodg_apply(st, terms, **gains_to_kwargs(skill, K)).u  # (N, F, n)
+
+    K = rng.uniform(0, K_TOP[skill], (6, F, G))
+    h = 1e-3 * K_TOP[skill]
+    for g in range(G):
+        dK = np.zeros_like(K)
+        dK[..., g] = h
+        fd = (torques(K + dK) - torques(K - dK)) / (2 * h)
+        np.testing.assert_allclose(rows[:, :, R:R + n_j, g], -fd, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(rows[:, :, R + n_j:, g], fd, rtol=1e-6, atol=1e-9)
+    u0, uK, bound = torques(np.zeros_like(K)), torques(K), 0.8 * limit
+    slack = np.einsum("nfrg,nfg->nfr", rows, K) - lower
+    np.testing.assert_allclose(slack[:, :, R:R + n_j], np.maximum(bound, u0) - uK, atol=1e-9)
+    np.testing.assert_allclose(slack[:, :, R + n_j:], uK + np.maximum(bound, -u0), atol=1e-9)
+    assert np.all(lower <= 1e-12)
+    with pytest.raises(ValueError, match="torque rows .* need J, u_stable"):
+        cc.contact_rows(F0, Cm, n, rc)
+
+
+def test_torque_rows_filter_equals_daqp_and_keeps_the_torques_in_range():
+    skill = "reposition"
+    rng, st, cfg, terms = setup(skill, n_env=30, seed=7, goal_offset=0.03, qd_scale=0.1)
+    G, F, n_j = cbf.GAINS_PER_FINGER[skill], st.num_fingers, st.J.shape[-1]
+    n = _normals(rng, terms.l_n)
+    touching = np.ones(n.shape[:2], bool)
+
+    def torques(K):
+        return fg.ftodg_apply(st, terms, P=K).u
+
+    k_rl = np.where(rng.random((30, F, G)) < 0.5, 0.0, K_TOP[skill])
+    plain = cc.ContactCBFFilter(_config(skill), cc.ContactRowsConfig(mu=0.5, faces=8, normal_floor=1.5), cfg)
+    k_plain = plain(k_rl, st, terms, touching, n).K
+    # limits that the plain filter's gains break in many envs, but the stable grasp alone meets
+    limit = np.maximum(0.6 * np.abs(torques(k_plain)).max(axis=0), 1.2 * np.abs(terms.u_stable).max(axis=0)) + 1e-3
+    rc = cc.ContactRowsConfig(mu=0.5, faces=8, normal_floor=1.5, torque_fraction=0.9)
+    filt = cc.ContactCBFFilter(_config(skill), rc, cfg)
+    res = filt(k_rl, st, terms, touching, n, torque_limit=limit)
+    F0, Cm = cbf.grasp_force_model(st, terms, cfg, skill)
+    rows, lower = cc.contact_rows(F0, Cm, n, rc, torque=(st.J, terms.u_stable, limit))
+    _assert_daqp_solution(res, k_rl, st, terms, cfg, skill, rows, lower)
+    over = lambda K: (np.abs(torques(K)) - 0.9 * limit).max(axis=(1, 2))  # noqa: E731
+    assert (over(k_plain) > 1e-3).sum() >= 5  # the plain rows let them through
+    ok = res.eps == 0
+    assert ok.sum() >= 5 and np.all(over(res.K)[ok] <= 1e-6)
+    with pytest.raises(ValueError, match="need torque_limit"):
+        filt(k_rl, st, terms, touching, n)
+    with pytest.raises(ValueError, match=f"torque_limit must be finite and >= 0 with shape \\({F}, {n_j}\\)"):
+        filt(k_rl, st, terms, touching, n, torque_limit=limit[:1])
+    with pytest.raises(ValueError, match="torque_limit must be finite"):
+        filt(k_rl, st, terms, touching, n, torque_limit=np.full_like(limit, np.nan))
+
+
 # --------------------------------------------------------------------------------------------------
 # the filter
 # --------------------------------------------------------------------------------------------------
@@ -352,7 +423,10 @@ def test_config_errors_are_one_line():
                     ({"normal_floor": -1.0}, "normal_floor and model_margin must be >= 0"),
                     ({"model_margin": -0.1}, "normal_floor and model_margin must be >= 0"),
                     ({"decay": 0.0}, r"decay must be in \(0, 1\]"), ({"decay": 1.5}, r"decay must be in \(0, 1\]"),
-                    ({"decay": float("nan")}, "decay must be a finite number")]:
+                    ({"decay": float("nan")}, "decay must be a finite number"),
+                    ({"torque_fraction": 0.0}, r"torque_fraction must be None \(off\) or in \(0, 1\]"),
+                    ({"torque_fraction": 1.5}, "torque_fraction must be None"),
+                    ({"torque_fraction": float("nan")}, "torque_fraction must be None")]:
         with pytest.raises(ValueError, match=msg) as e:
             cc.ContactRowsConfig(**kw)
         assert "\n" not in str(e.value)

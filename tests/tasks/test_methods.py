@@ -251,7 +251,8 @@ def test_tsigl_safe_slack_decay_gets_the_gains_applied_before_each_step(monkeypa
     seen = []
     real = ContactCBFFilter.__call__
 
-    def spy(self, k_rl, state, terms, touching=None, normal=None, k_prev=None):
+    def spy(self, k_rl, state, terms, touching=None, normal=None, k_prev=None, torque_limit=None):
+        assert torque_limit is None  # no torque rows asked for
         seen.append((np.array(k_prev, copy=True), real(self, k_rl, state, terms, touching, normal, k_prev)))
         return seen[-1][1]
 
@@ -274,6 +275,55 @@ def test_tsigl_safe_slack_decay_gets_the_gains_applied_before_each_step(monkeypa
         task_config("skill2-reposition", method="tsigl", contact_decay=0.5)
     with pytest.raises(ValueError, match=r"decay must be in \(0, 1\]"):
         task_config("skill2-reposition", method="tsigl-safe", contact_decay=0.0)
+
+
+def test_tsigl_safe_torque_rows_get_the_motor_limits_and_keep_the_commanded_torques_in_them(monkeypatch):
+    """contact_torque=φ: the filter gets each grasping joint's motor limit (the model's ctrlrange), and the
+    torques FTODG commands at the filtered gains, at the filter's state, lie within φ of them."""
+    from tsigl.control.cbf_contact import ContactCBFFilter
+    from tsigl.control.ftodg import ftodg_apply
+    from tsigl.hand import constants as C
+
+    seen = []
+    real = ContactCBFFilter.__call__
+
+    def spy(self, k_rl, state, terms, touching=None, normal=None, k_prev=None, torque_limit=None):
+        res = real(self, k_rl, state, terms, touching, normal, k_prev, torque_limit)
+        seen.append((np.array(torque_limit, copy=True), ftodg_apply(state, terms, P=res.K).u, res.eps))
+        return res
+
+    monkeypatch.setattr(ContactCBFFilter, "__call__", spy)
+    over = {}
+    for torque in (None, 0.8):  # the same bang-bang gains over the wider range, without and with the rows
+        seen.clear()
+        rng = np.random.default_rng(6)
+        task = _task("skill2-reposition", "tsigl-safe", contact_torque=torque, k_max=8000.0, **QUIET)
+        assert task.cbf.rows.torque_fraction == torque
+        m = task.sim.base_model
+        expected = np.zeros((3, 5))
+        for i, f in enumerate(task.fingers):
+            for j, name in enumerate(C.FINGER_JOINTS[f]):
+                expected[i, j] = m.actuator_ctrlrange[m.actuator(C.actuator_name(name)).id, 1]
+        task.reset()
+        for _ in range(5):
+            task.step(rng.choice([-1.0, 1.0], (N, task.num_actions)))
+        assert len(seen) == 5
+        over[torque] = 0
+        for limit, u, eps in seen:
+            if torque is None:
+                assert limit.shape == ()  # None: no limits passed
+                over[None] += int((np.abs(u) > 0.8 * expected + 1e-6).any(axis=(1, 2)).sum())
+                continue
+            np.testing.assert_allclose(limit, expected)
+            ok = eps == 0
+            assert ok.sum() >= 3
+            over[torque] += int((np.abs(u[ok]) > 0.8 * limit + 1e-6).any(axis=(1, 2)).sum())
+        task.close()
+    assert over[None] >= 3 and over[0.8] == 0  # the plain rows let such torques through, the torque rows do not
+    with pytest.raises(ValueError, match="contact_torque=0.8 needs the contact rows"):
+        task_config("skill2-reposition", method="tsigl", contact_torque=0.8)
+    with pytest.raises(ValueError, match="torque_fraction must be None"):
+        task_config("skill2-reposition", method="tsigl-safe", contact_torque=1.2)
 
 
 def _substep_forces(task, steps, actions_fn):

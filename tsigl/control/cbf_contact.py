@@ -33,6 +33,12 @@ command overshoots it, and measured, the drops outside the paper's range come wi
 with stiff ones. Held gains keep their slack and see no tighter row; γ = 1 is the plain rows. Only the
 lower bounds change (same row vectors), but ``k = 0`` no longer always satisfies them: ε > 0 may follow.
 
+**Torque rows** (``torque_fraction`` φ, our addition, off by default): the motors clip commanded torques
+to their limits ``τ_max``, and a clipped torque no longer produces the force the rows above were written
+for. FTODG's torques are affine in the gains too, ``τ_i = u_stable,i + J_iᵀ C_i k_i`` (the same ``C_i`` as
+the force model), so two rows per joint, ``−φ τ_max ≤ τ_ij ≤ φ τ_max``, keep them in range at the filter's
+state. Like the other rows their bound is capped at what ``k = 0`` gives, and the slack decay covers them.
+
 All rows share the paper's slack ε and go to the DAQP path of :func:`tsigl.control.cbf_qp.solve_cbf_qp`
 (``method="reference"``), which solves the stacked QP exactly; environments whose K_RL already satisfies
 every row skip the solver (K_RL is then the unique minimiser).
@@ -69,12 +75,20 @@ class ContactRowsConfig:
     decay: float = 1.0
     """γ in (0, 1] of the slack decay (1 = off): ``s(k) ≥ (1 − γ) max(s(k_prev), 0)`` per row (see the
     module docstring); below 1 the filter needs the gains applied before, ``k_prev``."""
+    torque_fraction: float | None = None
+    """Torque rows (None = off): each finger joint's commanded torque ``u_stable + Jᵀ C k`` stays within
+    this fraction, in (0, 1], of its motor limit (see the module docstring); the filter then needs the
+    limits, ``torque_limit``."""
 
     def __post_init__(self) -> None:
         for name in ("mu", "normal_floor", "model_margin", "decay"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ValueError(f"{name} must be a finite number, got {v!r}")
+        tf = self.torque_fraction
+        if tf is not None and not (isinstance(tf, (int, float)) and not isinstance(tf, bool) and math.isfinite(tf)
+                                   and 0 < tf <= 1):
+            raise ValueError(f"torque_fraction must be None (off) or in (0, 1], got {tf!r}")
         if not self.mu > 0:
             raise ValueError(f"mu must be > 0, got {self.mu}")
         if self.normal_floor < 0 or self.model_margin < 0:
@@ -134,13 +148,16 @@ def contact_normals(d: np.ndarray, touching: np.ndarray | None, normal: np.ndarr
 
 
 def contact_rows(F0: np.ndarray, Cm: np.ndarray, n: np.ndarray, rows_cfg: ContactRowsConfig,
-                 k_prev: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 k_prev: np.ndarray | None = None, torque: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray]:
     """The extra QP rows ``rows · k + ε ≥ lower`` of every finger, (N, F, R, G) and (N, F, R).
 
     F0 (N, F, 3) and Cm (N, F, 3, G): the commanded force ``F = F0 + Cm k``; n (N, F, 3) unit normals
     (:func:`contact_normals`). Row r of finger i is ``W_r · (F0 + Cm k) ≥ target_r`` rewritten in k, with
-    ``target_r`` capped at what ``k = 0`` gives (``W_r · F0``). With ``rows_cfg.decay`` γ < 1, ``k_prev``
-    (N, F, G) raises each lower bound by ``(1 − γ) max(s(k_prev), 0)``, ``s`` the row's slack.
+    ``target_r`` capped at what ``k = 0`` gives (``W_r · F0``). With ``rows_cfg.torque_fraction`` set,
+    ``torque`` = (J (N, F, 3, n), u_stable (N, F, n), limits (F, n)) adds the torque rows after them, upper
+    bounds first. With ``rows_cfg.decay`` γ < 1, ``k_prev`` (N, F, G) raises each lower bound by
+    ``(1 − γ) max(s(k_prev), 0)``, ``s`` the row's slack.
     """
     W = contact_row_normals(n, rows_cfg.mu, rows_cfg.faces)  # (N, F, R, 3)
     delta = rows_cfg.model_margin
@@ -148,8 +165,17 @@ def contact_rows(F0: np.ndarray, Cm: np.ndarray, n: np.ndarray, rows_cfg: Contac
     target[..., :-1] = delta * np.linalg.norm(W[..., :-1, :], axis=-1)
     target[..., -1] = rows_cfg.normal_floor + delta
     at_zero = np.einsum("nfrk,nfk->nfr", W, F0)
-    lower = np.minimum(target, at_zero) - at_zero  # rows·k ≥ lower - ε
     rows = np.einsum("nfrk,nfkg->nfrg", W, Cm)
+    if rows_cfg.torque_fraction is not None:
+        if torque is None:
+            raise ValueError("the torque rows (torque_fraction set) need J, u_stable and the torque limits")
+        J, u0, limit = torque
+        JtC = np.einsum("nfkj,nfkg->nfjg", J, Cm)  # dτ/dk, (N, F, n, G)
+        bound = np.broadcast_to(-rows_cfg.torque_fraction * np.asarray(limit, dtype=float), u0.shape)
+        rows = np.concatenate((rows, -JtC, JtC), axis=2)  # -τ ≥ -φ τ_max, then τ ≥ -φ τ_max
+        at_zero = np.concatenate((at_zero, -u0, u0), axis=2)
+        target = np.concatenate((target, bound, bound), axis=2)
+    lower = np.minimum(target, at_zero) - at_zero  # rows·k ≥ lower - ε
     if rows_cfg.decay == 1:
         return rows, lower
     if k_prev is None:
@@ -163,7 +189,8 @@ class ContactCBFFilter(CBFFilter):
 
     ``ContactCBFFilter(config, rows, ftodg_config)(k_rl, state, terms, touching, normal, k_prev)``: arguments
     as :meth:`CBFFilter.filter`, plus the fingertip contact sensing (:func:`contact_normals`; None and None:
-    the rows use ``d_i``) and, for the slack decay (``rows.decay < 1``), the gains applied before (N, F, G).
+    the rows use ``d_i``), for the slack decay (``rows.decay < 1``) the gains applied before (N, F, G), and
+    for the torque rows (``rows.torque_fraction``) the motors' limits (F, n) in the readout's joint layout.
     ``config.method`` must be "reference" (the extra rows need DAQP).
     :attr:`CBFResult.friction_before` / ``friction_after`` hold each finger's smallest row slack
     ``rows·k − lower`` at K_RL and at K (≥ −ε once solved), N.
@@ -182,11 +209,11 @@ class ContactCBFFilter(CBFFilter):
         self.rows = rows
 
     def __call__(self, k_rl, state: HandState, terms: FTODGTerms, touching=None, normal=None,
-                 k_prev=None) -> CBFResult:
-        return self.filter(k_rl, state, terms, touching, normal, k_prev)
+                 k_prev=None, torque_limit=None) -> CBFResult:
+        return self.filter(k_rl, state, terms, touching, normal, k_prev, torque_limit)
 
     def filter(self, k_rl, state: HandState, terms: FTODGTerms, touching=None, normal=None,
-               k_prev=None) -> CBFResult:
+               k_prev=None, torque_limit=None) -> CBFResult:
         """Solve the QP with the band, the box and the contact rows per environment; see :class:`CBFResult`."""
         cfg = self.config
         N, F, G = state.num_envs, state.num_fingers, cfg.num_gains
@@ -202,11 +229,21 @@ class ContactCBFFilter(CBFFilter):
             k_prev = np.asarray(k_prev, dtype=float)
             if k_prev.shape != (N, F, G) or not np.isfinite(k_prev).all():
                 raise ValueError(f"k_prev must be finite with shape ({N}, {F}, {G}), got {k_prev.shape}")
+        torque = None
+        if self.rows.torque_fraction is not None:
+            n_j = state.J.shape[-1]
+            if torque_limit is None:
+                raise ValueError("the torque rows (rows.torque_fraction set) need torque_limit, the motors' limits")
+            torque_limit = np.asarray(torque_limit, dtype=float)
+            if torque_limit.shape != (F, n_j) or not np.isfinite(torque_limit).all() or (torque_limit < 0).any():
+                raise ValueError(f"torque_limit must be finite and >= 0 with shape ({F}, {n_j}), got "
+                                 f"{torque_limit.shape}")
+            torque = (state.J, terms.u_stable, torque_limit)
         f_min, f_max = cfg.force_bounds(F)
         F0, Cm = grasp_force_model(state, terms, self.ftodg_config, cfg.skill)
         d = terms.l_n
         a, b = np.einsum("nfk,nfkg->nfg", d, Cm), np.einsum("nfk,nfk->nf", d, F0)
-        rows, lower = contact_rows(F0, Cm, contact_normals(d, touching, normal), self.rows, k_prev)
+        rows, lower = contact_rows(F0, Cm, contact_normals(d, touching, normal), self.rows, k_prev, torque)
         p_before = np.einsum("nfg,nfg->nf", a, k_rl) + b
         slack_before = np.einsum("nfrg,nfg->nfr", rows, k_rl) - lower
         # K_RL satisfying every row with ε = 0 is the QP's unique minimiser: only the others are solved

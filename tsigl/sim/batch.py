@@ -442,6 +442,13 @@ class BatchSim:
         fingers = C.check_fingers(fingers)
         return np.array([C.FINGERS.index(f) for f in fingers])
 
+    def finger_torque_limits(self, fingers: tuple[str, ...]) -> np.ndarray:
+        """(F, n) motor torque limits of each finger's joints, N·m, in :meth:`readout`'s padded joint layout
+        (0 for padding): the bound the simulator clips commanded torques to."""
+        p = self._plan(tuple(fingers))
+        jidx = self.finger_joint_index[self.finger_indices(fingers)]
+        return np.where(p.mask, self.torque_limit[np.where(p.mask, jidx, 0)], 0.0)
+
     def _plan(self, fingers: tuple[str, ...]) -> _ReadoutPlan:
         """Gather indices of a finger set, computed once: readouts run at every physics step."""
         plan = self._plans.get(fingers)

@@ -143,11 +143,12 @@ class Task(HandEpisodes):
         self._apply_gains(res.K)
 
     def _filter(self, k_rl: np.ndarray, state, terms):
-        """The CBF on K_RL for this state; the contact rows also get the fingertips' contact sensing and the
-        gains applied until now (their slack decay)."""
+        """The CBF on K_RL for this state; the contact rows also get the fingertips' contact sensing, the
+        gains applied until now (their slack decay) and the motors' torque limits (their torque rows)."""
         if isinstance(self.cbf, ContactCBFFilter):
             tc = self.sim.tip_contacts(self.fingers)
-            return self.cbf(k_rl, state, terms, tc.touching, tc.normal, self.K)
+            limits = self.sim.finger_torque_limits(self.fingers) if self.cbf.rows.torque_fraction is not None else None
+            return self.cbf(k_rl, state, terms, tc.touching, tc.normal, self.K, limits)
         return self.cbf(k_rl, state, terms)
 
     def gains_from_actions(self, actions: np.ndarray) -> np.ndarray:

@@ -129,6 +129,10 @@ class TaskConfig:
     """Our addition, γ in (0, 1] of the contact rows' slack decay (1 = off): per control step each row's
     slack may fall to no less than 1 − γ of its slack at the gains applied before, a discrete-time CBF
     condition in the gains (:class:`tsigl.control.cbf_contact.ContactRowsConfig`)."""
+    contact_torque: float | None = None
+    """Our addition, torque rows of the contact rows (None = off): each grasping joint's commanded torque
+    stays within this fraction, in (0, 1], of its motor limit, which the simulator clips it to
+    (:class:`tsigl.control.cbf_contact.ContactRowsConfig`)."""
     goal_ramp_speed: float = 0.0
     """Our addition, skill 2 only (0 = off, the paper's goal step): the controller's VF target moves to a
     new goal at this speed, m/s, one move per control step, instead of jumping to it; the goal, the
@@ -210,10 +214,12 @@ class TaskConfig:
                 raise ValueError("contact_mu needs use_cbf=True: the contact rows are part of the CBF filter")
             if self.friction_mu is not None:
                 raise ValueError("set friction_mu or contact_mu, not both: both are friction rows of the CBF")
-            _ = self.contact_rows  # validates mu, faces, floor, margin and decay
-        elif self.contact_decay != 1:
-            raise ValueError(f"contact_decay={self.contact_decay} needs the contact rows (method tsigl-safe); "
-                             "without them it would change nothing")
+            _ = self.contact_rows  # validates mu, faces, floor, margin, decay and torque fraction
+        elif self.contact_decay != 1 or self.contact_torque is not None:
+            name, v = (("contact_decay", self.contact_decay) if self.contact_decay != 1
+                       else ("contact_torque", self.contact_torque))
+            raise ValueError(f"{name}={v} needs the contact rows (method tsigl-safe); without them it would "
+                             "change nothing")
         if self.k_max is not None and not self.k_max > 0:
             raise ValueError(f"k_max must be > 0, got {self.k_max}")
         if not 0 < self.action_filter <= 1:
@@ -276,7 +282,8 @@ class TaskConfig:
         if self.contact_mu is None:
             return None
         return ContactRowsConfig(mu=self.contact_mu, faces=self.contact_faces, normal_floor=self.contact_floor,
-                                 model_margin=self.contact_margin, decay=self.contact_decay)
+                                 model_margin=self.contact_margin, decay=self.contact_decay,
+                                 torque_fraction=self.contact_torque)
 
     @property
     def cbf(self) -> CBFConfig | None:

@@ -42,7 +42,9 @@ from tsigl.objects import get_object, is_object_file
 #: shipped screen: what the policy observes (the screen holds a constant action, whatever it would observe),
 #: and contact-row settings added after the screens were made (the screen filters with the paper's CBF,
 #: which has no contact rows; :func:`_screen_task_config` checks that it stays so).
-NOT_IN_SCREEN_HASH: tuple[str, ...] = ("obs_contacts", "contact_decay")
+NOT_IN_SCREEN_HASH: tuple[str, ...] = ("obs_contacts", "contact_decay", "contact_torque")
+#: The contact-row settings among them, each with its "off" value, which the screen's task must keep.
+CONTACT_ROW_ADDITIONS: dict[str, Any] = {"contact_decay": 1.0, "contact_torque": None}
 
 #: Bump when the screen's procedure changes in a way its settings do not show (it is part of the hash).
 SCREEN_VERSION = 1
@@ -87,9 +89,10 @@ def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenC
     from tsigl.tasks.methods import with_method
 
     base = with_method(_preset(fingers), cfg.method)
-    if base.contact_mu is not None and base.contact_decay != 1:  # it would change the screen; the hash omits it
-        raise ValueError(f"the screen's method {cfg.method!r} sets a slack decay (contact_decay), which the "
-                         "screen's file name does not record")
+    for name, off in CONTACT_ROW_ADDITIONS.items():  # it would change the screen; the hash omits it
+        if base.contact_mu is not None and getattr(base, name) != off:
+            raise ValueError(f"the screen's method {cfg.method!r} sets {name}, which the screen's file name "
+                             "does not record")
     return dataclasses.replace(base, n_envs=n_envs, seed=cfg.seed, objects=(object_name,), threads=1,
                                grasp_screen=False)
 
