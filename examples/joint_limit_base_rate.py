@@ -100,19 +100,20 @@ def record(method: str, policy: str, obj: str, envs: int, steps: int, seed: int,
 
 
 def windows(at: np.ndarray, drop: np.ndarray, done: np.ndarray, w: int):
-    """(at the window's first step (M, J), through the whole window (M, J), ends-in-drop (M,)) over every
-    window of ``w`` steps inside one episode: a window
+    """(at the window's first step (M, J), through the whole window (M, J), at any step of it (M, J),
+    ends-in-drop (M,)) over every window of ``w`` steps inside one episode: a window
     ending at step t holds steps t-w+1..t, none of t-w+1..t-1 ended an episode, and t ends in a drop or
     not at all (a time-out or a finished episode at t is left out)."""
     T = len(at)
-    first, stand, is_drop = [], [], []
+    first, stand, anywhere, is_drop = [], [], [], []
     for t in range(w - 1, T):
         inside = ~done[t - w + 1:t].any(0)
         keep = inside & (drop[t] | ~done[t])
         first.append(at[t - w + 1][keep])
         stand.append(at[t - w + 1:t + 1].all(0)[keep])
+        anywhere.append(at[t - w + 1:t + 1].any(0)[keep])
         is_drop.append(drop[t][keep])
-    return np.concatenate(first), np.concatenate(stand), np.concatenate(is_drop)
+    return np.concatenate(first), np.concatenate(stand), np.concatenate(anywhere), np.concatenate(is_drop)
 
 
 def main() -> None:
@@ -143,25 +144,27 @@ def main() -> None:
         raise SystemExit(str(e)) from None
     if not (np.isfinite(a.k_max) and a.k_max > 0) or a.envs < 1 or a.steps <= DEFAULT_WINDOW:
         raise SystemExit(f"--k-max must be > 0, --envs >= 1 and --steps > {DEFAULT_WINDOW}")
-    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     for seed in seeds:
         at, drop, done, names = record(a.method, a.policy, obj, a.envs, a.steps, seed, a.k_max, a.condition,
                                        settings)
         parts.append(windows(at, drop, done, DEFAULT_WINDOW))
-        print(f"seed {seed}: {int(drop.sum())} drops, {len(parts[-1][2])} windows", flush=True)
-    first, stand, is_drop = (np.concatenate(x) for x in zip(*parts))
+        print(f"seed {seed}: {int(drop.sum())} drops, {len(parts[-1][3])} windows", flush=True)
+    first, stand, anywhere, is_drop = (np.concatenate(x) for x in zip(*parts))
     what = CONDITIONS[a.condition]
     rule = (f"a joint counts when it lies within {LIMIT_TOL} rad of a limit" if a.condition == "joint-limit"
             else "a joint counts in a control step where its commanded torque exceeded its limit at a physics step")
     print(f"\n{a.method}, {a.policy}, {obj}, K_max {a.k_max:g}, {a.envs} envs x {a.steps} steps, seeds {a.seeds}"
           f"{', ' + ', '.join(f'{k}={v}' for k, v in settings.items()) if settings else ''}; "
           f"windows of {DEFAULT_WINDOW} control steps; {rule}\n")
-    print(f"| windows | count | {what} at the window's first step | {what} through all of it |")
-    print("|---|---|---|---|")
+    print(f"| windows | count | {what} at the window's first step | {what} through all of it "
+          "| at any step of it |")
+    print("|---|---|---|---|---|")
     for label, m in (("ending in a drop", is_drop), ("every other", ~is_drop)):
         n = int(m.sum())
-        cells = [f"{int(x[m].any(1).sum())} ({x[m].any(1).mean() if n else float('nan'):.1%})" for x in (first, stand)]
-        print(f"| {label} | {n} | {cells[0]} | {cells[1]} |")
+        cells = [f"{int(x[m].any(1).sum())} ({x[m].any(1).mean() if n else float('nan'):.1%})"
+                 for x in (first, stand, anywhere)]
+        print(f"| {label} | {n} | {' | '.join(cells)} |")
     print("\n| joint | drop windows: first step / through | other windows: first step / through |\n|---|---|---|")
     for j, name in enumerate(names):
         nf, ns = int(first[is_drop, j].sum()), int(stand[is_drop, j].sum())

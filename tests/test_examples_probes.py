@@ -43,7 +43,7 @@ def test_joint_limit_windows_stay_inside_episodes_and_split_drops_from_the_rest(
     drop[4, 0] = drop[2, 1] = True
     done = drop.copy()
     done[1, 0] = True
-    first, stand, is_drop = probe.windows(at, drop, done, 2)
+    first, stand, anywhere, is_drop = probe.windows(at, drop, done, 2)
     # by window end t, env 0 before env 1: t=1 env 1; t=2 env 1 (its drop); t=3 env 0 (steps 2-3, after the
     # time-out); t=4 env 0 (its drop) and env 1 (steps 3-4, its new episode). Left out: env 0 at 1 (ends in
     # a time-out) and 2 (spans it), env 1 at 3 (spans its drop's reset).
@@ -52,6 +52,8 @@ def test_joint_limit_windows_stay_inside_episodes_and_split_drops_from_the_rest(
     assert stand[:, 0].tolist() == [False, False, False, True, False]
     assert first[:, 1].tolist() == [False, True, False, False, False]
     assert stand[:, 1].tolist() == [False, True, False, False, False]
+    assert anywhere[:, 0].tolist() == [False, False, True, True, False]  # t=3: step 3 only
+    assert anywhere[:, 1].tolist() == [True, True, False, False, False]
 
 
 def test_action_saturation_reads_the_beta_std_in_action_units():
