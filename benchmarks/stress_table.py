@@ -5,7 +5,8 @@ Per task, one row per method and policy: env-steps, drops (per object where any)
 rate and the drops by cause; then per method the sum over its policies. Every number is read from the files.
 A run of a method with the grasp screen set by hand (``--set grasp_screen=true``, which only ``tsigl-safe``
 sets itself) is its own row, "METHOD, screened grasps"; so is a run with any other task setting
-(``SETS=k_max=8000``), "METHOD, k_max=8000".
+(``SETS=k_max=8000``), "METHOD, k_max=8000". A trained run's policy (``--policy sample:RUN`` or ``run:RUN``)
+is a policy row of its own, after the three above, named by the run's folder.
 """
 
 from __future__ import annotations
@@ -44,6 +45,18 @@ def load(root: Path) -> dict[tuple[str, str, str], dict]:
     return out
 
 
+def _policy_order(p: str) -> tuple[int, str]:
+    return (POLICIES.index(p) if p in POLICIES else len(POLICIES), p)
+
+
+def _policy_shown(p: str) -> str:
+    """A stress policy as a row names it: a trained run's by its folder ("sampled from `RUN`")."""
+    kind, sep, path = p.partition(":")
+    if not sep:
+        return p
+    return f"{'sampled from' if kind == 'sample' else 'deterministic'} `{Path(path).name}`"
+
+
 def _causes(c: dict[str, int]) -> str:
     return ", ".join(f"{k} {v}" for k, v in sorted(c.items(), key=lambda kv: -kv[1])) or "–"
 
@@ -80,14 +93,12 @@ def table(results: dict[tuple[str, str, str], dict], task: str) -> str:
             "|---|---|---|---|---|---|---|---|"]
     sums: dict[str, dict] = defaultdict(lambda: {"steps": 0, "drops": 0, "reached": 0, "ended": 0, "n": 0})
     for m in sorted({k[1] for k in results if k[0] == task}, key=_order):
-        for p in POLICIES:
-            r = results.get((task, m, p))
-            if r is None:
-                continue
+        for p in sorted({k[2] for k in results if k[:2] == (task, m)}, key=_policy_order):
+            r = results[(task, m, p)]
             t = r["total"]
             per = ", ".join(f"{o} {v['drops']}" for o, v in r["objects"].items() if v["drops"]) or "–"
-            rows.append(f"| {_shown(m)} | {p} | {r['envs']} × {r['steps']} | {t['env_steps']:,} | **{t['drops']}** "
-                        f"| {per} | "
+            rows.append(f"| {_shown(m)} | {_policy_shown(p)} | {r['envs']} × {r['steps']} | {t['env_steps']:,} "
+                        f"| **{t['drops']}** | {per} | "
                         f"{t['goal_success_rate']:.3f} | {_causes(t['drops_by_cause'])} |")
             s = sums[m]
             s["steps"] += t["env_steps"]
@@ -109,7 +120,9 @@ def main() -> None:
     res = load(a.root)
     seeds = sorted({r["seed"] for r in res.values()})
     phys = next(iter(res.values()))["physics"]
-    text = (f"All eight objects, seed {', '.join(map(str, seeds))}, physics {phys['physics_dt'] * 1000:g} ms with noslip "
+    objects = sorted({o for r in res.values() for o in r["objects"]})
+    which = "All eight objects" if len(objects) == 8 else "Objects " + ", ".join(objects)
+    text = (f"{which}, seed {', '.join(map(str, seeds))}, physics {phys['physics_dt'] * 1000:g} ms with noslip "
             f"{phys['noslip_iterations']}, randomization on; from `python benchmarks/stress_table.py {a.root}`.\n")
     for task in sorted({k[0] for k in res}):
         text += f"\n**{task}**\n\n" + table(res, task) + ratios(res, task)

@@ -75,3 +75,28 @@ def test_learning_study_table_is_the_shipped_runs():
     row = next(ln for ln in lines if "λ = 0" in ln)
     assert f"| {rows[249]['drops_total']} | {rows[0]['action_std']:.2f} → {rows[249]['action_std']:.2f} |" in row
     assert all(len(c["steps"]) == 250 and c["steps"][-1] == 4000 for c in curves.values())
+
+
+def test_stress_table_lists_a_trained_runs_policy_by_its_folder(tmp_path):
+    """A sample:RUN stress is a policy row of its own, after the generated policies."""
+    import json
+
+    st = load_script("benchmarks/stress_table.py")
+
+    def result(policy, drops, overrides):
+        obj = {"drops": drops, "goals_reached": 9, "goals_ended": 10, "goal_success_rate": 0.9}
+        return {"task": "skill2-reposition", "method": "tsigl-safe", "policy": policy, "envs": 2, "steps": 5,
+                "seed": 1, "task_overrides": overrides, "objects": {"cube": obj},
+                "total": {"env_steps": 10, "drops": drops, "goals_reached": 9, "goals_ended": 10,
+                          "goal_success_rate": 0.9, "drops_by_cause": {"slip": drops} if drops else {}},
+                "physics": {"physics_dt": 0.002, "noslip_iterations": 10}}
+
+    for name, r in {"a": result("sample:some/where/my-run", 3, {"k_max": 8000.0}),
+                    "b": result("bang-bang", 0, {"k_max": 8000.0})}.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "result.json").write_text(json.dumps(r))
+    rows = st.table(st.load(tmp_path), "skill2-reposition").splitlines()
+    assert rows[2].startswith("| `tsigl-safe`, k_max=8000 | bang-bang | 2 × 5 | 10 | **0** | – | 0.900 |")
+    assert rows[3].startswith("| `tsigl-safe`, k_max=8000 | sampled from `my-run` | 2 × 5 | 10 | **3** | cube 3 |")
+    assert rows[4].startswith("| `tsigl-safe`, k_max=8000 | all 2 | | 20 | **3** |")
+    assert st._policy_shown("run:x/y") == "deterministic `y`"
