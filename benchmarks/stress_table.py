@@ -1,10 +1,10 @@
 """The stress tables of the filter study, from the ``result.json`` files that ``benchmarks/stress_million.sh``
 leaves (one folder per task, method and policy): ``python benchmarks/stress_table.py DIR [--out FILE]``.
 
-Per task, one row per method and policy: env-steps, drops (per object where any), the per-goal success
-rate and the drops by cause; then per method the sum over its policies. Every number is read from the files.
-A run of a method with the grasp screen set by hand (``--set grasp_screen=true``, which only ``tsigl-safe``
-sets itself) is its own row, "METHOD, screened grasps"; so is a run with any other task setting
+Per task, one row per method and policy: env-steps, drops (per object where any), the per-goal success rate
+and the drops by cause; then per method with more than one policy the sum over them. Every number is read from
+the files. A run of a method with the grasp screen set by hand (``--set grasp_screen=true``, which only
+``tsigl-safe`` sets itself) is its own row, "METHOD, screened grasps"; so is a run with any other task setting
 (``SETS=k_max=8000``), "METHOD, k_max=8000". A trained run's policy (``--policy sample:RUN`` or ``run:RUN``)
 is a policy row of its own, after the three above, named by the run's folder.
 """
@@ -107,6 +107,8 @@ def table(results: dict[tuple[str, str, str], dict], task: str) -> str:
             s["ended"] += t["goals_ended"]
             s["n"] += 1
     for m, s in sums.items():
+        if s["n"] == 1:  # the method's one row is its sum
+            continue
         rows.append(f"| {_shown(m)} | all {s['n']} | | {s['steps']:,} | **{s['drops']}** | | "
                     f"{s['reached'] / max(s['ended'], 1):.3f} | |")
     return "\n".join(rows) + "\n"
