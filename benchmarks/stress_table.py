@@ -2,11 +2,12 @@
 leaves (one folder per task, method and policy): ``python benchmarks/stress_table.py DIR [--out FILE]``.
 
 Per task, one row per method and policy: env-steps, drops (per object where any), the per-goal success rate
-and the drops by cause; then per method with more than one policy the sum over them. Every number is read from
-the files. A run of a method with the grasp screen set by hand (``--set grasp_screen=true``, which only
-``tsigl-safe`` sets itself) is its own row, "METHOD, screened grasps"; so is a run with any other task setting
-(``SETS=k_max=8000``), "METHOD, k_max=8000". A trained run's policy (``--policy sample:RUN`` or ``run:RUN``)
-is a policy row of its own, after the three above, named by the run's folder.
+and the drops by cause; then per method with more than one of the three generated policies the sum over them.
+Every number is read from the files. A run of a method with the grasp screen set by hand (``--set
+grasp_screen=true``, which only ``tsigl-safe`` sets itself) is its own row, "METHOD, screened grasps"; so is a
+run with any other task setting (``SETS=k_max=8000``), "METHOD, k_max=8000". A trained run's policy
+(``--policy sample:RUN`` or ``run:RUN``) is a policy row of its own, after the three above, named by the run's
+folder, and left out of the sums.
 """
 
 from __future__ import annotations
@@ -100,6 +101,8 @@ def table(results: dict[tuple[str, str, str], dict], task: str) -> str:
             rows.append(f"| {_shown(m)} | {_policy_shown(p)} | {r['envs']} × {r['steps']} | {t['env_steps']:,} "
                         f"| **{t['drops']}** | {per} | "
                         f"{t['goal_success_rate']:.3f} | {_causes(t['drops_by_cause'])} |")
+            if p not in POLICIES:  # a trained run's policy: one policy among many, not a probe of the space
+                continue
             s = sums[m]
             s["steps"] += t["env_steps"]
             s["drops"] += t["drops"]

@@ -78,7 +78,7 @@ def test_learning_study_table_is_the_shipped_runs():
 
 
 def test_stress_table_lists_a_trained_runs_policy_by_its_folder(tmp_path):
-    """A sample:RUN stress is a policy row of its own, after the generated policies."""
+    """A sample:RUN stress is a policy row of its own, after the generated policies, and not in their sum."""
     import json
 
     st = load_script("benchmarks/stress_table.py")
@@ -92,11 +92,13 @@ def test_stress_table_lists_a_trained_runs_policy_by_its_folder(tmp_path):
                 "physics": {"physics_dt": 0.002, "noslip_iterations": 10}}
 
     for name, r in {"a": result("sample:some/where/my-run", 3, {"k_max": 8000.0}),
-                    "b": result("bang-bang", 0, {"k_max": 8000.0})}.items():
+                    "b": result("bang-bang", 0, {"k_max": 8000.0}), "c": result("random", 1, {"k_max": 8000.0})}.items():
         (tmp_path / name).mkdir()
         (tmp_path / name / "result.json").write_text(json.dumps(r))
     rows = st.table(st.load(tmp_path), "skill2-reposition").splitlines()
-    assert rows[2].startswith("| `tsigl-safe`, k_max=8000 | bang-bang | 2 × 5 | 10 | **0** | – | 0.900 |")
-    assert rows[3].startswith("| `tsigl-safe`, k_max=8000 | sampled from `my-run` | 2 × 5 | 10 | **3** | cube 3 |")
-    assert rows[4].startswith("| `tsigl-safe`, k_max=8000 | all 2 | | 20 | **3** |")
+    assert rows[2].startswith("| `tsigl-safe`, k_max=8000 | random | 2 × 5 | 10 | **1** | cube 1 | 0.900 |")
+    assert rows[3].startswith("| `tsigl-safe`, k_max=8000 | bang-bang | 2 × 5 | 10 | **0** | – | 0.900 |")
+    assert rows[4].startswith("| `tsigl-safe`, k_max=8000 | sampled from `my-run` | 2 × 5 | 10 | **3** | cube 3 |")
+    # the sum is over the generated policies only: a trained run's is not a probe of the action space
+    assert rows[5].startswith("| `tsigl-safe`, k_max=8000 | all 2 | | 20 | **1** |") and len(rows) == 6
     assert st._policy_shown("run:x/y") == "deterministic `y`"
