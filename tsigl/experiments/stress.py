@@ -31,8 +31,9 @@ from tsigl.tasks.registry import check_task_method, default_config, make_task, t
 #: The constant policies and their action (every element): +1 = K_max, 0 = mid-range gains, -1 = all 0.
 CONSTANT_ACTIONS: dict[str, float] = {"kmax": 1.0, "mid": 0.0, "zero": -1.0}
 POLICIES: tuple[str, ...] = ("random", "bang-bang", *CONSTANT_ACTIONS, "run:PATH", "sample:PATH")
-#: Policy specs naming a trained run: its deterministic policy, or actions sampled from its distribution.
-RUN_PREFIXES: dict[str, bool] = {"run:": False, "sample:": True}
+#: The kinds of policy spec ``KIND:PATH`` naming a trained run, and whether its actions are sampled from its
+#: distribution (else its deterministic policy).
+RUN_KINDS: dict[str, bool] = {"run": False, "sample": True}
 #: Per-element, per-control-step probability that the bang-bang policy flips an action element: a mean
 #: dwell of 10 control steps (0.5 s), longer than the action filter's settling (2-3 steps), so the gains
 #: do reach both ends, and short enough that a 4 s goal sees several switches of every element.
@@ -111,12 +112,11 @@ def parse_policy(spec: str) -> tuple[str, Path | None]:
     ValueError for an unknown policy or a missing run."""
     if not isinstance(spec, str):
         raise ValueError(f"policy must be a string, got {spec!r}")
-    for prefix in RUN_PREFIXES:
-        if spec.startswith(prefix):
-            folder = spec[len(prefix):]
-            if not folder or not (Path(folder) / "config.json").is_file():
-                raise FileNotFoundError(f"no trained run at {folder!r} (config.json missing)")
-            return prefix[:-1], Path(folder)
+    kind, sep, folder = spec.partition(":")
+    if sep and kind in RUN_KINDS:
+        if not folder or not (Path(folder) / "config.json").is_file():
+            raise FileNotFoundError(f"no trained run at {folder!r} (config.json missing)")
+        return kind, Path(folder)
     if spec not in ("random", "bang-bang", *CONSTANT_ACTIONS):
         raise ValueError(f"unknown policy {spec!r}; valid policies: {', '.join(POLICIES)}")
     return spec, None
@@ -132,7 +132,7 @@ def make_policy(spec: str, task, seed: int = 0):
         return RandomPolicy(n, d, np.random.default_rng(seed))
     if kind == "bang-bang":
         return BangBangPolicy(n, d, np.random.default_rng(seed))
-    return RunPolicy(path, task, stochastic=RUN_PREFIXES[kind + ":"], seed=seed)
+    return RunPolicy(path, task, stochastic=RUN_KINDS[kind], seed=seed)
 
 
 def _check_run(path: Path, task: str, method: str) -> None:

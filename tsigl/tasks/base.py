@@ -68,6 +68,10 @@ class Task(HandEpisodes):
         if cfg.cbf is not None and cfg.use_cbf:
             self.cbf = (CBFFilter(cfg.cbf, cfg.ftodg) if cfg.contact_rows is None
                         else ContactCBFFilter(cfg.cbf, cfg.contact_rows, cfg.ftodg))
+        # the motors' limits, for the contact rows' torque rows: fixed by the model, read once
+        self._torque_limits = (self.sim.finger_torque_limits(self.fingers)
+                               if isinstance(self.cbf, ContactCBFFilter) and self.cbf.rows.torque_fraction is not None
+                               else None)
         r = self.sim.readout(self.fingers)
         self._jmask = r.joint_mask  # (F, n)
         fi = self.sim.finger_indices(self.fingers)
@@ -147,8 +151,7 @@ class Task(HandEpisodes):
         gains applied until now (their slack decay) and the motors' torque limits (their torque rows)."""
         if isinstance(self.cbf, ContactCBFFilter):
             tc = self.sim.tip_contacts(self.fingers)
-            limits = self.sim.finger_torque_limits(self.fingers) if self.cbf.rows.torque_fraction is not None else None
-            return self.cbf(k_rl, state, terms, tc.touching, tc.normal, self.K, limits)
+            return self.cbf(k_rl, state, terms, tc.touching, tc.normal, self.K, self._torque_limits)
         return self.cbf(k_rl, state, terms)
 
     def gains_from_actions(self, actions: np.ndarray) -> np.ndarray:

@@ -21,6 +21,12 @@ from tsigl.objects import resolve_objects
 from tsigl.tasks.methods import END_TO_END_METHODS, METHODS, SKILLS
 
 
+#: Our additions to the contact rows, each with its "off" value: set to anything else, they need the contact
+#: rows (method tsigl-safe), and the grasp screen (:mod:`tsigl.tasks.grasp_screen`), whose file names omit
+#: them, must run without them.
+CONTACT_ROW_ADDITIONS: dict[str, Any] = {"contact_decay": 1.0, "contact_torque": None}
+
+
 @dataclass(frozen=True)
 class TaskConfig:
     """One skill task over N environments. Defaults: skill 2 (VF reposition). Use ``dataclasses.replace``."""
@@ -215,11 +221,11 @@ class TaskConfig:
             if self.friction_mu is not None:
                 raise ValueError("set friction_mu or contact_mu, not both: both are friction rows of the CBF")
             _ = self.contact_rows  # validates mu, faces, floor, margin, decay and torque fraction
-        elif self.contact_decay != 1 or self.contact_torque is not None:
-            name, v = (("contact_decay", self.contact_decay) if self.contact_decay != 1
-                       else ("contact_torque", self.contact_torque))
-            raise ValueError(f"{name}={v} needs the contact rows (method tsigl-safe); without them it would "
-                             "change nothing")
+        else:
+            for name, off in CONTACT_ROW_ADDITIONS.items():
+                if getattr(self, name) != off:
+                    raise ValueError(f"{name}={getattr(self, name)} needs the contact rows (method tsigl-safe); "
+                                     "without them it would change nothing")
         if self.k_max is not None and not self.k_max > 0:
             raise ValueError(f"k_max must be > 0, got {self.k_max}")
         if not 0 < self.action_filter <= 1:

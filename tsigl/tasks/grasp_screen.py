@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from tsigl.tasks.config import CONTACT_ROW_ADDITIONS
 from tsigl.tasks.grasps import PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
 from tsigl.objects import get_object, is_object_file
 
@@ -42,9 +43,7 @@ from tsigl.objects import get_object, is_object_file
 #: shipped screen: what the policy observes (the screen holds a constant action, whatever it would observe),
 #: and contact-row settings added after the screens were made (the screen filters with the paper's CBF,
 #: which has no contact rows; :func:`_screen_task_config` checks that it stays so).
-NOT_IN_SCREEN_HASH: tuple[str, ...] = ("obs_contacts", "contact_decay", "contact_torque")
-#: The contact-row settings among them, each with its "off" value, which the screen's task must keep.
-CONTACT_ROW_ADDITIONS: dict[str, Any] = {"contact_decay": 1.0, "contact_torque": None}
+NOT_IN_SCREEN_HASH: tuple[str, ...] = ("obs_contacts", *CONTACT_ROW_ADDITIONS)
 
 #: Bump when the screen's procedure changes in a way its settings do not show (it is part of the hash).
 SCREEN_VERSION = 1
