@@ -16,7 +16,7 @@ ROOT = Path(tsigl.__file__).parent
 
 #: The layers in order, as ``tsigl/__init__.py`` states them; a name is a module or package under ``tsigl``.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("jsonio", "rotations", "overrides", "gym_ids"),
+    ("jsonio", "rotations", "overrides", "gym_ids"), ("runfolder",),
     ("hand",), ("objects",), ("sim",), ("control",), ("tasks",), ("rl",), ("bench",), ("viz",), ("experiments",),
     ("demo",), ("cli",),
 )
