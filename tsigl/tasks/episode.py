@@ -40,8 +40,7 @@ from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.sim.noise import DelayLine
 from tsigl.tasks.config import TaskConfig
 from tsigl.tasks.goals import Goal, goal_of
-from tsigl.tasks.grasp_screen import screened_grasps
-from tsigl.tasks.grasps import load_or_make_grasps
+from tsigl.tasks.grasp_screen import task_grasps
 from tsigl.tasks.success import SuccessTracker
 
 
@@ -111,7 +110,7 @@ class HandEpisodes:
         cfg = self.config
         pool = []  # (object name, grasp qpos, model, half extent max, spring rest posture)
         for name in cfg.object_names:
-            gs = screened_grasps(name, cfg.fingers) if cfg.grasp_screen else load_or_make_grasps(name, cfg.fingers)
+            gs = task_grasps(name, cfg)
             for k, model in enumerate(gs.models()):
                 pool.append((name, gs.qpos[k], model, float(np.max(gs.objects[k].half_extents)), gs.spring_ref[k]))
         # every env gets a fixed (object, grasp) from the pool, objects evenly spread

@@ -159,11 +159,20 @@ def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff",
     return res
 
 
+def screen_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
+                  cfg: ScreenConfig = ScreenConfig()) -> bool:
+    """Whether the screen of ``object_name``'s grasps is on disk (cache or package), i.e. whether
+    :func:`load_or_run_screen` reads it instead of running it (minutes for an object from a file)."""
+    name = screen_file(object_name, fingers, cfg)
+    return (cache_dir() / name).exists() or (PACKAGED_DIR / name).exists()
+
+
 def screened_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                    cfg: ScreenConfig = ScreenConfig()) -> GraspSet:
+                    cfg: ScreenConfig = ScreenConfig(), task=None) -> GraspSet:
     """The cached grasps of ``object_name`` that pass the screen. None passing is an error: a one-line
-    ``ValueError`` for an object from a file (a user's object the hand cannot hold), a ``RuntimeError``
-    (a bug) for a catalog object."""
+    ``ValueError`` for an object from a file (a user's object the hand cannot hold), which names what the
+    user can try (:func:`what_to_try`, for the task config ``task`` where given), a ``RuntimeError`` (a
+    bug) for a catalog object."""
     gs = load_or_make_grasps(object_name, fingers)
     res = load_or_run_screen(object_name, fingers, cfg)
     kept = res["kept"]
@@ -171,8 +180,42 @@ def screened_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "m
         what = (f"object {get_object(object_name).name!r} ({object_name}): every one of its {len(gs)} grasps "
                 f"dropped it under the grasp screen (K_max through the paper's filter; drops per grasp "
                 f"{res['drops']}), so no grasp is safe to start from")
-        raise (ValueError if is_object_file(object_name) else RuntimeError)(what)
+        if not is_object_file(object_name):
+            raise RuntimeError(what)
+        raise ValueError(f"{what}. To try: {what_to_try(object_name, tuple(fingers), task)}")
     return GraspSet(gs.object_name, gs.fingers, gs.qpos[kept], [gs.objects[i] for i in kept], gs.spring_ref[kept])
+
+
+def what_to_try(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"), task=None) -> str:
+    """What may hold an object whose every grasp the screen rejected, in words, as far as each applies to
+    the task config ``task`` (None: any task of these fingers): the grasps without the screen, there with
+    a lower K_max (the screen itself holds its preset's K_max whatever the task sets, so a lower K_max with
+    the screen on changes nothing), the other finger set where the skill has one, a higher friction."""
+    from tsigl.tasks.grasps import FINGER_ANGLES
+
+    fingers = tuple(fingers)
+    preset = _preset(fingers)
+    unit = "N/m" if preset.skill == "reposition" else "N"
+    method = getattr(task, "method", None)
+    rest = f"; {method}'s other settings stay" if method and method != "tsigl" else ""
+    tries = [f"its grasps unscreened (--set grasp_screen=false{rest}), with a lower K_max where they drop "
+             f"(--set k_max=...; the screen holds {preset.k_upper:g} {unit} whatever k_max is set)"]
+    if getattr(task, "skill", "reposition") != "reorient":  # reorientation needs all four fingers
+        others = [f for f in FINGER_ANGLES if tuple(f) != fingers]
+        tries += [f"another finger set (--set fingers={','.join(f)})" for f in others]
+    friction = get_object(object_name).friction
+    catalog = get_object("cube").friction
+    tries.append(f"a higher friction in its file (now {friction:g}"
+                 + (f"; the catalog's objects have {catalog:g})" if friction < catalog else ")"))
+    return "; ".join(tries)
+
+
+def task_grasps(object_name: str, task) -> GraspSet:
+    """The grasps a task of config ``task`` starts ``object_name``'s envs from: those that pass the screen
+    where ``task.grasp_screen``, else every cached one (generated on first use, as the screen is)."""
+    if task.grasp_screen:
+        return screened_grasps(object_name, task.fingers, task=task)
+    return load_or_make_grasps(object_name, task.fingers)
 
 
 def _refresh_packaged() -> None:

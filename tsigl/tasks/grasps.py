@@ -464,6 +464,13 @@ def grasp_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf")) 
     return _key(object_name, GraspConfig(fingers=tuple(fingers)), HandConfig())
 
 
+def grasps_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf")) -> bool:
+    """Whether the default grasps of ``object_name`` for ``fingers`` are on disk (cache or package), i.e.
+    whether :func:`load_or_make_grasps` reads them instead of generating them (seconds to minutes)."""
+    key = grasp_file(object_name, fingers)
+    return (cache_dir() / key).exists() or (PACKAGED_DIR / key).exists()
+
+
 def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
                         cfg: GraspConfig | None = None, hand: HandConfig = HandConfig()) -> GraspSet:
     """Cached grasps of ``object_name`` for ``fingers``, generating and saving them on first use."""
