@@ -33,6 +33,15 @@ def fresh_grasp_cache(tmp_path_factory):
     mp.undo()
 
 
+@pytest.fixture(autouse=True)
+def _results_in_tmp(tmp_path_factory, monkeypatch):
+    """A command run without --out keeps its results in a new results/COMMAND-TIME folder: in a test, under the
+    session's temporary folder, not in the checkout's results/."""
+    import tsigl.runfolder
+
+    monkeypatch.setattr(tsigl.runfolder, "RESULTS_ROOT", tmp_path_factory.getbasetemp() / "results")
+
+
 @pytest.fixture
 def tsigl_cli(monkeypatch, capsys):
     """``tsigl_cli(*args)`` runs ``tsigl ARGS`` in this process through the real entry point (``main()`` turns

@@ -1,7 +1,12 @@
 """The ``tsigl`` command: benchmarks, experiments, training and evaluation as subcommands.
 
 User mistakes (bad names, shapes, values, missing files) raise ``ValueError``/``FileNotFoundError``
-deep inside; :func:`main` turns them into one line on stderr and exit code 2, with no traceback.
+deep inside; :func:`main` turns them into one line on stderr and exit code 2, with no traceback (one line
+per object where several objects cannot run).
+
+The commands that loop over objects (``stress``, ``eval``, ``best-fixed``) keep each object's result in a
+results folder as it finishes (``--out``, else a new ``results/COMMAND-TIME``; :mod:`tsigl.runfolder`), say
+where after an error or a Ctrl-C, and take ``--resume``.
 """
 
 from __future__ import annotations
@@ -32,14 +37,42 @@ EXTRAS: dict[str, str] = {
 
 
 @contextlib.contextmanager
-def _interruptible():
+def _interruptible(show=None):
     """A Ctrl-C or SIGTERM in training (which checkpoints first and says where) ends the command with one
-    line and exit code 130, as a shell does, instead of click's bare "Aborted!"."""
+    line and exit code 130, as a shell does, instead of click's bare "Aborted!". A command that kept its
+    finished objects (:class:`tsigl.runfolder.Interrupted`) says where, and ``show`` prints what finished."""
     try:
         yield
     except KeyboardInterrupt as e:
+        partial = getattr(e, "result", None)
+        if show is not None and partial is not None:
+            show(partial)
         typer.echo(f"interrupted{': ' + str(e) if str(e) else ''}", err=True)
         raise typer.Exit(130) from None
+
+
+def _results_out(command: str, out: str, resume: bool) -> str:
+    """The results folder of a command that loops over objects: ``--out``, else a new
+    ``results/COMMAND-TIME`` (made only once every object has been checked)."""
+    if resume and not out:
+        raise UserError("--resume needs --out DIR, the folder of the run to continue")
+    from tsigl.runfolder import default_out
+
+    return out or str(default_out(command))
+
+
+def _report(command: str, res: dict, out: str, show) -> None:
+    """Print ``res`` with ``show``; then, where some objects failed, name each on stderr, say where the
+    finished ones are kept and exit with code 2; else say where the results are."""
+    show(res)
+    errors = res.get("errors") or {}
+    for key, msg in errors.items():
+        typer.echo(f"error: {msg if key in msg else f'{key}: {msg}'}", err=True)
+    if errors:
+        typer.echo(f"{command}: the finished results are kept in {out}; --out {out} --resume runs the "
+                   f"{len(errors)} that failed again", err=True)
+        raise typer.Exit(2)
+    typer.echo(f"{command}: results in {out}", err=True)
 
 
 def _emit(result: dict, as_json: bool) -> None:
@@ -189,9 +222,10 @@ def train_cmd(
     ppo_cfg = ppo_overrides(ppo, method) if ppo else None
     settings = _task_settings(set_)
     if objects:  # resolved: the run's config.json keeps an object file's absolute path
-        from tsigl.objects import resolve_objects
+        from tsigl.tasks.preflight import check_objects
 
-        settings["objects"] = resolve_objects(objects)
+        # every object's grasps (and screen) ready before the first iteration, every failure named at once
+        settings["objects"] = check_objects(task, objects, method=method, progress=True, **settings)
     with _interruptible():
         res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume, ppo=ppo_cfg,
                     **settings)
@@ -215,11 +249,16 @@ def eval_cmd(
                                "e.g. tsigl-friction for a TSIGL policy with the friction rows."),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
                                    "tsigl.tasks.base.TaskConfig."),
+    out: str = typer.Option("", help="Results folder: each object's result kept as it finishes, result.json at the "
+                            "end (default: a new results/eval-TIME)."),
+    resume: bool = typer.Option(False, help="Skip the objects --out already holds (refused if it was made under "
+                                "other settings)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     progress: bool = typer.Option(True, help="Show a progress bar of the envs that reached their first reset "
                                   "(stderr)."),
 ) -> None:
-    """Mean consecutive successes at the first reset of each env, per object, drops and per-goal success rate."""
+    """Mean consecutive successes at the first reset of each env, per object, drops and per-goal success rate.
+    Every object is checked before the first is simulated; each one's result is kept as it finishes."""
     from pathlib import Path
 
     from tsigl.rl.evaluate import evaluate
@@ -229,10 +268,17 @@ def eval_cmd(
     if policy == "ftodg" and run:
         raise UserError("--policy ftodg runs fixed gains; do not pass --run with it")
     _positive("envs", envs)
-    res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
-                   max_steps=max_steps or None, ftodg_action=ftodg_action, checkpoint=checkpoint or None,
-                   stochastic=stochastic, method=method or None, progress=progress, **_task_settings(set_))
-    _emit(res, as_json) if as_json else typer.echo(jsonio.dumps(res, indent=2))
+    out = _results_out("eval", out, resume)
+
+    def show(r):
+        _emit(r, as_json) if as_json else typer.echo(jsonio.dumps(r, indent=2))
+
+    with _interruptible(show):
+        res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
+                       max_steps=max_steps or None, ftodg_action=ftodg_action, checkpoint=checkpoint or None,
+                       stochastic=stochastic, method=method or None, progress=progress, out=out, resume=resume,
+                       **_task_settings(set_))
+    _report("eval", res, out, show)
 
 
 @app.command("stress")
@@ -249,7 +295,10 @@ def stress_cmd(
     steps: int = typer.Option(400, help="Control steps per object."),
     seed: int = typer.Option(0, help="Seed of the task and the policy."),
     threads: int = typer.Option(0, help="Simulator threads (0: all cores)."),
-    out: str = typer.Option("", help="Folder for result.json and the per-drop evidence (drops_OBJECT.jsonl)."),
+    out: str = typer.Option("", help="Results folder: each object's result kept as it finishes, the per-drop evidence "
+                            "(drops_OBJECT.jsonl), result.json at the end (default: a new results/stress-TIME)."),
+    resume: bool = typer.Option(False, help="Skip the objects --out already holds (refused if it was made under "
+                                "other settings)."),
     forensics: bool = typer.Option(True, help="Replay and classify every drop (costs ~1 s per drop)."),
     counterfactual: bool = typer.Option(False, help="Also rerun every drop from its last goal step with the goal held "
                                         "and with it ramped over 0.25 s and 1 s, and count the drops each avoids."),
@@ -258,16 +307,23 @@ def stress_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     progress: bool = typer.Option(True, help="Show a progress bar (stderr)."),
 ) -> None:
-    """Any policy through any method's filter, randomization on: drops, goal success rate and drop causes."""
+    """Any policy through any method's filter, randomization on: drops, goal success rate and drop causes.
+    Every object is checked before the first is simulated; each one's result is kept as it finishes."""
     from tsigl.experiments.stress import stress
 
     _positive("envs", envs), _positive("steps", steps)
     if threads < 0:
         raise UserError(f"--threads must be >= 0, got {threads}")
-    res = stress(task, method=method, policy=policy, objects=objects, envs=envs, steps=steps, seed=seed,
-                 threads=threads or None, out=out or None, forensics=forensics, counterfactual=counterfactual,
-                 progress=progress, **_task_settings(set_))
-    _emit(res, as_json) if as_json else typer.echo(jsonio.dumps(res, indent=2))
+    out = _results_out("stress", out, resume)
+
+    def show(r):
+        _emit(r, as_json) if as_json else typer.echo(jsonio.dumps(r, indent=2))
+
+    with _interruptible(show):
+        res = stress(task, method=method, policy=policy, objects=objects, envs=envs, steps=steps, seed=seed,
+                     threads=threads or None, out=out, forensics=forensics, counterfactual=counterfactual,
+                     progress=progress, resume=resume, **_task_settings(set_))
+    _report("stress", res, out, show)
 
 
 @app.command("best-fixed")
@@ -281,26 +337,33 @@ def best_fixed_cmd(
     seed: int = typer.Option(1000, help="Seed of the evaluation tasks."),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
                                    "tsigl.tasks.base.TaskConfig."),
+    out: str = typer.Option("", help="Results folder: each level's result on each object kept as it finishes, "
+                            "result.json at the end (default: a new results/best-fixed-TIME)."),
+    resume: bool = typer.Option(False, help="Skip the evaluations --out already holds (refused if it was made "
+                                "under other settings; levels and objects may differ)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    progress: bool = typer.Option(True, help="Show a progress bar over the levels (stderr)."),
+    progress: bool = typer.Option(True, help="Show a progress bar over the levels and objects (stderr)."),
 ) -> None:
-    """The best constant gain: a grid of uniform gain levels on the training objects, ranked by goal success."""
-    from tsigl.experiments.best_fixed import search
+    """The best constant gain: a grid of uniform gain levels on the training objects, ranked by goal success.
+    Every object is checked before the first level runs; each evaluation is kept as it finishes."""
+    from tsigl.experiments.best_fixed import markdown, search
 
     _positive("envs", envs), _positive("max-steps", max_steps)
     kw = _task_settings(set_)
     if objects:
-        from tsigl.objects import resolve_objects
+        kw["objects"] = objects  # checked, every file and grasp, before the first level runs
+    out = _results_out("best-fixed", out, resume)
 
-        kw["objects"] = resolve_objects(objects)
-    res = search(task, method=method, n_levels=levels, envs=envs, max_steps=max_steps, seed=seed, progress=progress,
-                 **kw)
-    if as_json:
-        typer.echo(jsonio.dumps(res))
-        return
-    from tsigl.experiments.best_fixed import markdown
+    def show(r):
+        if as_json:
+            typer.echo(jsonio.dumps(r))
+        else:  # a search with failed evaluations has no best level, hence no table
+            typer.echo(markdown(r), nl=False) if "table" in r else typer.echo(jsonio.dumps(r, indent=2))
 
-    typer.echo(markdown(res), nl=False)
+    with _interruptible(show):
+        res = search(task, method=method, n_levels=levels, envs=envs, max_steps=max_steps, seed=seed,
+                     progress=progress, out=out, resume=resume, **kw)
+    _report("best-fixed", res, out, show)
 
 
 @app.command("render")
@@ -482,7 +545,8 @@ def main() -> None:
         app()
     except (UserError, ValueError, FileNotFoundError, FileExistsError, KeyError) as e:
         msg = e.args[0] if e.args else str(e)
-        typer.echo(f"error: {msg}", err=True)
+        for line in str(msg).splitlines() or [""]:  # several objects that cannot run: a line each
+            typer.echo(f"error: {line}", err=True)
         sys.exit(2)
     except ModuleNotFoundError as e:  # a command of an extra that is not installed
         extra = EXTRAS.get((e.name or "").split(".")[0])

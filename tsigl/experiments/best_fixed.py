@@ -17,9 +17,13 @@ successes of 16 envs carry a standard error of about 4. Drops count against a le
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from tsigl.objects import object_label
+from tsigl.runfolder import ResultsFolder
 
 #: Levels of the search grid (fractions of K_max, evenly spaced from 0 to 1).
 DEFAULT_LEVELS = 9
@@ -69,36 +73,67 @@ def search_table(results: Mapping[float, Mapping[str, Mapping[str, Any]]], k_max
 
 
 def search(task: str, method: str | None = None, n_levels: int = DEFAULT_LEVELS, envs: int = 16,
-           max_steps: int = 400, seed: int = 1000, progress: bool = False, **task_overrides: Any) -> dict[str, Any]:
-    """Run the grid on ``task``'s training objects (``task_overrides`` may set others) through ``method``'s
+           max_steps: int = 400, seed: int = 1000, progress: bool = False, out: str | Path | None = None,
+           resume: bool = False, **task_overrides: Any) -> dict[str, Any]:
+    """Run the grid on ``task``'s training objects (``objects=`` may name others) through ``method``'s
     filter (default: the paper's, "tsigl"): per action its evaluation (:func:`tsigl.rl.evaluate.evaluate`
-    output), the best action and the table. The deploy experiment runs the same levels as jobs of its own."""
+    output), the best action and the table. The deploy experiment runs the same levels as jobs of its own.
+
+    Every object is checked before the first level runs (:func:`tsigl.tasks.preflight.check_objects`).
+    Each (level, object) is one evaluation, kept as it finishes in ``out``
+    (:class:`tsigl.runfolder.ResultsFolder`); ``resume`` skips those it holds, so a resumed search may add
+    levels or objects. Until every one has finished there is no best level: a result with ``errors`` holds
+    the finished ``levels`` only, and a Ctrl-C raises :class:`~tsigl.runfolder.Interrupted` with them."""
     from tqdm import tqdm
 
     from tsigl.rl.evaluate import evaluate
+    from tsigl.tasks.methods import END_TO_END_METHODS
+    from tsigl.tasks.preflight import check_objects
     from tsigl.tasks.registry import task_config
 
-    from tsigl.tasks.methods import END_TO_END_METHODS
-
     grid = levels(n_levels)
+    chosen = task_overrides.pop("objects", None)
     tcfg = task_config(task, **({"method": method} if method else {}), **task_overrides)  # validates
     if tcfg.method in END_TO_END_METHODS or tcfg.gains_per_finger == 0:
         raise ValueError(f"best-fixed searches FTODG's RL gains; task {task!r} with method {tcfg.method!r} has none")
     for name, v in (("envs", envs), ("max_steps", max_steps)):
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             raise ValueError(f"{name} must be a positive integer, got {v!r}")
-    objects = tcfg.object_names
-    overrides = {k: v for k, v in task_overrides.items() if k != "objects"}
+    method_kw = {"method": method} if method else {}
+    # an evaluation depends on these, not on the other levels or objects (the thread count changes only the speed)
+    settings = {"task": task, "method": tcfg.method, "envs": envs, "max_steps": max_steps, "seed": seed,
+                "task_overrides": {k: v for k, v in task_overrides.items() if k != "threads"}}
+    folder = ResultsFolder(out, "best-fixed", settings, resume=resume)
+    objects = check_objects(task, tcfg.object_names if chosen is None else chosen, progress=progress, **method_kw,
+                            **task_overrides)
+    folder.start()
+    units = {f"{a:+.3f} {obj}": (a, obj) for a in grid for obj in objects}
+    bar = tqdm(total=len(units), desc=f"best-fixed {task}", unit="evaluation", disable=not progress)
+
+    def one(key: str) -> dict[str, Any]:
+        a, obj = units[key]
+        bar.set_description(f"best-fixed {a:+.2f} {object_label(obj)}")
+        res = evaluate(None, policy="ftodg", task=task, objects=(obj,), envs=envs, seed=seed, max_steps=max_steps,
+                       ftodg_action=a, **method_kw, **task_overrides)
+        bar.update()
+        return res["objects"][obj]
+
+    with bar:
+        done = folder.run(units, one, skipped=lambda key: bar.update())
     results: dict[float, dict[str, Any]] = {}
-    for a in tqdm(grid, desc=f"best-fixed {task}", unit="level", disable=not progress):
-        res = evaluate(None, policy="ftodg", task=task, objects=objects, envs=envs, seed=seed, max_steps=max_steps,
-                       ftodg_action=a, **({"method": method} if method else {}), **overrides)
-        results[a] = res["objects"]
+    for key, (a, obj) in units.items():
+        if key in done:
+            results.setdefault(a, {})[obj] = done[key]
+    res: dict[str, Any] = {"task": task, "method": tcfg.method, "objects": list(objects), "envs": envs,
+                           "max_steps": max_steps, "seed": seed, "task_overrides": dict(task_overrides),
+                           "k_max": tcfg.k_upper}
+    if len(done) < len(units):  # a level without every object has no score to rank by
+        res["levels"] = {f"{a:+.3f}": r for a, r in results.items()}
+        return folder.finish(res)
     best = pick_best(results)
-    return {"task": task, "method": tcfg.method, "objects": list(objects), "envs": envs, "max_steps": max_steps,
-            "seed": seed, "task_overrides": overrides, "k_max": tcfg.k_upper, "best_action": best,
-            "best_gain": (best + 1) / 2 * tcfg.k_upper, "levels": {f"{a:+.3f}": results[a] for a in grid},
-            "table": search_table(results, tcfg.k_upper, best)}
+    res.update({"best_action": best, "best_gain": (best + 1) / 2 * tcfg.k_upper,
+                "levels": {f"{a:+.3f}": results[a] for a in grid}, "table": search_table(results, tcfg.k_upper, best)})
+    return folder.finish(res)
 
 
 def markdown(res: dict[str, Any]) -> str:

@@ -6,7 +6,8 @@ chosen to probe that space (uniform random, bang-bang, the constant corners K_ma
 deterministic or sampled as PPO samples it in training), with the physics randomization on, for a fixed number
 of control steps per object, and counts drops, env-steps and the goal success rate. With ``forensics`` on (the
 default) every drop is replayed from the recorded physics and classified by
-:mod:`tsigl.experiments.forensics`; ``out`` writes the per-drop evidence as JSON lines.
+:mod:`tsigl.experiments.forensics`; ``out`` keeps each object's summary as it finishes
+(:mod:`tsigl.runfolder`, resumable) and writes the per-drop evidence as JSON lines.
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ from tqdm import tqdm
 from tsigl import jsonio
 from tsigl.experiments.counterfactual import VARIANTS
 from tsigl.experiments.forensics import CAUSES, DEFAULT_WINDOW, DropRecorder
-from tsigl.objects import ALL_OBJECTS, object_label, resolve_objects
+from tsigl.objects import ALL_OBJECTS, object_label
 from tsigl.rl.vecenv import EpisodeStats
+from tsigl.runfolder import ResultsFolder
 from tsigl.tasks.base import END_TO_END_METHODS
+from tsigl.tasks.preflight import check_objects
 from tsigl.tasks.registry import check_task_method, default_config, make_task, task_config
 
 #: The constant policies and their action (every element): +1 = K_max, 0 = mid-range gains, -1 = all 0.
@@ -152,13 +155,19 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
            objects: str | tuple[str, ...] = "eval", envs: int = 16, steps: int = 400, seed: int = 0,
            threads: int | None = None, out: str | Path | None = None, forensics: bool = True,
            window: int = DEFAULT_WINDOW, counterfactual: bool = False, progress: bool = False,
-           **task_overrides: Any) -> dict[str, Any]:
+           resume: bool = False, **task_overrides: Any) -> dict[str, Any]:
     """Run ``policy`` through ``method``'s filter on ``task`` for ``steps`` control steps of ``envs`` envs
     per object (autoreset on, randomization on) and report, per object: drops, env-steps, goals reached and
-    ended, goal success rate, and (with ``forensics``) the drops by primary cause and by flag. ``out``: a
-    folder for ``result.json`` and one ``drops_<object>.jsonl`` of per-drop evidence per object.
+    ended, goal success rate, and (with ``forensics``) the drops by primary cause and by flag.
     ``counterfactual`` also runs every drop again from its last goal step with the goal held and with the
-    goal ramped (:mod:`tsigl.experiments.counterfactual`) and counts the drops each variant avoids."""
+    goal ramped (:mod:`tsigl.experiments.counterfactual`) and counts the drops each variant avoids.
+
+    Every object is checked first (:func:`tsigl.tasks.preflight.check_objects`: its grasps and, where the
+    method screens them, its screen), so that one that cannot run fails before any step. ``out``: the
+    run's folder (:class:`tsigl.runfolder.ResultsFolder`): each object's summary kept as it finishes, one
+    ``drops_<object>.jsonl`` of per-drop evidence per object, and ``result.json``; ``resume`` skips the
+    objects it holds. An object that fails partway is named under ``errors``; a Ctrl-C raises
+    :class:`~tsigl.runfolder.Interrupted` with the finished objects."""
     check_task_method(task, method)
     if not task_overrides.get("randomize", True):
         raise ValueError("stress runs with the physics randomization on; do not set randomize=False")
@@ -173,51 +182,75 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
     for name, v in (("envs", envs), ("steps", steps)):
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
             raise ValueError(f"{name} must be a positive integer, got {v!r}")
-    objs = resolve_objects(objects)
-    out_dir = Path(out) if out else None
-    if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
     res: dict[str, Any] = {"task": task, "method": method, "policy": policy, "envs": int(envs), "steps": int(steps),
                            "seed": int(seed), "forensics": bool(forensics), "counterfactual": bool(counterfactual),
                            "task_overrides": dict(task_overrides), "objects": {}}
+    # what an object's result depends on; the thread count changes only the speed
+    settings = {**{k: v for k, v in res.items() if k != "objects"}, "window": int(window),
+                "task_overrides": {k: v for k, v in task_overrides.items() if k != "threads"}}
+    if path is not None:  # the run's weights, not its path: a retrained run is another policy
+        from tsigl.rl.train import latest_checkpoint, policy_digest
+
+        ck = latest_checkpoint(path)
+        settings["policy_sha256"] = None if ck is None else policy_digest(ck)
+    folder = ResultsFolder(out, "stress", settings, resume=resume)  # refuses another run's folder, before any work
+    objs = check_objects(task, objects, method=method, progress=progress, threads=threads,
+                         **{"randomize": True, **task_overrides})
+    folder.start()
     bar = tqdm(total=len(objs) * envs * steps, unit="env-step", unit_scale=True, dynamic_ncols=True,
                disable=not progress)
+
+    def one(obj: str) -> dict[str, Any]:
+        bar.set_description(f"stress {obj}")
+        return _stress_object(task, method, policy, obj, envs, steps, seed, threads, folder.path, forensics, window,
+                              counterfactual, task_overrides, on_step=lambda: bar.update(envs))
+
     with bar:
-        for obj in objs:
-            bar.set_description(f"stress {obj}")
-            cfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), threads=threads,
-                              **{"randomize": True, **task_overrides})
-            t = make_task(task, config=cfg)
-            pol = make_policy(policy, t, seed=_policy_seed(seed, obj))
-            obs = t.reset()
-            rec = DropRecorder(t, window, counterfactual=counterfactual) if forensics else None
-            stats = EpisodeStats()
-            evidence: list[dict[str, Any]] = []
-            for _ in range(steps):
-                r = t.step(pol(obs))
-                done = r.terminated | r.truncated
-                stats.update(r.info, done)
-                if rec is not None:
-                    evidence.extend(rec.after_step(r.info, done))
-                obs = r.obs
-                bar.update(envs)
-            res["objects"][obj] = _object_summary(stats, evidence, envs * steps, forensics)
-            # the physics actually simulated: its defaults are the task's and may change between versions
-            res["physics"] = {"physics_dt": cfg.physics_dt, "substeps": cfg.substeps,
-                              "noslip_iterations": int(t.sim.models[0].opt.noslip_iterations),
-                              "cone": "elliptic" if t.sim.models[0].opt.cone else "pyramidal",
-                              "impratio": float(t.sim.models[0].opt.impratio)}
-            if out_dir is not None and forensics:
-                with open(out_dir / f"drops_{object_label(obj)}.jsonl", "w") as f:  # a file object's name, not path
-                    for ev in evidence:
-                        f.write(jsonio.dumps(_rounded(ev)) + "\n")
-            if rec is not None:
-                rec.close()
-            t.close()
+        done = folder.run(objs, one, skipped=lambda obj: bar.update(envs * steps))
+    res["objects"] = {obj: r["summary"] for obj, r in done.items()}
+    if done:
+        # the physics actually simulated: its defaults are the task's and may change between versions
+        res["physics"] = next(iter(done.values()))["physics"]
     res["total"] = _total(res["objects"])
-    if out_dir is not None:
-        (out_dir / "result.json").write_text(jsonio.dumps(res, indent=2) + "\n")
-    return res
+    return folder.finish(res)
+
+
+def _stress_object(task: str, method: str, policy: str, obj: str, envs: int, steps: int, seed: int,
+                   threads: int | None, out_dir: Path | None, forensics: bool, window: int, counterfactual: bool,
+                   task_overrides: dict[str, Any], on_step=None) -> dict[str, Any]:
+    """One object's stress run: ``{"summary": ..., "physics": ...}``; its drops' evidence to ``out_dir``."""
+    cfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), threads=threads,
+                      **{"randomize": True, **task_overrides})
+    t = make_task(task, config=cfg)
+    rec = None
+    try:
+        pol = make_policy(policy, t, seed=_policy_seed(seed, obj))
+        obs = t.reset()
+        rec = DropRecorder(t, window, counterfactual=counterfactual) if forensics else None
+        stats = EpisodeStats()
+        evidence: list[dict[str, Any]] = []
+        for _ in range(steps):
+            r = t.step(pol(obs))
+            done = r.terminated | r.truncated
+            stats.update(r.info, done)
+            if rec is not None:
+                evidence.extend(rec.after_step(r.info, done))
+            obs = r.obs
+            if on_step is not None:
+                on_step()
+        physics = {"physics_dt": cfg.physics_dt, "substeps": cfg.substeps,
+                   "noslip_iterations": int(t.sim.models[0].opt.noslip_iterations),
+                   "cone": "elliptic" if t.sim.models[0].opt.cone else "pyramidal",
+                   "impratio": float(t.sim.models[0].opt.impratio)}
+    finally:
+        if rec is not None:
+            rec.close()
+        t.close()
+    if out_dir is not None and forensics:
+        with open(out_dir / f"drops_{object_label(obj)}.jsonl", "w") as f:  # a file object's name, not path
+            for ev in evidence:
+                f.write(jsonio.dumps(_rounded(ev)) + "\n")
+    return {"summary": _object_summary(stats, evidence, envs * steps, forensics), "physics": physics}
 
 
 def _policy_seed(seed: int, obj: str) -> int:

@@ -31,10 +31,11 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from tsigl.objects import resolve_objects
 from tsigl.rl.threads import torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
+from tsigl.runfolder import ResultsFolder
 from tsigl.tasks.base import END_TO_END_METHODS, FTODG_BASELINE_ACTION
+from tsigl.tasks.preflight import check_objects
 from tsigl.tasks.registry import check_task_method, make_task, task_config
 
 POLICIES: tuple[str, ...] = ("trained", "ftodg")
@@ -44,13 +45,19 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
              objects: str | tuple[str, ...] = "eval", envs: int = 96, seed: int = 1000,
              max_steps: int | None = None, ftodg_action: float = FTODG_BASELINE_ACTION,
              checkpoint: str | Path | None = None, stochastic: bool = False, method: str | None = None,
-             progress: bool = False, **task_overrides: Any) -> dict[str, Any]:
+             progress: bool = False, out: str | Path | None = None, resume: bool = False,
+             **task_overrides: Any) -> dict[str, Any]:
     """Per object: mean consecutive successes at the first reset of each env, drops, and the per-goal
     success rate over every goal that ended in the run. ``ftodg_action`` in [-1, 1] is the fixed action of
     the "ftodg" policy (0: mid-range gains, the paper's baseline; 1: K_max). ``method`` deploys the policy
     under another method's filter (e.g. a TSIGL policy with the friction rows of "tsigl-friction"); it
     must act the same way as the run's method: gains for gains, joint targets for joint targets.
-    ``progress`` shows a bar (stderr) of the envs that have reached their first reset, over all objects."""
+    ``progress`` shows a bar (stderr) of the envs that have reached their first reset, over all objects.
+
+    Every object is checked before the first is simulated (:func:`tsigl.tasks.preflight.check_objects`).
+    ``out``: the run's folder (:class:`tsigl.runfolder.ResultsFolder`), each object's result kept as it
+    finishes and ``result.json`` at the end; ``resume`` skips the objects it holds. An object that fails
+    partway is named under ``errors``; a Ctrl-C raises :class:`~tsigl.runfolder.Interrupted`."""
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; valid policies: {', '.join(POLICIES)}")
     if not (isinstance(ftodg_action, (int, float)) and -1.0 <= ftodg_action <= 1.0):
@@ -96,6 +103,7 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         results["task_settings_of_the_run"] = inherited
     if method != trained_method and policy == "trained":
         results["trained_method"] = trained_method
+    ck = None
     if policy == "ftodg":
         results["ftodg_action"] = float(ftodg_action)
     else:
@@ -108,40 +116,58 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
         # the weights name the policy wherever the file moves (a run folder, its archived copy)
         results["policy_sha256"] = policy_digest(ck)
         results["stochastic"] = bool(stochastic)
-    objs = resolve_objects(objects)
+    # what an object's result depends on besides the header: the thread count changes only the speed
+    header = {k: v for k, v in results.items() if k != "objects"}
+    folder = ResultsFolder(out, "eval", {**header, "seed": seed, "max_steps": max_steps, "task_overrides": settings},
+                           resume=resume)
+    objs = check_objects(task, objects, method=method, progress=progress, **task_overrides)
+    folder.start()
     bar = tqdm(total=len(objs) * envs, unit="env", dynamic_ncols=True, disable=not progress)
+
+    def one(obj: str) -> dict[str, Any]:
+        bar.set_description(f"eval {obj}")
+        return _evaluate_object(task, method, policy, obj, envs, seed, max_steps, float(ftodg_action),
+                                run_dir, ck, stochastic, task_overrides,
+                                on_reset=bar.update)
+
     # the caller's torch RNG is left as it was (building the policy draws from it too)
     with torch.random.fork_rng(), bar, torch_threads(1):
-        for obj in objs:
-            bar.set_description(f"eval {obj}")
-            tcfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), **task_overrides)
-            env = TsiglVecEnv(make_task(task, config=tcfg))
-            pol = None
-            if policy == "trained":
-                from tsigl.rl.train import load_policy
+        results["objects"] = folder.run(objs, one, skipped=lambda obj: bar.update(envs))
+    return folder.finish(results)
 
-                pol = load_policy(run_dir, env, checkpoint=ck)
 
-            def act(obs, pol=pol, n_actions=env.num_actions):
-                if pol is None:
-                    return torch.full((envs, n_actions), float(ftodg_action))
-                return pol(obs, stochastic_output=stochastic)
+def _evaluate_object(task: str, method: str, policy: str, obj: str, envs: int, seed: int, max_steps: int | None,
+                     ftodg_action: float, run_dir, ck: Path | None, stochastic: bool, task_overrides: dict[str, Any],
+                     on_reset=None) -> dict[str, Any]:
+    """One object's evaluation: its task of ``envs`` envs run until every env has reset once (or
+    ``max_steps``), the successes at each first reset, drops and the per-goal success rates."""
+    tcfg = task_config(task, method=method, n_envs=envs, seed=seed, objects=(obj,), **task_overrides)
+    env = TsiglVecEnv(make_task(task, config=tcfg))
+    try:
+        pol = None
+        if policy == "trained":
+            from tsigl.rl.train import load_policy
 
-            torch.manual_seed(seed)  # the stochastic samples are seeded like the task
-            first = _run_to_first_resets(env, act, max_steps or tcfg.goal_steps * tcfg.max_successes + 10,
-                                         on_reset=bar.update)
-            drops = env.stats.drops_total
-            unfinished = first < 0
-            bar.update(int(unfinished.sum()))  # stopped by max_steps: these envs are done too
-            first[unfinished] = env.task.tracker.successes[unfinished]
-            results["objects"][obj] = {"mean_consecutive_successes": float(first.mean()),
-                                       "std": float(first.std()), "drops": int(drops),
-                                       "goal_success_rate": env.stats.goal_success_rate,
-                                       "goals_ended": env.stats.goals_ended,
-                                       "goal_success_by_size": env.stats.goal_success_by_size,
-                                       "unfinished_envs": int(unfinished.sum())}
-            env.close()
-    return results
+            pol = load_policy(run_dir, env, checkpoint=ck)
+
+        def act(obs, n_actions=env.num_actions):
+            if pol is None:
+                return torch.full((envs, n_actions), ftodg_action)
+            return pol(obs, stochastic_output=stochastic)
+
+        torch.manual_seed(seed)  # the stochastic samples are seeded like the task
+        first = _run_to_first_resets(env, act, max_steps or tcfg.goal_steps * tcfg.max_successes + 10,
+                                     on_reset=on_reset)
+        drops = env.stats.drops_total
+        unfinished = first < 0
+        if on_reset is not None:
+            on_reset(int(unfinished.sum()))  # stopped by max_steps: these envs are done too
+        first[unfinished] = env.task.tracker.successes[unfinished]
+        return {"mean_consecutive_successes": float(first.mean()), "std": float(first.std()), "drops": int(drops),
+                "goal_success_rate": env.stats.goal_success_rate, "goals_ended": env.stats.goals_ended,
+                "goal_success_by_size": env.stats.goal_success_by_size, "unfinished_envs": int(unfinished.sum())}
+    finally:
+        env.close()
 
 
 def _run_to_first_resets(env: TsiglVecEnv, act, limit: int, on_reset=None) -> np.ndarray:
