@@ -23,7 +23,8 @@ objects: the hand grasps them with the grasps it generates for them on first use
 and finger set on one core), cached like the catalog's. Under `--method tsigl-safe` (or `--set
 grasp_screen=true`) the grasps are also screened on first use: each is held at K_max through the paper's
 filter in 16 randomized envs for 600 control steps, and those that drop the object are left out (1-3 min
-per object on one core, cached too). If every grasp drops it, that is a one-line error.
+per object on one core, cached too). If every grasp drops it, that is a one-line error that says what to
+try, before anything is simulated (see [Long commands](#long-commands-every-object-checked-first-every-finished-one-kept)).
 
 ```json
 {
@@ -78,6 +79,45 @@ mass, friction, name), not its path: an edited file never reuses a stale grasp, 
 file has changed since is refused (`grasp file of ... -> ...`). `tsigl experiment` takes catalog objects only.
 """
 
+#: Written by hand too: how the commands that loop over objects check them first and keep what finished.
+LONG_COMMANDS = """## Long commands: every object checked first, every finished one kept
+
+`stress`, `eval` and `best-fixed` run one object after another (`best-fixed`: each gain level on each
+object), minutes each at many envs. None of them throws finished work away:
+
+- **Checked before simulating.** Before the first step, every object of `--objects` is made ready as its
+  task will use it: its file parsed, its grasps loaded or generated, and under `--method tsigl-safe` (or
+  `--set grasp_screen=true`) its grasp screen read or run, with a progress bar on stderr over the objects
+  whose grasps or screen have to be made. Every object that cannot run is named, one line each in the
+  list's order, with exit code 2, and nothing is simulated. `train --objects` checks its objects the same
+  way before its first iteration. Where the screen rejects every grasp of an object from a file, its line
+  says what to try, as far as each applies: its grasps unscreened (`--set grasp_screen=false`), there with
+  a lower K_max (`--set k_max=...`; the screen itself always holds the task preset's K_max, so a lower
+  `k_max` with the screen on changes nothing), the other finger set (`--set fingers=th,ff,mf,rf`, not for
+  skill 3, which needs four fingers), or a higher `friction` in the object's file.
+- **Kept as they finish.** Each object's result is appended to `finished.jsonl` in the results folder the
+  moment the object finishes: `--out DIR`, else a new `results/COMMAND-YYYYmmdd-HHMMSS` (git-ignored),
+  which the command names on stderr. The folder also holds `settings.json` (every setting the results
+  depend on, written before the first object runs), `result.json` (the whole result, as printed) and, for
+  `stress`, the per-drop evidence `drops_OBJECT.jsonl`.
+- **After an error or a Ctrl-C.** An object that fails partway is named under `errors` in the result and
+  on stderr, one line each, and the objects after it still run; `--json` prints every finished object
+  with the `errors`, and the exit code is 2. A Ctrl-C stops at the object it interrupts: the finished ones
+  stay on disk (with `--json` they are printed, the interrupted one under `errors`), the command says
+  where, and the exit code is 130.
+- **Resume.** `--out DIR --resume` skips the objects that DIR holds and runs the others, so the object
+  list may grow or change (`best-fixed` resumes per level and object, so `--levels` may change too). A
+  folder made under other settings is refused, naming every field that differs (`seed 0 -> 2;
+  task_overrides.k_max (unset) -> 1500.0`), and so, without `--resume`, is a folder that already holds a
+  run. The thread count is not a setting: it changes only the speed.
+
+```bash
+tsigl stress --method tsigl-safe --objects A.json,B.json,C.json,D.json --out results/mine --json
+# a Ctrl-C during C keeps A and B; the same command with --resume runs C and D
+tsigl stress --method tsigl-safe --objects A.json,B.json,C.json,D.json --out results/mine --json --resume
+```
+"""
+
 
 def main() -> None:
     os.environ.update({"COLUMNS": "110", "NO_COLOR": "1", "TERM": "dumb"})
@@ -92,7 +132,7 @@ def main() -> None:
         text = "\n".join(line.rstrip() for line in text.splitlines()).strip("\n")
         parts.append(f"## `tsigl {' '.join(args)}`\n\n```text\n{text.rstrip()}\n```\n" if args else
                      f"```text\n{text.rstrip()}\n```\n")
-    parts.append(OWN_OBJECTS)
+    parts += [OWN_OBJECTS, LONG_COMMANDS]
     OUT.write_text("\n".join(parts))
 
 
