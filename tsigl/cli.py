@@ -214,11 +214,15 @@ def train_cmd(
                                   "defaults: Isaac Lab's Shadow Hand rsl_rl config, see tsigl.rl.train.PPOConfig."),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. --set "
                                    "goal_pos_range=0.008,0.008,0.004); see tsigl.tasks.base.TaskConfig."),
+    update_threads: int = typer.Option(0, help="Torch threads of the PPO update; 0: the simulator's threads "
+                                       "(--set threads=N, default every core), back to 1 if another process slows it."),
 ) -> None:
     """Train a policy with PPO (rsl_rl); checkpoints allow --resume after an interruption."""
     from tsigl.rl.train import ppo_overrides, train
 
     _positive("envs", envs), _positive("steps", steps)
+    if update_threads < 0:
+        raise UserError(f"--update-threads must be >= 0 (0: measured), got {update_threads}")
     ppo_cfg = ppo_overrides(ppo, method) if ppo else None
     settings = _task_settings(set_)
     if objects:  # resolved: the run's config.json keeps an object file's absolute path
@@ -228,7 +232,7 @@ def train_cmd(
         settings["objects"] = check_objects(task, objects, method=method, progress=True, **settings)
     with _interruptible():
         res = train(task=task, method=method, envs=envs, steps=steps, seed=seed, out=out, resume=resume, ppo=ppo_cfg,
-                    **settings)
+                    update_threads=update_threads or None, **settings)
     typer.echo(jsonio.dumps(res))
 
 

@@ -33,6 +33,7 @@ import contextlib
 import dataclasses
 import json
 import math
+import os
 import re
 import signal
 import sys
@@ -47,16 +48,11 @@ import torch
 
 from tsigl import jsonio
 from tsigl.rl.snapshot import env_state, load_env_state
-from tsigl.rl.threads import torch_threads
+from tsigl.rl.threads import UpdateThreads, torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method
 from tsigl.tasks.registry import REGISTRY, make_task, task_config
 
-
-#: Torch threads of the PPO update. One: on a 2-core machine where another process was busy, two threads
-#: made the update 15 times slower (torch's threads wait on each other when one is descheduled), and training
-#: runs here usually go two at a time (docs/findings/training-speed.md).
-UPDATE_THREADS: int = 1
 
 #: the policy's action distributions (:attr:`PPOConfig.distribution`)
 DISTRIBUTIONS: tuple[str, ...] = ("gaussian", "beta")
@@ -242,11 +238,18 @@ def policy_digest(path: str | Path) -> str:
 
 
 def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
+    """rsl_rl's PPO runner for ``env``; the network dump rsl_rl prints is kept as ``runner.model_summary``
+    (training writes it to ``model.txt`` in the run folder) instead of reaching the terminal, where it
+    buried the progress bar and our results (``tsigl eval --json``)."""
+    import io
+
     from rsl_rl.runners import OnPolicyRunner
 
-    # rsl_rl prints the model architecture to stdout; keep stdout for our results (``tsigl eval --json``)
-    with contextlib.redirect_stdout(sys.stderr):
-        return OnPolicyRunner(env, ppo.to_rsl_rl(), log_dir=None, device="cpu")
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        runner = OnPolicyRunner(env, ppo.to_rsl_rl(), log_dir=None, device="cpu")
+    runner.model_summary = buf.getvalue()
+    return runner
 
 
 #: TaskConfig fields added after runs were shipped, whose default differs from what those runs simulated:
@@ -360,11 +363,15 @@ def _stop_requests():
 
 def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96, steps: int = 8000,
           seed: int = 0, out: str | Path = "runs/skill2", resume: bool = False, ppo: PPOConfig | None = None,
-          progress: bool = True, max_iterations: int | None = None, **task_overrides: Any) -> dict[str, Any]:
+          progress: bool = True, max_iterations: int | None = None, update_threads: int | None = None,
+          **task_overrides: Any) -> dict[str, Any]:
     """Train ``method`` on ``task`` and return the last iteration's metrics (plus ``out``, ``iterations``).
 
-    Torch runs on one thread during rollouts (the simulator owns the cores then) and on
-    :data:`UPDATE_THREADS` during the PPO update.
+    Torch runs on one thread during rollouts (the simulator owns the cores then) and during the PPO update
+    on ``update_threads``, by default the simulator's threads, back to one for the rest of the run if an
+    update is slowed by another process (:class:`tsigl.rl.threads.UpdateThreads`). The count changes the
+    update's floating-point sums in the last bits, not the algorithm; every iteration's count is in
+    ``metrics.jsonl``.
 
     ``max_iterations`` stops early after that many iterations in this call (for tests of resume).
     A SIGTERM or Ctrl-C ends the current iteration, checkpoints it and raises :class:`TrainingInterrupted`,
@@ -372,6 +379,9 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
     """
     # validate the method and the task before anything is written
     tcfg = task_config(task, method=method, n_envs=envs, seed=seed, **task_overrides)
+    # the caller's count is kept; the default falls back to one thread under contention
+    upd = (UpdateThreads(update_threads, slow_factor=math.inf) if update_threads is not None
+           else UpdateThreads(tcfg.threads or os.cpu_count() or 1))
     if tcfg.gains_per_finger == 0 and method not in END_TO_END_METHODS:
         trainable = [t for t, (_, c) in REGISTRY.items() if c.gains_per_finger]
         raise ValueError(f"task {task!r} has no RL gains to train (FTODG only); tasks with gains: {', '.join(trainable)}")
@@ -404,6 +414,7 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
     np.random.seed(seed)
     env = TsiglVecEnv(make_task(task, config=tcfg))
     runner = make_runner(env, ppo)
+    (out / "model.txt").write_text(runner.model_summary)
     alg = runner.alg
     start_it = 0
     metrics_path = out / "metrics.jsonl"
@@ -415,6 +426,10 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
                              "Resume from the original run folder, or train into a new --out")
         infos = runner.load(str(ck)) or {}
         start_it = runner.current_learning_iteration + 1
+        if update_threads is None:
+            # go on with the count the run had, so that it continues as if uninterrupted; checkpoints
+            # written before the count was recorded trained on one thread
+            upd = UpdateThreads(min(upd.n, int(infos.get("update_threads", 1))))
         episodes = _restore_rollout_state(env, infos, ck)
         if metrics_path.exists():  # drop lines of iterations after the checkpoint
             lines = [ln for ln in metrics_path.read_text().splitlines()
@@ -444,13 +459,17 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
         stack.callback(env.close)
         for it in range(start_it, end_it):
             env.stats.clear()
-            obs, losses, collect_s, learn_s = ppo_iteration(alg, env, obs, ppo.num_steps_per_env, UPDATE_THREADS)
+            n_threads = upd.n
+            obs, losses, collect_s, learn_s = ppo_iteration(alg, env, obs, ppo.num_steps_per_env, n_threads)
+            upd.record(learn_s)
+            if upd.n != n_threads:
+                print(f"PPO update back on {upd.n} torch thread: {upd.why}", file=sys.stderr)
             runner.current_learning_iteration = it
             m = {"iteration": it, "env_steps": (it + 1) * ppo.num_steps_per_env * envs,
                  "steps_per_env": (it + 1) * ppo.num_steps_per_env, **env.stats.summary(),
                  **{f"loss/{k}": float(v) for k, v in losses.items()},
                  "learning_rate": float(alg.learning_rate), "action_std": float(alg.get_policy().output_std.detach().mean()),
-                 "collect_time": collect_s, "learn_time": learn_s,
+                 "collect_time": collect_s, "learn_time": learn_s, "update_threads": n_threads,
                  "steps_per_s": ppo.num_steps_per_env * envs / (collect_s + learn_s),
                  # "restored": the run goes on exactly as if uninterrupted. "restarted" (a checkpoint without
                  # the env's state): every episode restarted, and for a while only the short ones (early
@@ -463,7 +482,7 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
                 if isinstance(v, (int, float)) and k != "iteration":
                     writer.add_scalar(k, v, it)
             if (it + 1) % ppo.save_interval == 0 or it == iterations - 1 or stop:
-                _save(runner, env, out, it)
+                _save(runner, env, out, it, upd.n)
             if bar is not None:
                 bar.update(ppo.num_steps_per_env * envs)
                 bar.set_postfix(succ_ema=f"{env.stats.success_ema:.2f}", drops=env.stats.drops_total)
@@ -515,7 +534,7 @@ def collect_rollout(alg, env: TsiglVecEnv, obs, steps: int):
     return obs
 
 
-def _save(runner, env: TsiglVecEnv, out: Path, it: int) -> None:
+def _save(runner, env: TsiglVecEnv, out: Path, it: int, update_threads: int) -> None:
     path = out / f"model_{it}.pt"
     tmp = out / f".model_{it}.pt.tmp"
     runner.current_learning_iteration = it
@@ -523,7 +542,8 @@ def _save(runner, env: TsiglVecEnv, out: Path, it: int) -> None:
         "success_ema": env.stats.success_ema, "drops_total": env.stats.drops_total,
         "success_ema_by_object": dict(env.stats.group_ema),
         # the episodes in progress and the random streams: a resume goes on from here bit for bit
-        "env_state": env_state(env), "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state()})
+        "env_state": env_state(env), "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(),
+        "update_threads": update_threads})
     tmp.replace(path)
 
 
