@@ -27,6 +27,34 @@ def test_bench_train_runs_reference_and_defaults_at_their_own_settings():
     # physics steps inside the new trainer's rollouts: 16 control steps x 2 envs x 10 substeps per collection
     assert r["physics_sps_in_training"] == pytest.approx(16 * 2 * 10 / b["collect_s"], rel=0.01)
     assert r["physics_to_rollout"] == pytest.approx(r["physics_sps_in_training"] / r["rollout_sps"], rel=0.01)
+    for f in (a, b):
+        # one timed iteration: its parts are those of that iteration, and add up to the collection
+        assert f["physics_s"] > 0 and f["hook_s"] > 0 and f["other_s"] >= 0
+        assert f["physics_s"] + f["hook_s"] + f["other_s"] == pytest.approx(f["collect_s"], abs=2e-4)
+        # the paper's skill-2 budget: 40000 control steps per env = 2500 iterations of 16
+        assert f["paper_budget_h"] == pytest.approx(2500 * (f["collect_s"] + f["update_s"]) / 3600, rel=0.01)
+    # 40000 control steps x 2 envs x 10 physics steps of the new settings at the rollout's rate
+    assert r["physics_floor_h"] == pytest.approx(40000 * 2 * 10 / r["rollout_sps"] / 3600, rel=0.01)
+    assert a["update_threads"] == 1 and b["update_threads"] == 1  # the default is the simulator's (1) threads
+
+
+def test_the_simulator_times_its_physics_and_its_hook_apart():
+    from tsigl.objects import build_scene
+    from tsigl.sim.batch import BatchSim, SimConfig
+
+    sim = BatchSim(build_scene("cube"), SimConfig(n_envs=2, threads=1))
+    calls = []
+
+    def hook(s):
+        calls.append(1)
+        return s.ctrl.copy()
+
+    sim.step(5)
+    held = dict(sim.seconds)
+    assert held["physics"] > 0 and held["hook"] == 0.0  # no hook set: nothing is charged to it
+    sim.control_fn = hook
+    sim.step(5)
+    assert len(calls) == 5 and sim.seconds["hook"] > 0 and sim.seconds["physics"] > held["physics"]
 
 
 def test_the_frozen_reference_is_the_settings_of_the_shipped_runs():

@@ -10,10 +10,17 @@ noslip 10, Isaac Lab's [512, 512, 256, 128] MLPs, the update on one torch thread
 defaults' env-steps/s over the reference's. ``physics_to_rollout`` compares the physics steps/s inside
 the defaults' rollouts with raw ``mujoco.rollout`` on the same scene, states and torques, measured in
 the same run: what the Python around the physics (controller hook, filter, observations, policy) costs.
+
+Each trainer's iteration is split into ``physics_s`` (MuJoCo's batch calls), ``hook_s`` (the controller
+hook between physics steps), ``other_s`` (the rest of the rollout: filter, observations, noise, policy,
+storage) and ``update_s`` (the PPO update), and projected to the paper's budget for the task
+(``paper_budget_h``). ``physics_floor_h`` is that budget's physics at ``mujoco.rollout``'s rate: what no
+change around the physics can go below at these physics settings on this machine.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import statistics
 import time
@@ -32,7 +39,8 @@ class TrainingSettings:
     ppo: dict[str, Any] = field(default_factory=dict)
     """PPOConfig overrides; empty = the defaults."""
     update_threads: int | None = None
-    """Torch threads of the PPO update; None = training's default (:data:`tsigl.rl.train.UPDATE_THREADS`)."""
+    """Torch threads of the PPO update; None = training's default, the simulator's threads
+    (:class:`tsigl.rl.threads.UpdateThreads`)."""
 
 
 #: The settings of every training run up to 2026-12-17 (the runs shipped under ``reference-results/``).
@@ -52,7 +60,8 @@ class _Trainer:
     def __init__(self, task: str, settings: TrainingSettings, envs: int, threads: int, seed: int):
         import torch
 
-        from tsigl.rl.train import UPDATE_THREADS, PPOConfig, make_runner
+        from tsigl.rl.threads import UpdateThreads
+        from tsigl.rl.train import PPOConfig, make_runner
         from tsigl.rl.vecenv import TsiglVecEnv
         from tsigl.tasks.registry import make_task, task_config
 
@@ -64,25 +73,47 @@ class _Trainer:
         self.runner = make_runner(self.env, self.ppo)
         self.runner.alg.train_mode()
         self.obs = self.env.get_observations()
-        self.threads = settings.update_threads or UPDATE_THREADS
+        # None: what training does by default, the simulator's threads with the fall-back under contention
+        self.update_threads = (UpdateThreads(threads) if settings.update_threads is None
+                               else UpdateThreads(settings.update_threads, slow_factor=math.inf))
+        self.threads = self.update_threads.n
         self.collect: list[float] = []
         self.update: list[float] = []
+        self.physics: list[float] = []
+        self.hook: list[float] = []
 
     def iteration(self) -> None:
         from tsigl.rl.train import ppo_iteration
 
-        self.obs, _, c, u = ppo_iteration(self.runner.alg, self.env, self.obs, self.ppo.num_steps_per_env, self.threads)
+        sec = self.env.task.sim.seconds
+        p0, h0 = sec["physics"], sec["hook"]
+        self.obs, _, c, u = ppo_iteration(self.runner.alg, self.env, self.obs, self.ppo.num_steps_per_env,
+                                          self.update_threads.n)
+        self.update_threads.record(u)
         self.collect.append(c)
         self.update.append(u)
+        self.physics.append(sec["physics"] - p0)
+        self.hook.append(sec["hook"] - h0)
 
-    def figures(self) -> dict[str, Any]:
+    def clear(self) -> None:
+        for times in (self.collect, self.update, self.physics, self.hook):
+            times.clear()
+
+    def figures(self, paper_steps: int | None = None) -> dict[str, Any]:
         steps = self.ppo.num_steps_per_env * self.env.num_envs
         c, u = statistics.median(self.collect), statistics.median(self.update)
-        return {"physics_dt": self.tcfg.physics_dt, "substeps": self.tcfg.substeps,
-                "noslip_iterations": self.tcfg.noslip_iterations, "hidden_dims": list(self.ppo.hidden_dims),
-                "update_threads": self.threads, "env_steps_per_iteration": steps,
-                "env_steps_per_s": round(steps / (c + u), 1), "collect_s": round(c, 4), "update_s": round(u, 4),
-                "collect_share": round(c / (c + u), 3)}
+        p, h = statistics.median(self.physics), statistics.median(self.hook)
+        out = {"physics_dt": self.tcfg.physics_dt, "substeps": self.tcfg.substeps,
+               "noslip_iterations": self.tcfg.noslip_iterations, "hidden_dims": list(self.ppo.hidden_dims),
+               "update_threads": self.update_threads.n, "env_steps_per_iteration": steps,
+               "env_steps_per_s": round(steps / (c + u), 1), "collect_s": round(c, 4), "update_s": round(u, 4),
+               "collect_share": round(c / (c + u), 3),
+               # medians of each part, so they need not add up to collect_s exactly
+               "physics_s": round(p, 4), "hook_s": round(h, 4), "other_s": round(max(c - p - h, 0.0), 4)}
+        if paper_steps:
+            iterations = math.ceil(paper_steps / self.ppo.num_steps_per_env)
+            out["paper_budget_h"] = round(iterations * (c + u) / 3600, 3)
+        return out
 
 
 def _rollout_ratio(trainer: _Trainer, control_steps: int, collect_s: float) -> dict[str, float]:
@@ -101,11 +132,16 @@ def _rollout_ratio(trainer: _Trainer, control_steps: int, collect_s: float) -> d
             "physics_to_rollout": round(inside / rollout_sps, 3)}
 
 
+def _physics_floor_h(trainer: _Trainer, paper_steps: int, rollout_sps: float) -> float:
+    """Hours of the paper budget's physics steps at ``mujoco.rollout``'s rate on the same scene."""
+    return round(paper_steps * trainer.env.num_envs * trainer.tcfg.substeps / rollout_sps / 3600, 3)
+
+
 def compare(task: str, envs: int, iterations: int, threads: int | None, seed: int,
             settings: list[TrainingSettings]) -> tuple[dict[str, dict[str, Any]], _Trainer, float]:
     """Median figures of ``iterations`` interleaved PPO iterations for each of ``settings`` (one warm-up
     iteration each first), by name; also the last trainer, still open, and the timed wall time."""
-    from tsigl.tasks.registry import default_config
+    from tsigl.tasks.registry import PAPER_BUDGET, default_config
 
     if not (isinstance(envs, int) and envs >= 1 and isinstance(iterations, int) and iterations >= 1):
         raise ValueError(f"envs and iterations must be positive integers, got {envs} and {iterations}")
@@ -119,8 +155,7 @@ def compare(task: str, envs: int, iterations: int, threads: int | None, seed: in
     try:
         for t in trainers:  # warm-up: first-call costs (thread pools, allocations) out of the timing
             t.iteration()
-            t.collect.clear()
-            t.update.clear()
+            t.clear()
         t0 = time.perf_counter()
         for _ in range(iterations):
             for t in trainers:
@@ -129,17 +164,23 @@ def compare(task: str, envs: int, iterations: int, threads: int | None, seed: in
     finally:
         for t in trainers[:-1]:
             t.env.close()
-    return {t.settings.name: t.figures() for t in trainers}, trainers[-1], wall
+    paper_steps = PAPER_BUDGET.get(task)
+    return {t.settings.name: t.figures(paper_steps) for t in trainers}, trainers[-1], wall
 
 
 def run(task: str = "skill2-reposition", envs: int = 96, iterations: int = 3, threads: int | None = None,
         seed: int = 0, reference: TrainingSettings = REFERENCE, new: TrainingSettings = DEFAULTS) -> dict[str, Any]:
     """Median env-steps/s of ``iterations`` PPO iterations at ``reference`` and at ``new``, one warm-up
     iteration each first; ``speedup`` is new over reference."""
+    from tsigl.tasks.registry import PAPER_BUDGET
+
     figs, last, wall = compare(task, envs, iterations, threads, seed, [reference, new])
     try:
         ref, cur = figs[reference.name], figs[new.name]
         ratio = _rollout_ratio(last, last.ppo.num_steps_per_env, cur["collect_s"])
+        paper_steps = PAPER_BUDGET.get(task)
+        if paper_steps:
+            ratio["physics_floor_h"] = _physics_floor_h(last, paper_steps, ratio["rollout_sps"])
     finally:
         last.env.close()
     return {"task": task, "envs": envs, "threads": last.tcfg.threads, "iterations": iterations,

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from tsigl.experiments.files import _jsonable
+from tsigl.tasks.registry import PAPER_BUDGET
 
 Log = Callable[[str], None]
 
@@ -46,8 +47,8 @@ class Experiment:
 
 #: skill key -> (training task, the paper's budget in control steps per env)
 DEPLOY_TASKS: dict[str, tuple[str, int]] = {
-    "skill2": ("skill2-reposition", 40000),
-    "skill3": ("skill3-reorient", 25000),
+    "skill2": ("skill2-reposition", PAPER_BUDGET["skill2-reposition"]),
+    "skill3": ("skill3-reorient", PAPER_BUDGET["skill3-reorient"]),
 }
 
 EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (

@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import math
 import os
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -163,6 +164,9 @@ class BatchSim:
         self.dt = model.opt.timestep
         self.rng = np.random.default_rng(config.seed)
         self.control_fn: Callable[[BatchSim], np.ndarray] | None = None
+        #: wall seconds spent in MuJoCo's batch calls ("physics") and in :attr:`control_fn` ("hook") since
+        #: construction, for the training benchmark's split of a rollout (two clock reads per call)
+        self.seconds: dict[str, float] = {"physics": 0.0, "hook": 0.0}
         # One persistent MjData per env, stepped by MuJoCo's C++ thread pool: a physics step of all envs
         # is one call per group, so no Python runs per env and the GIL is not handed back and forth.
         self._groups = _layout_groups(models, config.n_threads)
@@ -400,12 +404,14 @@ class BatchSim:
         self._xanchor[g.ids, : self._zero_row] = g.xanchor
 
     def _advance(self, nsteps: int) -> None:
+        t0 = time.perf_counter()
         for g in self._groups:
             g.ctrl[:] = self.ctrl[g.ids]
             # stage VEL: kinematics of the new state, for readouts and hooks; a persistent batch starts
             # its next step from these stages, so this costs nothing extra.
             g.batch.step(nstep=nsteps, stage=_STAGE_VEL)
             self._pull(g)
+        self.seconds["physics"] += time.perf_counter() - t0
 
     def step(self, nsteps: int = 1, ctrl: np.ndarray | None = None) -> None:
         """Advance every env by ``nsteps`` physics steps.
@@ -421,7 +427,10 @@ class BatchSim:
             if ctrl is not None:
                 raise ValueError("pass ctrl or set control_fn, not both")
             for _ in range(nsteps):
-                self.set_ctrl(self.control_fn(self))
+                t0 = time.perf_counter()
+                u = self.control_fn(self)
+                self.seconds["hook"] += time.perf_counter() - t0
+                self.set_ctrl(u)
                 self._advance(1)
             return
         if ctrl is not None:

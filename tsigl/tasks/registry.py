@@ -31,6 +31,15 @@ REGISTRY: dict[str, tuple[TaskFactory, TaskConfig]] = {
 }
 
 
+#: The paper's training budget per task, control steps per env (40k for skill 2, 25k for skill 3; the
+#: simplified skill 3 trains as long as skill 3).
+PAPER_BUDGET: dict[str, int] = {
+    "skill2-reposition": 40000,
+    "skill3-reorient": 25000,
+    "skill3-reorient-easy": 25000,
+}
+
+
 def task_names() -> tuple[str, ...]:
     return tuple(REGISTRY)
 
