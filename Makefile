@@ -24,7 +24,7 @@ demo: $(STAMP)
 	$(BIN)/tsigl demo
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -x -q
+	$(BIN)/python -m pytest -x
 
 lint: $(STAMP)
 	$(BIN)/ruff check tsigl tests benchmarks
