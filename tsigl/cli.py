@@ -533,6 +533,24 @@ def claims_cmd(
                        f"{'':>10}paper: {r.paper}\n{'':>10}ours:  {r.ours}")
 
 
+@app.command("goals")
+def goals_cmd(
+    task: str = typer.Option("skill2-reposition", help="Task name (see tsigl.tasks.registry)."),
+    draws: int = typer.Option(100_000, help="Goals to sample (whole episodes of max_successes goals each)."),
+    seed: int = typer.Option(0, help="Seed of the draws."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. --set "
+                                   "goal_pos_range=0.008,0.008,0.004); see tsigl.tasks.base.TaskConfig."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """How much motion the task's goals ask for, drawn from its goal sampler without physics.
+    The median distance between consecutive goals (m or rad), delta, and the shares of goals within delta when drawn."""
+    from tsigl.tasks.goal_stats import goal_statistics
+    from tsigl.tasks.registry import task_config
+
+    _positive("draws", draws)
+    _emit(goal_statistics(task_config(task, **_task_settings(set_)), draws=draws, seed=seed), as_json)
+
+
 @app.command("demo")
 def demo() -> None:
     """The main job with sensible defaults: what the project can do so far, printed as a short report."""
