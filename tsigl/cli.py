@@ -551,6 +551,39 @@ def goals_cmd(
     _emit(goal_statistics(task_config(task, **_task_settings(set_)), draws=draws, seed=seed), as_json)
 
 
+@app.command("workspace")
+def workspace_cmd(
+    task: str = typer.Option("skill2-reposition", help="Task name: skill 2 moves the VF along the axes, skill 3 "
+                             "turns the object about them."),
+    objects: str = typer.Option("train", help="Objects: names, 'train', 'eval', 'all' or object .json files, "
+                                "comma-separated."),
+    method: str = typer.Option("tsigl", help="Method whose filter the fixed gains go through."),
+    action: float = typer.Option(1.0, help="The fixed action in [-1, 1] (1: K_max, 0: mid-range gains)."),
+    directions: str = typer.Option(",".join(("+x", "-x", "+y", "-y", "+z", "-z")),
+                                   help="Signed world axes to ramp the goal along, comma-separated."),
+    speed: float = typer.Option(0.0, help="Ramp rate, m/s or rad/s (0: 0.004 m/s, 0.1 rad/s)."),
+    distance: float = typer.Option(0.0, help="Ramp end, m or rad (0: 0.03 m, 0.6 rad)."),
+    lag: float = typer.Option(0.0, help="Error at which the motion counts as stopped, m or rad (0: the task's delta)."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (default here: "
+                                   "no randomization, noise or latency); see tsigl.tasks.base.TaskConfig."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object (per grasp and direction: reach, goal "
+                                 "and error at the stop, joints at a limit, tip drift)."),
+    progress: bool = typer.Option(True, help="Show a progress bar per object (stderr)."),
+) -> None:
+    """How far fixed-gain FTODG moves the VF (mm) or turns the object (rad) from each cached grasp.
+    Slowly ramped goals along each signed axis: the reach and what stops it (joint limit, contact, slip, drop, stall)."""
+    from tsigl.experiments.workspace import markdown, workspace
+
+    for name, v in (("speed", speed), ("distance", distance), ("lag", lag)):
+        if v < 0:
+            raise UserError(f"--{name} must be >= 0, got {v}")
+    if any(p.partition("=")[0].strip() == "n_envs" for p in set_):
+        raise UserError("task setting 'n_envs' cannot be set here: the envs are one per cached grasp and direction")
+    res = workspace(task, objects=objects, method=method, action=action, directions=directions, speed=speed or None,
+                    distance=distance or None, lag=lag or None, progress=progress, **_task_settings(set_))
+    typer.echo(jsonio.dumps(res) if as_json else markdown(res), nl=as_json)
+
+
 @app.command("demo")
 def demo() -> None:
     """The main job with sensible defaults: what the project can do so far, printed as a short report."""

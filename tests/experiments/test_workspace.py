@@ -1,0 +1,105 @@
+"""``tsigl workspace``: ramped goals at a fixed gain, per grasp and direction, and what bounds each reach."""
+
+import contextlib
+import io
+import json
+
+import numpy as np
+import pytest
+
+from tsigl.experiments.workspace import MIN_LIMIT_LOAD, _at_limit, _rotvec, markdown, workspace
+from tsigl.hand import constants as C
+from tsigl.rotations import axis_angle_to_mat
+from tsigl.tasks.grasps import load_or_make_grasps
+
+#: one object, two directions, a 12 mm ramp: 16 envs, about 70 control steps
+SMALL = ("--objects", "cube", "--directions", "+x,-x", "--distance", "0.012", "--set", "threads=1")
+
+
+@pytest.fixture(scope="module")
+def cube_x():
+    """The CLI's JSON of the small run (module-scoped, so not through the function-scoped tsigl_cli)."""
+    from tsigl.cli import main
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr("sys.argv", ["tsigl", "workspace", *SMALL, "--json", "--no-progress"])
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        try:
+            main()
+        except SystemExit as e:
+            assert not e.code
+    mp.undo()
+    return json.loads(buf.getvalue())
+
+
+def test_reach_along_x_is_positive_finite_and_within_the_ramp(cube_x):
+    assert cube_x["unit"] == "mm" and cube_x["kind"] == "translation" and cube_x["gain"] == 2000.0
+    assert cube_x["task_settings"]["randomize"] is False and cube_x["lag"] == pytest.approx(2.5)
+    grasps = cube_x["objects"]["cube"]["grasps"]
+    assert len(grasps) == len(load_or_make_grasps("cube")) == 8
+    for g in grasps:
+        for d in ("+x", "-x"):
+            r = g["directions"][d]
+            # the hand moves the VF some mm either way, never past the goal by more than the lag
+            assert 1.0 < r["reach"] <= 12.0 and np.isfinite(r["reach"])
+            assert r["reach"] <= r["goal_at_stop"] + cube_x["lag"]
+            if r["bound"] == "ramp end":
+                assert r["goal_at_stop"] == pytest.approx(12.0) and r["error_at_stop"] <= cube_x["lag"]
+            else:  # the stop rule: the error left the tolerance (no drop or lost contact in so short a ramp)
+                assert r["error_at_stop"] > cube_x["lag"] and r["time"] > 0
+    s = cube_x["objects"]["cube"]["summary"]
+    assert s["+x"]["min_reach"] <= s["+x"]["median_reach"] <= s["+x"]["max_reach"]
+    assert sum(s["-x"]["bounds"].values()) == 8
+
+
+def test_a_joint_named_as_the_bound_is_at_its_range_in_the_model(cube_x):
+    model = load_or_make_grasps("cube").models()[0]
+    named = 0
+    for g in cube_x["objects"]["cube"]["grasps"]:
+        for r in g["directions"].values():
+            if r["bound"] != "joint limit":
+                continue
+            name, side = r["joint"].split()
+            lo, hi = model.jnt_range[model.joint(C.PREFIX + name).id]
+            j = next(j for j in r["joints_at_limit"] if j["joint"] == name)
+            # within 2 % of the range (at least 0.01 rad) of the limit it names, or past it, and loaded
+            assert (hi - j["q"] if side == "high" else j["q"] - lo) <= max(0.02 * (hi - lo), 0.01), (name, j, lo, hi)
+            assert j["load"] >= MIN_LIMIT_LOAD
+            named += 1
+    assert named > 0  # across the fingers, the knuckles' abduction range (+-0.35 rad) runs out
+
+
+def test_the_markdown_names_every_direction_and_grasp(cube_x):
+    text = markdown(cube_x)
+    assert "| cube | +x |" in text and "| cube | -x |" in text
+    assert sum(line.startswith("| cube | ") and line.split("|")[2].strip().isdigit() for line in text.splitlines()) == 8
+
+
+def test_rotation_vectors_and_limits():
+    axes = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0.6, 0.8]])
+    angles = np.array([0.3, 1.2, 0.0])
+    np.testing.assert_allclose(_rotvec(axis_angle_to_mat(axes, angles)), axes * angles[:, None], atol=1e-9)
+    q = np.array([[[0.995, 0.5, -1.0]]])
+    lo, hi, tol = np.zeros((1, 3)), np.ones((1, 3)), np.full((1, 3), 0.01)
+    assert _at_limit(q, lo, hi, tol, np.ones((1, 3), bool)).tolist() == [[[1, 0, -1]]]
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--task", "nope"), "unknown task"),
+    (("--task", "skill1-grasp"), "sets no gains"),
+    (("--objects", "nope"), "unknown object"),
+    (("--directions", "+x,+w"), "directions"),
+    (("--action", "1.5"), "action"),
+    (("--speed", "-1"), "--speed"),
+    (("--set", "n_envs=4"), "one per cached grasp"),
+    (("--task", "skill3-reorient", "--method", "e2e"), "joint targets"),
+])
+def test_bad_input_is_one_line(tsigl_cli, args, message):
+    code, out, err = tsigl_cli("workspace", *args)
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and message in err
+
+
+def test_the_library_refuses_objects_given_as_a_setting():
+    with pytest.raises(ValueError, match="objects="):
+        workspace("skill2-reposition", objects="cube", n_envs=4)
