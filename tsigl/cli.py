@@ -139,6 +139,25 @@ def bench_train(
     typer.echo(jsonio.dumps(res)) if as_json else typer.echo(jsonio.dumps(res, indent=2))
 
 
+@bench_app.command("layouts")
+def bench_layouts(
+    task: str = typer.Option("skill2-reposition", help="Task name with RL gains."),
+    envs: int = typer.Option(96, help="Parallel environments of each run."),
+    iterations: int = typer.Option(3, help="Timed PPO iterations per run (after one warm-up)."),
+    cores: int = typer.Option(0, help="Cores to share (0: every core)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Training throughput of each way to share the cores among a grid's runs (k runs side by side, cores/k
+    threads each), measured now in separate processes; `best` is what `tsigl experiment --cluster ray
+    --calibrate` uses on this machine."""
+    from tsigl.bench import train as bench
+
+    _positive("envs", envs), _positive("iterations", iterations)
+    if cores < 0:
+        raise UserError(f"--cores must be >= 0, got {cores}")
+    _emit(bench.layouts(task=task, envs=envs, iterations=iterations, cores=cores or None), as_json)
+
+
 @bench_app.command("cbf")
 def bench_cbf(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -222,7 +241,7 @@ def train_cmd(
 
     _positive("envs", envs), _positive("steps", steps)
     if update_threads < 0:
-        raise UserError(f"--update-threads must be >= 0 (0: measured), got {update_threads}")
+        raise UserError(f"--update-threads must be >= 0 (0: the simulator's threads), got {update_threads}")
     ppo_cfg = ppo_overrides(ppo, method) if ppo else None
     settings = _task_settings(set_)
     if objects:  # resolved: the run's config.json keeps an object file's absolute path
@@ -425,7 +444,8 @@ def experiment_cmd(
     set_: list[str] = typer.Option([], "--set", help="Override a task setting in every run and evaluation, "
                                    "KEY=VALUE, repeatable; see tsigl.tasks.base.TaskConfig."),
     cluster: str = typer.Option("", help="'ray': every training run and evaluation is a Ray task reserving "
-                                "--threads CPUs (default 1); see docs/cluster.md."),
+                                "--threads CPUs (default 1; with --calibrate on a local Ray, the measured best of "
+                                "`tsigl bench layouts`); see docs/cluster.md."),
     address: str = typer.Option("", help="--cluster ray: the cluster's address (default: RAY_ADDRESS, then a cluster "
                                 "started on this machine, else a new local one)."),
 ) -> None:

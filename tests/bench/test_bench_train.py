@@ -85,3 +85,53 @@ def test_torch_threads_sets_and_restores():
     with pytest.raises(ValueError, match="positive integer"):
         with torch_threads(0):
             pass
+
+
+def test_layouts_time_every_way_to_share_the_cores():
+    from tests.bench._layout_worker import worker
+
+    r = bench.layouts(envs=2, iterations=1, cores=2, worker=worker)
+    rows = r["layouts"]
+    assert [(x["runs"], x["threads"]) for x in rows] == [(1, 2), (2, 1)]
+    for x in rows:  # 1 iteration of 16 control steps x 2 envs per run, over the slowest run's wall time
+        assert x["env_steps_per_s"] == pytest.approx(x["runs"] * 32 / x["wall_s"], rel=0.05)
+    assert rows[0]["wall_s"] == pytest.approx(0.4, abs=0.1) and rows[1]["wall_s"] == pytest.approx(0.3, abs=0.1)
+    # two runs of 0.3 s on one thread each against one of 0.4 s on two: 2 x 0.4 / 0.3 = 2.67
+    assert r["best"] == {"runs": 2, "threads": 1} and rows[1]["relative"] == pytest.approx(2.67, rel=0.2)
+
+
+def test_a_dying_layout_trainer_is_an_error_not_a_hang():
+    from tests.bench._layout_worker import dies
+
+    with pytest.raises(RuntimeError, match="exit code 3"):
+        bench.layouts(envs=2, iterations=1, cores=2, worker=dies)
+
+
+def test_layouts_reject_bad_input():
+    for kw, msg in (({"cores": 0}, "cores must be a positive integer"), ({"envs": 0}, "envs must be"),
+                    ({"task": "skill1-grasp"}, "has no RL gains")):
+        with pytest.raises(ValueError, match=msg):
+            bench.layouts(**kw)
+
+
+def test_a_local_ray_with_calibrate_gives_each_task_the_measured_layouts_threads(monkeypatch):
+    from types import SimpleNamespace
+
+    from tsigl.experiments import cluster
+
+    calls = []
+
+    def fake_layouts(task, envs, iterations):
+        calls.append((task, envs, iterations))
+        return {"layouts": [{"runs": 1, "threads": 2, "env_steps_per_s": 500.0},
+                            {"runs": 2, "threads": 1, "env_steps_per_s": 640.0}], "best": {"runs": 2, "threads": 1}}
+
+    monkeypatch.setattr(bench, "layouts", fake_layouts)
+    job = SimpleNamespace(task="skill3-reorient", envs=8, reused=False)
+    logs = []
+    assert cluster.measured_threads(SimpleNamespace(runs=[SimpleNamespace(task="x", envs=1, reused=True), job]),
+                                    logs.append) == 1
+    assert calls == [("skill3-reorient", 8, 2)]  # the first run still to train
+    assert logs == ["layouts: 1 run(s) x 2 thread(s) 500 env-steps/s, 2 run(s) x 1 thread(s) 640 env-steps/s; "
+                    "tasks get 1 CPU(s) each"]
+    assert cluster.measured_threads(SimpleNamespace(runs=[SimpleNamespace(task="x", envs=1, reused=True)])) is None

@@ -189,3 +189,78 @@ def run(task: str = "skill2-reposition", envs: int = 96, iterations: int = 3, th
             "collect_speedup": round(ref["collect_s"] / cur["collect_s"], 3),
             "update_speedup": round(ref["update_s"] / cur["update_s"], 3),
             **ratio, "wall_s": round(wall, 1)}
+
+
+def _layout_worker(task: str, envs: int, threads: int, iterations: int, seed: int, start, out) -> None:
+    """One trainer of a layout, in its own process: a warm-up iteration, then ``iterations`` timed ones
+    that start together with the other processes' (``start``, a barrier); its wall time goes to ``out``."""
+    t = _Trainer(task, DEFAULTS, envs, threads, seed)
+    try:
+        t.iteration()
+        start.wait()
+        t0 = time.perf_counter()
+        for _ in range(iterations):
+            t.iteration()
+        out.put(time.perf_counter() - t0)
+    finally:
+        t.env.close()
+
+
+def _run_layout(ctx, runs: int, args: tuple, worker=_layout_worker) -> list[float]:
+    """The wall times of ``runs`` concurrent :func:`_layout_worker` processes; a RuntimeError naming the exit
+    code if one of them dies (the others are stopped, not left waiting at the barrier)."""
+    import queue
+
+    task, envs, threads, iterations, seed = args
+    start, out = ctx.Barrier(runs, timeout=900), ctx.Queue()
+    procs = [ctx.Process(target=worker, args=(task, envs, threads, iterations, seed + i, start, out))
+             for i in range(runs)]
+    for p in procs:
+        p.start()
+    walls: list[float] = []
+    try:
+        while len(walls) < runs:
+            try:
+                walls.append(out.get(timeout=1.0))
+            except queue.Empty:
+                dead = [p.exitcode for p in procs if p.exitcode not in (None, 0)]
+                if dead:
+                    raise RuntimeError(f"a trainer of the {runs}-run layout died (exit code {dead[0]})") from None
+    finally:
+        for p in procs:
+            if p.is_alive() and len(walls) < runs:
+                p.terminate()
+            p.join()
+    return walls
+
+
+def layouts(task: str = "skill2-reposition", envs: int = 96, iterations: int = 3, cores: int | None = None,
+            seed: int = 0, worker=_layout_worker) -> dict[str, Any]:
+    """Training throughput of the ways to share ``cores`` (default every core) among runs of a grid:
+    for each divisor ``k`` of the cores, ``k`` runs side by side in their own processes, ``cores // k``
+    simulator (and update) threads each, all timed over the same ``iterations``. ``best`` is the layout with
+    the most env-steps/s in all. ``worker`` is what each process runs (tests give a stand-in)."""
+    import multiprocessing as mp
+
+    from tsigl.tasks.registry import default_config
+
+    cores = (os.cpu_count() or 1) if cores is None else cores
+    for name, v in (("envs", envs), ("iterations", iterations), ("cores", cores)):
+        if not (isinstance(v, int) and v >= 1):
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    if default_config(task).gains_per_finger == 0:
+        raise ValueError(f"task {task!r} has no RL gains to train")
+    from tsigl.rl.train import PPOConfig
+
+    ctx = mp.get_context("spawn")  # a fresh interpreter each: no torch or MuJoCo thread pools inherited
+    steps = iterations * envs * PPOConfig().num_steps_per_env
+    rows = []
+    for runs in (k for k in range(1, cores + 1) if cores % k == 0):
+        walls = _run_layout(ctx, runs, (task, envs, cores // runs, iterations, seed), worker)
+        rows.append({"runs": runs, "threads": cores // runs, "wall_s": round(max(walls), 2),
+                     "env_steps_per_s": round(runs * steps / max(walls), 1)})
+    best = max(rows, key=lambda r: r["env_steps_per_s"])
+    for r in rows:
+        r["relative"] = round(r["env_steps_per_s"] / rows[0]["env_steps_per_s"], 3)
+    return {"task": task, "envs": envs, "iterations": iterations, "cores": cores, "layouts": rows,
+            "best": {"runs": best["runs"], "threads": best["threads"]}}
