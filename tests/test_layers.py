@@ -17,8 +17,8 @@ ROOT = Path(tsigl.__file__).parent
 #: The layers in order, as ``tsigl/__init__.py`` states them; a name is a module or package under ``tsigl``.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("jsonio", "rotations", "overrides", "gym_ids"), ("runfolder",),
-    ("hand",), ("objects",), ("sim",), ("control",), ("tasks",), ("rl",), ("bench",), ("viz",), ("experiments",),
-    ("demo",), ("cli",),
+    ("hand",), ("shapes",), ("objects",), ("sim",), ("control",), ("tasks",), ("rl",), ("bench",), ("viz",),
+    ("experiments",), ("demo",), ("cli",),
 )
 LAYER_OF = {name: i for i, names in enumerate(LAYERS) for name in names}
 

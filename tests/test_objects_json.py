@@ -107,7 +107,7 @@ def test_identifiers_are_absolute_paths_that_load_in_any_process(tmp_path, monke
 BAD = [
     ("malformed JSON", '{"kind": "box",', "malformed JSON"),
     ("not an object", "[1, 2]", "expected a JSON object"),
-    ("unknown kind", {**BOX, "kind": "sphere"}, "unknown kind 'sphere'; valid kinds: box, cylinder, mesh"),
+    ("unknown kind", {**BOX, "kind": "torus"}, "unknown kind 'torus'; valid kinds: box, cylinder, mesh"),
     ("unknown field", {**BOX, "frictoin": 1.0}, "unknown field(s) frictoin"),
     ("missing size", {k: v for k, v in BOX.items() if k != "size"}, "missing size (box: half extents"),
     ("size count", {**BOX, "size": [0.01, 0.01]}, "size of a box is 3 numbers"),
@@ -168,7 +168,7 @@ def test_the_cli_reports_each_bad_file_in_one_line(tmp_path, tsigl_cli):
             assert err.startswith("error: ") and message in err and err.count("\n") == 1, (cmd[0], err)
     # typer's runner (no main()): a failed command, the error's message one line
     res = CliRunner().invoke(app, ["train", "--objects", cases[2][0], "--out", str(tmp_path / "run")])
-    assert res.exit_code != 0 and "unknown kind 'sphere'" in str(res.exception) and "\n" not in str(res.exception)
+    assert res.exit_code != 0 and "unknown kind 'torus'" in str(res.exception) and "\n" not in str(res.exception)
     assert not (tmp_path / "run").exists()
     code, _, err = tsigl_cli("experiment", "grasp-force", "--objects", str(EXAMPLES / "small_box.json"), "--dry-run")
     assert code == 2 and "tsigl experiment takes catalog objects only" in err

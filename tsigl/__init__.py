@@ -3,9 +3,9 @@
 Layers (each imports only from those listed before it; ``tests/test_layers.py`` checks every import, at
 module level and inside functions): the helpers ``jsonio``, ``rotations``, ``overrides`` and ``gym_ids``
 (none imports another part of tsigl) -> ``runfolder`` (the results folder of a long command) -> ``hand``
--> ``objects`` -> ``sim`` -> ``control`` (pure math, no MuJoCo or RL) -> ``tasks`` -> ``rl`` -> ``bench``
--> ``viz`` (figures and videos of the data it is given) -> ``experiments`` (which draws its figures with
-``viz``, imported where it draws them) -> ``demo`` -> ``cli``.
+-> ``shapes`` (the object kinds) -> ``objects`` -> ``sim`` -> ``control`` (pure math, no MuJoCo or RL)
+-> ``tasks`` -> ``rl`` -> ``bench`` -> ``viz`` (figures and videos of the data it is given) -> ``experiments``
+(which draws its figures with ``viz``, imported where it draws them) -> ``demo`` -> ``cli``.
 
 ``import tsigl`` imports nothing else of the package. Where gymnasium is installed it registers the ids
 ``tsigl/Skill2Reposition-v0``, ``tsigl/Skill3Reorient-v0`` and ``tsigl/Skill3ReorientEasy-v0`` (string

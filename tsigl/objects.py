@@ -21,6 +21,9 @@ Masses of the YCB objects scale with volume: the YCB mass (171 g, 340 g, 603 g) 
 prism's 35 g is ours (a wooden prism of that size). The paper gives no masses. The cone, prism and bottle are convex meshes
 generated here, in code.
 
+An object's kind is a shape class of :mod:`tsigl.shapes`, which holds all that depends on it; nothing here
+switches on a kind.
+
 Objects nobody tuned on come from JSON files (:func:`load_object_file`; schema in docs/cli.md, "Your own
 objects"). Such an object's identifier, wherever object names go (``--objects``, ``TaskConfig.objects``, a
 run's config.json, a Ray task), is the file's absolute path: :func:`get_object` reads the file on demand in
@@ -30,6 +33,7 @@ whichever process asks, so nothing but the string has to travel.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -43,6 +47,8 @@ import numpy as np
 
 from tsigl.hand import constants as C
 from tsigl.hand.model import HandConfig, add_tip_contact_sensors, build_hand_spec
+from tsigl.shapes import Shape, file_fields, make_shape, shape_class
+from tsigl.shapes import convex_hull_volume as convex_hull_volume  # part of this module's interface
 
 
 @dataclass(frozen=True)
@@ -51,7 +57,8 @@ class ObjectSpec:
 
     name: str
     kind: str
-    """"box" (size = half extents x, y, z), "cylinder" (size = radius, half height) or "mesh"."""
+    """A kind registered in :data:`tsigl.shapes.SHAPES`, whose class says what ``size`` holds, e.g. "box" (half
+    extents x, y, z), "cylinder" (radius, half height) or "mesh" (sizes that describe it; the vertices are it)."""
     size: tuple[float, ...]
     mass: float
     friction: float = 1.0
@@ -60,35 +67,26 @@ class ObjectSpec:
     """(V, 3) vertices of a convex mesh, for kind "mesh"."""
 
     def __post_init__(self) -> None:
-        if self.kind not in ("box", "cylinder", "mesh"):
-            raise ValueError(f"object kind must be box, cylinder or mesh, got {self.kind!r}")
-        if not all(math.isfinite(s) and s > 0 for s in self.size):
-            raise ValueError(f"object {self.name!r}: sizes must be positive, got {self.size}")
+        self.shape  # noqa: B018 (builds the shape, which checks the kind, sizes and vertices)
         if not (math.isfinite(self.mass) and self.mass > 0):
             raise ValueError(f"object {self.name!r}: mass must be positive, got {self.mass}")
         if not (math.isfinite(self.friction) and self.friction > 0):
             raise ValueError(f"object {self.name!r}: friction must be positive, got {self.friction}")
-        if self.kind == "mesh":
-            v = self.vertices
-            if v is None or v.ndim != 2 or v.shape[1] != 3 or len(v) < 4:
-                raise ValueError(f"object {self.name!r}: a mesh needs (V>=4, 3) vertices")
+
+    @functools.cached_property
+    def shape(self) -> Shape:
+        """The object's geometry: everything that depends on its kind (:mod:`tsigl.shapes`)."""
+        return make_shape(self.kind, self.size, self.vertices, where=f"object {self.name!r}")
 
     @property
     def half_extents(self) -> np.ndarray:
         """Half extents of the axis-aligned bounding box in the body frame (3,)."""
-        if self.kind == "box":
-            return np.array(self.size, dtype=float)
-        if self.kind == "cylinder":
-            r, hh = self.size
-            return np.array([r, r, hh])
-        return np.abs(self.vertices).max(axis=0)
+        return self.shape.half_extents
 
     def scaled(self, factor: float) -> ObjectSpec:
         """The same object with every length multiplied by ``factor`` (mass kept)."""
-        if not (math.isfinite(factor) and factor > 0):
-            raise ValueError(f"scale factor must be positive, got {factor}")
-        verts = None if self.vertices is None else self.vertices * factor
-        return dataclasses.replace(self, size=tuple(s * factor for s in self.size), vertices=verts)
+        s = self.shape.scaled(factor)
+        return dataclasses.replace(self, size=s.size, vertices=s.vertices)
 
 
 def frustum_vertices(r_bottom: float, r_top: float, half_height: float, segments: int = 24) -> np.ndarray:
@@ -216,7 +214,8 @@ def resolve_objects(names: str | list[str] | tuple[str, ...]) -> tuple[str, ...]
 # ---- objects described by a JSON file ------------------------------------------------------------------
 #: An ``--objects`` entry ending in this is the path of an object file, anything else a catalog name.
 OBJECT_FILE_SUFFIX = ".json"
-OBJECT_FILE_FIELDS = ("name", "kind", "size", "vertices", "file", "scale", "mass", "friction")
+#: The fields of an object file: name, kind, the geometry fields of the kinds (:mod:`tsigl.shapes`), mass, friction.
+OBJECT_FILE_FIELDS = ("name", "kind", *file_fields(), "mass", "friction")
 #: The grasp workspace, as half extents (m) of the object's bounding box in the grasp: y points from the
 #: fingers to the thumb, x across the fingers, z along the palm normal (the object's body frame as given).
 #: Measured by generating grasps of boxes, cubes and cylinders swept through sizes with three and with four
@@ -283,37 +282,11 @@ def _parse_object(d, path: Path, mesh_file: Path | None) -> ObjectSpec:
     if name in ALL_OBJECTS or name in ("train", "eval", "all"):
         raise ValueError(f"{where}: name {name!r} is taken by the catalog; give the object another name")
     where = f"object {name!r} ({path})"
-    kind = d.get("kind")
-    if kind not in ("box", "cylinder", "mesh"):
-        raise ValueError(f"{where}: unknown kind {kind!r}; valid kinds: box, cylinder, mesh")
+    cls = shape_class(d.get("kind"), where)
     mass, friction = _positive(d, "mass", where), _positive(d, "friction", where)
-    if kind == "mesh":
-        if "size" in d:
-            raise ValueError(f"{where}: a mesh takes vertices or file, not size")
-        if ("vertices" in d) == ("file" in d):
-            raise ValueError(f"{where}: a mesh needs either vertices ([[x, y, z], ...], m) or file (OBJ or STL)")
-        scale = _positive(d, "scale", where) if "scale" in d else 1.0
-        if "file" in d:
-            verts = _mesh_file_vertices(d["file"], mesh_file, where)
-        else:
-            verts = _vertex_list(d["vertices"], where)
-        verts, _ = convex_hull_volume(verts * scale, where)
-        spec = ObjectSpec(name, "mesh", tuple(float(v) for v in np.abs(verts).max(axis=0)), mass, friction,
-                          vertices=verts)
-    else:
-        for k in ("vertices", "file", "scale"):
-            if k in d:
-                raise ValueError(f"{where}: {k} is for kind mesh, not {kind}")
-        n = 3 if kind == "box" else 2
-        what = "half extents [x, y, z]" if kind == "box" else "[radius, half height]"
-        size = d.get("size")
-        if size is None:
-            raise ValueError(f"{where}: missing size ({kind}: {what}, m)")
-        if not (isinstance(size, list) and len(size) == n and all(_is_number(s) for s in size)):
-            raise ValueError(f"{where}: size of a {kind} is {n} numbers, {what} in m; got {size!r}")
-        if not all(math.isfinite(s) and s > 0 for s in size):
-            raise ValueError(f"{where}: size must be positive and finite, got {size!r}")
-        spec = ObjectSpec(name, kind, tuple(float(s) for s in size), mass, friction)
+    cls.check_fields(d, where)
+    shape = cls.from_file(d, where, mesh_file)
+    spec = ObjectSpec(name, cls.kind, shape.size, mass, friction, vertices=shape.vertices)
     check_grasp_workspace(spec, where)
     return spec
 
@@ -329,71 +302,6 @@ def _positive(d: dict, key: str, where: str) -> float:
     if not _is_number(v) or not (math.isfinite(v) and v > 0):
         raise ValueError(f"{where}: {key} must be a positive finite number, got {v!r}")
     return float(v)
-
-
-def _vertex_list(v, where: str) -> np.ndarray:
-    try:
-        arr = np.asarray(v, dtype=float)
-    except (TypeError, ValueError):
-        arr = None
-    if arr is None or arr.ndim != 2 or arr.shape[1] != 3:
-        raise ValueError(f"{where}: vertices must be a list of [x, y, z] points, m")
-    if not np.isfinite(arr).all():
-        raise ValueError(f"{where}: vertices must be finite numbers")
-    return arr
-
-
-def _mesh_file_vertices(name, mesh_file: Path | None, where: str) -> np.ndarray:
-    """The vertices of an OBJ or STL file, as MuJoCo's own mesh loader reads them (in the file's frame)."""
-    if not isinstance(name, str) or mesh_file is None:
-        raise ValueError(f"{where}: file must be the path of an OBJ or STL mesh, relative to the JSON file")
-    if mesh_file.suffix.lower() not in (".obj", ".stl"):
-        raise ValueError(f"{where}: mesh file {name!r} is not .obj or .stl")
-    if not mesh_file.is_file():
-        raise FileNotFoundError(f"{where}: mesh file {str(mesh_file)!r} not found")
-    raw = mesh_file.read_bytes()
-    spec = mujoco.MjSpec()
-    # MuJoCo caches decoded files by path and modification time (to the second): handed over as an asset
-    # named by its content, an edited file is never read from that cache
-    asset = hashlib.sha1(raw).hexdigest() + mesh_file.suffix.lower()
-    spec.assets = {asset: raw}
-    mesh = spec.add_mesh(name="m", file=asset)
-    mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_CONVEX  # an open or non-convex file still loads
-    spec.worldbody.add_body().add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="m")
-    model = _compile(spec, f"{where}: mesh file {name!r}")
-    # MuJoCo moves the vertices to the mesh's inertial frame; the geom's pose takes them back to the file's
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, model.geom_quat[0])
-    return model.mesh_vert.astype(float) @ rot.reshape(3, 3).T + model.geom_pos[0]
-
-
-def _compile(spec: mujoco.MjSpec, what: str) -> mujoco.MjModel:
-    try:
-        return spec.compile()
-    except ValueError as e:  # MuJoCo's message has several lines; its first says what is wrong
-        first = next((s for s in str(e).splitlines() if s.strip()), str(e)).removeprefix("Error: ")
-        first = first.split(". Consider")[0]  # MuJoCo's advice to use a primitive geom does not apply here
-        raise ValueError(f"{what}: {first}") from None
-
-
-def convex_hull_volume(verts: np.ndarray, where: str = "mesh") -> tuple[np.ndarray, float]:
-    """``verts`` moved so that the centroid of their convex hull is the origin, and the hull's volume (m³).
-
-    MuJoCo computes the hull (as it does for every mesh it collides): a solid of density 1 made of it has
-    its centre of mass at the hull's centroid and a mass equal to its volume. Too few or degenerate
-    (coplanar, collinear, coincident) vertices raise ``ValueError``.
-    """
-    if len(verts) < 4:
-        raise ValueError(f"{where}: a mesh needs at least 4 vertices that are not coplanar, got {len(verts)}")
-    spec = mujoco.MjSpec()
-    spec.add_mesh(name="m", uservert=verts.ravel().tolist())
-    spec.worldbody.add_body().add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname="m", density=1.0)
-    model = _compile(spec, f"{where}: degenerate mesh")
-    volume = float(model.body_mass[1])
-    # nearly coplanar points compile (MuJoCo refuses only exactly flat ones) into a sliver with no volume
-    if volume <= 1e-6 * float(np.ptp(verts, axis=0).max()) ** 3:
-        raise ValueError(f"{where}: degenerate mesh: its vertices are (nearly) coplanar, volume {volume:.3g} m^3")
-    return verts - model.body_ipos[1], volume
 
 
 def check_grasp_workspace(obj: ObjectSpec, where: str | None = None) -> None:
@@ -421,17 +329,7 @@ def add_object(spec: mujoco.MjSpec, obj: ObjectSpec, pos=(0.975, 0.82, 0.20), qu
     body = spec.worldbody.add_body(name=C.OBJECT_BODY, pos=list(pos), quat=list(quat))
     body.add_freejoint(name=C.OBJECT_JOINT)
     geom = body.add_geom(name=C.OBJECT_GEOM)
-    if obj.kind == "box":
-        geom.type = mujoco.mjtGeom.mjGEOM_BOX
-        geom.size = np.array(obj.size)
-    elif obj.kind == "cylinder":
-        geom.type = mujoco.mjtGeom.mjGEOM_CYLINDER
-        geom.size = np.array([obj.size[0], obj.size[1], 0.0])
-    else:
-        mesh = spec.add_mesh(name=f"mesh:{obj.name}")
-        mesh.uservert = obj.vertices.astype(float).ravel().tolist()
-        geom.type = mujoco.mjtGeom.mjGEOM_MESH
-        geom.meshname = mesh.name
+    obj.shape.add_geom(spec, geom, obj.name)
     geom.mass = obj.mass
     # priority makes the object's friction (randomized per env) the one used in every fingertip contact
     geom.priority = 1
@@ -448,8 +346,7 @@ def add_object(spec: mujoco.MjSpec, obj: ObjectSpec, pos=(0.975, 0.82, 0.20), qu
     marker = goal.add_geom(name="goal:marker")
     marker.type = geom.type
     marker.size = geom.size
-    if obj.kind == "mesh":
-        marker.meshname = geom.meshname
+    marker.meshname = geom.meshname  # empty but for a mesh
     marker.contype = 0
     marker.conaffinity = 0
     marker.group = 2

@@ -74,7 +74,7 @@ def test_an_impossible_object_fails_before_any_step_naming_it(tmp_path, monkeypa
     slick = tmp_path / "slick.json"
     slick.write_text(json.dumps({**json.loads((EXAMPLES / "small_box.json").read_text()), "name": "slick"}))
     bad = tmp_path / "bad.json"
-    bad.write_text('{"kind": "sphere", "size": [0.01], "mass": 0.03, "friction": 1.0}')
+    bad.write_text('{"kind": "torus", "size": [0.01], "mass": 0.03, "friction": 1.0}')
     ident = object_file_id(slick)
     # 2 grasps kept (6 candidates) instead of 8 (24): the same generation in a quarter of its time, filed
     # under the default grasps' name (the catalog's objects keep their packaged grasps and screens)
@@ -99,7 +99,7 @@ def test_an_impossible_object_fails_before_any_step_naming_it(tmp_path, monkeypa
                              "drop (--set k_max=...; the screen holds 2000 N/m whatever k_max is set); another "
                              "finger set (--set fingers=th,ff,mf,rf); a higher friction in its file (now 0.8; the "
                              "catalog's objects have 1)")
-    assert lines[1] == f"error: object 'bad' ({bad}): unknown kind 'sphere'; valid kinds: box, cylinder, mesh"
+    assert lines[1] == f"error: object 'bad' ({bad}): unknown kind 'torus'; valid kinds: box, cylinder, mesh"
     # without the screen the same object runs
     code, stdout, err = tsigl_cli("stress", "--method", "tsigl-safe", "--set", "grasp_screen=false", "--objects",
                                   f"cube,{slick}", "--steps", "1", "--no-forensics", "--out", str(out), *TINY)

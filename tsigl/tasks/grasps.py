@@ -20,8 +20,10 @@ How a grasp is produced (once per object, size variant and finger set; cached on
    in all of them. Marginal grasps (a finger near an edge, low friction) would otherwise show up as
    drops during training that no gain filter can prevent.
 
-An object from a JSON file is grasped the same way, in the orientation its file gives; its cache key
-hashes what the object is (sizes, vertices, mass, friction, name), not its path. Where no grasp survives,
+Nothing here depends on the object's kind: the ray cast finds whatever geom its shape
+(:mod:`tsigl.shapes`) built, and the widths, the reach and the cache key ask the shape. An object from a
+JSON file is grasped the same way, in the orientation its file gives; its cache key hashes what the object
+is (sizes, vertices, mass, friction, name), not its path. Where no grasp survives,
 the error says which sizes the hand does grasp.
 
 Resets then draw one cached grasp at random (varied centre, yaw and, for primitives, size), which is
@@ -366,19 +368,10 @@ def catalog_grasp_widths() -> tuple[np.ndarray, np.ndarray]:
     """The smallest and largest full width (m) along x, y, z of the catalog's nominal objects as they are
     grasped (turned by :data:`BASE_QUAT`): a size range the hand is known to grasp."""
     widths = []
-    ring = np.stack([np.cos(np.linspace(0, 2 * np.pi, 64)), np.sin(np.linspace(0, 2 * np.pi, 64))], axis=1)
     for name in ALL_OBJECTS:
-        obj = get_object(name)
-        if obj.kind == "mesh":
-            pts = obj.vertices
-        elif obj.kind == "box":
-            pts = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]) * obj.size
-        else:
-            r, hh = obj.size
-            pts = np.vstack([np.column_stack([r * ring, np.full(64, z)]) for z in (-hh, hh)])
         rot = np.zeros(9)
         mujoco.mju_quat2Mat(rot, np.asarray(BASE_QUAT.get(name, (1, 0, 0, 0)), float))
-        widths.append(np.ptp(pts @ rot.reshape(3, 3).T, axis=0))
+        widths.append(get_object(name).shape.widths(rot.reshape(3, 3)))
     return np.min(widths, axis=0), np.max(widths, axis=0)
 
 
@@ -445,9 +438,8 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
     ident: object = object_name
     if is_object_file(object_name):
         # what the object is, not where its file lies: a moved file keeps its grasps, an edited one (any
-        # size, mass, friction, vertex or name) gets new ones
-        verts = None if obj.vertices is None else hashlib.sha1(np.ascontiguousarray(obj.vertices, float)).hexdigest()
-        ident = ["file", obj.name, verts]
+        # size, mass, friction, vertex or name) gets new ones; the shape names what its sizes leave out
+        ident = ["file", obj.name, obj.shape.geometry_digest()]
     blob = json.dumps([ident, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
                        dataclasses.asdict(cfg), dataclasses.asdict(hand), ROBUST_TIME,
                        ROBUST_DRAWS, ROBUST_FTODG, ROBUST_JOINT_STIFFNESS, ROBUST_GOAL_AT, ROBUST_GOAL_POS,
