@@ -38,8 +38,8 @@ try, before anything is simulated (see [Long commands](#long-commands-every-obje
 
 | field | meaning |
 |---|---|
-| `kind` | `box`, `cylinder` or `mesh` (a convex solid; a non-convex mesh is grasped as its convex hull) |
-| `size` | box: half extents `[x, y, z]`, m; cylinder: `[radius, half height]`, m, axis along z; not for a mesh |
+| `kind` | `box`, `cylinder`, `sphere` or `mesh` (a convex solid; a non-convex mesh is grasped as its convex hull) |
+| `size` | box: half extents `[x, y, z]`, m; cylinder: `[radius, half height]`, m, axis along z; sphere: `[radius]`, m; not for a mesh |
 | `vertices` | mesh: `[[x, y, z], ...]`, m, at least 4 points that are not coplanar |
 | `file` | mesh, instead of `vertices`: an OBJ or binary STL file, its path relative to the JSON file (read by MuJoCo) |
 | `scale` | mesh, optional: factor on the vertices or the file's coordinates (0.001 for a file in mm); default 1 |
@@ -59,7 +59,8 @@ and fingers, 37-76 mm across, 17-40 mm along the normal). Every other mistake (m
 unknown kind or field, missing, negative or NaN size, mass or friction, too few or coplanar vertices) is
 one line too, exit code 2.
 
-Examples: [small_box.json](../examples/objects/small_box.json) (34 x 28 x 24 mm, 35 g) and
+Examples: [small_box.json](../examples/objects/small_box.json) (34 x 28 x 24 mm, 35 g),
+[ball.json](../examples/objects/ball.json) (a 40 mm sphere, 40 g) and
 [hex_prism.json](../examples/objects/hex_prism.json) (a hexagonal prism from an OBJ file in mm, 33 mm across
 the flats, 30 mm long, 45 g):
 

@@ -107,7 +107,7 @@ def test_identifiers_are_absolute_paths_that_load_in_any_process(tmp_path, monke
 BAD = [
     ("malformed JSON", '{"kind": "box",', "malformed JSON"),
     ("not an object", "[1, 2]", "expected a JSON object"),
-    ("unknown kind", {**BOX, "kind": "torus"}, "unknown kind 'torus'; valid kinds: box, cylinder, mesh"),
+    ("unknown kind", {**BOX, "kind": "torus"}, "unknown kind 'torus'; valid kinds: box, cylinder, mesh, sphere"),
     ("unknown field", {**BOX, "frictoin": 1.0}, "unknown field(s) frictoin"),
     ("missing size", {k: v for k, v in BOX.items() if k != "size"}, "missing size (box: half extents"),
     ("size count", {**BOX, "size": [0.01, 0.01]}, "size of a box is 3 numbers"),

@@ -6,8 +6,8 @@ in an object file, the geom it adds to a MuJoCo spec, its support point along a 
 generator's widths and reach come from it) and what of it the grasp cache has to hash. Nothing outside
 this module switches on a kind: :mod:`tsigl.objects` and the grasps ask the object's shape.
 
-Kinds: ``box`` (size = half extents x, y, z), ``cylinder`` (radius, half height; axis along z) and
-``mesh`` (a convex solid given by its vertices; its sizes only describe it).
+Kinds: ``box`` (size = half extents x, y, z), ``cylinder`` (radius, half height; axis along z),
+``sphere`` (radius) and ``mesh`` (a convex solid given by its vertices; its sizes only describe it).
 
 Adding a kind is one class here: derive from :class:`Shape`, set ``kind``, ``size_text`` and
 ``size_count``, implement ``half_extents``, ``support`` and ``add_geom`` (and ``from_file`` where the
@@ -201,6 +201,27 @@ class Cylinder(Shape):
     def add_geom(self, spec: mujoco.MjSpec, geom: mujoco.MjsGeom, name: str) -> None:
         geom.type = mujoco.mjtGeom.mjGEOM_CYLINDER
         geom.size = np.array([self.size[0], self.size[1], 0.0])
+
+
+@register_shape
+class Sphere(Shape):
+    """A sphere: ``size`` = (radius,)."""
+
+    kind = "sphere"
+    size_text = "[radius]"
+    size_count = 1
+
+    @property
+    def half_extents(self) -> np.ndarray:
+        return np.full(3, self.size[0])
+
+    def support(self, direction) -> np.ndarray:
+        u = _direction(direction)
+        return self.size[0] * u / np.linalg.norm(u)
+
+    def add_geom(self, spec: mujoco.MjSpec, geom: mujoco.MjsGeom, name: str) -> None:
+        geom.type = mujoco.mjtGeom.mjGEOM_SPHERE
+        geom.size = np.array([self.size[0], 0.0, 0.0])
 
 
 @register_shape

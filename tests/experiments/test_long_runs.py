@@ -99,7 +99,7 @@ def test_an_impossible_object_fails_before_any_step_naming_it(tmp_path, monkeypa
                              "drop (--set k_max=...; the screen holds 2000 N/m whatever k_max is set); another "
                              "finger set (--set fingers=th,ff,mf,rf); a higher friction in its file (now 0.8; the "
                              "catalog's objects have 1)")
-    assert lines[1] == f"error: object 'bad' ({bad}): unknown kind 'torus'; valid kinds: box, cylinder, mesh"
+    assert lines[1] == f"error: object 'bad' ({bad}): unknown kind 'torus'; valid kinds: box, cylinder, mesh, sphere"
     # without the screen the same object runs
     code, stdout, err = tsigl_cli("stress", "--method", "tsigl-safe", "--set", "grasp_screen=false", "--objects",
                                   f"cube,{slick}", "--steps", "1", "--no-forensics", "--out", str(out), *TINY)
