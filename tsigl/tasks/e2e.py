@@ -39,6 +39,7 @@ Choices, after Isaac Lab's ``ShadowHandEnvCfg`` / ``ShadowHandOpenAIEnvCfg`` and
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -49,7 +50,7 @@ from tsigl.rotations import mat_to_quat
 from tsigl.sim.batch import BatchSim
 from tsigl.tasks.config import TaskConfig
 from tsigl.tasks.episode import HandEpisodes, StepResult
-from tsigl.tasks.grasps import GRASP_CENTRE
+from tsigl.tasks.grasps import GRASP_CENTRE, GraspSet
 from tsigl.tasks.methods import END_TO_END_METHODS, check_method
 from tsigl.tasks.success import rotation_angle
 
@@ -146,7 +147,8 @@ class E2ETask(HandEpisodes):
         "K", "_jhi", "_jlo", "_jmask", "_k_rl", "_substep_eps", "a_filt", "cbf", "controller", "err", "err_prev",
         "x_ref"})
 
-    def __init__(self, config: TaskConfig, autoreset: bool = True, e2e: E2EConfig = E2EConfig()):
+    def __init__(self, config: TaskConfig, autoreset: bool = True, e2e: E2EConfig = E2EConfig(), *,
+                 grasps: Mapping[str, GraspSet] | None = None):
         if not isinstance(config, TaskConfig):
             raise TypeError(f"config must be a TaskConfig, got {type(config).__name__}")
         if config.method not in END_TO_END_METHODS:
@@ -158,7 +160,7 @@ class E2ETask(HandEpisodes):
         if not isinstance(e2e, E2EConfig):
             raise TypeError(f"e2e must be an E2EConfig, got {type(e2e).__name__}")
         self.e2e = e2e
-        super().__init__(config, autoreset=autoreset)
+        super().__init__(config, autoreset=autoreset, grasps=grasps)
 
     @property
     def controller(self) -> JointPDController:
@@ -167,8 +169,8 @@ class E2ETask(HandEpisodes):
         return self.pd
 
     # ---- construction --------------------------------------------------------------------------
-    def _build_sim(self) -> None:
-        super()._build_sim()
+    def _build_sim(self, grasps: Mapping[str, GraspSet]) -> None:
+        super()._build_sim(grasps)
         if self.config.method in ZERO_GRAVITY_METHODS:
             # the batch re-reads every env model before each step, so this holds from the first step on
             for m in (*self.sim.models, *self.sim.base_models):
@@ -265,9 +267,11 @@ class E2ETask(HandEpisodes):
         return self._finish_step(rew, info, success, drop, terminated, truncated)
 
 
-def make_e2e_task(config: TaskConfig, autoreset: bool = True) -> E2ETask:
-    """Factory of the end-to-end methods (the registry uses it when ``config.method`` is one of them)."""
-    return E2ETask(config, autoreset=autoreset)
+def make_e2e_task(config: TaskConfig, autoreset: bool = True, *,
+                  grasps: Mapping[str, GraspSet] | None = None) -> E2ETask:
+    """Factory of the end-to-end methods (the registry uses it when ``config.method`` is one of them);
+    ``grasps`` is the task's grasp pool (see :class:`~tsigl.tasks.episode.HandEpisodes`)."""
+    return E2ETask(config, autoreset=autoreset, grasps=grasps)
 
 
 __all__ = ["ZERO_GRAVITY_METHODS", "E2EConfig", "E2ETask", "JointPDController", "make_e2e_task", "pd_torques"]

@@ -6,7 +6,11 @@ are FTODG gains, CBF-filtered) and :class:`~tsigl.tasks.e2e.E2ETask` (joint-posi
 PD). :class:`HandEpisodes` itself has no controller and no filter; it holds what the two share:
 
 - the grasp pool: every env gets a fixed (object, cached grasp), objects evenly spread, and each reset puts
-  it back into that grasp with its physics redrawn (:class:`~tsigl.sim.batch.RandomizationConfig`);
+  it back into that grasp with its physics redrawn (:class:`~tsigl.sim.batch.RandomizationConfig`). The
+  pool is resolved before the task is built and handed to it (``grasps``, one
+  :class:`~tsigl.tasks.grasps.GraspSet` per object): which grasps a config starts from, screened or not, is
+  :func:`tsigl.tasks.grasp_screen.grasp_pool`'s, and the screen itself builds and runs a task, so a task
+  that looked its grasps up would import the module that imports it back;
 - the observation and action :class:`~tsigl.sim.noise.DelayLine` (latency and noise), and their random
   streams, reseeded together by :meth:`HandEpisodes.seed`;
 - the goals (:mod:`tsigl.tasks.goals`, one per skill, drawn around the pose at reset), the
@@ -30,6 +34,7 @@ run's env state (:mod:`tsigl.rl.snapshot`) walks them, and checkpoints saved bef
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,7 +45,7 @@ from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.sim.noise import DelayLine
 from tsigl.tasks.config import TaskConfig
 from tsigl.tasks.goals import Goal, goal_of
-from tsigl.tasks.grasp_screen import task_grasps
+from tsigl.tasks.grasps import GraspSet
 from tsigl.tasks.success import SuccessTracker
 
 
@@ -62,6 +67,10 @@ class HandEpisodes:
     With ``autoreset`` (the default, for RL), envs that finish are reset inside ``step`` and the returned
     obs is that of the new episode; ``info["final_successes"]`` holds the finished episodes' counts.
 
+    ``grasps`` is the grasp pool: each of ``config.object_names`` mapped to the grasps its envs start from
+    (:func:`tsigl.tasks.grasp_screen.grasp_pool` resolves it for a config; :func:`tsigl.tasks.registry.make_task`
+    does so before building the task). It is read while the task is built and not kept.
+
     A subclass supplies the action path: :meth:`_build_action_path` (its controller hook on
     ``sim.control_fn`` and its state), :meth:`_goal_anchor`, :meth:`_reset_action_path`, :meth:`_raw_obs`
     and ``step``, which runs :meth:`_delayed_actions`, the physics, :meth:`_track` and :meth:`_finish_step`.
@@ -71,15 +80,16 @@ class HandEpisodes:
     #: episode's cap is max_successes, what those runs had)
     SNAPSHOT_ADDED: frozenset[str] = frozenset({"episode_cap", "_cut"})
 
-    def __init__(self, config: TaskConfig, autoreset: bool = True):
+    def __init__(self, config: TaskConfig, autoreset: bool = True, *, grasps: Mapping[str, GraspSet] | None = None):
         if not isinstance(config, TaskConfig):
             raise TypeError(f"config must be a TaskConfig, got {type(config).__name__}")
+        check_grasp_pool(grasps, config)
         self.config = cfg = config
         self.autoreset = autoreset
         self.n = cfg.n_envs
         self.fingers = cfg.fingers
         self.F = len(cfg.fingers)
-        self._build_sim()
+        self._build_sim(grasps)
         self.tracker = SuccessTracker(self.n, cfg.hold_steps, cfg.goal_steps)
         self.num_actions = cfg.num_actions
         self.x_d = np.zeros((self.n, 3))
@@ -106,11 +116,11 @@ class HandEpisodes:
         return goal_of(self.config)
 
     # ---- construction --------------------------------------------------------------------------
-    def _build_sim(self) -> None:
+    def _build_sim(self, grasps: Mapping[str, GraspSet]) -> None:
         cfg = self.config
         pool = []  # (object name, grasp qpos, model, half extent max, spring rest posture)
-        for name in cfg.object_names:
-            gs = task_grasps(name, cfg)
+        for name in cfg.object_names:  # the config's order (a name listed twice counts twice), as it always was
+            gs = grasps[name]
             for k, model in enumerate(gs.models()):
                 pool.append((name, gs.qpos[k], model, float(np.max(gs.objects[k].half_extents)), gs.spring_ref[k]))
         # every env gets a fixed (object, grasp) from the pool, objects evenly spread
@@ -259,4 +269,28 @@ class HandEpisodes:
         self.sim.close()
 
 
-__all__ = ["HandEpisodes", "StepResult"]
+def check_grasp_pool(grasps: Mapping[str, GraspSet] | None, config: TaskConfig) -> None:
+    """Raise a one-line ``ValueError`` unless ``grasps`` maps each of ``config.object_names`` (and nothing
+    else) to a non-empty :class:`~tsigl.tasks.grasps.GraspSet` of that object for ``config.fingers``."""
+    if not isinstance(config, TaskConfig):
+        raise ValueError(f"config must be a TaskConfig, got {type(config).__name__}")
+    if not isinstance(grasps, Mapping):
+        raise ValueError("a task needs its grasp pool, grasps={object: GraspSet}: build it with "
+                         f"tsigl.tasks.registry.make_task, or pass tsigl.tasks.grasp_screen.grasp_pool(config); "
+                         f"got {type(grasps).__name__}")
+    names = config.object_names
+    missing = [n for n in dict.fromkeys(names) if n not in grasps]
+    extra = sorted(set(grasps) - set(names))
+    if missing or extra:
+        raise ValueError(f"grasps must have exactly the task's objects {', '.join(names)}; missing "
+                         f"{', '.join(missing) or 'none'}, not the task's {', '.join(map(str, extra)) or 'none'}")
+    for name in names:
+        gs = grasps[name]
+        if not isinstance(gs, GraspSet):
+            raise ValueError(f"grasps[{name!r}] must be a GraspSet, got {type(gs).__name__}")
+        if gs.object_name != name or tuple(gs.fingers) != tuple(config.fingers) or not len(gs):
+            raise ValueError(f"grasps[{name!r}] must hold grasps of {name!r} for fingers {config.fingers}, got "
+                             f"{len(gs)} of {gs.object_name!r} for {tuple(gs.fingers)}")
+
+
+__all__ = ["HandEpisodes", "StepResult", "check_grasp_pool"]

@@ -22,6 +22,11 @@ on one core), and a test names the screens that are missing.
 The screen is a task setting, :attr:`~tsigl.tasks.config.TaskConfig.grasp_screen`, off by default so the
 paper's reproduction keeps every grasp; the ``tsigl-safe`` method turns it on. It tests the grasp at the
 preset's K_max whatever the task that uses it sets (``--set k_max=...``): it is a property of the grasp.
+
+Which grasps a task starts from is decided here, before the task is built: :func:`grasp_pool` gives a
+config's pool (:func:`task_grasps` per object), which :func:`tsigl.tasks.registry.make_task` hands to the
+task. The screen runs a task (:mod:`tsigl.tasks.skills`), so it sits above the task modules, and they
+never import it.
 """
 
 from __future__ import annotations
@@ -35,9 +40,11 @@ from typing import Any
 
 import numpy as np
 
-from tsigl.tasks.config import CONTACT_ROW_ADDITIONS
-from tsigl.tasks.grasps import PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
-from tsigl.objects import get_object, is_object_file
+from tsigl.objects import get_object, is_object_file, resolve_objects
+from tsigl.tasks.config import CONTACT_ROW_ADDITIONS, TaskConfig
+from tsigl.tasks.grasps import FINGER_ANGLES, PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
+from tsigl.tasks.methods import with_method
+from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task
 
 #: Task settings the screen cannot depend on, left out of its hash so that adding one does not rename every
 #: shipped screen: what the policy observes (the screen holds a constant action, whatever it would observe),
@@ -75,8 +82,6 @@ class ScreenConfig:
 
 def _preset(fingers: tuple[str, ...]):
     """The task preset whose grasps these are: skill 2 for three fingers, skill 3 for four."""
-    from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT
-
     for preset in (SKILL2_REPOSITION, SKILL3_REORIENT):
         if tuple(fingers) == preset.fingers:
             return preset
@@ -85,8 +90,6 @@ def _preset(fingers: tuple[str, ...]):
 
 
 def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenConfig, n_envs: int):
-    from tsigl.tasks.methods import with_method
-
     base = with_method(_preset(fingers), cfg.method)
     for name, off in CONTACT_ROW_ADDITIONS.items():  # it would change the screen; the hash omits it
         if base.contact_mu is not None and getattr(base, name) != off:
@@ -117,12 +120,12 @@ def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
     grasps without a drop."""
     from tqdm import tqdm
 
-    from tsigl.tasks.skills import make_skill_task
-
     fingers = tuple(fingers)
     gs = load_or_make_grasps(object_name, fingers)
     k = len(gs)
-    task = make_skill_task(_screen_task_config(object_name, fingers, cfg, k * cfg.envs_per_grasp))
+    screen_task = _screen_task_config(object_name, fingers, cfg, k * cfg.envs_per_grasp)
+    # its pool is every cached grasp (the screen's task does not screen): grasp_pool gives it as for any task
+    task = make_skill_task(screen_task, grasps=grasp_pool(screen_task))
     try:
         # every env keeps one (object, grasp) for its lifetime, and the pool spreads one object's grasps evenly
         env_grasp = np.array([int(np.flatnonzero((gs.qpos == q).all(1))[0]) for q in task.grasp_qpos])
@@ -191,8 +194,6 @@ def what_to_try(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
     the task config ``task`` (None: any task of these fingers): the grasps without the screen, there with
     a lower K_max (the screen itself holds its preset's K_max whatever the task sets, so a lower K_max with
     the screen on changes nothing), the other finger set where the skill has one, a higher friction."""
-    from tsigl.tasks.grasps import FINGER_ANGLES
-
     fingers = tuple(fingers)
     preset = _preset(fingers)
     unit = "N/m" if preset.skill == "reposition" else "N"
@@ -218,11 +219,16 @@ def task_grasps(object_name: str, task) -> GraspSet:
     return load_or_make_grasps(object_name, task.fingers)
 
 
+def grasp_pool(config: TaskConfig) -> dict[str, GraspSet]:
+    """The grasp pool of a task of config ``config``: each of ``config.object_names``, in order, mapped to
+    the grasps its envs start from (:func:`task_grasps`). What a task's constructor takes as ``grasps``."""
+    if not isinstance(config, TaskConfig):
+        raise ValueError(f"config must be a TaskConfig, got {type(config).__name__}")
+    return {name: task_grasps(name, config) for name in config.object_names}
+
+
 def _refresh_packaged() -> None:
     """Screen the packaged grasps of every catalog object and both finger sets, into the package."""
-    from tsigl.objects import resolve_objects
-    from tsigl.tasks.grasps import FINGER_ANGLES
-
     for fingers in FINGER_ANGLES:
         for name in resolve_objects("all"):
             res = load_or_run_screen(name, fingers)
@@ -234,9 +240,6 @@ def _refresh_packaged() -> None:
 def table(fingers_sets: tuple[tuple[str, ...], ...] | None = None) -> str:
     """The packaged screens as a markdown table: per object and finger set, the drops of each grasp and the
     grasps kept."""
-    from tsigl.objects import resolve_objects
-    from tsigl.tasks.grasps import FINGER_ANGLES
-
     rows = ["| fingers | object | drops per grasp | kept | goals reached / ended |", "|---|---|---|---|---|"]
     for fingers in fingers_sets or tuple(FINGER_ANGLES):
         for name in resolve_objects("all"):

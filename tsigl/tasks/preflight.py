@@ -4,8 +4,9 @@ Why: a command that loops over objects (``stress``, ``eval``, ``best-fixed``) us
 cannot run only at its turn: a list whose third object the hand cannot hold stopped minutes in, after the
 work on the first two. So each object is made ready first, exactly as the task will use it: its file
 parsed, its grasps loaded or generated, and, where the task config screens grasps, its screen read or run
-(:func:`tsigl.tasks.grasp_screen.task_grasps`, the call the task itself makes). Both are cached, so the
-task's own call then reads them. Every object that fails is named, one line each, in one error.
+(:func:`tsigl.tasks.grasp_screen.task_grasps`, the call that resolves a task's grasp pool in
+:func:`tsigl.tasks.registry.make_task`). Both are cached, so that call then reads them. Every object that
+fails is named, one line each, in one error.
 """
 
 from __future__ import annotations

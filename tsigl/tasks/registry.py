@@ -2,6 +2,11 @@
 
 A method (:data:`tsigl.tasks.base.METHODS`) is applied on top of a task's config; the end-to-end methods
 swap the task's factory for :func:`tsigl.tasks.e2e.make_e2e_task`, everything else keeps the registered one.
+
+:func:`make_task` resolves the task's grasp pool (:func:`tsigl.tasks.grasp_screen.grasp_pool`: each object's
+grasps, loaded or generated, screened where the config asks for the screen) before it calls the factory,
+which gets it as ``grasps``: the task only reads the pool, so the task modules never import the screen,
+which builds a task of its own.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from typing import Any
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method, methods_for_skill, with_method
 from tsigl.tasks.e2e import make_e2e_task
 from tsigl.tasks.episode import HandEpisodes
+from tsigl.tasks.grasp_screen import grasp_pool
 from tsigl.tasks.skills import (
     SKILL1_GRASP,
     SKILL2_REPOSITION,
@@ -21,6 +27,7 @@ from tsigl.tasks.skills import (
     make_skill_task,
 )
 
+#: ``factory(config, autoreset=..., grasps=...)``: grasps is the pool that :func:`make_task` resolved
 TaskFactory = Callable[..., HandEpisodes]
 
 REGISTRY: dict[str, tuple[TaskFactory, TaskConfig]] = {
@@ -83,12 +90,15 @@ def task_config(name: str, method: str | None = None, **overrides: Any) -> TaskC
 
 
 def make_task(name: str, config: TaskConfig | None = None, autoreset: bool = True, **overrides: Any) -> HandEpisodes:
-    """Build task ``name`` with ``config`` (default: the registered one, with ``overrides``)."""
+    """Build task ``name`` with ``config`` (default: the registered one, with ``overrides``), its grasp pool
+    resolved first (see the module docstring)."""
     factory, default = _lookup(name)
     if config is None:
         config = task_config(name, **overrides)
     elif overrides:
         raise ValueError("pass either config or overrides, not both")
+    if not isinstance(config, TaskConfig):  # the error the task's own check gave before the pool was resolved here
+        raise TypeError(f"config must be a TaskConfig, got {type(config).__name__}")
     if config.method in END_TO_END_METHODS:
         factory = make_e2e_task
-    return factory(config, autoreset=autoreset)
+    return factory(config, autoreset=autoreset, grasps=grasp_pool(config))

@@ -21,7 +21,10 @@ the simplified skill 3 asks mainly that the object be held within 0.4 rad of eac
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from tsigl.tasks.base import Task, TaskConfig
+from tsigl.tasks.grasps import GraspSet
 
 SKILL1_GRASP = TaskConfig(skill="grasp", fingers=("th", "ff", "mf"), delta=0.005, goal_time=4.0)
 SKILL2_REPOSITION = TaskConfig(skill="reposition", fingers=("th", "ff", "mf"), delta=0.0025, goal_time=4.0)
@@ -34,6 +37,8 @@ SKILL3_REORIENT_EASY = TaskConfig(skill="reorient", fingers=("th", "ff", "mf", "
                                   goal_rot_max=SKILL3_GOAL_ROT_MAX, joint_stiffness=SKILL3_JOINT_STIFFNESS)
 
 
-def make_skill_task(config: TaskConfig, autoreset: bool = True) -> Task:
-    """Factory shared by every skill: the skill differs only in its config."""
-    return Task(config, autoreset=autoreset)
+def make_skill_task(config: TaskConfig, autoreset: bool = True, *,
+                    grasps: Mapping[str, GraspSet] | None = None) -> Task:
+    """Factory shared by every skill: the skill differs only in its config. ``grasps`` is the task's grasp
+    pool (see :class:`~tsigl.tasks.episode.HandEpisodes`; :func:`tsigl.tasks.registry.make_task` resolves it)."""
+    return Task(config, autoreset=autoreset, grasps=grasps)
