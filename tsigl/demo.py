@@ -1,11 +1,13 @@
 """``make demo``: the main pipeline with defaults that finish in about 10 minutes on 2 cores.
 
 1. Skill 1 on the cuboid (FTODG only): slip force and return after the 4.6 N pulse.
-2. TSIGL trained on Skill 2 (VF reposition) with 96 envs for a short budget.
-3. The trained policy against fixed-gain FTODG on the four evaluation objects, printed as a table.
-4. The learning curve written to ``runs/demo/learning_curve.png``.
+2. Skill 2 (VF reposition) trained with 96 envs for a short budget twice: the paper's TSIGL, and
+   ``tsigl-safe``, our filter that holds the grip (friction rows about the sensed contact normals), which
+   a newcomer should see beside the paper's method since the paper's one still drops objects here.
+3. Both trained policies against fixed-gain FTODG on the four evaluation objects, printed as a table.
+4. The learning curves written to ``runs/demo/<method>/learning_curve.png``.
 
-The budget is far below the paper's (~40k steps); the table says what this short run reaches.
+The budget is far below the paper's (~40k steps); the table says what these short runs reach.
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ DEMO_STEPS = 1200  # control steps per env (60 s of simulated time per env at 20
 DEMO_ENVS = 96
 EVAL_ENVS = 32
 EVAL_MAX_STEPS = 160
+#: the paper's method and ours that holds the grip, trained alike
+METHODS = ("tsigl", "tsigl-safe")
+LABELS = {"tsigl": "TSIGL", "tsigl-safe": "TSIGL-safe"}
 
 
 def run_demo(out: str = "runs/demo", steps: int = DEMO_STEPS, envs: int = DEMO_ENVS) -> dict:
@@ -37,27 +42,35 @@ def run_demo(out: str = "runs/demo", steps: int = DEMO_STEPS, envs: int = DEMO_E
     typer.echo(f"      slip force (worst of 6 directions): {ramp['max_force_n']} N   (paper: held up to 8.6 N)")
     typer.echo(f"      4.6 N pulse: peak {pulse['peak_displacement_mm']} mm, return error {pulse['return_error_mm']} mm")
 
-    typer.echo(f"\n[2/3] Training TSIGL on skill2-reposition: {envs} envs x {steps} steps "
-               f"(tsigl train --task skill2-reposition --envs {envs} --steps {steps} --out {out} --resume)")
-    res = train(task="skill2-reposition", method="tsigl", envs=envs, steps=steps, seed=0, out=out, resume=True)
-    curve = Path(out) / "learning_curve.png"
-    plot_learning_curve(Path(out) / "metrics.jsonl", curve)
-    typer.echo(f"      final success EMA {res.get('consecutive_successes_ema', 0):.2f}, drops {res.get('drops_total', 0)}, "
-               f"{res.get('steps_per_s', 0):.0f} env-steps/s; curve: {curve}")
+    runs = {}
+    for k, method in enumerate(METHODS):
+        run_dir = Path(out) / method
+        typer.echo(f"\n[2/3] Training {LABELS[method]} on skill2-reposition ({k + 1}/{len(METHODS)}): {envs} envs x "
+                   f"{steps} steps (tsigl train --task skill2-reposition --method {method} --envs {envs} "
+                   f"--steps {steps} --out {run_dir} --resume)")
+        res = train(task="skill2-reposition", method=method, envs=envs, steps=steps, seed=0, out=run_dir, resume=True)
+        curve = run_dir / "learning_curve.png"
+        plot_learning_curve(run_dir / "metrics.jsonl", curve)
+        typer.echo(f"      final success EMA {res.get('consecutive_successes_ema', 0):.2f}, drops in training "
+                   f"{res.get('drops_total', 0)}, {res.get('steps_per_s', 0):.0f} env-steps/s; curve: {curve}")
+        runs[method] = res
 
-    typer.echo(f"\n[3/3] Evaluation on the evaluation objects ({EVAL_ENVS} envs, <= {EVAL_MAX_STEPS} control steps each)")
-    table = {}
-    for policy, run_dir in (("ftodg", None), ("trained", out)):
-        table[policy] = evaluate(run_dir, policy=policy, task="skill2-reposition", objects="eval", envs=EVAL_ENVS,
-                                 max_steps=EVAL_MAX_STEPS)["objects"]
-    typer.echo(f"      {'object':<18}{'FTODG succ':>12}{'TSIGL succ':>12}{'FTODG drops':>13}{'TSIGL drops':>13}")
+    typer.echo(f"\n[3/3] Evaluation on the evaluation objects ({EVAL_ENVS} envs, <= {EVAL_MAX_STEPS} control steps each; "
+               "successes per episode / drops)")
+    table = {"ftodg": evaluate(None, policy="ftodg", task="skill2-reposition", objects="eval", envs=EVAL_ENVS,
+                               max_steps=EVAL_MAX_STEPS)["objects"]}
+    for method in METHODS:
+        table[method] = evaluate(Path(out) / method, policy="trained", task="skill2-reposition", objects="eval",
+                                 envs=EVAL_ENVS, max_steps=EVAL_MAX_STEPS)["objects"]
+    cols = ["ftodg", *METHODS]
+    typer.echo(f"      {'object':<18}" + "".join(f"{LABELS.get(c, 'FTODG'):>16}" for c in cols))
     for obj in table["ftodg"]:
-        f, t = table["ftodg"][obj], table["trained"][obj]
-        fs, ts = f["mean_consecutive_successes"], t["mean_consecutive_successes"]
-        typer.echo(f"      {obj:<18}{fs:>12.2f}{ts:>12.2f}{f['drops']:>13}{t['drops']:>13}")
-    typer.echo("      (paper, after ~40k steps: FTODG 20.3/18.0/18.1/14.3, TSIGL 48.3/41.5/43.4/36.5)")
+        cells = [f"{table[c][obj]['mean_consecutive_successes']:.2f} / {table[c][obj]['drops']}" for c in cols]
+        typer.echo(f"      {obj:<18}" + "".join(f"{c:>16}" for c in cells))
+    typer.echo("      (paper, after ~40k steps: FTODG 20.3/18.0/18.1/14.3, TSIGL 48.3/41.5/43.4/36.5 successes, "
+               "no drops)")
     summary = {"skill1": {"max_force_n": ramp["max_force_n"], "return_error_mm": pulse["return_error_mm"]},
-               "train": res, "eval": table, "wall_s": round(time.time() - t0, 1)}
+               "train": runs, "eval": table, "wall_s": round(time.time() - t0, 1)}
     (Path(out) / "demo_summary.json").write_text(jsonio.dumps(summary, indent=2))
     typer.echo(f"\ndone in {summary['wall_s']:.0f} s; summary in {out}/demo_summary.json")
     return summary
