@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from tsigl.experiments.files import _jsonable
-from tsigl.tasks.registry import PAPER_BUDGET
+from tsigl.tasks.methods import PAPER_BUDGET
 
 Log = Callable[[str], None]
 

@@ -2,7 +2,8 @@
 
 :data:`METHODS` maps a method to its fields, :data:`METHOD_SKILLS` to the skills it fits;
 :func:`with_method` applies one to a :class:`~tsigl.tasks.config.TaskConfig`. The constants are the
-penalties, friction coefficients and contact rows the methods use, each with where its value comes from.
+penalties, friction coefficients and contact rows the methods use, each with where its value comes from;
+:data:`PAPER_BUDGET` is the paper's training budget of each task they train on.
 """
 
 from __future__ import annotations
@@ -14,6 +15,15 @@ if TYPE_CHECKING:
     from tsigl.tasks.config import TaskConfig
 
 SKILLS: tuple[str, ...] = ("grasp", "reposition", "reorient")
+
+#: The paper's training budget per task, control steps per env (40k for skill 2, 25k for skill 3; the
+#: simplified skill 3 trains as long as skill 3). Here, with no MuJoCo import, so that the experiment
+#: catalog the CLI's help reads can name it without the 'sim' extra.
+PAPER_BUDGET: dict[str, int] = {
+    "skill2-reposition": 40000,
+    "skill3-reorient": 25000,
+    "skill3-reorient-easy": 25000,
+}
 
 #: r_drop of soft1 and soft3 (soft2 triples it); unpublished, our choice. A drop must cost more than giving up
 #: a goal: skill 2's largest goal error (8 + 8 + 4 mm) pays -50 × 0.02 = -1 per step, -80 over a 4 s goal, and

@@ -17,6 +17,7 @@ from typing import Any
 
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method, methods_for_skill, with_method
 from tsigl.tasks.e2e import make_e2e_task
+from tsigl.tasks.methods import PAPER_BUDGET  # noqa: F401  (re-exported: the budgets of the registered tasks)
 from tsigl.tasks.episode import HandEpisodes
 from tsigl.tasks.grasp_screen import grasp_pool
 from tsigl.tasks.skills import (
@@ -35,15 +36,6 @@ REGISTRY: dict[str, tuple[TaskFactory, TaskConfig]] = {
     "skill2-reposition": (make_skill_task, SKILL2_REPOSITION),
     "skill3-reorient": (make_skill_task, SKILL3_REORIENT),
     "skill3-reorient-easy": (make_skill_task, SKILL3_REORIENT_EASY),
-}
-
-
-#: The paper's training budget per task, control steps per env (40k for skill 2, 25k for skill 3; the
-#: simplified skill 3 trains as long as skill 3).
-PAPER_BUDGET: dict[str, int] = {
-    "skill2-reposition": 40000,
-    "skill3-reorient": 25000,
-    "skill3-reorient-easy": 25000,
 }
 
 
