@@ -32,9 +32,9 @@ def test_bench_train_runs_reference_and_defaults_at_their_own_settings():
         assert f["physics_s"] > 0 and f["hook_s"] > 0 and f["other_s"] >= 0
         assert f["physics_s"] + f["hook_s"] + f["other_s"] == pytest.approx(f["collect_s"], abs=2e-4)
         # the paper's skill-2 budget: 40000 control steps per env = 2500 iterations of 16
-        assert f["paper_budget_h"] == pytest.approx(2500 * (f["collect_s"] + f["update_s"]) / 3600, rel=0.01)
+        assert f["paper_budget_h"] == pytest.approx(2500 * (f["collect_s"] + f["update_s"]) / 3600, rel=0.01, abs=5e-4)
     # 40000 control steps x 2 envs x 10 physics steps of the new settings at the rollout's rate
-    assert r["physics_floor_h"] == pytest.approx(40000 * 2 * 10 / r["rollout_sps"] / 3600, rel=0.01)
+    assert r["physics_floor_h"] == pytest.approx(40000 * 2 * 10 / r["rollout_sps"] / 3600, rel=0.01, abs=5e-4)  # 3 decimals
     assert a["update_threads"] == 1 and b["update_threads"] == 1  # the default is the simulator's (1) threads
 
 
