@@ -91,6 +91,10 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
         assert key in lines[-1]
     saved = torch.load(out / "model_1.pt", weights_only=False)["infos"]["success_ema_by_object"]
     assert set(saved) == {"cube", "cuboid", "cylinder", "cone"}  # restored on resume
+    # the update on the simulator's 2 threads, logged and checkpointed; rsl_rl's network dump in model.txt
+    assert [m["update_threads"] for m in lines] == [2, 2, 2]
+    assert torch.load(out / "model_1.pt", weights_only=False)["infos"]["update_threads"] == 2
+    assert "Actor Model" in (out / "model.txt").read_text()
     assert (out / "model_1.pt").exists() and not (out / "model_3.pt").exists()
     assert any((out / "tb").iterdir())
     r = train("skill2-reposition", envs=8, steps=64, seed=0, out=out, ppo=SMALL, progress=False, resume=True,
