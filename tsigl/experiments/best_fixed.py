@@ -87,6 +87,7 @@ def search(task: str, method: str | None = None, n_levels: int = DEFAULT_LEVELS,
     from tqdm import tqdm
 
     from tsigl.rl.evaluate import evaluate
+    from tsigl.rl.snapshot import SPEED_ONLY_FIELDS
     from tsigl.tasks.methods import END_TO_END_METHODS
     from tsigl.tasks.preflight import check_objects
     from tsigl.tasks.registry import task_config
@@ -102,7 +103,7 @@ def search(task: str, method: str | None = None, n_levels: int = DEFAULT_LEVELS,
     method_kw = {"method": method} if method else {}
     # an evaluation depends on these, not on the other levels or objects (the thread count changes only the speed)
     settings = {"task": task, "method": tcfg.method, "envs": envs, "max_steps": max_steps, "seed": seed,
-                "task_overrides": {k: v for k, v in task_overrides.items() if k != "threads"}}
+                "task_overrides": {k: v for k, v in task_overrides.items() if k not in SPEED_ONLY_FIELDS}}
     folder = ResultsFolder(out, "best-fixed", settings, resume=resume)
     objects = check_objects(task, tcfg.object_names if chosen is None else chosen, progress=progress, **method_kw,
                             **task_overrides)

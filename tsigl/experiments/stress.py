@@ -25,6 +25,7 @@ from tsigl import jsonio
 from tsigl.experiments.counterfactual import VARIANTS
 from tsigl.experiments.forensics import CAUSES, DEFAULT_WINDOW, DropRecorder
 from tsigl.objects import ALL_OBJECTS, object_label
+from tsigl.rl.snapshot import SPEED_ONLY_FIELDS
 from tsigl.rl.vecenv import EpisodeStats
 from tsigl.runfolder import ResultsFolder
 from tsigl.tasks.base import END_TO_END_METHODS
@@ -187,7 +188,7 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
                            "task_overrides": dict(task_overrides), "objects": {}}
     # what an object's result depends on; the thread count changes only the speed
     settings = {**{k: v for k, v in res.items() if k != "objects"}, "window": int(window),
-                "task_overrides": {k: v for k, v in task_overrides.items() if k != "threads"}}
+                "task_overrides": {k: v for k, v in task_overrides.items() if k not in SPEED_ONLY_FIELDS}}
     if path is not None:  # the run's weights, not its path: a retrained run is another policy
         from tsigl.rl.train import latest_checkpoint, policy_digest
 

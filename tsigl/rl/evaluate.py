@@ -31,6 +31,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from tsigl.rl.snapshot import SPEED_ONLY_FIELDS
 from tsigl.rl.threads import torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.runfolder import ResultsFolder
@@ -89,7 +90,7 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
                              f"(FTODG gains vs joint targets)")
     # the caller's task settings that change the task (the thread count changes only the speed), recorded so
     # that a reader of the result can tell an evaluation at another gain range from the paper's task
-    settings = {k: v for k, v in task_overrides.items() if k != "threads"}
+    settings = {k: v for k, v in task_overrides.items() if k not in SPEED_ONLY_FIELDS}
     inherited: dict[str, Any] = {}
     if run_dir is not None:  # the task the policy learnt (e.g. a wider gain range), unless the caller overrides it
         from tsigl.rl.train import trained_task_settings

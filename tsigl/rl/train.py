@@ -47,7 +47,7 @@ import numpy as np
 import torch
 
 from tsigl import jsonio
-from tsigl.rl.snapshot import env_state, load_env_state
+from tsigl.rl.snapshot import SPEED_ONLY_FIELDS, env_state, load_env_state
 from tsigl.rl.threads import UpdateThreads, torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method
@@ -271,7 +271,8 @@ def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str
     for f in dataclasses.fields(TaskConfig):
         if f.name not in old_task and f.default is not dataclasses.MISSING:
             old_task[f.name] = json.loads(json.dumps(FIELDS_BEFORE_THEY_EXISTED.get(f.name, f.default), default=list))
-    diff = sorted(k for k in set(old_task) | set(new_task) if k != "threads" and old_task.get(k) != new_task.get(k))
+    diff = sorted(k for k in set(old_task) | set(new_task)
+                  if k not in SPEED_ONLY_FIELDS and old_task.get(k) != new_task.get(k))
 
     def shown(d: dict[str, Any], k: str) -> str:
         return repr(d[k]) if k in d else "(absent)"
