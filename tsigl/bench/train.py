@@ -74,9 +74,8 @@ class _Trainer:
         self.runner.alg.train_mode()
         self.obs = self.env.get_observations()
         # None: what training does by default, the simulator's threads with the fall-back under contention
-        self.update_threads = (UpdateThreads(threads) if settings.update_threads is None
+        self.update_threads = (UpdateThreads(self.env.task.sim.config.n_threads) if settings.update_threads is None
                                else UpdateThreads(settings.update_threads, slow_factor=math.inf))
-        self.threads = self.update_threads.n
         self.collect: list[float] = []
         self.update: list[float] = []
         self.physics: list[float] = []
@@ -242,6 +241,7 @@ def layouts(task: str = "skill2-reposition", envs: int = 96, iterations: int = 3
     the most env-steps/s in all. ``worker`` is what each process runs (tests give a stand-in)."""
     import multiprocessing as mp
 
+    from tsigl.rl.train import PPOConfig
     from tsigl.tasks.registry import default_config
 
     cores = (os.cpu_count() or 1) if cores is None else cores
@@ -250,8 +250,6 @@ def layouts(task: str = "skill2-reposition", envs: int = 96, iterations: int = 3
             raise ValueError(f"{name} must be a positive integer, got {v!r}")
     if default_config(task).gains_per_finger == 0:
         raise ValueError(f"task {task!r} has no RL gains to train")
-    from tsigl.rl.train import PPOConfig
-
     ctx = mp.get_context("spawn")  # a fresh interpreter each: no torch or MuJoCo thread pools inherited
     steps = iterations * envs * PPOConfig().num_steps_per_env
     rows = []

@@ -1,4 +1,4 @@
-"""Torch's thread count around a rollout, and the PPO update's threads chosen from a measurement.
+"""Torch's thread count around a rollout, and the PPO update's threads for a training run.
 
 Torch's intra-op threads spin while they wait for work; beside MuJoCo's threads stepping the envs, they
 slow both. Training and evaluation therefore run the policy on one thread during rollouts, and training
@@ -33,7 +33,6 @@ def torch_threads(n: int) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(prev)
-
 
 
 class UpdateThreads:

@@ -33,7 +33,6 @@ import contextlib
 import dataclasses
 import json
 import math
-import os
 import re
 import signal
 import sys
@@ -380,9 +379,9 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
     """
     # validate the method and the task before anything is written
     tcfg = task_config(task, method=method, n_envs=envs, seed=seed, **task_overrides)
-    # the caller's count is kept; the default falls back to one thread under contention
-    upd = (UpdateThreads(update_threads, slow_factor=math.inf) if update_threads is not None
-           else UpdateThreads(tcfg.threads or os.cpu_count() or 1))
+    # the caller's count is kept (and checked before anything is written); the default, the simulator's
+    # threads once it exists, falls back to one thread under contention
+    upd = UpdateThreads(update_threads, slow_factor=math.inf) if update_threads is not None else None
     if tcfg.gains_per_finger == 0 and method not in END_TO_END_METHODS:
         trainable = [t for t, (_, c) in REGISTRY.items() if c.gains_per_finger]
         raise ValueError(f"task {task!r} has no RL gains to train (FTODG only); tasks with gains: {', '.join(trainable)}")
@@ -416,6 +415,8 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
     env = TsiglVecEnv(make_task(task, config=tcfg))
     runner = make_runner(env, ppo)
     (out / "model.txt").write_text(runner.model_summary)
+    if upd is None:
+        upd = UpdateThreads(env.task.sim.config.n_threads)
     alg = runner.alg
     start_it = 0
     metrics_path = out / "metrics.jsonl"
