@@ -158,7 +158,7 @@ class ResultsFolder:
         self.path.mkdir(parents=True, exist_ok=True)
         f = self.path / SETTINGS_FILE
         if not f.exists():
-            _write_atomic(f, jsonio.dumps({"command": self.command, "settings": self.settings}, indent=2) + "\n")
+            write_atomic(f, jsonio.dumps({"command": self.command, "settings": self.settings}, indent=2) + "\n")
         done = self.path / FINISHED_FILE
         if done.is_file() and done.stat().st_size and not done.read_bytes().endswith(b"\n"):
             with open(done, "a") as fh:  # a line cut short by a killed process: the next one starts on its own
@@ -220,18 +220,19 @@ class ResultsFolder:
             result = {**result, "errors": dict(self.errors)}
         if self.path is not None:
             self.path.mkdir(parents=True, exist_ok=True)
-            _write_atomic(self.path / RESULT_FILE, jsonio.dumps(result, indent=2) + "\n")
+            write_atomic(self.path / RESULT_FILE, jsonio.dumps(result, indent=2) + "\n")
         if self.interrupted:
             raise Interrupted(self.where(), result)
         return result
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that a reader (or a Ctrl-C) never sees half a file."""
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that a reader (or a Ctrl-C) never sees half a file; the temporary file is
+    per process, since two calls may share a folder."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
 
 
 __all__ = ["FINISHED_FILE", "RESULTS_ROOT", "RESULT_FILE", "SETTINGS_FILE", "USER_ERRORS", "Interrupted",
-           "ObjectErrors", "ResultsFolder", "default_out", "error_text", "settings_diff"]
+           "ObjectErrors", "ResultsFolder", "default_out", "error_text", "settings_diff", "write_atomic"]

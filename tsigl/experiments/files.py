@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 from tsigl import jsonio
+from tsigl.runfolder import write_atomic
 
 
 def _jsonable(x: Any) -> Any:
@@ -18,9 +18,7 @@ def _jsonable(x: Any) -> Any:
 
 def _write_json(path: Path, obj: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # per process: two calls may share a folder
-    tmp.write_text(json.dumps(_jsonable(obj), indent=2, allow_nan=False))  # _jsonable made it finite
-    tmp.replace(path)
+    write_atomic(path, json.dumps(_jsonable(obj), indent=2, allow_nan=False))  # _jsonable made it finite
 
 
 def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
