@@ -54,7 +54,7 @@ from tsigl.hand import constants as C
 from tsigl.objects import object_label, resolve_objects
 from tsigl.rotations import axis_angle_to_mat, mat_to_quat
 from tsigl.tasks.base import END_TO_END_METHODS
-from tsigl.tasks.grasp_screen import screened_grasps
+from tsigl.tasks.grasp_screen import task_grasps
 from tsigl.tasks.grasps import load_or_make_grasps
 from tsigl.tasks.registry import check_task_method, make_task, task_config
 from tsigl.tasks.success import rotation_angle
@@ -151,9 +151,7 @@ def workspace(task: str, objects: str | tuple[str, ...] = "train", method: str =
 
 def _grasp_pool(obj: str, cfg) -> tuple[int, np.ndarray]:
     """(number of grasps the task starts ``obj`` from, the cached grasps' qpos (K, nq)) for config ``cfg``."""
-    full = load_or_make_grasps(obj, cfg.fingers)
-    pool = screened_grasps(obj, cfg.fingers) if cfg.grasp_screen else full
-    return len(pool), full.qpos
+    return len(task_grasps(obj, cfg)), load_or_make_grasps(obj, cfg.fingers).qpos
 
 
 def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple[str, ...], kind: str,
