@@ -166,7 +166,8 @@ def test_every_kind_builds_its_geom_and_the_ray_cast_meets_its_support_along_x(k
 
 # ---- the grasp cache keys of the existing kinds -------------------------------------------------------
 #: grasp_file of catalog objects and object files, computed on the code before the shape classes: every
-#: shipped grasp file under tsigl/data/grasps and every user's cache is found under these names
+#: shipped grasp file under tsigl/data/grasps and every user's cache is found under these names (grasp
+#: version 1, the layout of that time)
 PINNED_KEYS = {
     ("cube", ("th", "ff", "mf")): "cube-th-ff-mf-0ea8bc3e88.npz",
     ("cylinder", ("th", "ff", "mf")): "cylinder-th-ff-mf-ef5ab8acc1.npz",
@@ -184,7 +185,7 @@ def test_the_grasp_cache_keys_of_box_cylinder_and_mesh_objects_are_unchanged(nam
     from tsigl.tasks.grasps import grasp_file
 
     ident = object_file_id(EXAMPLES / name) if name.endswith(".json") else name
-    assert grasp_file(ident, fingers) == PINNED_KEYS[name, fingers]
+    assert grasp_file(ident, fingers, version=1) == PINNED_KEYS[name, fingers]
 
 
 def test_a_cylinder_files_grasp_cache_key_is_unchanged(tmp_path):
@@ -192,4 +193,4 @@ def test_a_cylinder_files_grasp_cache_key_is_unchanged(tmp_path):
 
     p = tmp_path / "can.json"
     p.write_text(json.dumps({"name": "can", "kind": "cylinder", "size": [0.02, 0.015], "mass": 0.05, "friction": 1.2}))
-    assert grasp_file(str(p)) == "can-th-ff-mf-72300a3a48.npz"
+    assert grasp_file(str(p), version=1) == "can-th-ff-mf-72300a3a48.npz"

@@ -48,12 +48,14 @@ def test_reorientation_goals_match_an_independent_quaternion_sample():
     assert s["inside_delta_of_previous"] == pytest.approx((ref <= 0.1).mean(), abs=0.006)
 
 
-def test_the_default_tasks_give_the_figures_issue_39_measured():
-    s2 = goal_statistics(task_config("skill2-reposition"))
+def test_the_version_1_tasks_give_the_figures_issue_39_measured():
+    from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, preset_of_version
+
+    s2 = goal_statistics(preset_of_version(SKILL2_REPOSITION, 1))
     assert s2["delta"] == 0.0025 and s2["goal_pos_range"] == [0.004, 0.004, 0.002]
     assert s2["median_step"] == pytest.approx(0.0044, abs=0.0001)
     assert s2["inside_delta_of_reset"] == pytest.approx(0.24, abs=0.01)
-    s3 = goal_statistics(task_config("skill3-reorient"))
+    s3 = goal_statistics(preset_of_version(SKILL3_REORIENT, 1))
     assert s3["delta"] == 0.1 and s3["goal_rot_max"] == 0.12
     assert s3["median_step"] == pytest.approx(0.087, abs=0.001)
     assert s3["inside_delta_of_reset"] == pytest.approx(0.83, abs=0.01)
@@ -61,6 +63,14 @@ def test_the_default_tasks_give_the_figures_issue_39_measured():
     # fifty goals an episode, one against the reset: the share at the draw is nearly the previous-goal share
     assert s3["inside_delta_at_draw"] == pytest.approx((s3["inside_delta_of_reset"] + 49 * s3["inside_delta_of_previous"])
                                                        / 50, abs=0.002)
+
+
+def test_the_default_skill2_goals_need_motion():
+    s2 = goal_statistics(task_config("skill2-reposition"))
+    assert s2["goal_pos_range"] == [0.0095] * 3 and s2["goal_pos_offset"] == [0.0] * 3
+    # uniform on ±9.5 mm per axis: the median distance between two draws is 12.6 mm, 5 δ
+    assert s2["median_step"] == pytest.approx(0.01256, abs=0.0001) and s2["median_step"] >= 3 * s2["delta"]
+    assert s2["inside_delta_at_draw"] < 0.01
 
 
 def test_the_draws_are_seeded():

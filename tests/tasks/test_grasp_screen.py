@@ -136,15 +136,16 @@ def test_every_catalog_object_has_its_screen_in_the_package():
     """A change to the screen's task renames every screen; without the package's, each first use would screen
     again for minutes (``python -m tsigl.tasks.grasp_screen refresh`` writes them)."""
     from tsigl.objects import ALL_OBJECTS
-    from tsigl.tasks.grasps import FINGER_ANGLES, PACKAGED_DIR
+    from tsigl.tasks.grasps import FINGER_SETS, LAYOUTS, PACKAGED_DIR
 
-    missing = [screen_file(o, f) for f in FINGER_ANGLES for o in ALL_OBJECTS
-               if not (PACKAGED_DIR / screen_file(o, f)).is_file()]
-    assert not missing, f"run `python -m tsigl.tasks.grasp_screen refresh`: missing {missing}"
+    missing = [screen_file(o, f, version=v) for v in LAYOUTS for f in FINGER_SETS for o in ALL_OBJECTS
+               if not (PACKAGED_DIR / screen_file(o, f, version=v)).is_file()]
+    assert not missing, f"run `python -m tsigl.tasks.grasp_screen refresh VERSION`: missing {missing}"
     # and each names the grasp file it screened, with a verdict per grasp
-    for f in FINGER_ANGLES:
-        for o in ALL_OBJECTS:
-            r = json.loads((PACKAGED_DIR / screen_file(o, f)).read_text())
-            assert r["grasp_file"] == grasp_files(task_config(
-                "skill2-reposition" if len(f) == 3 else "skill3-reorient", objects=(o,)))[o]
-            assert len(r["drops"]) == len(load_or_make_grasps(o, f)) and r["kept"]
+    for v in LAYOUTS:
+        for f in FINGER_SETS:
+            for o in ALL_OBJECTS:
+                r = json.loads((PACKAGED_DIR / screen_file(o, f, version=v)).read_text())
+                assert r["grasp_file"] == grasp_files(task_config(
+                    "skill2-reposition" if len(f) == 3 else "skill3-reorient", objects=(o,), grasp_version=v))[o]
+                assert len(r["drops"]) == len(load_or_make_grasps(o, f, version=v)) and r["kept"]

@@ -25,7 +25,8 @@ from tsigl.hand.model import NOSLIP_ITERATIONS, PHYSICS_DT, HandConfig, set_step
 from tsigl.objects import resolve_objects
 from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
-from tsigl.tasks.grasps import in_reach, load_or_make_grasps
+from tsigl.tasks.config import GRASP_VERSION
+from tsigl.tasks.grasps import LAYOUTS, GraspConfig, in_reach, load_or_make_grasps
 
 DIRECTIONS = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 
@@ -60,6 +61,8 @@ class GraspTestConfig:
     fingers: tuple[str, ...] = ("th", "ff", "mf")
     hand: HandConfig = field(default_factory=HandConfig)
     """The hand model the grasps are made with (and cached for)."""
+    grasp_version: int = GRASP_VERSION
+    """The grasp layout the tested grasps come from (TaskConfig.grasp_version)."""
     physics_dt: float = PHYSICS_DT
     """Physics step the tests simulate, s (the tasks' default)."""
     noslip_iterations: int = NOSLIP_ITERATIONS
@@ -74,10 +77,11 @@ class GraspTestConfig:
             raise ValueError("need 0 <= pulse_start < pulse_end")
         if self.damping < 0 or self.joint_stiffness < 0:
             raise ValueError("damping and joint_stiffness must be >= 0")
+        GraspConfig(fingers=self.fingers, version=self.grasp_version)  # validates both
 
 
 def _sim(obj: str, cfg: GraspTestConfig, n: int):
-    grasps = load_or_make_grasps(obj, cfg.fingers, hand=cfg.hand)
+    grasps = load_or_make_grasps(obj, cfg.fingers, hand=cfg.hand, version=cfg.grasp_version)
     model = grasps.models(cfg.hand)[0]
     set_step_settings(model, cfg.physics_dt, cfg.noslip_iterations)
     models = [model] * n
@@ -88,7 +92,7 @@ def _sim(obj: str, cfg: GraspTestConfig, n: int):
     sim.set_spring_reference(idx, np.repeat(grasps.hand_q(sim)[:1], n, axis=0))
     ctrl = FTODGController(sim, ControllerConfig(
         ftodg=FTODGConfig(fingers=cfg.fingers, f_d=cfg.f_d, damping=cfg.damping),
-        weight_feedforward=cfg.weight_feedforward))
+        weight_feedforward=cfg.weight_feedforward, idle_posture=LAYOUTS[cfg.grasp_version].idle_posture))
     sim.control_fn = ctrl
     sim.step(int(cfg.settle / sim.dt))
     return sim
@@ -136,7 +140,7 @@ def pulse_test(obj: str, cfg: GraspTestConfig) -> dict:
     n = len(dirs)
     sim = _sim(obj, cfg, n)
     _, p0 = _rel(sim, cfg.fingers)
-    half = load_or_make_grasps(obj, cfg.fingers, hand=cfg.hand).objects[0].half_extents.max()
+    half = load_or_make_grasps(obj, cfg.fingers, hand=cfg.hand, version=cfg.grasp_version).objects[0].half_extents.max()
     held = np.ones(n, dtype=bool)
     steps = _steps_per(0.01, sim.dt)
     n_chunks = int(round((cfg.pulse_end + cfg.return_after) / (steps * sim.dt)))

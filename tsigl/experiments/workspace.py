@@ -151,7 +151,7 @@ def workspace(task: str, objects: str | tuple[str, ...] = "train", method: str =
 
 def _grasp_pool(obj: str, cfg) -> tuple[int, np.ndarray]:
     """(number of grasps the task starts ``obj`` from, the cached grasps' qpos (K, nq)) for config ``cfg``."""
-    return len(task_grasps(obj, cfg)), load_or_make_grasps(obj, cfg.fingers).qpos
+    return len(task_grasps(obj, cfg)), load_or_make_grasps(obj, cfg.fingers, version=cfg.grasp_version).qpos
 
 
 def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple[str, ...], kind: str,
@@ -192,8 +192,9 @@ def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple
             tips_obj = np.einsum("nji,nfj->nfi", r.obj_rot, r.tips - r.obj_pos[:, None, :])
             return r, x_vf, tips_obj
 
-        r0, _, tips0 = readings()
+        r0, x_vf0, tips0 = readings()
         at_limit0 = _at_limit(r0.q, lo, hi, tol, mask)
+        tan0 = contact_tangents(x_vf0, r0.tips, sim.tip_contacts(fingers))
         stopped = np.zeros(n, dtype=bool)
         stop_step = np.full(n, -1)
         best = np.full(n, -np.inf)
@@ -214,6 +215,8 @@ def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple
             steps_run += 1
             on_step(1)
             r, x_vf, tips_obj = readings()
+            if step == n_settle - 1:  # the grasp as it holds the reset pose, before the goal moves
+                tan0 = contact_tangents(x_vf, r.tips, sim.tip_contacts(fingers))
             if kind == "rotation":
                 disp = np.einsum("nk,nk->n", _rotvec(r.obj_rot @ np.swapaxes(anchor_rot, 1, 2)), axes)
                 err = rotation_angle(goal_R, r.obj_rot)
@@ -247,11 +250,14 @@ def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple
         for i in range(n):
             k = int(grasp[i])
             g_rec = grasps.setdefault(k, {"grasp": k, "reset_joint_margin": _nearest_limit(
-                r0.q[i], lo, hi, mask, joint_names), "directions": {}})
+                r0.q[i], lo, hi, mask, joint_names),
+                "tan_theta": {f: _rounded(tan0[i, j]) for j, f in enumerate(fingers)},
+                "tan_theta_max": _rounded(np.nanmax(tan0[i]) if np.isfinite(tan0[i]).any() else np.nan),
+                "directions": {}})
             g_rec["directions"][dirs[d_idx[i]]] = _direction_result(
                 i, rec, left[i], scale, dt, n_settle, lo, hi, tol, mask, joint_names, fingers, at_limit0[i], slip)
         rows = [grasps[k] for k in sorted(grasps)]
-        return {"grasps": rows, "summary": _summary(rows, dirs)}
+        return {"grasps": rows, "summary": _summary(rows, dirs), "grasp_summary": grasp_summary(rows)}
     finally:
         t.close()
 
@@ -342,6 +348,39 @@ def bound_label(d: dict[str, Any]) -> str:
     return d["bound"]
 
 
+def contact_tangents(x_vf: np.ndarray, tips: np.ndarray, contacts) -> np.ndarray:
+    """(N, F) tan θ per fingertip, where θ is the angle between the direction from the tip to the VF, along
+    which FTODG's grasp term pushes it, and the contact normal it senses (``contacts``, a
+    :meth:`BatchSim.tip_contacts` result): the grasp force's tangential/normal ratio whatever the gains. At
+    tan θ near the tips' friction the grasp alone is close to slipping. NaN where a tip touches nothing."""
+    d = x_vf[:, None, :] - tips
+    d /= np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-12)
+    cos = np.clip((d * contacts.normal).sum(-1), -1.0, 1.0)
+    return np.where(contacts.touching, np.tan(np.arccos(cos)), np.nan)
+
+
+def _rounded(v: float) -> float | None:
+    return None if not np.isfinite(v) else round(float(v), 3)
+
+
+def grasp_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Over an object's grasps: the reset joint margin (nearest limit, fraction of its range) median and
+    smallest, the joints nearest a limit (grasps each), and tan θ_max median and largest."""
+    margins = np.array([g["reset_joint_margin"]["margin"] for g in rows])
+    joints: dict[str, int] = {}
+    for g in rows:
+        j = g["reset_joint_margin"]
+        key = f"{j['joint']} {j['limit']}"
+        joints[key] = joints.get(key, 0) + 1
+    tans = np.array([np.nan if g["tan_theta_max"] is None else g["tan_theta_max"] for g in rows])
+    ok = np.isfinite(tans)
+    return {"grasps": len(rows), "median_joint_margin": round(float(np.median(margins)), 4),
+            "min_joint_margin": round(float(margins.min()), 4),
+            "nearest_joints": dict(sorted(joints.items(), key=lambda kv: (-kv[1], kv[0]))),
+            "median_tan_theta_max": _rounded(np.median(tans[ok])) if ok.any() else None,
+            "max_tan_theta_max": _rounded(tans[ok].max()) if ok.any() else None}
+
+
 def _summary(rows: list[dict[str, Any]], dirs: tuple[str, ...]) -> dict[str, Any]:
     """Per direction over the grasps: median, smallest and largest reach, and how often each bound occurs."""
     out = {}
@@ -371,6 +410,15 @@ def markdown(res: dict[str, Any]) -> str:
             bounds = ", ".join(f"{k} {v}" for k, v in s["bounds"].items())
             lines.append(f"| {object_label(obj)} | {d} | {s['median_reach']:.3g} ({s['min_reach']:.3g}-"
                          f"{s['max_reach']:.3g}) | {bounds} |")
+    lines += ["", "| object | grasps | joint margin at reset: median (min), fraction of range | nearest a limit "
+              "(grasps) | tan θ_max: median (max) |", "|---|---|---|---|---|"]
+    for obj, o in res["objects"].items():
+        gsum = o["grasp_summary"]
+        tan = ("-" if gsum["median_tan_theta_max"] is None
+               else f"{gsum['median_tan_theta_max']:.2f} ({gsum['max_tan_theta_max']:.2f})")
+        near = ", ".join(f"{k} {v}" for k, v in gsum["nearest_joints"].items())
+        lines.append(f"| {object_label(obj)} | {gsum['grasps']} | {gsum['median_joint_margin']:.3f} "
+                     f"({gsum['min_joint_margin']:.3f}) | {near} | {tan} |")
     lines += ["", "| object | grasp | " + " | ".join(dirs) + " |", "|---|---|" + "---|" * len(dirs)]
     for obj, o in res["objects"].items():
         for g in o["grasps"]:
@@ -379,4 +427,5 @@ def markdown(res: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-__all__ = ["AXES", "MIN_LIMIT_LOAD", "NOMINAL", "RAMP_DEFAULTS", "bound_label", "markdown", "workspace"]
+__all__ = ["AXES", "MIN_LIMIT_LOAD", "NOMINAL", "RAMP_DEFAULTS", "bound_label", "contact_tangents", "grasp_summary",
+           "markdown", "workspace"]

@@ -253,7 +253,7 @@ def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
 
 #: TaskConfig fields added after runs were shipped, whose default differs from what those runs simulated:
 #: the value a run's config.json means by leaving the field out (the hand model's noslip iterations).
-FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10}
+FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10, "grasp_version": 1}
 
 
 def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str]:
@@ -294,13 +294,14 @@ NOT_INHERITED_BY_EVALUATION: frozenset[str] = frozenset({"n_envs", "seed", "obje
 def trained_task_settings(old_config: dict[str, Any], task: str, method: str) -> dict[str, Any]:
     """The task settings a run trained under that differ from ``task``'s defaults under ``method`` (for
     example ``--set k_max=8000``), with their values, so that an evaluation of its policy runs the task it
-    learnt, not the defaults; {} for a run of another task. Fields the run's file lacks are the defaults."""
+    learnt, not the defaults; {} for a run of another task. A field the run's file lacks takes the value the
+    code had before it existed (:data:`FIELDS_BEFORE_THEY_EXISTED`, e.g. grasp version 1), else the default."""
     from tsigl.tasks.registry import task_config
 
     if old_config.get("task") != task:
         return {}
     base = task_config(task, method=method)
-    stored = old_config.get("task_config", {})
+    stored = {**FIELDS_BEFORE_THEY_EXISTED, **old_config.get("task_config", {})}
     out = {}
     for f in dataclasses.fields(TaskConfig):
         if f.name in NOT_INHERITED_BY_EVALUATION or f.name not in stored:
@@ -320,8 +321,9 @@ def grasp_files(tcfg: TaskConfig) -> dict[str, str]:
     from tsigl.tasks.grasp_screen import screen_file
     from tsigl.tasks.grasps import grasp_file
 
-    name = screen_file if tcfg.grasp_screen else grasp_file
-    return {o: name(o, tcfg.fingers) for o in tcfg.object_names}
+    if tcfg.grasp_screen:
+        return {o: screen_file(o, tcfg.fingers, version=tcfg.grasp_version) for o in tcfg.object_names}
+    return {o: grasp_file(o, tcfg.fingers, tcfg.grasp_version) for o in tcfg.object_names}
 
 
 def check_same_task(old_config: dict[str, Any], tcfg: TaskConfig, what: str) -> None:

@@ -26,6 +26,11 @@ from tsigl.tasks.methods import END_TO_END_METHODS, METHODS, SKILLS
 #: them, must run without them.
 CONTACT_ROW_ADDITIONS: dict[str, Any] = {"contact_decay": 1.0, "contact_torque": None}
 
+#: The grasp layouts (:data:`tsigl.tasks.grasps.LAYOUTS`) and the one new tasks use. Version 1 is the first
+#: reproduction's (its runs recorded no version, and mean 1); version 2 was chosen for workspace.
+GRASP_VERSIONS: tuple[int, ...] = (1, 2)
+GRASP_VERSION = 2
+
 
 @dataclass(frozen=True)
 class TaskConfig:
@@ -66,17 +71,18 @@ class TaskConfig:
     oscillates with a period of about 1,500 control steps. A cut episode ends truncated (PPO bootstraps it,
     as at a time-out), counts as no time-out, and its successes are left out of the EMA. Training only:
     an evaluation, which counts the successes at each env's first reset, refuses it."""
-    goal_pos_range: tuple[float, float, float] = (0.004, 0.004, 0.002)
-    """Half-widths of the uniform goal offset of X_d from the X_VF at reset, m (x, y in the VF plane, z
-    along the palm normal); unpublished, our choice. The consecutive-success count is about q / (1 − q) for
-    a per-goal success rate q, so the range must lie where the grasp reaches goals nearly always. Measured
-    with fixed-gain FTODG on the training objects (``tsigl eval --policy ftodg --task skill2-reposition
-    --objects train --envs 32 --max-steps 400 --ftodg-action A --json``, ``goal_success_rate``), mid gains
-    (A = 0) / K_max (A = 1), with ``--set goal_pos_range=...``: (8, 8, 4) mm 71 % / 84 % (the rest stall
-    ~2.5 mm short, mostly along y and z: the fingers' reach, not the joint springs or the CBF); (5, 5, 2.5)
-    mm 90 % / 96 %; (4, 4, 2) mm 95 % / 99 %. At (4, 4, 2) mm the fixed mid gains give about q/(1-q) = 20
-    consecutive successes, as the paper's FTODG baseline (14-20), and K_max more than 50, so the range
-    leaves room for learned gains."""
+    goal_pos_range: tuple[float, float, float] = (0.0095, 0.0095, 0.0095)
+    """Half-widths of the uniform goal offset of X_d from the X_VF at reset (plus :attr:`goal_pos_offset`),
+    m (x, y in the VF plane, z along the palm normal); unpublished, our choice. The consecutive-success
+    count is about q / (1 − q) for a per-goal success rate q, so the range is calibrated where fixed mid
+    gains (the paper's FTODG baseline) reach about 94 % of the goals. Measured on grasp version 2 with
+    fixed-gain FTODG on the training objects (``tsigl eval --policy ftodg --task skill2-reposition
+    --objects train --envs 32 --max-steps 400 --ftodg-action 0 --set goal_pos_range=R,R,R --json``, the
+    mean of the objects' ``goal_success_rate``): R = 6 mm 0.999, 8 mm 0.984, 9 mm 0.959, 9.5 mm 0.949,
+    10 mm 0.927; K_max (``--ftodg-action 1``) at 9.5 mm 0.988, with 10 drops in 128 envs × 400 steps. At
+    9.5 mm the median distance between consecutive goals is 12.6 mm, 5.0 δ (``tsigl goals``), inside the grasps' reach (``tsigl workspace``: medians of 10-28 mm per direction;
+    docs/findings/workspace.md). Grasp version 1 left the hand 1-5 mm in some directions, so its range was
+    (4, 4, 2) mm (:data:`tsigl.tasks.skills.VERSION_1_GOALS`), a median step of 1.8 δ."""
     goal_rot_max: float = 0.3
     """Largest goal rotation from the object's orientation at reset, rad, about a uniform random axis
     (angle uniform in [0, goal_rot_max]). The skill-3 presets set 0.12, calibrated with fixed-gain FTODG on
@@ -86,6 +92,13 @@ class TaskConfig:
     (no drops in either). At 0.3 rad (this default, used before) with the springs at 0.25 and the grasps
     of before (thumb on its joint limits) it was about 30 % / 40 %: goals past 0.15 rad were almost never
     reached."""
+    goal_pos_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Centre of the skill-2 goal box relative to the X_VF at reset, m (ours): the box need not be centred
+    where the grasp starts, when the grasp has more room one way than the other."""
+    grasp_version: int = GRASP_VERSION
+    """Which grasp layout the task's cached grasps come from (:data:`tsigl.tasks.grasps.LAYOUTS`): 1, the
+    first reproduction's, whose grasps leave the hand little room to move; 2, chosen for workspace. Part of
+    each grasp file's name, so a run records it with its grasp files."""
     drop_margin: float = 0.02
     """A drop: some tip farther than (object's largest half extent + this) from the object centre, m."""
     f_d: float = 400.0
@@ -200,8 +213,14 @@ class TaskConfig:
         if not isinstance(self.max_successes, int) or self.max_successes < 1:
             raise ValueError(f"max_successes must be a positive integer, got {self.max_successes}")
         object.__setattr__(self, "goal_pos_range", tuple(float(v) for v in self.goal_pos_range))
-        if len(self.goal_pos_range) != 3 or min(self.goal_pos_range) < 0:
+        if len(self.goal_pos_range) != 3 or not all(math.isfinite(v) and v >= 0 for v in self.goal_pos_range):
             raise ValueError(f"goal_pos_range must be 3 values >= 0, got {self.goal_pos_range}")
+        object.__setattr__(self, "goal_pos_offset", tuple(float(v) for v in self.goal_pos_offset))
+        if len(self.goal_pos_offset) != 3 or not all(math.isfinite(v) for v in self.goal_pos_offset):
+            raise ValueError(f"goal_pos_offset must be 3 finite values (m), got {self.goal_pos_offset}")
+        if isinstance(self.grasp_version, bool) or self.grasp_version not in GRASP_VERSIONS:
+            raise ValueError(f"unknown grasp_version {self.grasp_version!r}; valid: "
+                             f"{', '.join(map(str, GRASP_VERSIONS))}")
         for name in ("goal_rot_max", "damping", "joint_stiffness", "obs_noise_std", "action_noise_std",
                      "goal_ramp_speed"):
             if not getattr(self, name) >= 0:

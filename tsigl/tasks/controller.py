@@ -36,6 +36,9 @@ class ControllerConfig:
     """PD stiffness holding the fingers outside the grasp at :data:`IDLE_POSTURE`, N·m/rad."""
     idle_kd: float = 0.01
     """PD damping of the idle fingers, N·m·s/rad."""
+    idle_posture: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    """Per finger outside the grasp, (finger, posture) where it differs from :data:`IDLE_POSTURE` (a grasp
+    layout's, :attr:`tsigl.tasks.grasps.GraspLayout.idle_posture`)."""
     weight_feedforward: bool = False
     """Our addition, not the paper's: add J_iᵀ(−m g/|I|) so the fingers carry the object's weight.
     u_stable alone has no net force, so without joint springs the grasp sinks along gravity (measured on
@@ -44,6 +47,13 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         if self.idle_kp < 0 or self.idle_kd < 0:
             raise ValueError(f"idle_kp and idle_kd must be >= 0, got {self.idle_kp}, {self.idle_kd}")
+        for f, q in self.idle_posture:
+            if f not in IDLE_POSTURE or len(q) != len(IDLE_POSTURE[f]):
+                raise ValueError(f"idle posture of {f!r} must be {len(IDLE_POSTURE.get(f, ()))} joint angles, got {q!r}")
+
+    def idle_q(self, finger: str) -> tuple[float, ...]:
+        """The posture finger ``finger`` holds while it is outside the grasp."""
+        return dict(self.idle_posture).get(finger, IDLE_POSTURE[finger])
 
 
 class FTODGController:
@@ -64,7 +74,7 @@ class FTODGController:
         idle = [f for f in C.FINGERS if f not in self.fingers]
         self._idle_act = np.array([sim.actuator_ids[C.HAND_JOINTS.index(j)] for f in idle for j in C.FINGER_JOINTS[f]],
                                   dtype=int)
-        self._idle_q = np.array([q for f in idle for q in IDLE_POSTURE[f]])
+        self._idle_q = np.array([q for f in idle for q in config.idle_q(f)])
         self._idle_qadr = np.array([sim.hand_qpos_adr[C.HAND_JOINTS.index(j)] for f in idle for j in C.FINGER_JOINTS[f]],
                                    dtype=int)
         self._idle_vadr = np.array([sim.hand_dof_adr[C.HAND_JOINTS.index(j)] for f in idle for j in C.FINGER_JOINTS[f]],

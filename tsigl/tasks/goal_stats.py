@@ -96,6 +96,7 @@ def goal_statistics(config: TaskConfig, draws: int = DEFAULT_DRAWS, seed: int = 
         out["goal_rot_max"] = config.goal_rot_max
     elif config.skill == "reposition":  # skill 1's goal is the reset pose, whatever the range says
         out["goal_pos_range"] = list(config.goal_pos_range)
+        out["goal_pos_offset"] = list(config.goal_pos_offset)
     return out
 
 

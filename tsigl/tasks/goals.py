@@ -42,12 +42,15 @@ class PositionGoal:
     def _range(self, config: TaskConfig) -> np.ndarray:
         raise NotImplementedError
 
+    def _offset(self, config: TaskConfig) -> np.ndarray | float:
+        return 0.0
+
     def sample(self, task: HandEpisodes, idx: np.ndarray) -> None:
         """Draw new goals for envs ``idx`` (x_d, R_d, goal_size of the task)."""
         m = len(idx)
         # drawn for every skill, also where the range is zero, so that the goal stream is the same
         u = task.rng.uniform(-1, 1, (m, 3))
-        task.x_d[idx] = task.anchor_pos[idx] + u * self._range(task.config)
+        task.x_d[idx] = task.anchor_pos[idx] + self._offset(task.config) + u * self._range(task.config)
         task.goal_size[idx] = self._size(u)
 
     def _size(self, u: np.ndarray) -> np.ndarray | float:
@@ -85,12 +88,15 @@ class HoldGoal(PositionGoal):
 
 
 class RepositionGoal(PositionGoal):
-    """Skill 2: X_d = X_VF at reset + U(±goal_pos_range); the actions set the position gains P_i."""
+    """Skill 2: X_d = X_VF at reset + goal_pos_offset + U(±goal_pos_range); the actions set the position gains P_i."""
 
     ramps = True
 
     def _range(self, config: TaskConfig) -> np.ndarray:
         return np.array(config.goal_pos_range)
+
+    def _offset(self, config: TaskConfig) -> np.ndarray:
+        return np.array(config.goal_pos_offset)
 
     def _size(self, u: np.ndarray) -> np.ndarray:
         return np.abs(u).max(1)

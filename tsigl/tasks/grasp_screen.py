@@ -41,16 +41,20 @@ from typing import Any
 import numpy as np
 
 from tsigl.objects import get_object, is_object_file, resolve_objects
-from tsigl.tasks.config import CONTACT_ROW_ADDITIONS, TaskConfig
-from tsigl.tasks.grasps import FINGER_ANGLES, PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
+from tsigl.tasks.config import CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERSIONS, TaskConfig
+from tsigl.tasks.grasps import FINGER_SETS, PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
 from tsigl.tasks.methods import with_method
-from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task
+from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task, preset_of_version
 
 #: Task settings the screen cannot depend on, left out of its hash so that adding one does not rename every
 #: shipped screen: what the policy observes (the screen holds a constant action, whatever it would observe),
 #: and contact-row settings added after the screens were made (the screen filters with the paper's CBF,
 #: which has no contact rows; :func:`_screen_task_config` checks that it stays so).
 NOT_IN_SCREEN_HASH: tuple[str, ...] = ("obs_contacts", *CONTACT_ROW_ADDITIONS)
+
+#: Task settings added after the first screens were shipped, with the value every screen of before ran: a
+#: screen's task at that value hashes without the field, so that those screens keep their names.
+SCREEN_FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"grasp_version": 1, "goal_pos_offset": (0.0, 0.0, 0.0)}
 
 #: Bump when the screen's procedure changes in a way its settings do not show (it is part of the hash).
 SCREEN_VERSION = 1
@@ -80,17 +84,19 @@ class ScreenConfig:
             raise ValueError(f"screen action must lie in [-1, 1], got {self.action!r}")
 
 
-def _preset(fingers: tuple[str, ...]):
-    """The task preset whose grasps these are: skill 2 for three fingers, skill 3 for four."""
+def _preset(fingers: tuple[str, ...], version: int = GRASP_VERSION):
+    """The task preset whose grasps these are, as it was for grasp ``version``: skill 2 for three fingers,
+    skill 3 for four."""
     for preset in (SKILL2_REPOSITION, SKILL3_REORIENT):
         if tuple(fingers) == preset.fingers:
-            return preset
+            return preset_of_version(preset, version)
     raise ValueError(f"no task preset screens grasps of fingers {tuple(fingers)}; valid: "
                      f"{SKILL2_REPOSITION.fingers}, {SKILL3_REORIENT.fingers}")
 
 
-def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenConfig, n_envs: int):
-    base = with_method(_preset(fingers), cfg.method)
+def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenConfig, n_envs: int,
+                        version: int = GRASP_VERSION):
+    base = with_method(_preset(fingers, version), cfg.method)
     for name, off in CONTACT_ROW_ADDITIONS.items():  # it would change the screen; the hash omits it
         if base.contact_mu is not None and getattr(base, name) != off:
             raise ValueError(f"the screen's method {cfg.method!r} sets {name}, which the screen's file name "
@@ -100,30 +106,34 @@ def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenC
 
 
 def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                cfg: ScreenConfig = ScreenConfig()) -> str:
-    """The file name of the screen of ``object_name``'s default grasps: it hashes the grasp file, the
-    screen's settings and the task it runs, so a change to any of them screens again."""
-    grasps = grasp_file(object_name, fingers)
-    task = dataclasses.asdict(_screen_task_config(object_name, tuple(fingers), cfg, 1))
+                cfg: ScreenConfig = ScreenConfig(), version: int = GRASP_VERSION) -> str:
+    """The file name of the screen of ``object_name``'s default grasps of grasp ``version``: it hashes the
+    grasp file, the screen's settings and the task it runs, so a change to any of them screens again."""
+    grasps = grasp_file(object_name, fingers, version)
+    task = dataclasses.asdict(_screen_task_config(object_name, tuple(fingers), cfg, 1, version))
     for k in ("n_envs", "objects", "threads"):  # what the screen sets per object; the grasp file names them
         task.pop(k)
     for k in NOT_IN_SCREEN_HASH:  # settings the screen's task cannot read
         task.pop(k)
+    for k, before in SCREEN_FIELDS_BEFORE_THEY_EXISTED.items():  # the screens of before keep their names
+        if task[k] == before:
+            task.pop(k)
     blob = json.dumps([SCREEN_VERSION, grasps, dataclasses.asdict(cfg), task], sort_keys=True, default=str)
     return f"screen-{grasps.removesuffix('.npz')}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.json"
 
 
 def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-               cfg: ScreenConfig = ScreenConfig(), progress: bool | None = None) -> dict[str, Any]:
+               cfg: ScreenConfig = ScreenConfig(), progress: bool | None = None,
+               version: int = GRASP_VERSION) -> dict[str, Any]:
     """Screen every cached grasp of ``object_name`` (see the module docstring). Returns per grasp (in the
     grasp file's order) ``drops``, ``goals_reached`` and ``goals_ended``, and ``kept``, the indices of the
     grasps without a drop."""
     from tqdm import tqdm
 
     fingers = tuple(fingers)
-    gs = load_or_make_grasps(object_name, fingers)
+    gs = load_or_make_grasps(object_name, fingers, version=version)
     k = len(gs)
-    screen_task = _screen_task_config(object_name, fingers, cfg, k * cfg.envs_per_grasp)
+    screen_task = _screen_task_config(object_name, fingers, cfg, k * cfg.envs_per_grasp, version)
     # its pool is every cached grasp (the screen's task does not screen): grasp_pool gives it as for any task
     task = make_skill_task(screen_task, grasps=grasp_pool(screen_task))
     try:
@@ -141,19 +151,19 @@ def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
             np.add.at(ended, env_grasp, info["success"] | info["drop"] | info["timeout"])
     finally:
         task.close()
-    return {"object": object_name, "fingers": list(fingers), "grasp_file": grasp_file(object_name, fingers),
+    return {"object": object_name, "fingers": list(fingers), "grasp_file": grasp_file(object_name, fingers, version),
             "config": dataclasses.asdict(cfg), "drops": drops.tolist(), "goals_reached": reached.tolist(),
             "goals_ended": ended.tolist(), "kept": [int(i) for i in np.flatnonzero(drops == 0)]}
 
 
 def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                       cfg: ScreenConfig = ScreenConfig()) -> dict[str, Any]:
+                       cfg: ScreenConfig = ScreenConfig(), version: int = GRASP_VERSION) -> dict[str, Any]:
     """The cached screen of ``object_name``'s grasps (the package's, else ``cache_dir()``'s), run on first use."""
-    name = screen_file(object_name, fingers, cfg)
+    name = screen_file(object_name, fingers, cfg, version)
     for path in (cache_dir() / name, PACKAGED_DIR / name):
         if path.exists():
             return json.loads(path.read_text())
-    res = run_screen(object_name, fingers, cfg)
+    res = run_screen(object_name, fingers, cfg, version=version)
     path = cache_dir() / name
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # two processes screening at once never share one
@@ -163,21 +173,22 @@ def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff",
 
 
 def screen_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                  cfg: ScreenConfig = ScreenConfig()) -> bool:
+                  cfg: ScreenConfig = ScreenConfig(), version: int = GRASP_VERSION) -> bool:
     """Whether the screen of ``object_name``'s grasps is on disk (cache or package), i.e. whether
     :func:`load_or_run_screen` reads it instead of running it (minutes for an object from a file)."""
-    name = screen_file(object_name, fingers, cfg)
+    name = screen_file(object_name, fingers, cfg, version)
     return (cache_dir() / name).exists() or (PACKAGED_DIR / name).exists()
 
 
 def screened_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                    cfg: ScreenConfig = ScreenConfig(), task=None) -> GraspSet:
+                    cfg: ScreenConfig = ScreenConfig(), task=None, version: int | None = None) -> GraspSet:
     """The cached grasps of ``object_name`` that pass the screen. None passing is an error: a one-line
     ``ValueError`` for an object from a file (a user's object the hand cannot hold), which names what the
     user can try (:func:`what_to_try`, for the task config ``task`` where given), a ``RuntimeError`` (a
     bug) for a catalog object."""
-    gs = load_or_make_grasps(object_name, fingers)
-    res = load_or_run_screen(object_name, fingers, cfg)
+    version = version if version is not None else getattr(task, "grasp_version", GRASP_VERSION)
+    gs = load_or_make_grasps(object_name, fingers, version=version)
+    res = load_or_run_screen(object_name, fingers, cfg, version)
     kept = res["kept"]
     if not kept:
         what = (f"object {get_object(object_name).name!r} ({object_name}): every one of its {len(gs)} grasps "
@@ -202,7 +213,7 @@ def what_to_try(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
     tries = [f"its grasps unscreened (--set grasp_screen=false{rest}), with a lower K_max where they drop "
              f"(--set k_max=...; the screen holds {preset.k_upper:g} {unit} whatever k_max is set)"]
     if getattr(task, "skill", "reposition") != "reorient":  # reorientation needs all four fingers
-        others = [f for f in FINGER_ANGLES if tuple(f) != fingers]
+        others = [f for f in FINGER_SETS if tuple(f) != fingers]
         tries += [f"another finger set (--set fingers={','.join(f)})" for f in others]
     friction = get_object(object_name).friction
     catalog = get_object("cube").friction
@@ -216,7 +227,7 @@ def task_grasps(object_name: str, task) -> GraspSet:
     where ``task.grasp_screen``, else every cached one (generated on first use, as the screen is)."""
     if task.grasp_screen:
         return screened_grasps(object_name, task.fingers, task=task)
-    return load_or_make_grasps(object_name, task.fingers)
+    return load_or_make_grasps(object_name, task.fingers, version=task.grasp_version)
 
 
 def grasp_pool(config: TaskConfig) -> dict[str, GraspSet]:
@@ -227,23 +238,24 @@ def grasp_pool(config: TaskConfig) -> dict[str, GraspSet]:
     return {name: task_grasps(name, config) for name in config.object_names}
 
 
-def _refresh_packaged() -> None:
-    """Screen the packaged grasps of every catalog object and both finger sets, into the package."""
-    for fingers in FINGER_ANGLES:
+def _refresh_packaged(version: int = GRASP_VERSION) -> None:
+    """Screen the packaged grasps of grasp ``version`` of every catalog object and both finger sets, into
+    the package (the screens of other versions stay)."""
+    for fingers in FINGER_SETS:
         for name in resolve_objects("all"):
-            res = load_or_run_screen(name, fingers)
-            path = PACKAGED_DIR / screen_file(name, fingers)
+            res = load_or_run_screen(name, fingers, version=version)
+            path = PACKAGED_DIR / screen_file(name, fingers, version=version)
             path.write_text(json.dumps(res, indent=1) + "\n")
             print(path.name, "drops per grasp", res["drops"], "kept", res["kept"], flush=True)
 
 
-def table(fingers_sets: tuple[tuple[str, ...], ...] | None = None) -> str:
-    """The packaged screens as a markdown table: per object and finger set, the drops of each grasp and the
-    grasps kept."""
+def table(fingers_sets: tuple[tuple[str, ...], ...] | None = None, version: int = GRASP_VERSION) -> str:
+    """The packaged screens of grasp ``version`` as a markdown table: per object and finger set, the drops
+    of each grasp and the grasps kept."""
     rows = ["| fingers | object | drops per grasp | kept | goals reached / ended |", "|---|---|---|---|---|"]
-    for fingers in fingers_sets or tuple(FINGER_ANGLES):
+    for fingers in fingers_sets or FINGER_SETS:
         for name in resolve_objects("all"):
-            path = PACKAGED_DIR / screen_file(name, fingers)
+            path = PACKAGED_DIR / screen_file(name, fingers, version=version)
             if not path.exists():
                 rows.append(f"| {', '.join(fingers)} | {name} | (not screened) | | |")
                 continue
@@ -256,10 +268,12 @@ def table(fingers_sets: tuple[tuple[str, ...], ...] | None = None) -> str:
 if __name__ == "__main__":
     import sys
 
-    # refresh: screen every catalog object into the package (minutes); table: print the packaged screens
-    if sys.argv[1:] == ["refresh"]:
-        _refresh_packaged()
-    elif sys.argv[1:] == ["table"]:
-        print(table(), end="")
+    # refresh [VERSION]: screen every catalog object into the package (minutes); table [VERSION]: print them
+    if sys.argv[1:2] in (["refresh"], ["table"]) and len(sys.argv) <= 3:
+        v = int(sys.argv[2]) if len(sys.argv) == 3 else GRASP_VERSION
+        if sys.argv[1] == "refresh":
+            _refresh_packaged(v)
+        else:
+            print(table(version=v), end="")
     else:
-        raise SystemExit("usage: python -m tsigl.tasks.grasp_screen refresh|table")
+        raise SystemExit("usage: python -m tsigl.tasks.grasp_screen refresh|table [GRASP_VERSION]")

@@ -48,9 +48,11 @@ from tsigl.hand.model import HandConfig
 from tsigl.rotations import axis_angle_to_mat
 from tsigl.objects import ALL_OBJECTS, ObjectSpec, build_scene, get_object, is_object_file, sample_object
 from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
+from tsigl.tasks.config import GRASP_VERSION, GRASP_VERSIONS
 from tsigl.tasks.controller import ControllerConfig, FTODGController
 
 GRASP_CENTRE = np.array([0.975, 0.82, 0.20])
+#: Version 1 (the first reproduction's grasps, kept so that its runs resume and evaluate as they were).
 #: Offset of each finger set's grasp centre from GRASP_CENTRE, m. At GRASP_CENTRE the four-finger
 #: pre-shape leaves the thumb at its limits (THJ4, THJ2 and THJ0 on a limit for the cube, the IK 8.8 mm
 #: short); 1 cm along +y puts every thumb joint at least 18 % of its range from a limit. In the task the
@@ -59,11 +61,45 @@ CENTRE_OFFSET: dict[tuple[str, ...], tuple[float, float, float]] = {
     ("th", "ff", "mf"): (0.0, 0.0, 0.0),
     ("th", "ff", "mf", "rf"): (0.0, 0.01, 0.0),
 }
-#: Approach direction of each finger in the VF plane (degrees from +x, the plane is parallel to the palm).
+#: Version 1: approach direction of each finger in the VF plane (degrees from +x, the plane is parallel
+#: to the palm).
 FINGER_ANGLES: dict[tuple[str, ...], dict[str, float]] = {
     ("th", "ff", "mf"): {"th": 90.0, "ff": 213.0, "mf": 327.0},
     ("th", "ff", "mf", "rf"): {"th": 90.0, "ff": 205.0, "mf": 268.0, "rf": 335.0},
 }
+#: The finger sets a grasp layout exists for (every version has the same).
+FINGER_SETS: tuple[tuple[str, ...], ...] = tuple(FINGER_ANGLES)
+
+
+@dataclass(frozen=True)
+class GraspLayout:
+    """Where a grasp version puts the object and the fingers: per finger set, the grasp centre's offset
+    from :data:`GRASP_CENTRE` (m) and each finger's approach direction in the VF plane (degrees from +x);
+    per (object, finger set) the approach directions that differ (the prism's faces)."""
+
+    centre_offset: dict[tuple[str, ...], tuple[float, float, float]]
+    finger_angles: dict[tuple[str, ...], dict[str, float]]
+    object_finger_angles: dict[tuple[str, tuple[str, ...]], dict[str, float]]
+    mid_range: float = 0.0
+    """The pre-shape's pull towards the middle of each joint's range (:func:`solve_ik`), 0 = none."""
+    idle_posture: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    """(finger, posture) for fingers outside the grasp that do not hold the controller's default
+    (:data:`~tsigl.tasks.controller.IDLE_POSTURE`), as :attr:`ControllerConfig.idle_posture`."""
+
+    def centre(self, fingers: tuple[str, ...]) -> np.ndarray:
+        """The grasp centre of ``fingers``, m (world)."""
+        return GRASP_CENTRE + np.array(self.centre_offset[fingers])
+
+    def angles(self, object_name: str, fingers: tuple[str, ...]) -> dict[str, float]:
+        return self.object_finger_angles.get((object_name, fingers), self.finger_angles[fingers])
+
+    def digest(self, fingers: tuple[str, ...]) -> list:
+        """What of the layout a grasp of ``fingers`` depends on (part of the grasp file's hash)."""
+        per_object = sorted((o, a) for (o, f), a in self.object_finger_angles.items() if f == fingers)
+        return [list(self.centre_offset[fingers]), self.finger_angles[fingers], per_object, self.mid_range,
+                [[f, list(q)] for f, q in self.idle_posture if f not in fingers]]
+
+
 #: Pre-shape seeds for the inverse kinematics: th, ff, mf hold a 2 cm cylinder at the grasp centre (found
 #: by inverse kinematics on this hand); rf mirrors ff.
 SEED_POSTURE: dict[str, tuple[float, ...]] = {
@@ -107,6 +143,30 @@ OBJECT_FINGER_ANGLES: dict[tuple[str, tuple[str, ...]], dict[str, float]] = {
     ("triangular_prism", ("th", "ff", "mf", "rf")): {"th": 90.0, "ff": 195.0, "mf": 238.0, "rf": 330.0},
 }
 
+#: The grasp layouts by version (:attr:`GraspConfig.version`, the task setting ``grasp_version``).
+#:
+#: - 1: the layout above, the first reproduction's. Its grasps leave the hand little room: ff and mf
+#:   approach at 213 and 327 degrees, so their abduction joints FFJ3 and MFJ3 start near the ends of
+#:   their ±0.35 rad range and bound the motion across the fingers, and pushing towards the fingers (-y)
+#:   or away from the palm (+z) stalls after 1-5 mm (docs/findings/workspace.md).
+#: - 2: chosen for workspace by a search over the approach directions and the centre
+#:   (docs/findings/workspace.md#grasps-with-room-to-move): ff and mf closer to parallel, the object
+#:   nearer the thumb (+y) and the palm (-z).
+LAYOUTS: dict[int, GraspLayout] = {
+    1: GraspLayout(CENTRE_OFFSET, FINGER_ANGLES, OBJECT_FINGER_ANGLES),
+    2: GraspLayout(
+        centre_offset={("th", "ff", "mf"): (0.0, 0.015, -0.015), ("th", "ff", "mf", "rf"): (0.0, 0.02, -0.015)},
+        finger_angles={("th", "ff", "mf"): {"th": 90.0, "ff": 230.0, "mf": 310.0},
+                       ("th", "ff", "mf", "rf"): {"th": 90.0, "ff": 232.0, "mf": 270.0, "rf": 308.0}},
+        object_finger_angles=dict(OBJECT_FINGER_ANGLES),
+        mid_range=0.2,
+        # curled, the idle ring finger's proximal phalanx touches objects held this near the palm (the
+        # bottle in 7 of 8 grasps); straight, it is 14 mm or more from every catalog object
+        idle_posture=(("rf", (0.0, 0.0, 0.0, 0.0)),),
+    ),
+}
+assert tuple(LAYOUTS) == GRASP_VERSIONS, "a grasp version without a layout, or a layout without a version"
+
 
 @dataclass(frozen=True)
 class GraspConfig:
@@ -126,11 +186,15 @@ class GraspConfig:
     """Stable-grasp stiffness used while closing and settling, N/m."""
     joint_stiffness: float = 0.05
     """Passive joint springs during settling, N·m/rad (see :attr:`SimConfig.joint_stiffness`)."""
+    version: int = GRASP_VERSION
+    """The grasp layout (:data:`LAYOUTS`): where the object sits and from where the fingers approach it."""
 
     def __post_init__(self) -> None:
         fingers = C.check_fingers(self.fingers)
-        if fingers not in FINGER_ANGLES:
-            raise ValueError(f"no grasp layout for fingers {fingers}; valid: {list(FINGER_ANGLES)}")
+        if fingers not in FINGER_SETS:
+            raise ValueError(f"no grasp layout for fingers {fingers}; valid: {list(FINGER_SETS)}")
+        if isinstance(self.version, bool) or self.version not in LAYOUTS:
+            raise ValueError(f"unknown grasp version {self.version!r}; valid: {', '.join(map(str, LAYOUTS))}")
         if self.count < 1:
             raise ValueError(f"count must be >= 1, got {self.count}")
         if self.f_d <= 0 or self.joint_stiffness < 0 or self.centre_jitter < 0 or self.yaw_jitter < 0:
@@ -193,9 +257,13 @@ def surface_distance(model: mujoco.MjModel, data: mujoco.MjData, centre: np.ndar
 
 
 def solve_ik(model: mujoco.MjModel, data: mujoco.MjData, targets: dict[str, np.ndarray],
-             seed: dict[str, tuple[float, ...]], iters: int = 200, damping: float = 1e-3) -> float:
+             seed: dict[str, tuple[float, ...]], iters: int = 200, damping: float = 1e-3,
+             mid_range: float = 0.0) -> float:
     """Damped least squares on each finger's joints to put its tip site at ``targets[finger]``.
 
+    ``mid_range`` > 0 also moves the finger, in the null space of its tip's Jacobian (the joints a 3-D
+    target leaves free: one for a finger, two for the thumb), towards the middle of each joint's range by
+    that fraction of the way per iteration, so that the posture keeps margins from its limits.
     Writes the solution into ``data.qpos`` and returns the largest remaining tip error (m).
     """
     jac = np.zeros((3, model.nv))
@@ -207,14 +275,21 @@ def solve_ik(model: mujoco.MjModel, data: mujoco.MjData, targets: dict[str, np.n
         lo, hi = np.array([j.range[0] for j in joints]), np.array([j.range[1] for j in joints])
         data.qpos[qadr] = seed[f]
         site = model.site(C.TIP_SITES[f]).id
-        for _ in range(iters):
+        for it in range(iters):
             mujoco.mj_kinematics(model, data)
             err = target - data.site_xpos[site]
-            if np.linalg.norm(err) < 1e-5:
+            # the pull stops for the last quarter: the damped projector leaks, so those iterations close the gap
+            pulling = mid_range > 0 and it < 3 * iters // 4
+            if np.linalg.norm(err) < 1e-5 and not pulling:
                 break
             mujoco.mj_jacSite(model, data, jac, None, site)
             Jf = jac[:, vadr]
-            dq = Jf.T @ np.linalg.solve(Jf @ Jf.T + damping * np.eye(3), err)
+            pinv = Jf.T @ np.linalg.inv(Jf @ Jf.T + damping * np.eye(3))
+            dq = pinv @ err
+            if pulling:  # in units of each range, so that a small one (THJ2, ±0.21 rad) counts as much
+                half = (hi - lo) / 2
+                pull = mid_range * ((lo + hi) / 2 - data.qpos[qadr]) * half.mean() / half
+                dq += (np.eye(len(qadr)) - pinv @ Jf) @ pull
             data.qpos[qadr] = np.clip(data.qpos[qadr] + np.clip(dq, -0.2, 0.2), lo, hi)
         mujoco.mj_kinematics(model, data)
         worst = max(worst, float(np.linalg.norm(target - data.site_xpos[site])))
@@ -223,29 +298,29 @@ def solve_ik(model: mujoco.MjModel, data: mujoco.MjData, targets: dict[str, np.n
 
 def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.random.Generator):
     """Place one object variant and pre-shape the fingers around it; returns (model, qpos0)."""
-    centre = GRASP_CENTRE + np.array(CENTRE_OFFSET[cfg.fingers])
+    layout = LAYOUTS[cfg.version]
+    centre = layout.centre(cfg.fingers)
     centre[:2] += rng.uniform(-cfg.centre_jitter, cfg.centre_jitter, 2)
     quat = _quat_mul(_rotz(rng.uniform(-cfg.yaw_jitter, cfg.yaw_jitter)), BASE_QUAT.get(obj.name, (1, 0, 0, 0)))
     model = build_scene(obj, hand, pos=centre, quat=quat)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     targets = {}
-    angles = OBJECT_FINGER_ANGLES.get((obj.name, cfg.fingers), FINGER_ANGLES[cfg.fingers])
+    angles = layout.angles(obj.name, cfg.fingers)
     dirs = {f: np.array([np.cos(np.radians(a)), np.sin(np.radians(a)), 0.0]) for f, a in angles.items()}
     surface = {f: surface_distance(model, data, centre, u) for f, u in dirs.items()}
     clearance = {f: CLEARANCE for f in cfg.fingers}
-    from tsigl.tasks.controller import IDLE_POSTURE
-
+    idle = ControllerConfig(idle_posture=layout.idle_posture)
     for f in C.FINGERS:
         if f not in cfg.fingers:
-            for j, q in zip(C.FINGER_JOINTS[f], IDLE_POSTURE[f]):
+            for j, q in zip(C.FINGER_JOINTS[f], idle.idle_q(f)):
                 data.qpos[model.joint(C.PREFIX + j).qposadr[0]] = q
     seed = {f: SEED_POSTURE[f] for f in cfg.fingers}
     # A finger that reaches its target with a curled posture can wrap into the object; back that finger
     # off in 3 mm steps until nothing of the hand penetrates the object.
     for _ in range(6):
         targets = {f: centre + dirs[f] * (surface[f] + PAD_OFFSET + clearance[f]) for f in cfg.fingers}
-        solve_ik(model, data, targets, seed)
+        solve_ik(model, data, targets, seed, mid_range=layout.mid_range)
         mujoco.mj_forward(model, data)
         bad = _penetrating_fingers(model, data)
         if not bad:
@@ -317,7 +392,8 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
     sim.set_state(np.arange(n_try), np.stack([b[1] for b in built]))
     for m in sim.models:
         m.opt.gravity[:] = 0.0
-    ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=cfg.fingers, f_d=cfg.f_d)))
+    ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=cfg.fingers, f_d=cfg.f_d),
+                                                 idle_posture=LAYOUTS[cfg.version].idle_posture))
     hold_test(sim, ctrl, CLOSE_TIME)
     closed = sim.qpos.copy()
     for m in sim.models:
@@ -401,7 +477,8 @@ def _robust(models: list[mujoco.MjModel], qpos: np.ndarray, spring_ref: np.ndarr
     sim.set_spring_reference(idx, spring_ref[rows])
     four = len(cfg.fingers) >= 4
     ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=cfg.fingers, sense_object_orientation=four,
-                                                                   **ROBUST_FTODG)))
+                                                                   **ROBUST_FTODG),
+                                                 idle_posture=LAYOUTS[cfg.version].idle_posture))
     sim.control_fn = ctrl
     half = np.array([objects[i].half_extents.max() for i in rows])
     held = np.ones(len(rows), dtype=bool)
@@ -440,33 +517,42 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
         # what the object is, not where its file lies: a moved file keeps its grasps, an edited one (any
         # size, mass, friction, vertex or name) gets new ones; the shape names what its sizes leave out
         ident = ["file", obj.name, obj.shape.geometry_digest()]
+    settings = dataclasses.asdict(cfg)
+    # version 1 hashes as before versions existed (its centre offset only where it is not zero), so that its
+    # files keep their names; a later version hashes its whole layout
+    version = settings.pop("version")
+    if version == 1:
+        layout = [CENTRE_OFFSET[cfg.fingers]] if any(CENTRE_OFFSET[cfg.fingers]) else []
+    else:
+        layout = [{"version": version, "layout": LAYOUTS[version].digest(cfg.fingers)}]
     blob = json.dumps([ident, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
-                       dataclasses.asdict(cfg), dataclasses.asdict(hand), ROBUST_TIME,
+                       settings, dataclasses.asdict(hand), ROBUST_TIME,
                        ROBUST_DRAWS, ROBUST_FTODG, ROBUST_JOINT_STIFFNESS, ROBUST_GOAL_AT, ROBUST_GOAL_POS,
-                       ROBUST_GOAL_ROT, ROBUST_P, ROBUST_O, 8]
-                      # a zero offset adds nothing, so the keys of grasps made before offsets existed hold
-                      + ([CENTRE_OFFSET[cfg.fingers]] if any(CENTRE_OFFSET[cfg.fingers]) else []),
+                       ROBUST_GOAL_ROT, ROBUST_P, ROBUST_O, 8] + layout,
                       sort_keys=True, default=str)
     return f"{obj.name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
 
 
-def grasp_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf")) -> str:
-    """The file name of the default grasps of ``object_name`` for ``fingers``; it hashes everything the
-    grasp states depend on, so two runs with the same names started from the same grasps."""
-    return _key(object_name, GraspConfig(fingers=tuple(fingers)), HandConfig())
+def grasp_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"), version: int = GRASP_VERSION) -> str:
+    """The file name of the default grasps of ``object_name`` for ``fingers`` in grasp layout ``version``;
+    it hashes everything the grasp states depend on, so two runs with the same names started from the same
+    grasps."""
+    return _key(object_name, GraspConfig(fingers=tuple(fingers), version=version), HandConfig())
 
 
-def grasps_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf")) -> bool:
+def grasps_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"), version: int = GRASP_VERSION) -> bool:
     """Whether the default grasps of ``object_name`` for ``fingers`` are on disk (cache or package), i.e.
     whether :func:`load_or_make_grasps` reads them instead of generating them (seconds to minutes)."""
-    key = grasp_file(object_name, fingers)
+    key = grasp_file(object_name, fingers, version)
     return (cache_dir() / key).exists() or (PACKAGED_DIR / key).exists()
 
 
 def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                        cfg: GraspConfig | None = None, hand: HandConfig = HandConfig()) -> GraspSet:
-    """Cached grasps of ``object_name`` for ``fingers``, generating and saving them on first use."""
-    cfg = cfg or GraspConfig(fingers=tuple(fingers))
+                        cfg: GraspConfig | None = None, hand: HandConfig = HandConfig(),
+                        version: int = GRASP_VERSION) -> GraspSet:
+    """Cached grasps of ``object_name`` for ``fingers`` in grasp layout ``version`` (``cfg``, where given,
+    sets both), generating and saving them on first use."""
+    cfg = cfg or GraspConfig(fingers=tuple(fingers), version=version)
     key = _key(object_name, cfg, hand)
     path = cache_dir() / key
     if not path.exists() and (PACKAGED_DIR / key).exists():
@@ -509,21 +595,22 @@ def in_reach(tips: np.ndarray, obj_pos: np.ndarray, half_extent: np.ndarray | fl
     return (dist <= np.asarray(half_extent)[..., None] + margin).all(axis=1)
 
 
-def _refresh_packaged() -> None:
-    """Regenerate the packaged grasps of every catalog object and both finger sets (default configs)."""
+def _refresh_packaged(version: int = GRASP_VERSION) -> None:
+    """Generate the packaged grasps of every catalog object and both finger sets (default configs) in
+    layout ``version``. The files of other versions stay: runs made with them resume and evaluate."""
     from tsigl.objects import resolve_objects
 
     PACKAGED_DIR.mkdir(parents=True, exist_ok=True)
-    for old in PACKAGED_DIR.glob("*.npz"):
-        old.unlink()
-    for fingers in FINGER_ANGLES:
+    for fingers in FINGER_SETS:
         for name in resolve_objects("all"):
-            key = _key(name, GraspConfig(fingers=fingers), HandConfig())
+            key = _key(name, GraspConfig(fingers=fingers, version=version), HandConfig())
             if not (cache_dir() / key).exists():
-                load_or_make_grasps(name, fingers)
+                load_or_make_grasps(name, fingers, version=version)
             (PACKAGED_DIR / key).write_bytes((cache_dir() / key).read_bytes())
             print(key)
 
 
 if __name__ == "__main__":
-    _refresh_packaged()
+    import sys
+
+    _refresh_packaged(*(int(v) for v in sys.argv[1:2]))

@@ -7,7 +7,7 @@
 | skill3-reorient | th, ff, mf, rf | O_n,i, O_t,i, 24 | + object orientation | 0.1 rad | 4 s |
 | skill3-reorient-easy | as skill 3 | 24 | as skill 3 | 0.4 rad | 5 s |
 
-Goals (our choice, unpublished): skill 2 draws X_d = X_VF at reset + U(±4 mm, ±4 mm, ±2 mm) (x, y in the
+Goals (our choice, unpublished): skill 2 draws X_d = X_VF at reset + U(±9.5 mm) per axis (x, y in the
 VF plane, z along the palm normal); skill 3 draws R_d = Rot(a, θ) R_obj at reset with a uniform random
 axis a and θ ~ U(0, 0.12 rad); skill 1's goal is X_VF at reset (hold still).
 
@@ -21,6 +21,7 @@ the simplified skill 3 asks mainly that the object be held within 0.4 rad of eac
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 
 from tsigl.tasks.base import Task, TaskConfig
@@ -35,6 +36,23 @@ SKILL3_REORIENT = TaskConfig(skill="reorient", fingers=("th", "ff", "mf", "rf"),
                              goal_rot_max=SKILL3_GOAL_ROT_MAX, joint_stiffness=SKILL3_JOINT_STIFFNESS)
 SKILL3_REORIENT_EASY = TaskConfig(skill="reorient", fingers=("th", "ff", "mf", "rf"), delta=0.4, goal_time=5.0,
                                   goal_rot_max=SKILL3_GOAL_ROT_MAX, joint_stiffness=SKILL3_JOINT_STIFFNESS)
+
+
+#: What the presets' goal settings were in grasp version 1 (TaskConfig.grasp_version): the ranges calibrated
+#: on those grasps, per skill ("all" for every skill: every task config holds the skill-2 range). A preset of
+#: version 1 is the task the first reproduction's runs trained on.
+VERSION_1_GOALS: dict[str, dict] = {
+    "all": {"goal_pos_range": (0.004, 0.004, 0.002), "goal_pos_offset": (0.0, 0.0, 0.0)},
+    "reorient": {"goal_rot_max": 0.12},
+}
+
+
+def preset_of_version(preset: TaskConfig, version: int) -> TaskConfig:
+    """``preset`` as it was for grasp ``version``: its grasp version, with version 1's goal settings there."""
+    if version == preset.grasp_version:
+        return preset
+    extra = {**VERSION_1_GOALS["all"], **VERSION_1_GOALS.get(preset.skill, {})} if version == 1 else {}
+    return dataclasses.replace(preset, grasp_version=version, **extra)
 
 
 def make_skill_task(config: TaskConfig, autoreset: bool = True, *,
