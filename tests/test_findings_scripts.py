@@ -102,3 +102,29 @@ def test_stress_table_lists_a_trained_runs_policy_by_its_folder(tmp_path):
     # the sum is over the generated policies only: a trained run's is not a probe of the action space
     assert rows[5].startswith("| `tsigl-safe`, k_max=8000 | all 2 | | 20 | **1** |") and len(rows) == 6
     assert st._policy_shown("run:x/y") == "deterministic `y`"
+
+
+def test_workspace_versions_table_from_the_shipped_results():
+    import json
+    from pathlib import Path
+
+    wv = load_script("docs/findings/workspace_versions.py")
+    root = Path("reference-results/studies/workspace")
+    old, new = (json.loads((root / f).read_text()) for f in ("v1-skill2.json", "v2-skill2.json"))
+    text = wv.table(old, new)
+    rows = [line for line in text.splitlines()[2:] if line.startswith("| ")]
+    assert len(rows) == 8 and "2.23 → 11.6" in text  # the cube's reach towards the fingers
+    for line in rows:  # the smallest median reach of every object grew
+        before, after = (float(v) for v in line.split("|")[8].split("→"))
+        assert after > 2 * before
+    with pytest.raises(ValueError, match="different things"):
+        wv.table(old, {**new, "unit": "rad"})
+
+
+def test_grasp_layout_search_refuses_bad_arguments(monkeypatch, capsys):
+    mod = load_script("docs/findings/grasp_layout_search.py")
+    for argv, message in ((["--angles", "90,230"], "3 or 4 numbers"),
+                          (["--angles", "90,230,310", "--offset", "0,1"], "--offset needs 3")):
+        monkeypatch.setattr("sys.argv", ["grasp_layout_search.py", *argv])
+        with pytest.raises(SystemExit, match=message):
+            mod.main()

@@ -12,8 +12,10 @@ from tsigl.hand import constants as C
 from tsigl.rotations import axis_angle_to_mat
 from tsigl.tasks.grasps import load_or_make_grasps
 
-#: one object, two directions, a 12 mm ramp: 16 envs, about 70 control steps
-SMALL = ("--objects", "cube", "--directions", "+x,-x", "--distance", "0.012", "--set", "threads=1")
+#: one object, two directions, a 12 mm ramp: 16 envs, about 70 control steps; on grasp version 1, whose
+#: abduction knuckles run out within it (version 2's follow it to the end: see the last test)
+SMALL = ("--objects", "cube", "--directions", "+x,-x", "--distance", "0.012", "--set", "threads=1",
+         "--set", "grasp_version=1", "--set", "goal_pos_range=0.004,0.004,0.002")
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +39,7 @@ def test_reach_along_x_is_positive_finite_and_within_the_ramp(cube_x):
     assert cube_x["unit"] == "mm" and cube_x["kind"] == "translation" and cube_x["gain"] == 2000.0
     assert cube_x["task_settings"]["randomize"] is False and cube_x["lag"] == pytest.approx(2.5)
     grasps = cube_x["objects"]["cube"]["grasps"]
-    assert len(grasps) == len(load_or_make_grasps("cube")) == 8
+    assert len(grasps) == len(load_or_make_grasps("cube", version=1)) == 8
     for g in grasps:
         for d in ("+x", "-x"):
             r = g["directions"][d]
@@ -54,7 +56,7 @@ def test_reach_along_x_is_positive_finite_and_within_the_ramp(cube_x):
 
 
 def test_a_joint_named_as_the_bound_is_at_its_range_in_the_model(cube_x):
-    model = load_or_make_grasps("cube").models()[0]
+    model = load_or_make_grasps("cube", version=1).models()[0]
     named = 0
     for g in cube_x["objects"]["cube"]["grasps"]:
         for r in g["directions"].values():
@@ -73,7 +75,12 @@ def test_a_joint_named_as_the_bound_is_at_its_range_in_the_model(cube_x):
 def test_the_markdown_names_every_direction_and_grasp(cube_x):
     text = markdown(cube_x)
     assert "| cube | +x |" in text and "| cube | -x |" in text
-    assert sum(line.startswith("| cube | ") and line.split("|")[2].strip().isdigit() for line in text.splitlines()) == 8
+    rows = [line for line in text.splitlines() if line.startswith("| cube | ") and line.split("|")[2].strip().isdigit()]
+    # one row per grasp, and the grasp summary's row (8 grasps, margins, tan θ)
+    assert len(rows) == 9 and "joint margin at reset" in text
+    summary = cube_x["objects"]["cube"]["grasp_summary"]
+    assert summary["grasps"] == 8 and 0 <= summary["min_joint_margin"] <= summary["median_joint_margin"] <= 0.5
+    assert 0 <= summary["median_tan_theta_max"] <= summary["max_tan_theta_max"]
 
 
 def test_rotation_vectors_and_limits():
@@ -103,3 +110,16 @@ def test_bad_input_is_one_line(tsigl_cli, args, message):
 def test_the_library_refuses_objects_given_as_a_setting():
     with pytest.raises(ValueError, match="objects="):
         workspace("skill2-reposition", objects="cube", n_envs=4)
+
+
+def test_version_2_grasps_push_towards_the_fingers_where_version_1_stalled():
+    """Towards the fingers (-y) version 1's cube grasps stalled after 1-4 mm; version 2's reach 10.7 mm or
+    more (docs/findings/workspace.md), so all follow an 8 mm ramp to its end, and none of version 1's does."""
+    common = dict(objects="cube", directions=("-y",), distance=0.008, threads=1)
+    new = workspace("skill2-reposition", **common)["objects"]["cube"]
+    old = workspace("skill2-reposition", grasp_version=1, goal_pos_range=(0.004, 0.004, 0.002),
+                    **common)["objects"]["cube"]
+    assert [g["directions"]["-y"]["bound"] for g in new["grasps"]] == ["ramp end"] * 8
+    assert all(g["directions"]["-y"]["reach"] < 5.0 for g in old["grasps"])
+    # the grasp summary: joint margins at the reset, version 2 farther from every limit
+    assert new["grasp_summary"]["min_joint_margin"] > old["grasp_summary"]["median_joint_margin"]

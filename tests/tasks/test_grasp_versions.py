@@ -131,3 +131,32 @@ def test_contact_tangents_is_the_tangent_of_the_angle_to_the_vf():
     c = SimpleNamespace(normal=normals, touching=np.array([[True, False]]))
     t = contact_tangents(vf, tips, c)
     assert np.isclose(t[0, 0], np.tan(a)) and np.isnan(t[0, 1])
+
+
+def test_goal_axis_weights_leave_an_axis_out_and_keep_the_angles():
+    from tsigl.rotations import mat_to_quat
+    from tsigl.tasks.goals import ReorientGoal
+
+    n = 50_000
+
+    def draw(weights):
+        cfg = TaskConfig(skill="reorient", fingers=FOUR, delta=0.1, goal_rot_max=0.4, goal_rot_axis_weights=weights)
+        stub = SimpleNamespace(config=cfg, rng=np.random.default_rng(1), n=n, R_d=np.zeros((n, 3, 3)),
+                               x_d=np.zeros((n, 3)), anchor_rot=np.tile(np.eye(3), (n, 1, 1)),
+                               anchor_pos=np.zeros((n, 3)), goal_size=np.zeros(n))
+        ReorientGoal().sample(stub, np.arange(n))
+        q = mat_to_quat(stub.R_d)
+        angle = 2 * np.arccos(np.clip(np.abs(q[:, 0]), 0, 1))
+        axis = q[:, 1:] / np.maximum(np.linalg.norm(q[:, 1:], axis=1, keepdims=True), 1e-12)
+        return angle, axis
+
+    angle, axis = draw((1.0, 0.0, 1.0))
+    assert np.abs(axis[:, 1]).max() < 1e-9  # no rotation about y
+    assert np.abs(axis[:, 0]).mean() == pytest.approx(np.abs(axis[:, 2]).mean(), rel=0.02)  # x and z alike
+    # the angle is U(0, 0.4) whatever the axes
+    assert angle.max() <= 0.4 + 1e-9 and np.median(angle) == pytest.approx(0.2, abs=0.005)
+    _, uniform = draw((1.0, 1.0, 1.0))
+    assert np.abs(uniform[:, 1]).mean() == pytest.approx(0.5, abs=0.01)  # |a_y| of a uniform axis: mean 1/2
+    for bad in ((0.0, 0.0, 0.0), (1.0, -1.0, 1.0), (1.0, 1.0)):
+        with pytest.raises(ValueError, match="goal_rot_axis_weights"):
+            TaskConfig(goal_rot_axis_weights=bad)

@@ -63,7 +63,7 @@ from tsigl.tasks.success import rotation_angle
 AXES: tuple[str, ...] = ("+x", "-x", "+y", "-y", "+z", "-z")
 _AXIS_VECTORS = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0), "+z": (0, 0, 1), "-z": (0, 0, -1)}
 #: ramp rate and end per kind: slow against FTODG's response at K_max (the tracking lag from the joint
-#: damping is ~0.05 mm at 4 mm/s), far beyond the goal ranges of today (4 mm, 0.12 rad)
+#: damping is ~0.05 mm at 4 mm/s), far beyond the goal ranges (grasp version 2: 9.5 mm, 0.22 rad)
 RAMP_DEFAULTS = {"translation": (0.004, 0.03), "rotation": (0.1, 0.6)}
 #: the least torque, N·m, that a joint's limit must carry to count as what bounds a direction: 2 % of a finger
 #: motor's limit (0.7-2.4 N·m); a limit that the joint merely touches is listed, not named the bound

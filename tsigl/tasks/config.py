@@ -84,14 +84,16 @@ class TaskConfig:
     docs/findings/workspace.md). Grasp version 1 left the hand 1-5 mm in some directions, so its range was
     (4, 4, 2) mm (:data:`tsigl.tasks.skills.VERSION_1_GOALS`), a median step of 1.8 δ."""
     goal_rot_max: float = 0.3
-    """Largest goal rotation from the object's orientation at reset, rad, about a uniform random axis
-    (angle uniform in [0, goal_rot_max]). The skill-3 presets set 0.12, calibrated with fixed-gain FTODG on
-    the training objects (``tsigl eval --policy ftodg --task skill3-reorient --objects train --envs 16
-    --max-steps 400 --ftodg-action A --set goal_rot_max=R --json``, ``goal_success_rate``), mid gains
-    (A = 0) / K_max (A = 1), with the skill-3 springs of 0.1: 0.12 rad 95 % / 99 %, 0.15 rad 88 % / 96 %
-    (no drops in either). At 0.3 rad (this default, used before) with the springs at 0.25 and the grasps
-    of before (thumb on its joint limits) it was about 30 % / 40 %: goals past 0.15 rad were almost never
-    reached."""
+    """Largest goal rotation from the object's orientation at reset, rad, about a random axis
+    (:attr:`goal_rot_axis_weights`; angle uniform in [0, goal_rot_max]). The skill-3 presets set 0.22 about
+    axes in the x-z plane, calibrated on grasp version 2 with fixed-gain FTODG on the training objects
+    (``tsigl eval --policy ftodg --task skill3-reorient --objects train --envs 16 --max-steps 400
+    --ftodg-action A --set goal_rot_max=R --set goal_rot_axis_weights=1,0,1 --json``, the mean of the
+    objects' ``goal_success_rate``), mid gains (A = 0): R = 0.22 rad 0.931, 0.25 rad 0.911, 0.35 rad 0.676;
+    K_max (A = 1) at 0.22 rad 0.993; no drops in any. The grasps allow no more at these gains: their tilt
+    about x reaches 0.1-0.36 rad, about z 0.2-0.53 rad, about y a few hundredths (``tsigl workspace --task
+    skill3-reorient``, docs/findings/workspace.md), so the median angle between consecutive goals is 0.153
+    rad, 1.5 δ. Grasp version 1's presets set 0.12 about a uniform axis (mid gains 95 %, K_max 99 %)."""
     goal_pos_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Centre of the skill-2 goal box relative to the X_VF at reset, m (ours): the box need not be centred
     where the grasp starts, when the grasp has more room one way than the other."""
@@ -99,6 +101,12 @@ class TaskConfig:
     """Which grasp layout the task's cached grasps come from (:data:`tsigl.tasks.grasps.LAYOUTS`): 1, the
     first reproduction's, whose grasps leave the hand little room to move; 2, chosen for workspace. Part of
     each grasp file's name, so a run records it with its grasp files."""
+    goal_rot_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Skill 3 (ours): the goal rotation's axis is a standard normal draw scaled by these per world axis (x
+    across the fingers, y from the fingers to the thumb, z along the palm normal), then normalized: (1, 1, 1)
+    is a uniform axis, a zero leaves that axis out. The grasps cannot tilt the object about y beyond a few
+    hundredths of a radian (``tsigl workspace --task skill3-reorient``), so goals about it are goals no gain
+    reaches."""
     drop_margin: float = 0.02
     """A drop: some tip farther than (object's largest half extent + this) from the object centre, m."""
     f_d: float = 400.0
@@ -218,6 +226,10 @@ class TaskConfig:
         object.__setattr__(self, "goal_pos_offset", tuple(float(v) for v in self.goal_pos_offset))
         if len(self.goal_pos_offset) != 3 or not all(math.isfinite(v) for v in self.goal_pos_offset):
             raise ValueError(f"goal_pos_offset must be 3 finite values (m), got {self.goal_pos_offset}")
+        object.__setattr__(self, "goal_rot_axis_weights", tuple(float(v) for v in self.goal_rot_axis_weights))
+        w = self.goal_rot_axis_weights
+        if len(w) != 3 or not all(math.isfinite(v) and v >= 0 for v in w) or not any(w):
+            raise ValueError(f"goal_rot_axis_weights must be 3 values >= 0, not all zero, got {w}")
         if isinstance(self.grasp_version, bool) or self.grasp_version not in GRASP_VERSIONS:
             raise ValueError(f"unknown grasp_version {self.grasp_version!r}; valid: "
                              f"{', '.join(map(str, GRASP_VERSIONS))}")

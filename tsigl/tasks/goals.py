@@ -106,7 +106,8 @@ class RepositionGoal(PositionGoal):
 
 
 class ReorientGoal:
-    """Skill 3: R_d = Rot(a, θ) R_obj at reset, a uniform axis, θ ~ U(0, goal_rot_max); X_d stays at
+    """Skill 3: R_d = Rot(a, θ) R_obj at reset, a uniform axis (weighted by goal_rot_axis_weights), θ ~ U(0,
+    goal_rot_max); X_d stays at
     X_VF of the reset. The actions set the orientation gains O_n,i and O_t,i."""
 
     ramps = False
@@ -115,8 +116,8 @@ class ReorientGoal:
 
     def sample(self, task: HandEpisodes, idx: np.ndarray) -> None:
         m = len(idx)
-        axis = task.rng.normal(size=(m, 3))
-        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        axis = task.rng.normal(size=(m, 3)) * np.array(task.config.goal_rot_axis_weights)
+        axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-300)
         frac = task.rng.uniform(0.0, 1.0, m)
         task.R_d[idx] = axis_angle_to_mat(axis, frac * task.config.goal_rot_max) @ task.anchor_rot[idx]
         task.x_d[idx] = task.anchor_pos[idx]

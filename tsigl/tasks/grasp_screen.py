@@ -54,7 +54,8 @@ NOT_IN_SCREEN_HASH: tuple[str, ...] = ("obs_contacts", *CONTACT_ROW_ADDITIONS)
 
 #: Task settings added after the first screens were shipped, with the value every screen of before ran: a
 #: screen's task at that value hashes without the field, so that those screens keep their names.
-SCREEN_FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"grasp_version": 1, "goal_pos_offset": (0.0, 0.0, 0.0)}
+SCREEN_FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"grasp_version": 1, "goal_pos_offset": (0.0, 0.0, 0.0),
+                                                     "goal_rot_axis_weights": (1.0, 1.0, 1.0)}
 
 #: Bump when the screen's procedure changes in a way its settings do not show (it is part of the hash).
 SCREEN_VERSION = 1

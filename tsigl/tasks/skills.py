@@ -7,13 +7,16 @@
 | skill3-reorient | th, ff, mf, rf | O_n,i, O_t,i, 24 | + object orientation | 0.1 rad | 4 s |
 | skill3-reorient-easy | as skill 3 | 24 | as skill 3 | 0.4 rad | 5 s |
 
-Goals (our choice, unpublished): skill 2 draws X_d = X_VF at reset + U(±9.5 mm) per axis (x, y in the
-VF plane, z along the palm normal); skill 3 draws R_d = Rot(a, θ) R_obj at reset with a uniform random
-axis a and θ ~ U(0, 0.12 rad); skill 1's goal is X_VF at reset (hold still).
+Goals (our choice, unpublished), on grasp version 2: skill 2 draws X_d = X_VF at reset + U(±9.5 mm) per
+axis (x, y in the VF plane, z along the palm normal); skill 3 draws R_d = Rot(a, θ) R_obj at reset with a
+random axis a in the x-z plane (the grasps cannot tilt the object about y) and θ ~ U(0, 0.22 rad); skill
+1's goal is X_VF at reset (hold still). Grasp version 1's presets (:func:`preset_of_version`) drew
+U(±4, ±4, ±2 mm) and θ ~ U(0, 0.12 rad) about a uniform axis.
 
 Both ranges are calibrated the same way: fixed mid-range gains (the paper's FTODG baseline) reach about
-95 % of the goals, which gives q/(1 − q) ≈ 20 consecutive successes as the paper's FTODG baseline does,
-and K_max about 99 %, so learned gains have room (TaskConfig.goal_pos_range, TaskConfig.goal_rot_max).
+94 % of the goals (skill 2: 0.949; skill 3: 0.931), and K_max about 99 % (0.988, 0.993), so learned gains
+have room (TaskConfig.goal_pos_range, TaskConfig.goal_rot_max). In skill 2, K_max drops objects (10 in
+128 envs × 400 steps) where mid gains drop none: the gains must be chosen.
 Skill 3 also lowers the passive joint springs to 0.1 N·m/rad: at 0.25 they resisted tilts of the object
 enough to stall FTODG short of δ (TaskConfig.joint_stiffness). With δ = 0.4 rad above the whole goal range,
 the simplified skill 3 asks mainly that the object be held within 0.4 rad of each goal for 1.5 s.
@@ -29,20 +32,24 @@ from tsigl.tasks.grasps import GraspSet
 
 SKILL1_GRASP = TaskConfig(skill="grasp", fingers=("th", "ff", "mf"), delta=0.005, goal_time=4.0)
 SKILL2_REPOSITION = TaskConfig(skill="reposition", fingers=("th", "ff", "mf"), delta=0.0025, goal_time=4.0)
-#: skill 3's calibrated goal range (rad) and joint springs (N·m/rad); see the module docstring
-SKILL3_GOAL_ROT_MAX = 0.12
+#: skill 3's calibrated goal range (rad), goal axes and joint springs (N·m/rad); see the module docstring
+SKILL3_GOAL_ROT_MAX = 0.22
+SKILL3_GOAL_AXES = (1.0, 0.0, 1.0)
 SKILL3_JOINT_STIFFNESS = 0.1
 SKILL3_REORIENT = TaskConfig(skill="reorient", fingers=("th", "ff", "mf", "rf"), delta=0.1, goal_time=4.0,
-                             goal_rot_max=SKILL3_GOAL_ROT_MAX, joint_stiffness=SKILL3_JOINT_STIFFNESS)
+                             goal_rot_max=SKILL3_GOAL_ROT_MAX, goal_rot_axis_weights=SKILL3_GOAL_AXES,
+                             joint_stiffness=SKILL3_JOINT_STIFFNESS)
 SKILL3_REORIENT_EASY = TaskConfig(skill="reorient", fingers=("th", "ff", "mf", "rf"), delta=0.4, goal_time=5.0,
-                                  goal_rot_max=SKILL3_GOAL_ROT_MAX, joint_stiffness=SKILL3_JOINT_STIFFNESS)
+                                  goal_rot_max=SKILL3_GOAL_ROT_MAX, goal_rot_axis_weights=SKILL3_GOAL_AXES,
+                                  joint_stiffness=SKILL3_JOINT_STIFFNESS)
 
 
 #: What the presets' goal settings were in grasp version 1 (TaskConfig.grasp_version): the ranges calibrated
 #: on those grasps, per skill ("all" for every skill: every task config holds the skill-2 range). A preset of
 #: version 1 is the task the first reproduction's runs trained on.
 VERSION_1_GOALS: dict[str, dict] = {
-    "all": {"goal_pos_range": (0.004, 0.004, 0.002), "goal_pos_offset": (0.0, 0.0, 0.0)},
+    "all": {"goal_pos_range": (0.004, 0.004, 0.002), "goal_pos_offset": (0.0, 0.0, 0.0),
+            "goal_rot_axis_weights": (1.0, 1.0, 1.0)},
     "reorient": {"goal_rot_max": 0.12},
 }
 
