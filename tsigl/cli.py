@@ -202,8 +202,9 @@ def grasp_test(
                        f"peak_displacement_mm={v['peak_displacement_mm']}")
 
 
-def _task_settings(pairs: list[str]) -> dict:
-    """``--set KEY=VALUE`` pairs -> TaskConfig overrides; the fields other options or the method own are refused."""
+def _task_settings(pairs: list[str], options: tuple[str, ...] = ()) -> dict:
+    """``--set KEY=VALUE`` pairs -> TaskConfig overrides; the fields other options or the method own are refused
+    (``options``: the fields this command sets through an option of the same name, e.g. ``--threads``)."""
     from tsigl.overrides import parse_overrides
     from tsigl.tasks.base import METHODS, TaskConfig
     from tsigl.tasks.methods import USER_SETTABLE
@@ -211,6 +212,7 @@ def _task_settings(pairs: list[str]) -> dict:
     fixed = {"skill": "it is the task's", "method": "use --method", "n_envs": "use --envs",
              "seed": "set by train's --seed; evaluation uses its own",
              "objects": "use --objects"}
+    fixed.update({k: f"use --{k.replace('_', '-')}" for k in options})
     fixed.update({k: "the method sets it (--method)" for m in METHODS.values() for k in m if k not in USER_SETTABLE})
     return parse_overrides(TaskConfig, pairs, "task", fixed)
 
@@ -345,7 +347,7 @@ def stress_cmd(
     with _interruptible(show):
         res = stress(task, method=method, policy=policy, objects=objects, envs=envs, steps=steps, seed=seed,
                      threads=threads or None, out=out, forensics=forensics, counterfactual=counterfactual,
-                     progress=progress, resume=resume, **_task_settings(set_))
+                     progress=progress, resume=resume, **_task_settings(set_, options=("threads",)))
     _report("stress", res, out, show)
 
 
@@ -474,7 +476,7 @@ def experiment_cmd(
         objects=objects, runs=runner.parse_runs(runs) if runs else (), eval_envs=eval_envs,
         eval_max_steps=eval_max_steps, threads=threads, calibrate=calibrate, progress=progress,
         search_levels=search_levels, search_envs=search_envs, search_max_steps=search_max_steps,
-        task_overrides=tuple(_task_settings(set_).items()), **kw)
+        task_overrides=tuple(_task_settings(set_, options=("threads",)).items()), **kw)
     if dry_run:
         p = runner.plan(cfg)
         typer.echo(runner.describe(p, runner.estimate(p, runner.calibrate(p, typer.echo) if calibrate else None)))

@@ -130,6 +130,7 @@ def test_cli_bad_input_gets_one_line(tmp_path, tsigl_cli):
         (["--objects", "banana"], None),
         (["--set", "method=soft1"], None),
         (["--set", "nope=1"], None),
+        (["--set", "threads=2"], "task setting 'threads' cannot be overridden here: use --threads"),
         (["--policy", f"run:{tmp_path / 'nope'}"], f"no trained run at '{tmp_path / 'nope'}' (config.json missing)"),
         (["--policy", f"run:{run}"], f"run '{run}' was trained on 'skill3-reorient', whose observations do not fit "
                                      "task 'skill2-reposition'"),

@@ -85,6 +85,21 @@ class ScreenConfig:
             raise ValueError(f"screen action must lie in [-1, 1], got {self.action!r}")
 
 
+#: The filter a grasp version's screen holds K_max through. Version 1: the paper's. Version 2's goals ask for
+#: so much motion that K_max through the paper's filter drops every grasp of some objects (the cone's 8 in
+#: the screen: 3-9 drops each), while through tsigl-safe's contact rows, the method the screen is for, it
+#: drops none (``tsigl stress --task skill2-reposition --method tsigl-safe --policy kmax --objects cone
+#: --envs 32 --steps 600 --set grasp_screen=false``: 0 drops, goal rate 0.982). The screen is meant to
+#: remove the grasps that method's filter cannot hold, so from version 2 it filters as that method does.
+SCREEN_METHODS: dict[int, str] = {1: "tsigl", 2: "tsigl-safe"}
+assert tuple(SCREEN_METHODS) == GRASP_VERSIONS
+
+
+def screen_config(version: int = GRASP_VERSION) -> ScreenConfig:
+    """The screen of grasp ``version``: the defaults, through :data:`SCREEN_METHODS`' filter."""
+    return ScreenConfig(method=SCREEN_METHODS[version])
+
+
 def _preset(fingers: tuple[str, ...], version: int = GRASP_VERSION):
     """The task preset whose grasps these are, as it was for grasp ``version``: skill 2 for three fingers,
     skill 3 for four."""
@@ -107,9 +122,10 @@ def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenC
 
 
 def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                cfg: ScreenConfig = ScreenConfig(), version: int = GRASP_VERSION) -> str:
+                cfg: ScreenConfig | None = None, version: int = GRASP_VERSION) -> str:
     """The file name of the screen of ``object_name``'s default grasps of grasp ``version``: it hashes the
     grasp file, the screen's settings and the task it runs, so a change to any of them screens again."""
+    cfg = cfg or screen_config(version)
     grasps = grasp_file(object_name, fingers, version)
     task = dataclasses.asdict(_screen_task_config(object_name, tuple(fingers), cfg, 1, version))
     for k in ("n_envs", "objects", "threads"):  # what the screen sets per object; the grasp file names them
@@ -124,13 +140,14 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
 
 
 def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-               cfg: ScreenConfig = ScreenConfig(), progress: bool | None = None,
+               cfg: ScreenConfig | None = None, progress: bool | None = None,
                version: int = GRASP_VERSION) -> dict[str, Any]:
     """Screen every cached grasp of ``object_name`` (see the module docstring). Returns per grasp (in the
     grasp file's order) ``drops``, ``goals_reached`` and ``goals_ended``, and ``kept``, the indices of the
     grasps without a drop."""
     from tqdm import tqdm
 
+    cfg = cfg or screen_config(version)
     fingers = tuple(fingers)
     gs = load_or_make_grasps(object_name, fingers, version=version)
     k = len(gs)
@@ -158,8 +175,9 @@ def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
 
 
 def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                       cfg: ScreenConfig = ScreenConfig(), version: int = GRASP_VERSION) -> dict[str, Any]:
+                       cfg: ScreenConfig | None = None, version: int = GRASP_VERSION) -> dict[str, Any]:
     """The cached screen of ``object_name``'s grasps (the package's, else ``cache_dir()``'s), run on first use."""
+    cfg = cfg or screen_config(version)
     name = screen_file(object_name, fingers, cfg, version)
     for path in (cache_dir() / name, PACKAGED_DIR / name):
         if path.exists():
@@ -174,7 +192,7 @@ def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff",
 
 
 def screen_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                  cfg: ScreenConfig = ScreenConfig(), version: int = GRASP_VERSION) -> bool:
+                  cfg: ScreenConfig | None = None, version: int = GRASP_VERSION) -> bool:
     """Whether the screen of ``object_name``'s grasps is on disk (cache or package), i.e. whether
     :func:`load_or_run_screen` reads it instead of running it (minutes for an object from a file)."""
     name = screen_file(object_name, fingers, cfg, version)
@@ -182,7 +200,7 @@ def screen_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"
 
 
 def screened_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                    cfg: ScreenConfig = ScreenConfig(), task=None, version: int | None = None) -> GraspSet:
+                    cfg: ScreenConfig | None = None, task=None, version: int | None = None) -> GraspSet:
     """The cached grasps of ``object_name`` that pass the screen. None passing is an error: a one-line
     ``ValueError`` for an object from a file (a user's object the hand cannot hold), which names what the
     user can try (:func:`what_to_try`, for the task config ``task`` where given), a ``RuntimeError`` (a
