@@ -265,3 +265,25 @@ def test_eval_commands_name_the_shipped_copy_of_a_run(tmp_path):
         "tsigl eval --policy ftodg --task skill3-reorient --method tsigl-safe --ftodg-action 1 --objects spam_can "
         "--envs 96 --json")
     assert "--method" not in r.eval_command(ftodg | {"method": "tsigl"})
+
+
+def test_each_row_says_which_grasp_version_its_sources_ran(tmp_path):
+    import json
+
+    from tsigl.experiments.provenance import grasp_versions, task_label
+
+    old = tmp_path / "exp" / "runs" / "tsigl-s1"
+    new = tmp_path / "exp2" / "runs" / "tsigl-s1"
+    for run, task in ((old, {"f_d": 400.0}), (new, {"f_d": 400.0, "grasp_version": 2})):
+        run.mkdir(parents=True)
+        (run / "config.json").write_text(json.dumps({"task": "skill2-reposition", "task_config": task}))
+        (run / "metrics.jsonl").write_text("{}\n")
+    (tmp_path / "evals").mkdir()
+    (tmp_path / "evals" / "e.json").write_text(json.dumps({"task_overrides": {"k_max": 1.0, "grasp_version": 2}}))
+    assert grasp_versions(tmp_path, ("exp/runs/tsigl-s1/metrics.jsonl",)) == [1]  # recorded before versions
+    assert grasp_versions(tmp_path, ("exp2/runs/tsigl-s1/metrics.jsonl",)) == [2]
+    assert grasp_versions(tmp_path, ("evals/e.json",)) == [2]
+    both = grasp_versions(tmp_path, ("exp/runs/tsigl-s1/metrics.jsonl", "evals/e.json"))
+    assert task_label(both) == "grasps v1, v2" and task_label([]) == ""
+    # the shipped results are all version 1
+    assert {x.task for x in claims(REPO / "reference-results") if x.sources} == {"grasps v1"}

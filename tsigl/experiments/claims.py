@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from tsigl.experiments import paper
+from tsigl.experiments.provenance import grasp_versions, task_label
 
 #: Iterations averaged for "success EMA over the last 50 iterations" (the experiment tables' window).
 WINDOW = 50
@@ -50,6 +51,7 @@ class ClaimRow:
     rule: str  #: how ``reproduced`` is decided
     commands: tuple[str, ...] = ()  #: the commands that made the files used (or would make missing ones)
     sources: tuple[str, ...] = ()  #: the files read, relative to the results folder
+    task: str = ""  #: the grasp versions of the tasks its sources ran ("grasps v1"), from :func:`grasp_versions`
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -588,12 +590,13 @@ def _stress_claim(r: Results) -> ClaimRow:
 def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
     """Every claim of the paper (in its order) and ours, judged against the results folder ``root``."""
     r = Results.load(root)
-    return [_grasp_claim(r), *_training_claims(r), _deploy_claim(r, "skill2", "skill2-reposition"),
+    rows = [_grasp_claim(r), *_training_claims(r), _deploy_claim(r, "skill2", "skill2-reposition"),
             _deploy_claim(r, "skill3", "skill3-reorient"), _step_claim(r),
             _best_fixed_claim(r, "skill2", "skill2-reposition"), _best_fixed_claim(r, "skill3", "skill3-reorient"),
             _best_fixed_claim(r, "skill2", "skill2-reposition", "tsigl-safe"),
             _best_fixed_claim(r, "skill3", "skill3-reorient", "tsigl-safe"),
             _friction_claim(r), _stress_claim(r), _safe_training_claim(r)]
+    return [replace(x, task=task_label(grasp_versions(r.root, x.sources))) for x in rows]
 
 
 # ---- output ---------------------------------------------------------------------------------------
@@ -608,8 +611,8 @@ def _cell(text: str) -> str:
 #: table styles: the columns each has (``summary`` for the README, ``commands`` for docs/results/claims.md)
 STYLES: dict[str, tuple[str, ...]] = {
     "summary": ("claim", "paper's figure", "reproduced"),
-    "full": ("claim", "paper's figure", "paper", "ours", "reproduced"),
-    "commands": ("claim", "paper's figure", "paper", "ours", "reproduced", "made by"),
+    "full": ("claim", "paper's figure", "paper", "ours", "reproduced", "task"),
+    "commands": ("claim", "paper's figure", "paper", "ours", "reproduced", "task", "made by"),
 }
 
 
@@ -622,7 +625,7 @@ def render_markdown(rows: list[ClaimRow], style: str = "full") -> str:
     for x in rows:
         cell = {"claim": x.claim + (" (ours)" if x.by == "ours" else ""), "paper's figure": x.figure,
                 "paper": x.paper, "ours": x.ours, "reproduced": f"**{verdict_text(x.reproduced)}**",
-                "made by": "<br>".join(f"`{c}`" for c in x.commands)}
+                "made by": "<br>".join(f"`{c}`" for c in x.commands), "task": x.task}
         lines.append("| " + " | ".join(_cell(cell[c]) for c in head) + " |")
     return "\n".join(lines) + "\n"
 
@@ -659,5 +662,5 @@ def write_tables(path: str | Path, rows: list[ClaimRow]) -> list[str]:
     return found
 
 
-__all__ = ["MARKERS", "STYLES", "ClaimRow", "Results", "claims", "marked_block", "render_markdown", "replace_block",
-           "verdict_text", "write_tables"]
+__all__ = ["MARKERS", "STYLES", "ClaimRow", "Results", "claims", "grasp_versions", "marked_block", "render_markdown",
+           "replace_block", "task_label", "verdict_text", "write_tables"]

@@ -100,3 +100,45 @@ def finish_meta(out: Path, meta: dict[str, Any], session: dict[str, Any]) -> dic
 
     return _update_meta(out, closed)
 
+
+# ---- which task a result ran ------------------------------------------------------------------------
+def _version_in(d: Any) -> int | None:
+    """The first ``grasp_version`` recorded anywhere in a JSON value, or None."""
+    if isinstance(d, dict):
+        if isinstance(d.get("grasp_version"), int):
+            return d["grasp_version"]
+        items = d.values()
+    elif isinstance(d, list):
+        items = d
+    else:
+        return None
+    for v in items:
+        found = _version_in(v)
+        if found is not None:
+            return found
+    return None
+
+
+def grasp_versions(root: str | Path, sources: tuple[str, ...]) -> list[int]:
+    """The grasp versions of the tasks that made ``sources`` (paths relative to ``root``), sorted. A file in a
+    training run's folder is that run's (its ``config.json``); another JSON file is the first
+    ``grasp_version`` it records. Files written before grasp versions existed record none: version 1."""
+    root = Path(root)
+    found: set[int] = set()
+    for src in sources:
+        path = root / src
+        run = next((p for p in [path.parent, *path.parents] if (p / "config.json").is_file() and p != root), None)
+        target = run / "config.json" if run is not None else path
+        version = None
+        if target.suffix == ".json" and target.is_file():
+            try:
+                version = _version_in(json.loads(target.read_text()))
+            except (OSError, ValueError):
+                version = None
+        found.add(version or 1)
+    return sorted(found)
+
+
+def task_label(versions: list[int]) -> str:
+    """``"grasps v1"``, ``"grasps v1, v2"``; "" where nothing was read."""
+    return f"grasps {', '.join(f'v{v}' for v in versions)}" if versions else ""
