@@ -379,7 +379,7 @@ def test_a_finished_run_under_other_task_settings_is_refused_not_reused(tmp_path
                                                "seed": 1, "task_config": stored}))
     (d / "model_1.pt").write_bytes(b"")  # "finished": the planned 2 iterations
     with pytest.raises(ValueError, match=r"tsigl-s1 holds another run: its task settings differ: goal_pos_range "
-                                         r"\[0.008, 0.008, 0.004\] -> \[0.004, 0.004, 0.002\]; pass"):
+                                         r"\[0.008, 0.008, 0.004\] -> \[0.0095, 0.0095, 0.0095\]; pass"):
         plan(_tiny(tmp_path / "old"))
     # with the run's own value passed, it is the same run again (cbf_rate's absence is no difference)
     old_range = (("objects", ("cube",)), ("goal_pos_range", (0.008, 0.008, 0.004)))

@@ -32,9 +32,11 @@ from tsigl.tasks.registry import make_task
 PHYSICS = {"physics_dt": 0.002}
 if "noslip_iterations" in {f.name for f in dataclasses.fields(TaskConfig)}:
     PHYSICS["noslip_iterations"] = 10
+#: the task of grasp version 1, whose seeded cases these tests pinned
+VERSION_1 = {"grasp_version": 1, "goal_pos_range": (0.004, 0.004, 0.002)}
 # the setup of the seeded runs: 4 envs on the mustard bottle at K_max drop once in 50 steps at seed 0
 SEEDED = {"task": "skill2-reposition", "method": "tsigl", "policy": "kmax", "objects": "mustard_bottle",
-          "envs": 4, "steps": 50, "seed": 0, "threads": 1, **PHYSICS}
+          "envs": 4, "steps": 50, "seed": 0, "threads": 1, **PHYSICS, **VERSION_1}
 
 
 # ---- policies -----------------------------------------------------------------------------------------
@@ -228,7 +230,8 @@ def test_stress_counts_the_drops_that_eval_counts_and_repeats(tmp_path):
     res = stress(**SEEDED, out=tmp_path)
     obj = res["objects"]["mustard_bottle"]
     ev = evaluate(None, policy="ftodg", task=SEEDED["task"], objects=(SEEDED["objects"],), envs=SEEDED["envs"],
-                  seed=SEEDED["seed"], max_steps=SEEDED["steps"], ftodg_action=1.0, threads=1, **PHYSICS)
+                  seed=SEEDED["seed"], max_steps=SEEDED["steps"], ftodg_action=1.0, threads=1, **PHYSICS,
+                  **VERSION_1)
     e = ev["objects"]["mustard_bottle"]
     assert e["unfinished_envs"] > 0  # eval ran all 50 steps, as stress does
     assert obj["drops"] == e["drops"] == 1 and obj["env_steps"] == 200
@@ -279,7 +282,7 @@ def test_the_papers_filter_drops_where_tsigl_safe_does_not():
     filter and never under tsigl-safe, whose goal success stays at least as high; its filter alone (the
     grasp screen off: all four of the bottle's grasps, as the paper's filter has) drops none either."""
     kw = {"task": "skill2-reposition", "policy": "kmax", "objects": "mustard_bottle", "envs": 16, "steps": 120,
-          "seed": 7, "threads": 1, "forensics": False, "physics_dt": 0.005, "noslip_iterations": 0}
+          "seed": 7, "threads": 1, "forensics": False, "physics_dt": 0.005, "noslip_iterations": 0, **VERSION_1}
     paper = stress(method="tsigl", **kw)["total"]
     safe = stress(method="tsigl-safe", **kw)["total"]
     assert paper["drops"] == 3 and safe["drops"] == 0

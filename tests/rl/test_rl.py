@@ -338,7 +338,7 @@ def test_task_settings_from_the_cli_and_resume_refuses_a_changed_task(tmp_path):
     assert json.loads((out / "config.json").read_text())["task_config"]["goal_pos_range"] == [0.008, 0.008, 0.004]
     # resuming with today's default goal range would continue another task: refused, naming the field
     with pytest.raises(ValueError, match=r"its task settings differ: goal_pos_range \[0.008, 0.008, 0.004\] -> "
-                                         r"\[0.004, 0.004, 0.002\]"):
+                                         r"\[0.0095, 0.0095, 0.0095\]"):
         train("skill2-reposition", envs=8, steps=32, seed=0, out=out, ppo=small, progress=False, resume=True,
               threads=2)
     r = train("skill2-reposition", envs=8, steps=32, seed=0, out=out, ppo=small, progress=False, resume=True,
