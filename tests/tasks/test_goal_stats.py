@@ -39,7 +39,7 @@ def _angle_between_random_rotations(rng, n, max_angle):
 
 
 def test_reorientation_goals_match_an_independent_quaternion_sample():
-    cfg = task_config("skill3-reorient", goal_rot_max=0.3, delta=0.1)
+    cfg = task_config("skill3-reorient", goal_rot_max=0.3, delta=0.1, goal_rot_axis_weights=(1, 1, 1))
     s = goal_statistics(cfg, draws=100_000, seed=1)
     ref = _angle_between_random_rotations(np.random.default_rng(7), 200_000, 0.3)
     assert s["unit"] == "rad" and s["goal_rot_max"] == 0.3

@@ -24,16 +24,17 @@ def _sha(a: np.ndarray) -> str:
 
 #: case -> (task, method, settings, per env (object, index in the object's cached grasps), sha1 of the
 #: envs' grasp qpos, of their spring rest postures, of their drop reach), as the code before the change gave
-#: them. The screened case (tsigl-safe) starts from the cube's grasps but 4 and from the bottle's grasp 2 only.
+#: them (grasp version 1, the grasps of that time). The screened case (tsigl-safe) starts from the cube's grasps
+#: but 4 and from the bottle's grasp 2 only.
 BEFORE = {
-    "skill2-cube": ("skill2-reposition", None, dict(n_envs=4, objects=("cube",), seed=0),
+    "skill2-cube": ("skill2-reposition", None, dict(n_envs=4, objects=("cube",), seed=0, grasp_version=1),
                     [("cube", 2), ("cube", 4), ("cube", 3), ("cube", 6)],
                     "bbe1c48b9099d4db", "c660b7f081591dad", "5a11db708c5e7e7b"),
     "skill2-safe-cube-bottle": ("skill2-reposition", "tsigl-safe",
-                                dict(n_envs=4, objects=("cube", "mustard_bottle"), seed=3),
+                                dict(n_envs=4, objects=("cube", "mustard_bottle"), seed=3, grasp_version=1),
                                 [("cube", 7), ("mustard_bottle", 2), ("cube", 2), ("mustard_bottle", 2)],
                                 "489e27dd26aa187b", "deaac8f439d46650", "338c4839191feb8a"),
-    "skill3-e2e-cube": ("skill3-reorient", "e2e", dict(n_envs=4, objects=("cube",), seed=1),
+    "skill3-e2e-cube": ("skill3-reorient", "e2e", dict(n_envs=4, objects=("cube",), seed=1, grasp_version=1),
                         [("cube", 5), ("cube", 0), ("cube", 1), ("cube", 4)],
                         "120ab5385e78af7c", "9c8057b4f680d52f", "8973c96819ffbde9"),
 }
@@ -46,7 +47,7 @@ def test_a_task_starts_from_the_grasps_it_started_from_before_the_pool_moved_out
     t = make_task(name, config=cfg)
     try:
         t.reset()
-        full = {o: load_or_make_grasps(o, cfg.fingers) for o in cfg.object_names}
+        full = {o: load_or_make_grasps(o, cfg.fingers, version=cfg.grasp_version) for o in cfg.object_names}
         got = [(str(o), int(np.flatnonzero((full[str(o)].qpos == q).all(1))[0]))
                for o, q in zip(t.env_object, t.grasp_qpos)]
         assert got == envs
@@ -57,7 +58,9 @@ def test_a_task_starts_from_the_grasps_it_started_from_before_the_pool_moved_out
 
 
 def test_the_pool_is_each_objects_task_grasps_in_the_configs_order():
-    cfg = task_config("skill2-reposition", method="tsigl-safe", n_envs=4, objects=("mustard_bottle", "cube"))
+    # grasp version 1, whose screen leaves out some of the bottle's grasps (version 2's keeps them all)
+    cfg = task_config("skill2-reposition", method="tsigl-safe", n_envs=4, objects=("mustard_bottle", "cube"),
+                      grasp_version=1)
     pool = grasp_pool(cfg)
     assert list(pool) == ["mustard_bottle", "cube"] == list(cfg.object_names)
     for obj, gs in pool.items():
@@ -65,7 +68,7 @@ def test_the_pool_is_each_objects_task_grasps_in_the_configs_order():
         np.testing.assert_array_equal(gs.qpos, want.qpos)
         np.testing.assert_array_equal(gs.spring_ref, want.spring_ref)
     # screened where the config asks for the screen: fewer of the bottle's grasps than it has cached
-    assert len(pool["mustard_bottle"]) < len(load_or_make_grasps("mustard_bottle"))
+    assert len(pool["mustard_bottle"]) < len(load_or_make_grasps("mustard_bottle", version=1))
 
 
 def test_a_task_built_from_a_pool_is_the_task_make_task_builds():

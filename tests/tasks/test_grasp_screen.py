@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tsigl.rl.train import grasp_files
-from tsigl.tasks.grasp_screen import ScreenConfig, run_screen, screen_file, screened_grasps
+from tsigl.tasks.grasp_screen import ScreenConfig, run_screen, screen_config, screen_file, screened_grasps
 from tsigl.tasks.grasps import cache_dir, load_or_make_grasps
 from tsigl.tasks.registry import make_task, task_config
 
@@ -37,8 +37,8 @@ def test_the_screen_rejects_the_bottle_grasp_that_drops():
     # the shipped screen (16 envs x 600 steps per grasp) dropped the bottle 1, 7, 0 and 106 times on its four
     # grasps; at 4 envs x 150 steps the screen still finds grasp 3 (a drop every ~90 env-steps) and keeps
     # grasp 2 (none in 9,600); grasps 0 and 1 drop too rarely for a screen this small to be sure of them
-    r = run_screen(BOTTLE, cfg=SMALL, progress=False)
-    assert len(r["drops"]) == len(load_or_make_grasps(BOTTLE)) == 4
+    r = run_screen(BOTTLE, cfg=SMALL, progress=False, version=1)  # grasp version 1's bottle, paper's filter
+    assert len(r["drops"]) == len(load_or_make_grasps(BOTTLE, version=1)) == 4
     assert r["drops"][3] > 0 and r["drops"][2] == 0 and 3 not in r["kept"] and 2 in r["kept"]
     assert r["kept"] == [i for i, d in enumerate(r["drops"]) if d == 0]
     # every env reached goals: K_max moves the object, the screen is no idle hold
@@ -47,7 +47,9 @@ def test_the_screen_rejects_the_bottle_grasp_that_drops():
 
 
 def test_a_screen_name_hashes_its_settings():
-    assert screen_file(BOTTLE) == screen_file(BOTTLE, cfg=ScreenConfig())
+    assert screen_file(BOTTLE) == screen_file(BOTTLE, cfg=screen_config())
+    assert screen_file(BOTTLE, version=1) == screen_file(BOTTLE, cfg=ScreenConfig(), version=1)
+    assert screen_file(BOTTLE, version=1) != screen_file(BOTTLE)
     assert screen_file(BOTTLE) != screen_file(BOTTLE, cfg=SMALL)
     assert screen_file(BOTTLE) != screen_file("spam_can")
     assert screen_file(BOTTLE) != screen_file(BOTTLE, ("th", "ff", "mf", "rf"))
@@ -56,7 +58,7 @@ def test_a_screen_name_hashes_its_settings():
 
 def test_a_screened_task_starts_only_from_kept_grasps(tmp_cache):
     gs = load_or_make_grasps(BOTTLE)
-    _write_screen(BOTTLE, kept=[1, 2], drops=[4, 0, 0, 9])
+    _write_screen(BOTTLE, kept=[1, 2], drops=[4, 0, 0] + [9] * (len(gs) - 3))
     sub = screened_grasps(BOTTLE)
     assert np.array_equal(sub.qpos, gs.qpos[[1, 2]]) and np.array_equal(sub.spring_ref, gs.spring_ref[[1, 2]])
     cfg = task_config("skill2-reposition", method="tsigl-safe", n_envs=8, objects=(BOTTLE,), threads=1)
@@ -71,14 +73,15 @@ def test_a_screened_task_starts_only_from_kept_grasps(tmp_cache):
     t = make_task("skill2-reposition", config=task_config("skill2-reposition", method="tsigl", n_envs=8,
                                                           objects=(BOTTLE,), threads=1))
     try:
-        assert {int(np.flatnonzero((gs.qpos == q).all(1))[0]) for q in t.grasp_qpos} == {0, 1, 2, 3}
+        assert {int(np.flatnonzero((gs.qpos == q).all(1))[0]) for q in t.grasp_qpos} == set(range(len(gs)))
     finally:
         t.close()
 
 
 def test_no_grasp_passing_is_an_error(tmp_cache, tmp_path, monkeypatch):
-    _write_screen(BOTTLE, kept=[], drops=[1, 2, 3, 4])
-    with pytest.raises(RuntimeError, match="every one of its 4 grasps"):
+    n = len(load_or_make_grasps(BOTTLE))
+    _write_screen(BOTTLE, kept=[], drops=list(range(1, n + 1)))
+    with pytest.raises(RuntimeError, match=f"every one of its {n} grasps"):
         screened_grasps(BOTTLE)
     # a user's object: a one-line ValueError
     from tsigl.objects import get_object
@@ -90,7 +93,8 @@ def test_no_grasp_passing_is_an_error(tmp_cache, tmp_path, monkeypatch):
     import tsigl.tasks.grasp_screen as gscreen
 
     # the message is what is tested, not the box's grasps: stand the bottle's in for them
-    monkeypatch.setattr(gscreen, "load_or_make_grasps", lambda name, fingers: load_or_make_grasps(BOTTLE, fingers))
+    monkeypatch.setattr(gscreen, "load_or_make_grasps",
+                        lambda name, fingers, **kw: load_or_make_grasps(BOTTLE, fingers, **kw))
     _write_screen(obj, kept=[], drops=[1, 1, 1, 1])
     with pytest.raises(ValueError, match="'small_box'.*dropped it under the grasp screen") as e:
         screened_grasps(obj)

@@ -297,7 +297,9 @@ def test_tsigl_safe_torque_rows_get_the_motor_limits_and_keep_the_commanded_torq
     for torque in (None, 0.8):  # the same bang-bang gains over the wider range, without and with the rows
         seen.clear()
         rng = np.random.default_rng(6)
-        task = _task("skill2-reposition", "tsigl-safe", contact_torque=torque, k_max=8000.0, **QUIET)
+        # on grasp version 1's grasps, where the seeded case was measured
+        task = _task("skill2-reposition", "tsigl-safe", contact_torque=torque, k_max=8000.0, grasp_version=1,
+                     goal_pos_range=(0.004, 0.004, 0.002), **QUIET)
         assert task.cbf.rows.torque_fraction == torque
         m = task.sim.base_model
         expected = np.zeros((3, 5))
@@ -443,7 +445,8 @@ def test_e2e_action_space_targets_and_pd_limits():
 
 
 def test_e2e_moving_average_of_targets():
-    task = _task("skill3-reorient", "e2e-nograv", randomize=False, **QUIET)  # action_filter 0.5
+    # action_filter 0.5; on grasp version 1, where no env is reset within the step (a reset restarts its filter)
+    task = _task("skill3-reorient", "e2e-nograv", randomize=False, grasp_version=1, **QUIET)
     task.reset()
     t0 = task.pd.target.copy()
     a = np.random.default_rng(2).uniform(-1, 1, (N, 22))
