@@ -28,6 +28,15 @@ METHODS = ("tsigl", "tsigl-safe")
 LABELS = {"tsigl": "TSIGL", "tsigl-safe": "TSIGL-safe"}
 
 
+def set_aside(run_dir: Path) -> Path:
+    """Rename ``run_dir`` to a free ``<name>-old-N`` beside it and return the new path."""
+    n = 1
+    while (aside := run_dir.with_name(f"{run_dir.name}-old-{n}")).exists():
+        n += 1
+    run_dir.rename(aside)
+    return aside
+
+
 def run_demo(out: str = "runs/demo", steps: int = DEMO_STEPS, envs: int = DEMO_ENVS) -> dict:
     from tsigl.experiments.grasp_test import GraspTestConfig, pulse_test, ramp_test
     from tsigl.rl.evaluate import evaluate
@@ -48,7 +57,16 @@ def run_demo(out: str = "runs/demo", steps: int = DEMO_STEPS, envs: int = DEMO_E
         typer.echo(f"\n[2/3] Training {LABELS[method]} on skill2-reposition ({k + 1}/{len(METHODS)}): {envs} envs x "
                    f"{steps} steps (tsigl train --task skill2-reposition --method {method} --envs {envs} "
                    f"--steps {steps} --out {run_dir} --resume)")
-        res = train(task="skill2-reposition", method=method, envs=envs, steps=steps, seed=0, out=run_dir, resume=True)
+        try:
+            res = train(task="skill2-reposition", method=method, envs=envs, steps=steps, seed=0, out=run_dir,
+                        resume=True)
+        except ValueError as e:
+            if "its task settings differ" not in str(e):
+                raise
+            # a demo run of an earlier version (another task): kept aside, and the demo trains afresh
+            typer.echo(f"      {run_dir} was trained on another task; moved to {set_aside(run_dir)}")
+            res = train(task="skill2-reposition", method=method, envs=envs, steps=steps, seed=0, out=run_dir,
+                        resume=True)
         curve = run_dir / "learning_curve.png"
         plot_learning_curve(run_dir / "metrics.jsonl", curve)
         typer.echo(f"      final success EMA {res.get('consecutive_successes_ema', 0):.2f}, drops in training "
