@@ -3,7 +3,6 @@ layout is a task setting with its own files; the goal box can sit off the reset 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from types import SimpleNamespace
 

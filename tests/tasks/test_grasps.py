@@ -11,7 +11,7 @@ from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
 from tsigl.hand.model import HandConfig
 from tsigl.tasks.grasps import (
-    FINGER_SETS,
+    FINGER_SETS as LAYOUT_FINGER_SETS,
     LAYOUTS,
     MAX_PENETRATION,
     PACKAGED_DIR,
@@ -99,7 +99,7 @@ def test_released_object_falls_out_of_reach():
 def test_packaged_grasps_match_the_current_configs():
     """Every default grasp set ships with the package under the key of the current code's settings;
     a change to anything the states depend on must come with ``python -m tsigl.tasks.grasps``."""
-    missing = [(name, fingers, v) for v in LAYOUTS for fingers in FINGER_SETS for name in ALL_OBJECTS
+    missing = [(name, fingers, v) for v in LAYOUTS for fingers in LAYOUT_FINGER_SETS for name in ALL_OBJECTS
                if not (PACKAGED_DIR / _key(name, GraspConfig(fingers=fingers, version=v), HandConfig())).exists()]
     assert not missing, f"stale packaged grasps, run python -m tsigl.tasks.grasps VERSION: {missing}"
 

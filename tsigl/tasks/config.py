@@ -80,7 +80,8 @@ class TaskConfig:
     --objects train --envs 32 --max-steps 400 --ftodg-action 0 --set goal_pos_range=R,R,R --json``, the
     mean of the objects' ``goal_success_rate``): R = 6 mm 0.999, 8 mm 0.984, 9 mm 0.959, 9.5 mm 0.949,
     10 mm 0.927; K_max (``--ftodg-action 1``) at 9.5 mm 0.988, with 10 drops in 128 envs × 400 steps. At
-    9.5 mm the median distance between consecutive goals is 12.6 mm, 5.0 δ (``tsigl goals``), inside the grasps' reach (``tsigl workspace``: medians of 10-28 mm per direction;
+    9.5 mm the median distance between consecutive goals is 12.6 mm, 5.0 δ (``tsigl goals``), inside the
+    grasps' reach (``tsigl workspace``: medians of 10-28 mm per direction;
     docs/findings/workspace.md). Grasp version 1 left the hand 1-5 mm in some directions, so its range was
     (4, 4, 2) mm (:data:`tsigl.tasks.skills.VERSION_1_GOALS`), a median step of 1.8 δ."""
     goal_rot_max: float = 0.3
