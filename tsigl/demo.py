@@ -40,7 +40,7 @@ def set_aside(run_dir: Path) -> Path:
 def run_demo(out: str = "runs/demo", steps: int = DEMO_STEPS, envs: int = DEMO_ENVS) -> dict:
     from tsigl.experiments.grasp_test import GraspTestConfig, pulse_test, ramp_test
     from tsigl.rl.evaluate import evaluate
-    from tsigl.rl.train import train
+    from tsigl.rl.train import OtherTaskError, train
     from tsigl.viz.plots import plot_learning_curve
 
     t0 = time.time()
@@ -57,16 +57,12 @@ def run_demo(out: str = "runs/demo", steps: int = DEMO_STEPS, envs: int = DEMO_E
         typer.echo(f"\n[2/3] Training {LABELS[method]} on skill2-reposition ({k + 1}/{len(METHODS)}): {envs} envs x "
                    f"{steps} steps (tsigl train --task skill2-reposition --method {method} --envs {envs} "
                    f"--steps {steps} --out {run_dir} --resume)")
+        kw = dict(task="skill2-reposition", method=method, envs=envs, steps=steps, seed=0, out=run_dir, resume=True)
         try:
-            res = train(task="skill2-reposition", method=method, envs=envs, steps=steps, seed=0, out=run_dir,
-                        resume=True)
-        except ValueError as e:
-            if "its task settings differ" not in str(e):
-                raise
-            # a demo run of an earlier version (another task): kept aside, and the demo trains afresh
+            res = train(**kw)
+        except OtherTaskError:  # a demo run of an earlier version: kept aside, and the demo trains afresh
             typer.echo(f"      {run_dir} was trained on another task; moved to {set_aside(run_dir)}")
-            res = train(task="skill2-reposition", method=method, envs=envs, steps=steps, seed=0, out=run_dir,
-                        resume=True)
+            res = train(**kw)
         curve = run_dir / "learning_curve.png"
         plot_learning_curve(run_dir / "metrics.jsonl", curve)
         typer.echo(f"      final success EMA {res.get('consecutive_successes_ema', 0):.2f}, drops in training "

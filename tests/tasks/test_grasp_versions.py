@@ -52,6 +52,26 @@ def test_a_run_that_recorded_no_grasp_version_is_a_version_1_run():
     assert settings["grasp_version"] == 1
     if SKILL2_REPOSITION.goal_pos_range != v1.goal_pos_range:
         assert tuple(settings["goal_pos_range"]) == v1.goal_pos_range
+    # resuming it on the new task is refused with the error the demo catches
+    from tsigl.rl.train import OtherTaskError, check_same_task
+
+    with pytest.raises(OtherTaskError, match="grasp_version 1 -> 2"):
+        check_same_task(old, SKILL2_REPOSITION, "run")
+
+
+def test_an_old_skill3_run_is_evaluated_on_uniform_goal_axes():
+    """A skill-3 run of before recorded no axis weights: its goals were about a uniform axis, which its
+    evaluation keeps, though the version-2 preset turns about the x-z plane only."""
+    from tsigl.tasks.skills import SKILL3_REORIENT
+
+    v1 = preset_of_version(SKILL3_REORIENT, 1)
+    assert v1.goal_rot_axis_weights == (1.0, 1.0, 1.0) and v1.goal_rot_max == 0.12
+    old = _old_run_config(v1)
+    old["task"] = "skill3-reorient"
+    old["task_config"].pop("goal_rot_axis_weights")
+    assert task_settings_diff(old, v1) == []
+    settings = trained_task_settings(old, "skill3-reorient", "tsigl")
+    assert tuple(settings["goal_rot_axis_weights"]) == (1.0, 1.0, 1.0) and settings["grasp_version"] == 1
 
 
 @pytest.mark.parametrize("bad", [0, 3, True, "2"])

@@ -50,6 +50,7 @@ from tsigl.rl.snapshot import SPEED_ONLY_FIELDS, env_state, load_env_state
 from tsigl.rl.threads import UpdateThreads, torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method
+from tsigl.tasks.config import VERSION_1_FIELDS
 from tsigl.tasks.registry import REGISTRY, make_task, task_config
 
 
@@ -253,7 +254,7 @@ def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
 
 #: TaskConfig fields added after runs were shipped, whose default differs from what those runs simulated:
 #: the value a run's config.json means by leaving the field out (the hand model's noslip iterations).
-FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10, "grasp_version": 1}
+FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10, **VERSION_1_FIELDS}
 
 
 def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str]:
@@ -327,11 +328,16 @@ def grasp_files(tcfg: TaskConfig) -> dict[str, str]:
 
 
 def check_same_task(old_config: dict[str, Any], tcfg: TaskConfig, what: str) -> None:
-    """Raise ``ValueError("{what}: its task settings differ: …")`` if the run's stored task is not ``tcfg``."""
+    """Raise :class:`OtherTaskError` (a ValueError, ``"{what}: its task settings differ: …"``) if the run's
+    stored task is not ``tcfg``."""
     diff = task_settings_diff(old_config, tcfg)
     if diff:
-        raise ValueError(f"{what}: its task settings differ: {', '.join(diff)}; pass the run's values "
+        raise OtherTaskError(f"{what}: its task settings differ: {', '.join(diff)}; pass the run's values "
                          f"(--set KEY=VALUE) or start a new run")
+
+
+class OtherTaskError(ValueError):
+    """A run folder holds a run of another task (:func:`check_same_task`)."""
 
 
 class TrainingInterrupted(KeyboardInterrupt):

@@ -30,6 +30,10 @@ CONTACT_ROW_ADDITIONS: dict[str, Any] = {"contact_decay": 1.0, "contact_torque":
 #: reproduction's (its runs recorded no version, and mean 1); version 2 was chosen for workspace.
 GRASP_VERSIONS: tuple[int, ...] = (1, 2)
 GRASP_VERSION = 2
+#: The fields added with grasp versions, at the value every task made before them had: what a run's
+#: ``config.json`` or a screen's task means by leaving them out, and part of version 1's presets.
+VERSION_1_FIELDS: dict[str, Any] = {"grasp_version": 1, "goal_pos_offset": (0.0, 0.0, 0.0),
+                                    "goal_rot_axis_weights": (1.0, 1.0, 1.0)}
 
 
 @dataclass(frozen=True)

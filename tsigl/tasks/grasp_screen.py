@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from tsigl.objects import get_object, is_object_file, resolve_objects
-from tsigl.tasks.config import CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERSIONS, TaskConfig
+from tsigl.tasks.config import CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERSIONS, VERSION_1_FIELDS, TaskConfig
 from tsigl.tasks.grasps import FINGER_SETS, PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
 from tsigl.tasks.methods import with_method
 from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task, preset_of_version
@@ -51,11 +51,6 @@ from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_ta
 #: and contact-row settings added after the screens were made (the screen filters with the paper's CBF,
 #: which has no contact rows; :func:`_screen_task_config` checks that it stays so).
 NOT_IN_SCREEN_HASH: tuple[str, ...] = ("obs_contacts", *CONTACT_ROW_ADDITIONS)
-
-#: Task settings added after the first screens were shipped, with the value every screen of before ran: a
-#: screen's task at that value hashes without the field, so that those screens keep their names.
-SCREEN_FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"grasp_version": 1, "goal_pos_offset": (0.0, 0.0, 0.0),
-                                                     "goal_rot_axis_weights": (1.0, 1.0, 1.0)}
 
 #: Bump when the screen's procedure changes in a way its settings do not show (it is part of the hash).
 SCREEN_VERSION = 1
@@ -132,7 +127,9 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
         task.pop(k)
     for k in NOT_IN_SCREEN_HASH:  # settings the screen's task cannot read
         task.pop(k)
-    for k, before in SCREEN_FIELDS_BEFORE_THEY_EXISTED.items():  # the screens of before keep their names
+    # fields added after the first screens were shipped: at the value every screen of before ran, a screen's
+    # task hashes without them, so that those screens keep their names
+    for k, before in VERSION_1_FIELDS.items():
         if task[k] == before:
             task.pop(k)
     blob = json.dumps([SCREEN_VERSION, grasps, dataclasses.asdict(cfg), task], sort_keys=True, default=str)

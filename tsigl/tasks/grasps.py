@@ -150,7 +150,7 @@ OBJECT_FINGER_ANGLES: dict[tuple[str, tuple[str, ...]], dict[str, float]] = {
 #:   their ±0.35 rad range and bound the motion across the fingers, and pushing towards the fingers (-y)
 #:   or away from the palm (+z) stalls after 1-5 mm (docs/findings/workspace.md).
 #: - 2: chosen for workspace by a search over the approach directions and the centre
-#:   (docs/findings/workspace.md#grasps-with-room-to-move): ff and mf closer to parallel, the object
+#:   (docs/findings/workspace.md#grasps-with-room-to-move-grasp-version-2): ff and mf closer to parallel, the object
 #:   nearer the thumb (+y) and the palm (-z).
 LAYOUTS: dict[int, GraspLayout] = {
     1: GraspLayout(CENTRE_OFFSET, FINGER_ANGLES, OBJECT_FINGER_ANGLES),

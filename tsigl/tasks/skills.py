@@ -28,6 +28,7 @@ import dataclasses
 from collections.abc import Mapping
 
 from tsigl.tasks.base import Task, TaskConfig
+from tsigl.tasks.config import VERSION_1_FIELDS
 from tsigl.tasks.grasps import GraspSet
 
 SKILL1_GRASP = TaskConfig(skill="grasp", fingers=("th", "ff", "mf"), delta=0.005, goal_time=4.0)
@@ -48,8 +49,8 @@ SKILL3_REORIENT_EASY = TaskConfig(skill="reorient", fingers=("th", "ff", "mf", "
 #: on those grasps, per skill ("all" for every skill: every task config holds the skill-2 range). A preset of
 #: version 1 is the task the first reproduction's runs trained on.
 VERSION_1_GOALS: dict[str, dict] = {
-    "all": {"goal_pos_range": (0.004, 0.004, 0.002), "goal_pos_offset": (0.0, 0.0, 0.0),
-            "goal_rot_axis_weights": (1.0, 1.0, 1.0)},
+    "all": {"goal_pos_range": (0.004, 0.004, 0.002),
+            **{k: v for k, v in VERSION_1_FIELDS.items() if k != "grasp_version"}},
     "reorient": {"goal_rot_max": 0.12},
 }
 
