@@ -391,6 +391,54 @@ def best_fixed_cmd(
     _report("best-fixed", res, out, show)
 
 
+@app.command("gain-search")
+def gain_search_cmd(
+    task: str = typer.Option("skill2-reposition", help="Task name (see tsigl.tasks.registry)."),
+    method: str = typer.Option("tsigl", help="Method whose filter the gains go through."),
+    envs: int = typer.Option(8, help="Environments per object in each search evaluation."),
+    max_steps: int = typer.Option(400, help="Control steps per object in each evaluation."),
+    seed: int = typer.Option(1000, help="Seed of the search evaluations (the verdict uses SEED+1 …)."),
+    levels: int = typer.Option(9, help="Levels of the uniform grid, gains 0 … K_max."),
+    population: int = typer.Option(10, help="Cross-entropy candidates per generation."),
+    generations: int = typer.Option(3, help="Cross-entropy generations per family."),
+    elites: int = typer.Option(3, help="Candidates a generation keeps to refit the search."),
+    verdict_seeds: int = typer.Option(4, help="Fresh seeds on which the finalists are compared, paired."),
+    verdict_envs: int = typer.Option(16, help="Environments per object in each verdict evaluation."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
+                                   "tsigl.tasks.base.TaskConfig."),
+    out: str = typer.Option("", help="Results folder: each evaluation kept as it finishes, result.json at the "
+                            "end (default: a new results/gain-search-TIME)."),
+    resume: bool = typer.Option(False, help="Skip the evaluations --out already holds."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    progress: bool = typer.Option(True, help="Show a progress bar over the evaluations (stderr)."),
+) -> None:
+    """Where learning can matter: the best uniform gain, per-finger/per-axis constants and an error-scheduled
+    gain policy, searched with no PPO on the training objects, then compared on fresh seeds (≥ 2 SE verdict)."""
+    from tsigl.experiments.gain_search import markdown, study
+
+    for name, v in (("envs", envs), ("max-steps", max_steps), ("population", population),
+                    ("generations", generations), ("elites", elites), ("verdict-envs", verdict_envs)):
+        _positive(name, v)
+    if levels < 2 or verdict_seeds < 2:
+        raise UserError(f"--levels and --verdict-seeds must be at least 2, got {levels} and {verdict_seeds}")
+    if elites > population:
+        raise UserError(f"--elites ({elites}) cannot exceed --population ({population})")
+    kw = _task_settings(set_)
+    out = _results_out("gain-search", out, resume)
+
+    def show(r):
+        if as_json:
+            typer.echo(jsonio.dumps(r))
+        else:  # a study stopped by a failed evaluation has no verdict
+            typer.echo(markdown(r), nl=False) if "verdicts" in r else typer.echo(jsonio.dumps(r, indent=2))
+
+    with _interruptible(show):
+        res = study(task, method=method, envs=envs, max_steps=max_steps, seed=seed, levels=levels,
+                    population=population, generations=generations, elites=elites, verdict_seeds=verdict_seeds,
+                    verdict_envs=verdict_envs, out=out, resume=resume, progress=progress, **kw)
+    _report("gain-search", res, out, show)
+
+
 @app.command("render")
 def render_cmd(
     out: str = typer.Option(..., help="Output MP4 file."),

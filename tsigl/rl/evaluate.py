@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -137,7 +138,34 @@ def evaluate(run_dir: str | Path | None = None, policy: str = "trained", task: s
     return folder.finish(results)
 
 
-def _evaluate_object(task: str, method: str, policy: str, obj: str, envs: int, seed: int, max_steps: int | None,
+def evaluate_gain_policy(make_act: Callable[[TsiglVecEnv], Callable[[torch.Tensor], torch.Tensor]], task: str,
+                         objects: str | tuple[str, ...] = "train", envs: int = 16, seed: int = 1000,
+                         max_steps: int | None = 400, method: str | None = None,
+                         **task_overrides: Any) -> dict[str, dict[str, Any]]:
+    """Per object, :func:`evaluate`'s figures for a policy given as code instead of a name: ``make_act(env)``
+    is called once per object's env and returns ``act(obs) -> actions`` (a tensor (envs, num_actions) in
+    [-1, 1]); ``act`` may read the env's task (``env.task.err``, say), which a state-dependent gain schedule
+    needs. The searches of :mod:`tsigl.experiments.gain_search` run their candidates through it. Nothing is
+    kept on disk; the objects are checked first, as in :func:`evaluate`."""
+    if not callable(make_act):
+        raise ValueError(f"make_act must be callable (env -> act), got {type(make_act).__name__}")
+    for name, v in (("envs", envs), ("seed", seed)):
+        if not isinstance(v, int) or isinstance(v, bool) or v < (1 if name == "envs" else 0):
+            raise ValueError(f"{name} must be a {'positive' if name == 'envs' else 'non-negative'} integer, got {v!r}")
+    if max_steps is not None and (not isinstance(max_steps, int) or isinstance(max_steps, bool) or max_steps < 1):
+        raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
+    if method is not None:
+        check_task_method(task, method)
+    method = method or task_config(task, **task_overrides).method
+    if method in END_TO_END_METHODS:
+        raise ValueError(f"method {method!r} learns joint targets; a gain policy needs a method with FTODG gains")
+    objs = check_objects(task, objects, method=method, **task_overrides)
+    with torch.random.fork_rng(), torch_threads(1):
+        return {obj: _evaluate_object(task, method, make_act, obj, envs, seed, max_steps, FTODG_BASELINE_ACTION,
+                                      None, None, False, task_overrides) for obj in objs}
+
+
+def _evaluate_object(task: str, method: str, policy: str | Callable, obj: str, envs: int, seed: int, max_steps: int | None,
                      ftodg_action: float, run_dir, ck: Path | None, stochastic: bool, task_overrides: dict[str, Any],
                      on_reset=None) -> dict[str, Any]:
     """One object's evaluation: its task of ``envs`` envs run until every env has reset once (or
@@ -146,15 +174,18 @@ def _evaluate_object(task: str, method: str, policy: str, obj: str, envs: int, s
     env = TsiglVecEnv(make_task(task, config=tcfg))
     try:
         pol = None
-        if policy == "trained":
-            from tsigl.rl.train import load_policy
+        if callable(policy):  # a policy given as code (evaluate_gain_policy): it reads the env it acts in
+            act = policy(env)
+        else:
+            if policy == "trained":
+                from tsigl.rl.train import load_policy
 
-            pol = load_policy(run_dir, env, checkpoint=ck)
+                pol = load_policy(run_dir, env, checkpoint=ck)
 
-        def act(obs, n_actions=env.num_actions):
-            if pol is None:
-                return torch.full((envs, n_actions), ftodg_action)
-            return pol(obs, stochastic_output=stochastic)
+            def act(obs, n_actions=env.num_actions):
+                if pol is None:
+                    return torch.full((envs, n_actions), ftodg_action)
+                return pol(obs, stochastic_output=stochastic)
 
         torch.manual_seed(seed)  # the stochastic samples are seeded like the task
         first = _run_to_first_resets(env, act, max_steps or tcfg.goal_steps * tcfg.max_successes + 10,
