@@ -127,7 +127,11 @@ def main() -> None:
     phys = next(iter(res.values()))["physics"]
     objects = sorted({o for r in res.values() for o in r["objects"]})
     which = "All eight objects" if len(objects) == 8 else "Objects " + ", ".join(objects)
-    text = (f"{which}, seed {', '.join(map(str, seeds))}, physics {phys['physics_dt'] * 1000:g} ms with noslip "
+    # a result written before stress recorded the grasp version is of version 1, the only one there was
+    versions = sorted({r.get("grasp_version", 1) for r in res.values()})
+    hands = sorted({r.get("hand", "shadow") for r in res.values()})
+    text = (f"{which}, grasp version {', '.join(map(str, versions))}, hand {', '.join(hands)}, seed "
+            f"{', '.join(map(str, seeds))}, physics {phys['physics_dt'] * 1000:g} ms with noslip "
             f"{phys['noslip_iterations']}, randomization on; from `python benchmarks/stress_table.py {a.root}`.\n")
     for task in sorted({k[0] for k in res}):
         text += f"\n**{task}**\n\n" + table(res, task) + ratios(res, task)

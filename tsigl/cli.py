@@ -202,9 +202,15 @@ def grasp_test(
                        f"peak_displacement_mm={v['peak_displacement_mm']}")
 
 
-def _task_settings(pairs: list[str], options: tuple[str, ...] = ()) -> dict:
+#: Help of every command's --hand.
+HAND_HELP = ("The hand: a shipped hand's name (shadow) or a hand description .json file "
+             "(see docs/architecture.md, 'Another hand'); default: the run's, else shadow.")
+
+
+def _task_settings(pairs: list[str], options: tuple[str, ...] = (), hand: str = "") -> dict:
     """``--set KEY=VALUE`` pairs -> TaskConfig overrides; the fields other options or the method own are refused
-    (``options``: the fields this command sets through an option of the same name, e.g. ``--threads``)."""
+    (``options``: the fields this command sets through an option of the same name, e.g. ``--threads``). ``hand``
+    (``--hand``), where given, is checked and set as the task's hand."""
     from tsigl.overrides import parse_overrides
     from tsigl.tasks.base import METHODS, TaskConfig
     from tsigl.tasks.methods import USER_SETTABLE
@@ -214,7 +220,14 @@ def _task_settings(pairs: list[str], options: tuple[str, ...] = ()) -> dict:
              "objects": "use --objects"}
     fixed.update({k: f"use --{k.replace('_', '-')}" for k in options})
     fixed.update({k: "the method sets it (--method)" for m in METHODS.values() for k in m if k not in USER_SETTABLE})
-    return parse_overrides(TaskConfig, pairs, "task", fixed)
+    fixed["hand"] = "use --hand"
+    out = parse_overrides(TaskConfig, pairs, "task", fixed)
+    if hand:
+        from tsigl.hand.hands import hand_description
+
+        hand_description(hand)  # an unknown name or a bad file: one line, before anything runs
+        out["hand"] = hand
+    return out
 
 
 @app.command("train")
@@ -233,6 +246,7 @@ def train_cmd(
     resume: bool = typer.Option(False, help="Continue from the newest checkpoint in --out."),
     ppo: list[str] = typer.Option([], help="Override a PPO setting, KEY=VALUE, repeatable (e.g. --ppo init_std=0.3); "
                                   "defaults: Isaac Lab's Shadow Hand rsl_rl config, see tsigl.rl.train.PPOConfig."),
+    hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. --set "
                                    "goal_pos_range=0.008,0.008,0.004); see tsigl.tasks.base.TaskConfig."),
     update_threads: int = typer.Option(0, help="Torch threads of the PPO update; 0: the simulator's threads "
@@ -245,7 +259,7 @@ def train_cmd(
     if update_threads < 0:
         raise UserError(f"--update-threads must be >= 0 (0: the simulator's threads), got {update_threads}")
     ppo_cfg = ppo_overrides(ppo, method) if ppo else None
-    settings = _task_settings(set_)
+    settings = _task_settings(set_, hand=hand)
     if objects:  # resolved: the run's config.json keeps an object file's absolute path
         from tsigl.tasks.preflight import check_objects
 
@@ -272,6 +286,7 @@ def eval_cmd(
     stochastic: bool = typer.Option(False, help="--run: sample actions from the policy's distribution, as in training."),
     method: str = typer.Option("", help="Deploy under this method's filter (default: the run's method, or tsigl), "
                                "e.g. tsigl-friction for a TSIGL policy with the friction rows."),
+    hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
                                    "tsigl.tasks.base.TaskConfig."),
     out: str = typer.Option("", help="Results folder: each object's result kept as it finishes, result.json at the "
@@ -302,7 +317,7 @@ def eval_cmd(
         res = evaluate(run or None, policy=policy, task=task or None, objects=objects, envs=envs,
                        max_steps=max_steps or None, ftodg_action=ftodg_action, checkpoint=checkpoint or None,
                        stochastic=stochastic, method=method or None, progress=progress, out=out, resume=resume,
-                       **_task_settings(set_))
+                       **_task_settings(set_, hand=hand))
     _report("eval", res, out, show)
 
 
@@ -327,6 +342,7 @@ def stress_cmd(
     forensics: bool = typer.Option(True, help="Replay and classify every drop (costs ~1 s per drop)."),
     counterfactual: bool = typer.Option(False, help="Also rerun every drop from its last goal step with the goal held "
                                         "and with it ramped over 0.25 s and 1 s, and count the drops each avoids."),
+    hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. "
                                    "physics_dt=0.002); see tsigl.tasks.base.TaskConfig."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -347,7 +363,7 @@ def stress_cmd(
     with _interruptible(show):
         res = stress(task, method=method, policy=policy, objects=objects, envs=envs, steps=steps, seed=seed,
                      threads=threads or None, out=out, forensics=forensics, counterfactual=counterfactual,
-                     progress=progress, resume=resume, **_task_settings(set_, options=("threads",)))
+                     progress=progress, resume=resume, **_task_settings(set_, options=("threads",), hand=hand))
     _report("stress", res, out, show)
 
 
@@ -360,6 +376,7 @@ def best_fixed_cmd(
     envs: int = typer.Option(16, help="Environments per object and level."),
     max_steps: int = typer.Option(400, help="Control steps per object and level."),
     seed: int = typer.Option(1000, help="Seed of the evaluation tasks."),
+    hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
                                    "tsigl.tasks.base.TaskConfig."),
     out: str = typer.Option("", help="Results folder: each level's result on each object kept as it finishes, "
@@ -374,7 +391,7 @@ def best_fixed_cmd(
     from tsigl.experiments.best_fixed import markdown, search
 
     _positive("envs", envs), _positive("max-steps", max_steps)
-    kw = _task_settings(set_)
+    kw = _task_settings(set_, hand=hand)
     if objects:
         kw["objects"] = objects  # checked, every file and grasp, before the first level runs
     out = _results_out("best-fixed", out, resume)
@@ -404,6 +421,7 @@ def gain_search_cmd(
     elites: int = typer.Option(3, help="Candidates a generation keeps to refit the search."),
     verdict_seeds: int = typer.Option(4, help="Fresh seeds on which the finalists are compared, paired."),
     verdict_envs: int = typer.Option(16, help="Environments per object in each verdict evaluation."),
+    hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
                                    "tsigl.tasks.base.TaskConfig."),
     out: str = typer.Option("", help="Results folder: each evaluation kept as it finishes, result.json at the "
@@ -423,7 +441,7 @@ def gain_search_cmd(
         raise UserError(f"--levels and --verdict-seeds must be at least 2, got {levels} and {verdict_seeds}")
     if elites > population:
         raise UserError(f"--elites ({elites}) cannot exceed --population ({population})")
-    kw = _task_settings(set_)
+    kw = _task_settings(set_, hand=hand)
     out = _results_out("gain-search", out, resume)
 
     def show(r):
@@ -452,12 +470,14 @@ def render_cmd(
     height: int = typer.Option(480, help="Frame height, pixels (even)."),
     forces: bool = typer.Option(False, help="Draw the commanded FTODG fingertip forces as arrows."),
     seed: int = typer.Option(1000, help="Seed of the task (goals, physics randomization, noise)."),
+    hand: str = typer.Option("", "--hand", help=HAND_HELP),
 ) -> None:
     """Render one env of a task, run by a trained policy or fixed FTODG gains, to an MP4 video."""
     from tsigl.viz.render import render
 
     res = render(out, run=run or None, policy=policy or None, task=task or None, object_name=object_name,
-                 seconds=seconds, fps=fps, width=width, height=height, forces=forces, seed=seed)
+                 seconds=seconds, fps=fps, width=width, height=height, forces=forces, seed=seed,
+                 **_task_settings([], hand=hand))
     typer.echo(jsonio.dumps(res))
 
 
@@ -491,6 +511,7 @@ def experiment_cmd(
     calibrate: bool = typer.Option(False, help="Time a short training run per task before estimating the time."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan and the expected time; run nothing."),
     progress: bool = typer.Option(True, help="Show progress bars."),
+    hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting in every run and evaluation, "
                                    "KEY=VALUE, repeatable; see tsigl.tasks.base.TaskConfig."),
     cluster: str = typer.Option("", help="'ray': every training run and evaluation is a Ray task reserving "
@@ -524,7 +545,7 @@ def experiment_cmd(
         objects=objects, runs=runner.parse_runs(runs) if runs else (), eval_envs=eval_envs,
         eval_max_steps=eval_max_steps, threads=threads, calibrate=calibrate, progress=progress,
         search_levels=search_levels, search_envs=search_envs, search_max_steps=search_max_steps,
-        task_overrides=tuple(_task_settings(set_, options=("threads",)).items()), **kw)
+        task_overrides=tuple(_task_settings(set_, options=("threads",), hand=hand).items()), **kw)
     if dry_run:
         p = runner.plan(cfg)
         typer.echo(runner.describe(p, runner.estimate(p, runner.calibrate(p, typer.echo) if calibrate else None)))
@@ -608,6 +629,7 @@ def goals_cmd(
     task: str = typer.Option("skill2-reposition", help="Task name (see tsigl.tasks.registry)."),
     draws: int = typer.Option(100_000, help="Goals to sample (whole episodes of max_successes goals each)."),
     seed: int = typer.Option(0, help="Seed of the draws."),
+    hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. --set "
                                    "goal_pos_range=0.008,0.008,0.004); see tsigl.tasks.base.TaskConfig."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -618,7 +640,7 @@ def goals_cmd(
     from tsigl.tasks.registry import task_config
 
     _positive("draws", draws)
-    _emit(goal_statistics(task_config(task, **_task_settings(set_)), draws=draws, seed=seed), as_json)
+    _emit(goal_statistics(task_config(task, **_task_settings(set_, hand=hand)), draws=draws, seed=seed), as_json)
 
 
 @app.command("workspace")
@@ -634,6 +656,7 @@ def workspace_cmd(
     speed: float = typer.Option(0.0, help="Ramp rate, m/s or rad/s (0: 0.004 m/s, 0.1 rad/s)."),
     distance: float = typer.Option(0.0, help="Ramp end, m or rad (0: 0.03 m, 0.6 rad)."),
     lag: float = typer.Option(0.0, help="Error at which the motion counts as stopped, m or rad (0: the task's delta)."),
+    hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (default here: "
                                    "no randomization, noise or latency); see tsigl.tasks.base.TaskConfig."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object (per grasp and direction: reach, goal "
@@ -650,7 +673,7 @@ def workspace_cmd(
     if any(p.partition("=")[0].strip() == "n_envs" for p in set_):
         raise UserError("task setting 'n_envs' cannot be set here: the envs are one per cached grasp and direction")
     res = workspace(task, objects=objects, method=method, action=action, directions=directions, speed=speed or None,
-                    distance=distance or None, lag=lag or None, progress=progress, **_task_settings(set_))
+                    distance=distance or None, lag=lag or None, progress=progress, **_task_settings(set_, hand=hand))
     typer.echo(jsonio.dumps(res) if as_json else markdown(res), nl=as_json)
 
 

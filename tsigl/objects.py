@@ -46,7 +46,9 @@ import mujoco
 import numpy as np
 
 from tsigl.hand import constants as C
-from tsigl.hand.model import HandConfig, add_tip_contact_sensors, build_hand_spec
+from tsigl.hand.description import HandDescription
+from tsigl.hand.hands import DEFAULT_HAND, build_hand_spec, hand_description
+from tsigl.hand.model import HandConfig, add_tip_contact_sensors
 from tsigl.shapes import Shape, file_fields, make_shape, shape_class
 from tsigl.shapes import convex_hull_volume as convex_hull_volume  # part of this module's interface
 
@@ -324,7 +326,7 @@ def workspace_text(axis: str | None = None, half: float | None = None) -> str:
     return f"{have}the hand grasps objects of width {ranges}"
 
 
-def add_object(spec: mujoco.MjSpec, obj: ObjectSpec, pos=(0.975, 0.82, 0.20), quat=(1.0, 0.0, 0.0, 0.0)) -> None:
+def add_object(spec: mujoco.MjSpec, obj: ObjectSpec, pos=C.GRASP_CENTRE, quat=(1.0, 0.0, 0.0, 0.0)) -> None:
     """Add ``obj`` as a free body named ``object`` and a translucent, non-colliding ``goal`` marker."""
     body = spec.worldbody.add_body(name=C.OBJECT_BODY, pos=list(pos), quat=list(quat))
     body.add_freejoint(name=C.OBJECT_JOINT)
@@ -355,12 +357,14 @@ def add_object(spec: mujoco.MjSpec, obj: ObjectSpec, pos=(0.975, 0.82, 0.20), qu
     marker.mass = 0.0
 
 
-def build_scene(obj: ObjectSpec | str, hand: HandConfig = HandConfig(), pos=(0.975, 0.82, 0.20),
-                quat=(1.0, 0.0, 0.0, 0.0)) -> mujoco.MjModel:
-    """Compile the hand with ``obj`` placed at ``pos``/``quat`` (world frame)."""
+def build_scene(obj: ObjectSpec | str, hand: HandConfig = HandConfig(), pos=C.GRASP_CENTRE,
+                quat=(1.0, 0.0, 0.0, 0.0), description: str | HandDescription = DEFAULT_HAND) -> mujoco.MjModel:
+    """Compile the hand ``description`` (default the Shadow Hand) under the physics ``hand`` with ``obj`` placed
+    at ``pos``/``quat`` (world frame)."""
     if isinstance(obj, str):
         obj = get_object(obj)
-    spec = build_hand_spec(hand)
+    description = hand_description(description)
+    spec = build_hand_spec(hand, description)
     add_object(spec, obj, pos, quat)
-    add_tip_contact_sensors(spec)
+    add_tip_contact_sensors(spec, description)
     return spec.compile()

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from tsigl.hand import constants as C
-from tsigl.hand.model import PALM_NORMAL, HandConfig, build_hand_model
+from tsigl.hand.hands import build_hand_model
+from tsigl.hand.model import PALM_NORMAL, HandConfig
 from tsigl.objects import ALL_OBJECTS, build_scene, get_object, resolve_objects, sample_object
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from tsigl.control.cbf import grasp_force_rows, static_tip_forces
 from tsigl.control.ftodg import HandState, ftodg_terms
 from tsigl.hand import constants as C
+from tsigl.hand.description import HandDescription
 from tsigl.rotations import quat_to_mat
 from tsigl.tasks.methods import END_TO_END_METHODS
 
@@ -65,27 +66,27 @@ CAUSES: tuple[str, ...] = ("band_infeasible", "torque_saturation", "joint_limit"
                            "slip", "pivot", "contact_lost_after_reset", "contact_lost_after_goal")
 
 
-def _finger_tables(model: mujoco.MjModel, fingers: tuple[str, ...]) -> dict[str, Any]:
-    """Per finger: joint ids (padded to C.MAX_FINGER_JOINTS), dof and qpos addresses, tip site, actuators;
-    and the finger (index) of every geom, -1 for geoms of no grasp finger."""
-    nj = C.MAX_FINGER_JOINTS
+def _finger_tables(model: mujoco.MjModel, fingers: tuple[str, ...], hand: HandDescription) -> dict[str, Any]:
+    """Per finger of ``hand``: joint ids (padded to its most joints of a finger), dof and qpos addresses, tip
+    site, actuators; and the finger (index) of every geom, -1 for geoms of no grasp finger."""
+    nj = hand.max_finger_joints
     F = len(fingers)
     mask = np.zeros((F, nj), dtype=bool)
     jid = np.zeros((F, nj), dtype=int)
     act = np.zeros((F, nj), dtype=int)
     for fi, f in enumerate(fingers):
-        for k, j in enumerate(C.FINGER_JOINTS[f]):
+        for k, j in enumerate(hand.finger_joints[f]):
             mask[fi, k] = True
-            jid[fi, k] = model.joint(C.PREFIX + j).id
-            act[fi, k] = model.actuator(C.actuator_name(j)).id
+            jid[fi, k] = model.joint(hand.joint_name(j)).id
+            act[fi, k] = model.actuator(hand.actuator_name(j)).id
     geom_finger = -np.ones(model.ngeom, dtype=int)
     for g in range(model.ngeom):
         body = model.body(model.geom_bodyid[g]).name
         for fi, f in enumerate(fingers):
-            if any(body == C.PREFIX + b for b in C.FINGER_BODY_PREFIXES[f]):
+            if body in hand.finger_bodies[f]:
                 geom_finger[g] = fi
     return {"mask": mask, "jid": jid, "dof": model.jnt_dofadr[jid], "qadr": model.jnt_qposadr[jid],
-            "act": act, "sites": np.array([model.site(C.TIP_SITES[f]).id for f in fingers]),
+            "act": act, "sites": np.array([model.site(hand.tip_sites[f]).id for f in fingers]),
             "geom_finger": geom_finger, "obj_geom": model.geom(C.OBJECT_GEOM).id,
             "obj_body": model.body(C.OBJECT_BODY).id,
             "obj_qadr": int(model.jnt_qposadr[model.joint(C.OBJECT_JOINT).id])}
@@ -207,7 +208,7 @@ class DropRecorder:
     def _tables_for(self, model: mujoco.MjModel) -> dict[str, Any]:
         key = (model.ngeom, model.nmesh)
         if key not in self._tables:
-            self._tables[key] = _finger_tables(model, self.fingers)
+            self._tables[key] = _finger_tables(model, self.fingers, self.sim.hand)
         return self._tables[key]
 
     def replay(self, i: int) -> dict[str, Any]:
@@ -236,7 +237,8 @@ class DropRecorder:
         limits = self.sim.torque_limit
         err, t = 0.0, 0
         physics_rate = cfg.cbf_rate == "physics" and task.cbf is not None
-        names = [[C.FINGER_JOINTS[f][k] if tb["mask"][fi, k] else "" for k in range(C.MAX_FINGER_JOINTS)]
+        hand = self.sim.hand
+        names = [[hand.finger_joints[f][k] if tb["mask"][fi, k] else "" for k in range(hand.max_finger_joints)]
                  for fi, f in enumerate(self.fingers)]
         for c_i, c in enumerate(steps):
             s = c % self.W

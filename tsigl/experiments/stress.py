@@ -194,6 +194,9 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
 
         ck = latest_checkpoint(path)
         settings["policy_sha256"] = None if ck is None else policy_digest(ck)
+    # which task version and hand the figures are of (the defaults change; a reader of the file must not guess)
+    tcfg = task_config(task, method=method, **task_overrides)
+    res["grasp_version"], res["hand"] = tcfg.grasp_version, tcfg.hand
     folder = ResultsFolder(out, "stress", settings, resume=resume)  # refuses another run's folder, before any work
     objs = check_objects(task, objects, method=method, progress=progress, threads=threads,
                          **{"randomize": True, **task_overrides})

@@ -50,7 +50,6 @@ import numpy as np
 from tqdm import tqdm
 
 from tsigl.control.ftodg import ftodg_terms
-from tsigl.hand import constants as C
 from tsigl.objects import object_label, resolve_objects
 from tsigl.rotations import axis_angle_to_mat, mat_to_quat
 from tsigl.tasks.base import END_TO_END_METHODS
@@ -182,9 +181,10 @@ def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple
         lo = np.where(mask, sim.jnt_range[np.where(mask, jidx, 0), 0], 0.0)
         hi = np.where(mask, sim.jnt_range[np.where(mask, jidx, 0), 1], 1.0)
         tol = np.maximum(limit_margin * (hi - lo), 0.01)
-        joint_names = [[C.FINGER_JOINTS[f][k] if k < len(C.FINGER_JOINTS[f]) else "" for k in range(mask.shape[1])]
-                       for f in fingers]
-        jids = np.array([[sim.base_model.joint(C.PREFIX + j).id if j else -1 for j in row] for row in joint_names])
+        hj = sim.hand.finger_joints
+        joint_names = [[hj[f][k] if k < len(hj[f]) else "" for k in range(mask.shape[1])] for f in fingers]
+        jids = np.array([[sim.base_model.joint(sim.hand.joint_name(j)).id if j else -1 for j in row]
+                         for row in joint_names])
 
         def readings():
             r = sim.readout(fingers)

@@ -1,7 +1,8 @@
-"""Names of the Shadow Hand's fingers, joints, actuators and tip sites, in one place.
+"""The Shadow Hand's data: its fingers, joints, actuators, tip sites, grasp centre and idle posture.
 
-Every other module refers to the hand through these tables, so a user porting tsigl to another hand
-edits this file and ``model.py`` only.
+The Shadow Hand's :class:`~tsigl.hand.description.HandDescription` (``SHADOW``) is made from these tables;
+the rest of tsigl reads a hand through its description, so another hand needs a description of its own,
+not an edit here. The object's and the goal marker's names in a scene are here too: they belong to no hand.
 """
 
 from __future__ import annotations
@@ -57,6 +58,19 @@ TORQUE_LIMITS: dict[str, float] = {
     "THJ2": 0.99,
     "THJ1": 0.99,
     "THJ0": 0.81,
+}
+
+#: The point the Shadow Hand's grasps are centred on, world frame, m: between the thumb and the fingers,
+#: above the palm (a grasp layout offsets it per finger set, :mod:`tsigl.tasks.grasps`).
+GRASP_CENTRE: tuple[float, float, float] = (0.975, 0.82, 0.20)
+
+#: Curled posture of a finger that does not take part in the grasp (rad, proximal to distal).
+IDLE_POSTURE: dict[str, tuple[float, ...]] = {
+    "th": (0.0, 0.0, 0.0, 0.0, 0.0),
+    "ff": (0.0, 1.4, 1.4, 1.0),
+    "mf": (0.0, 1.4, 1.4, 1.0),
+    "rf": (0.0, 1.4, 1.4, 1.0),
+    "lf": (0.0, 0.0, 1.4, 1.4, 1.0),
 }
 
 OBJECT_BODY = "object"

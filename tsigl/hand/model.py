@@ -27,6 +27,7 @@ import mujoco
 import numpy as np
 
 from tsigl.hand import constants as C
+from tsigl.hand.description import HandDescription
 
 #: Direction the palm faces (palm -> grasped object), world frame.
 PALM_NORMAL = np.array([0.0, 0.0, 1.0])
@@ -91,8 +92,9 @@ class HandConfig:
         return dataclasses.replace(self, **changes)
 
 
-def build_hand_spec(cfg: HandConfig = HandConfig()) -> mujoco.MjSpec:
-    """The edited hand as an :class:`mujoco.MjSpec`, with no object yet (see :mod:`tsigl.objects`)."""
+def build_shadow_spec(cfg: HandConfig, hand: HandDescription) -> mujoco.MjSpec:
+    """The edited Shadow Hand (``hand``, its description) as an :class:`mujoco.MjSpec`, with no object yet (see
+    the module docstring)."""
     spec = mujoco.MjSpec.from_file(str(assets_dir() / "manipulate_block.xml"))
     # The block scene brings a floor, the block and its target; tsigl adds its own object.
     for name in ("object", "target"):
@@ -118,20 +120,27 @@ def build_hand_spec(cfg: HandConfig = HandConfig()) -> mujoco.MjSpec:
             if g.name.startswith(C.PREFIX + "V_"):
                 g.contype = 0
                 g.conaffinity = 0
-    for f in C.FINGERS:
-        spec.geom(C.DISTAL_GEOMS[f]).condim = cfg.tip_condim
+    _finish_spec(spec, hand, cfg)
+    return spec
+
+
+def _finish_spec(spec: mujoco.MjSpec, hand: HandDescription, cfg: HandConfig) -> None:
+    """What every hand gets: its pads' contact dimension, gravity compensation of its finger links, one torque
+    motor per joint at the description's limit, and the physics options of ``cfg``."""
+    for f in hand.fingers:
+        spec.geom(hand.pad_geoms[f]).condim = cfg.tip_condim
     if cfg.finger_gravcomp:
-        for f in C.FINGERS:
-            for b in C.FINGER_BODY_PREFIXES[f]:
-                body = spec.body(C.PREFIX + b)
+        for f in hand.fingers:
+            for b in hand.finger_bodies[f]:
+                body = spec.body(b)
                 if body is not None:
                     body.gravcomp = 1.0
 
-    for j in C.HAND_JOINTS:
-        lim = C.TORQUE_LIMITS[j]
+    for j in hand.joints:
+        lim = hand.torque_limits[j]
         act = spec.add_actuator()
-        act.name = C.actuator_name(j)
-        act.target = C.PREFIX + j
+        act.name = hand.actuator_name(j)
+        act.target = hand.joint_name(j)
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
         act.gainprm[0] = 1.0
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
@@ -147,6 +156,26 @@ def build_hand_spec(cfg: HandConfig = HandConfig()) -> mujoco.MjSpec:
     opt.impratio = cfg.impratio
     opt.noslip_iterations = cfg.noslip_iterations
     opt.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{cfg.integrator.upper()}")
+
+
+def build_mjcf_spec(path: str | Path, cfg: HandConfig, hand: HandDescription) -> mujoco.MjSpec:
+    """A hand from its own MJCF file, made torque-controlled as the Shadow Hand is: its actuators, tendons and
+    sensors deleted, one motor per joint of ``hand`` added at its limit, and ``cfg``'s physics. Every joint,
+    tip site, pad and finger body the description names must be in the file (one line names what is not)."""
+    path = Path(path)
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+    except ValueError as e:
+        raise ValueError(f"hand {hand.name!r}: {path} is not a MuJoCo model: {str(e).splitlines()[0]}") from None
+    missing = [hand.joint_name(j) for j in hand.joints if spec.joint(hand.joint_name(j)) is None]
+    missing += [s for s in hand.tip_sites.values() if spec.site(s) is None]
+    missing += [g for g in hand.pad_geoms.values() if spec.geom(g) is None]
+    missing += [b for bs in hand.finger_bodies.values() for b in bs if spec.body(b) is None]
+    if missing:
+        raise ValueError(f"hand {hand.name!r}: {path.name} has no element named {', '.join(missing)}")
+    for el in (*spec.actuators, *spec.tendons, *spec.sensors, *spec.keys):
+        spec.delete(el)
+    _finish_spec(spec, hand, cfg)
     return spec
 
 
@@ -175,7 +204,7 @@ def set_step_settings(model: mujoco.MjModel, timestep: float, noslip_iterations:
 TIP_CONTACT_SENSOR: str = "tip_contact:{finger}"
 
 
-def add_tip_contact_sensors(spec: mujoco.MjSpec) -> None:
+def add_tip_contact_sensors(spec: mujoco.MjSpec, hand: HandDescription) -> None:
     """One MuJoCo contact sensor per finger: whether the finger touches the object, and the normal.
 
     It stands for the tactile fingertips of a real hand: each reports, for the finger's deepest contact
@@ -186,14 +215,9 @@ def add_tip_contact_sensors(spec: mujoco.MjSpec) -> None:
     only: the physics is unchanged. The spec must already hold the object (:func:`tsigl.objects.add_object`).
     """
     found, normal = int(mujoco.mjtConDataField.mjCONDATA_FOUND), int(mujoco.mjtConDataField.mjCONDATA_NORMAL)
-    for f in C.FINGERS:
+    for f in hand.fingers:
         s = spec.add_sensor(name=TIP_CONTACT_SENSOR.format(finger=f), type=mujoco.mjtSensor.mjSENS_CONTACT)
-        s.objtype, s.objname = mujoco.mjtObj.mjOBJ_XBODY, C.PREFIX + C.FINGER_BODY_PREFIXES[f][0]  # subtree
+        s.objtype, s.objname = mujoco.mjtObj.mjOBJ_XBODY, hand.finger_bodies[f][0]  # subtree
         s.reftype, s.refname = mujoco.mjtObj.mjOBJ_BODY, C.OBJECT_BODY
         # intprm = (data fields as bits, reduction, slots); reduce 1 is "mindist" as the XML compiler writes it
         s.intprm = [(1 << found) | (1 << normal), 1, 1]
-
-
-def build_hand_model(cfg: HandConfig = HandConfig()) -> mujoco.MjModel:
-    """Compile the hand alone (no object)."""
-    return build_hand_spec(cfg).compile()

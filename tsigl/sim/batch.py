@@ -1,4 +1,4 @@
-"""N Shadow Hands in parallel: per-env MjModel, one C++-threaded batch, randomized physics.
+"""N hands in parallel: per-env MjModel, one C++-threaded batch, randomized physics.
 
 Each environment owns a copy of the compiled model, so its physics (fingertip friction, joint
 friction/stiffness/damping, object mass) can be randomized independently. The envs are the
@@ -23,6 +23,8 @@ import numpy as np
 from mujoco import batch as mjbatch
 
 from tsigl.hand import constants as C
+from tsigl.hand.description import HandDescription
+from tsigl.hand.hands import DEFAULT_HAND, hand_description
 from tsigl.hand.model import TIP_CONTACT_SENSOR
 from tsigl.rotations import quat_to_mat
 
@@ -143,7 +145,8 @@ class BatchSim:
     :meth:`set_state` to change the state, so that the derived quantities follow.
     """
 
-    def __init__(self, model: mujoco.MjModel | list[mujoco.MjModel], config: SimConfig = SimConfig()):
+    def __init__(self, model: mujoco.MjModel | list[mujoco.MjModel], config: SimConfig = SimConfig(),
+                 hand: str | HandDescription = DEFAULT_HAND):
         models = list(model) if isinstance(model, (list, tuple)) else [model] * config.n_envs
         if len(models) != config.n_envs:
             raise ValueError(f"got {len(models)} models for {config.n_envs} envs; pass one, or one per env")
@@ -153,6 +156,8 @@ class BatchSim:
             if (m.nq, m.nv, m.nu) != (models[0].nq, models[0].nv, models[0].nu):
                 raise ValueError("all env models must have the same nq, nv and nu")
         model = models[0]
+        #: the hand in the scene (its description names the joints, tips and motors read here)
+        self.hand = hand_description(hand)
         self.config = config
         self.n = config.n_envs
         self.base_model = model
@@ -193,21 +198,22 @@ class BatchSim:
 
     # ---- model indexing -------------------------------------------------------------------------
     def _index_model(self, m: mujoco.MjModel) -> None:
-        nf, nj = len(C.FINGERS), C.MAX_FINGER_JOINTS
-        self._jnt_ids = np.array([m.joint(C.PREFIX + j).id for j in C.HAND_JOINTS])
+        hand = self.hand
+        nf, nj = len(hand.fingers), hand.max_finger_joints
+        self._jnt_ids = np.array([m.joint(hand.joint_name(j)).id for j in hand.joints])
         self.hand_qpos_adr = m.jnt_qposadr[self._jnt_ids]
         self.hand_dof_adr = m.jnt_dofadr[self._jnt_ids]
-        self.actuator_ids = np.array([m.actuator(C.actuator_name(j)).id for j in C.HAND_JOINTS])
-        if self.nu != len(C.HAND_JOINTS):
-            raise ValueError(f"scene has {self.nu} actuators, expected {len(C.HAND_JOINTS)} hand motors")
+        self.actuator_ids = np.array([m.actuator(hand.actuator_name(j)).id for j in hand.joints])
+        if self.nu != len(hand.joints):
+            raise ValueError(f"scene has {self.nu} actuators, expected {len(hand.joints)} hand motors")
         self.torque_limit = m.actuator_ctrlrange[self.actuator_ids, 1].copy()
         # finger_joint_index[f, k] indexes HAND_JOINTS (or -1 for padding)
         self.finger_joint_index = -np.ones((nf, nj), dtype=int)
-        for fi, f in enumerate(C.FINGERS):
-            for k, j in enumerate(C.FINGER_JOINTS[f]):
-                self.finger_joint_index[fi, k] = C.HAND_JOINTS.index(j)
+        for fi, f in enumerate(hand.fingers):
+            for k, j in enumerate(hand.finger_joints[f]):
+                self.finger_joint_index[fi, k] = hand.joints.index(j)
         self.joint_mask_all = self.finger_joint_index >= 0
-        self._tip_site_ids = np.array([m.site(C.TIP_SITES[f]).id for f in C.FINGERS])
+        self._tip_site_ids = np.array([m.site(hand.tip_sites[f]).id for f in hand.fingers])
         self.obj_body = m.body(C.OBJECT_BODY).id if _has(m.body, C.OBJECT_BODY) else -1
         if self.obj_body >= 0:
             jid = m.joint(C.OBJECT_JOINT).id
@@ -216,8 +222,8 @@ class BatchSim:
             self.obj_geom = m.geom(C.OBJECT_GEOM).id
         self.jnt_range = m.jnt_range[self._jnt_ids].copy()
         # sensordata address of each finger's contact sensor (found, then the normal), -1 if the scene has none
-        self._contact_adr = np.full(len(C.FINGERS), -1, dtype=int)
-        for fi, f in enumerate(C.FINGERS):
+        self._contact_adr = np.full(len(hand.fingers), -1, dtype=int)
+        for fi, f in enumerate(hand.fingers):
             name = TIP_CONTACT_SENSOR.format(finger=f)
             if _has(m.sensor, name):
                 self._contact_adr[fi] = m.sensor(name).adr[0]
@@ -259,9 +265,9 @@ class BatchSim:
         return out
 
     def set_spring_reference(self, idx: np.ndarray, hand_q: np.ndarray) -> None:
-        """Rest posture (len(idx), 22) of the passive joint springs of envs ``idx``."""
+        """Rest posture (len(idx), hand joints) of the passive joint springs of envs ``idx``."""
         idx = self._check_idx(idx)
-        hand_q = np.asarray(hand_q, dtype=float).reshape(len(idx), len(C.HAND_JOINTS))
+        hand_q = np.asarray(hand_q, dtype=float).reshape(len(idx), len(self.hand.joints))
         for row, i in enumerate(idx):
             self.models[i].qpos_spring[self.hand_qpos_adr] = hand_q[row]
 
@@ -448,8 +454,8 @@ class BatchSim:
 
     # ---- readouts -------------------------------------------------------------------------------
     def finger_indices(self, fingers: tuple[str, ...]) -> np.ndarray:
-        fingers = C.check_fingers(fingers)
-        return np.array([C.FINGERS.index(f) for f in fingers])
+        fingers = self.hand.check_fingers(fingers)
+        return np.array([self.hand.fingers.index(f) for f in fingers])
 
     def finger_torque_limits(self, fingers: tuple[str, ...]) -> np.ndarray:
         """(F, n) motor torque limits of each finger's joints, N·m, in :meth:`readout`'s padded joint layout
@@ -474,9 +480,10 @@ class BatchSim:
             self._plans[plan.fingers] = plan
         return plan
 
-    def readout(self, fingers: tuple[str, ...] = C.FINGERS) -> HandReadout:
-        """Tip positions, Jacobians, joint states and object pose of the current state of all envs."""
-        p = self._plan(tuple(fingers))
+    def readout(self, fingers: tuple[str, ...] | None = None) -> HandReadout:
+        """Tip positions, Jacobians, joint states and object pose of the current state of all envs, for
+        ``fingers`` (default: every finger of the hand)."""
+        p = self._plan(self.hand.fingers if fingers is None else tuple(fingers))
         tips = self._site_xpos[:, p.tip_sites]  # (N, F, 3)
         axis = self._xaxis[:, p.jnt]  # (N, F, n, 3)
         r = tips[:, :, None, :] - self._xanchor[:, p.jnt]
@@ -502,12 +509,13 @@ class BatchSim:
         """Whether the scene has the fingertip contact sensors that :meth:`tip_contacts` reads."""
         return bool((self._contact_adr >= 0).all())
 
-    def tip_contacts(self, fingers: tuple[str, ...] = C.FINGERS) -> TipContacts:
+    def tip_contacts(self, fingers: tuple[str, ...] | None = None) -> TipContacts:
         """Fingertip contact sensing of the current state of all envs (one gather, no loop over envs).
 
         Raises ValueError for a scene built without the sensors (:func:`tsigl.objects.build_scene` adds them).
         """
-        fi = self.finger_indices(tuple(fingers))
+        fingers = self.hand.fingers if fingers is None else tuple(fingers)
+        fi = self.finger_indices(fingers)
         adr = self._contact_adr[fi]
         if (adr < 0).any():
             raise ValueError("this scene has no fingertip contact sensors; build it with tsigl.objects.build_scene")

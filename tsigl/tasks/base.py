@@ -34,7 +34,7 @@ from tsigl.objects import EVALUATION_OBJECTS, TRAINING_OBJECTS
 from tsigl.tasks.config import TaskConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
 from tsigl.tasks.episode import HandEpisodes, StepResult
-from tsigl.tasks.grasps import GRASP_CENTRE, LAYOUTS
+from tsigl.tasks.grasps import LAYOUTS
 from tsigl.tasks.methods import (  # noqa: F401  (re-exported)
     E2E_R_DROP,
     END_TO_END_METHODS,
@@ -172,7 +172,7 @@ class Task(HandEpisodes):
         parts = [
             2 * (q - self._jlo) / (self._jhi - self._jlo) - 1,
             qd / 5.0,
-            ((r.tips - GRASP_CENTRE) / 0.05).reshape(self.n, -1),
+            ((r.tips - self.grasp_centre) / 0.05).reshape(self.n, -1),
             (tipv / 0.1).reshape(self.n, -1),
             self.err * err_scale,
             (self.err - self.err_prev) / cfg.control_dt * err_scale * 0.1,

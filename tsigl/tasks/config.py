@@ -15,7 +15,8 @@ from typing import Any
 from tsigl.control.cbf import DEFAULT_K_MAX, CBFConfig
 from tsigl.control.cbf_contact import ContactRowsConfig
 from tsigl.control.ftodg import FTODGConfig
-from tsigl.hand import constants as C
+from tsigl.hand.description import HandDescription
+from tsigl.hand.hands import DEFAULT_HAND, hand_description
 from tsigl.hand.model import NOSLIP_ITERATIONS, PHYSICS_DT
 from tsigl.objects import resolve_objects
 from tsigl.tasks.methods import END_TO_END_METHODS, METHODS, SKILLS
@@ -44,6 +45,9 @@ class TaskConfig:
     """"grasp" (skill 1, hold still, no RL gains), "reposition" (skill 2) or "reorient" (skill 3)."""
     fingers: tuple[str, ...] = ("th", "ff", "mf")
     """Fingers in the grasp: (th, ff, mf) for skills 1-2, (th, ff, mf, rf) for skill 3."""
+    hand: str = DEFAULT_HAND
+    """The hand: a shipped hand's name (:data:`tsigl.hand.hands.HANDS`) or a hand description file (.json,
+    :func:`tsigl.hand.hands.load_description_file`). Its description names the fingers, joints and motors."""
     n_envs: int = 96
     """Number of parallel environments."""
     seed: int = 0
@@ -202,7 +206,7 @@ class TaskConfig:
     def __post_init__(self) -> None:
         if self.skill not in SKILLS:
             raise ValueError(f"unknown skill {self.skill!r}; valid skills: {', '.join(SKILLS)}")
-        object.__setattr__(self, "fingers", C.check_fingers(tuple(self.fingers)))
+        object.__setattr__(self, "fingers", self.hand_description.check_fingers(tuple(self.fingers)))
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}; valid methods: {', '.join(METHODS)}")
         if not isinstance(self.n_envs, int) or self.n_envs < 1:
@@ -296,6 +300,11 @@ class TaskConfig:
         return resolve_objects(self.objects)
 
     @property
+    def hand_description(self) -> HandDescription:
+        """The description of :attr:`hand` (a shipped hand, or its file read once)."""
+        return hand_description(self.hand)
+
+    @property
     def gains_per_finger(self) -> int:
         return {"grasp": 0, "reposition": 3, "reorient": 6}[self.skill]
 
@@ -304,7 +313,7 @@ class TaskConfig:
         """Action dimension: the RL gains, or one joint target per hand joint for the end-to-end methods;
         skill 1 has one dummy action (ignored) so RL libraries accept it."""
         if self.method in END_TO_END_METHODS:
-            return len(C.HAND_JOINTS)
+            return len(self.hand_description.joints)
         return max(1, self.gains_per_finger * len(self.fingers))
 
     @property

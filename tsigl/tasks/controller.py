@@ -8,23 +8,19 @@ Fingers not in the grasp are held curled, out of the way, by a joint PD.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from tsigl.control.ftodg import FTODGConfig, FTODGTerms, HandState, ftodg_apply, ftodg_terms
-from tsigl.hand import constants as C
+from tsigl.hand.description import HandDescription
+from tsigl.hand.hands import SHADOW
 from tsigl.sim.batch import BatchSim
 
-#: Curled posture of a finger that does not take part in the grasp (rad, proximal to distal).
-IDLE_POSTURE: dict[str, tuple[float, ...]] = {
-    "th": (0.0, 0.0, 0.0, 0.0, 0.0),
-    "ff": (0.0, 1.4, 1.4, 1.0),
-    "mf": (0.0, 1.4, 1.4, 1.0),
-    "rf": (0.0, 1.4, 1.4, 1.0),
-    "lf": (0.0, 0.0, 1.4, 1.4, 1.0),
-}
+#: The Shadow Hand's idle posture (:data:`tsigl.hand.constants.IDLE_POSTURE`); another hand's is in its description.
+IDLE_POSTURE = SHADOW.idle_posture
 
 
 @dataclass(frozen=True)
@@ -33,7 +29,7 @@ class ControllerConfig:
 
     ftodg: FTODGConfig = FTODGConfig()
     idle_kp: float = 0.5
-    """PD stiffness holding the fingers outside the grasp at :data:`IDLE_POSTURE`, N·m/rad."""
+    """PD stiffness holding the fingers outside the grasp at their idle posture (the hand description's), N·m/rad."""
     idle_kd: float = 0.01
     """PD damping of the idle fingers, N·m·s/rad."""
     idle_posture: tuple[tuple[str, tuple[float, ...]], ...] = ()
@@ -48,12 +44,17 @@ class ControllerConfig:
         if self.idle_kp < 0 or self.idle_kd < 0:
             raise ValueError(f"idle_kp and idle_kd must be >= 0, got {self.idle_kp}, {self.idle_kd}")
         for f, q in self.idle_posture:
-            if f not in IDLE_POSTURE or len(q) != len(IDLE_POSTURE[f]):
-                raise ValueError(f"idle posture of {f!r} must be {len(IDLE_POSTURE.get(f, ()))} joint angles, got {q!r}")
+            if not isinstance(f, str) or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in q):
+                raise ValueError(f"an idle posture is (finger, joint angles), got {(f, q)!r}")
 
-    def idle_q(self, finger: str) -> tuple[float, ...]:
-        """The posture finger ``finger`` holds while it is outside the grasp."""
-        return dict(self.idle_posture).get(finger, IDLE_POSTURE[finger])
+    def idle_q(self, finger: str, hand: HandDescription = SHADOW) -> tuple[float, ...]:
+        """The posture finger ``finger`` of ``hand`` holds while it is outside the grasp: this config's where
+        it names one, else the hand's."""
+        q = dict(self.idle_posture).get(finger, hand.idle_posture.get(finger))
+        n = len(hand.finger_joints.get(finger, ()))
+        if q is None or len(q) != n:
+            raise ValueError(f"idle posture of {finger!r} on hand {hand.name!r} must be {n} joint angles, got {q!r}")
+        return tuple(q)
 
 
 class FTODGController:
@@ -71,14 +72,13 @@ class FTODGController:
         #: the gains for the current state (the task's CBF at the physics rate); it sets P / O_n / O_t
         self.gain_filter: Callable[[HandState, FTODGTerms], None] | None = None
         self.last = None  # FTODGResult of the latest physics step, for logging and the CBF rows
-        idle = [f for f in C.FINGERS if f not in self.fingers]
-        self._idle_act = np.array([sim.actuator_ids[C.HAND_JOINTS.index(j)] for f in idle for j in C.FINGER_JOINTS[f]],
-                                  dtype=int)
-        self._idle_q = np.array([q for f in idle for q in config.idle_q(f)])
-        self._idle_qadr = np.array([sim.hand_qpos_adr[C.HAND_JOINTS.index(j)] for f in idle for j in C.FINGER_JOINTS[f]],
-                                   dtype=int)
-        self._idle_vadr = np.array([sim.hand_dof_adr[C.HAND_JOINTS.index(j)] for f in idle for j in C.FINGER_JOINTS[f]],
-                                   dtype=int)
+        hand = sim.hand
+        idle = [f for f in hand.fingers if f not in self.fingers]
+        idle_joints = [hand.joints.index(j) for f in idle for j in hand.finger_joints[f]]
+        self._idle_act = np.array([sim.actuator_ids[k] for k in idle_joints], dtype=int)
+        self._idle_q = np.array([q for f in idle for q in config.idle_q(f, hand)])
+        self._idle_qadr = np.array([sim.hand_qpos_adr[k] for k in idle_joints], dtype=int)
+        self._idle_vadr = np.array([sim.hand_dof_adr[k] for k in idle_joints], dtype=int)
         self._object_mass = np.array([m.body_mass[sim.obj_body] for m in sim.models]) if sim.obj_body >= 0 else None
         self._gravity = np.array(sim.base_model.opt.gravity)
 

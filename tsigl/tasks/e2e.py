@@ -45,12 +45,11 @@ from typing import ClassVar
 
 import numpy as np
 
-from tsigl.hand import constants as C
 from tsigl.rotations import mat_to_quat
 from tsigl.sim.batch import BatchSim
 from tsigl.tasks.config import TaskConfig
 from tsigl.tasks.episode import HandEpisodes, StepResult
-from tsigl.tasks.grasps import GRASP_CENTRE, GraspSet
+from tsigl.tasks.grasps import GraspSet
 from tsigl.tasks.methods import END_TO_END_METHODS, check_method
 from tsigl.tasks.success import rotation_angle
 
@@ -113,7 +112,7 @@ class JointPDController:
     def __init__(self, sim: BatchSim, kp: float, kd: float):
         self.sim, self.kp, self.kd = sim, kp, kd
         self.target = sim.qpos[:, sim.hand_qpos_adr].copy()
-        self.last_torques = np.zeros((sim.n, len(C.HAND_JOINTS)))
+        self.last_torques = np.zeros((sim.n, len(sim.hand.joints)))
 
     def torques(self) -> np.ndarray:
         """PD torques (N, 22) N·m of the current state, clipped to the motor limits."""
@@ -182,7 +181,7 @@ class E2ETask(HandEpisodes):
         self._lo, self._hi = s.jnt_range[:, 0].copy(), s.jnt_range[:, 1].copy()  # (22,) HAND_JOINTS order
         self.pd = JointPDController(s, self.e2e.kp, self.e2e.kd)
         s.control_fn = self.pd
-        self.last_action = np.zeros((self.n, len(C.HAND_JOINTS)))
+        self.last_action = np.zeros((self.n, len(self.sim.hand.joints)))
 
     # ---- actions -------------------------------------------------------------------------------
     def targets_from_actions(self, actions: np.ndarray) -> np.ndarray:
@@ -213,7 +212,8 @@ class E2ETask(HandEpisodes):
     def _raw_obs(self) -> np.ndarray:
         s, e, n = self.sim, self.e2e, self.n
         q, qd = s.qpos[:, s.hand_qpos_adr], s.qvel[:, s.hand_dof_adr]
-        r = s.readout(C.FINGERS)
+        r = s.readout()
+        centre = self.grasp_centre
         tipv = np.einsum("nfkj,nfj->nfk", r.J, r.qd)
         if s.obj_body >= 0:
             v = s.qvel[:, s.obj_dof_adr:s.obj_dof_adr + 6]
@@ -224,14 +224,14 @@ class E2ETask(HandEpisodes):
         parts = [
             2 * (q - self._lo) / (self._hi - self._lo) - 1,
             e.vel_obs_scale * qd,
-            (r.obj_pos - GRASP_CENTRE) / _POS_SCALE,
+            (r.obj_pos - centre) / _POS_SCALE,
             r.obj_quat,
             lin / _LIN_VEL_SCALE,
             e.vel_obs_scale * ang,
-            (self.x_d - GRASP_CENTRE) / _POS_SCALE,
+            (self.x_d - centre) / _POS_SCALE,
             mat_to_quat(self.R_d),
             mat_to_quat(r.obj_rot @ np.swapaxes(self.R_d, 1, 2)),
-            ((r.tips - GRASP_CENTRE) / _POS_SCALE).reshape(n, -1),
+            ((r.tips - centre) / _POS_SCALE).reshape(n, -1),
             (tipv / _LIN_VEL_SCALE).reshape(n, -1),
             self.last_action,
         ]

@@ -108,6 +108,12 @@ class HandEpisodes:
         self.seed(cfg.seed)
 
     @property
+    def grasp_centre(self) -> np.ndarray:
+        """The hand's grasp centre (world, m), the origin of the positions in the observation; from the config,
+        not stored, for the reason :attr:`goal` gives."""
+        return np.array(self.config.hand_description.grasp_centre)
+
+    @property
     def goal(self) -> Goal:
         """What differs between the skills: the goal's sampling, error, observation terms and gains.
 
@@ -141,7 +147,7 @@ class HandEpisodes:
             models.append(m)
         rand = RandomizationConfig(enabled=cfg.randomize)
         self.sim = BatchSim(models, SimConfig(n_envs=self.n, threads=cfg.threads, seed=cfg.seed,
-                                              joint_stiffness=cfg.joint_stiffness, randomization=rand))
+                                              joint_stiffness=cfg.joint_stiffness, randomization=rand), hand=cfg.hand)
         self.grasp_hand_q = np.stack([pool[j][4] for j in assign])
 
     def _build_action_path(self) -> None:

@@ -22,7 +22,6 @@ import numpy as np
 
 from tsigl.control.cbf import split_reorient_gains
 from tsigl.rotations import axis_angle_to_mat
-from tsigl.tasks.grasps import GRASP_CENTRE
 from tsigl.tasks.success import rotation_angle
 
 if TYPE_CHECKING:
@@ -71,7 +70,7 @@ class PositionGoal:
 
     def obs_terms(self, task: Task, readout) -> list[np.ndarray]:
         """The goal's part of the observation: X_d relative to the grasp centre, in 5 cm."""
-        return [(task.x_d - GRASP_CENTRE) / 0.05]
+        return [(task.x_d - task.grasp_centre) / 0.05]
 
     def set_gains(self, controller, K: np.ndarray) -> None:
         """Hand the gains K (N, F, G) to the controller's parameters that this skill's actions set."""

@@ -42,6 +42,7 @@ import numpy as np
 
 from tsigl.objects import get_object, is_object_file, resolve_objects
 from tsigl.tasks.config import CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERSIONS, VERSION_1_FIELDS, TaskConfig
+from tsigl.hand.hands import DEFAULT_HAND
 from tsigl.tasks.grasps import FINGER_SETS, PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
 from tsigl.tasks.methods import with_method
 from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task, preset_of_version
@@ -128,8 +129,8 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
     for k in NOT_IN_SCREEN_HASH:  # settings the screen's task cannot read
         task.pop(k)
     # fields added after the first screens were shipped: at the value every screen of before ran, a screen's
-    # task hashes without them, so that those screens keep their names
-    for k, before in VERSION_1_FIELDS.items():
+    # task hashes without them, so that those screens keep their names (the hand: every screen was the Shadow Hand's)
+    for k, before in {**VERSION_1_FIELDS, "hand": DEFAULT_HAND}.items():
         if task[k] == before:
             task.pop(k)
     blob = json.dumps([SCREEN_VERSION, grasps, dataclasses.asdict(cfg), task], sort_keys=True, default=str)
@@ -213,7 +214,8 @@ def screened_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "m
         if not is_object_file(object_name):
             raise RuntimeError(what)
         raise ValueError(f"{what}. To try: {what_to_try(object_name, tuple(fingers), task)}")
-    return GraspSet(gs.object_name, gs.fingers, gs.qpos[kept], [gs.objects[i] for i in kept], gs.spring_ref[kept])
+    return GraspSet(gs.object_name, gs.fingers, gs.qpos[kept], [gs.objects[i] for i in kept], gs.spring_ref[kept],
+                    hand=gs.hand)
 
 
 def what_to_try(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"), task=None) -> str:
@@ -243,7 +245,7 @@ def task_grasps(object_name: str, task) -> GraspSet:
     where ``task.grasp_screen``, else every cached one (generated on first use, as the screen is)."""
     if task.grasp_screen:
         return screened_grasps(object_name, task.fingers, task=task)
-    return load_or_make_grasps(object_name, task.fingers, version=task.grasp_version)
+    return load_or_make_grasps(object_name, task.fingers, version=task.grasp_version, description=task.hand)
 
 
 def grasp_pool(config: TaskConfig) -> dict[str, GraspSet]:

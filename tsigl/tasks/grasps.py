@@ -44,6 +44,8 @@ import numpy as np
 
 from tsigl.control.ftodg import FTODGConfig, virtual_frame_position
 from tsigl.hand import constants as C
+from tsigl.hand.description import HandDescription
+from tsigl.hand.hands import DEFAULT_HAND, SHADOW, hand_description
 from tsigl.hand.model import HandConfig
 from tsigl.rotations import axis_angle_to_mat
 from tsigl.objects import ALL_OBJECTS, ObjectSpec, build_scene, get_object, is_object_file, sample_object
@@ -51,7 +53,8 @@ from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
 from tsigl.tasks.config import GRASP_VERSION, GRASP_VERSIONS
 from tsigl.tasks.controller import ControllerConfig, FTODGController
 
-GRASP_CENTRE = np.array([0.975, 0.82, 0.20])
+#: The Shadow Hand's grasp centre, world frame, m (its description's ``grasp_centre``).
+GRASP_CENTRE = np.array(SHADOW.grasp_centre)
 #: Version 1 (the first reproduction's grasps, kept so that its runs resume and evaluate as they were).
 #: Offset of each finger set's grasp centre from GRASP_CENTRE, m. At GRASP_CENTRE the four-finger
 #: pre-shape leaves the thumb at its limits (THJ4, THJ2 and THJ0 on a limit for the cube, the IK 8.8 mm
@@ -188,9 +191,14 @@ class GraspConfig:
     """Passive joint springs during settling, N·m/rad (see :attr:`SimConfig.joint_stiffness`)."""
     version: int = GRASP_VERSION
     """The grasp layout (:data:`LAYOUTS`): where the object sits and from where the fingers approach it."""
+    hand: str = DEFAULT_HAND
+    """The hand (:func:`tsigl.hand.hands.hand_description`: a shipped hand's name or a description file)."""
 
     def __post_init__(self) -> None:
-        fingers = C.check_fingers(self.fingers)
+        desc = hand_description(self.hand)
+        fingers = desc.check_fingers(self.fingers)
+        if desc is not SHADOW:
+            raise ValueError(f"hand {desc.name!r} has no grasp layouts: grasps are made for the Shadow Hand only")
         if fingers not in FINGER_SETS:
             raise ValueError(f"no grasp layout for fingers {fingers}; valid: {list(FINGER_SETS)}")
         if isinstance(self.version, bool) or self.version not in LAYOUTS:
@@ -214,6 +222,8 @@ class GraspSet:
     qpos: np.ndarray
     objects: list[ObjectSpec]
     spring_ref: np.ndarray
+    hand: str = DEFAULT_HAND
+    """The hand the grasps hold the object in (a name or description file)."""
 
     def __len__(self) -> int:
         return len(self.qpos)
@@ -229,7 +239,7 @@ class GraspSet:
         for obj in self.objects:
             key = (obj.name, obj.size, obj.mass)
             if key not in cache:
-                cache[key] = build_scene(obj, hand)
+                cache[key] = build_scene(obj, hand, description=self.hand)
             out.append(cache[key])
         return out
 
@@ -251,14 +261,14 @@ def surface_distance(model: mujoco.MjModel, data: mujoco.MjData, centre: np.ndar
     group = np.zeros(6, dtype=np.uint8)
     group[0] = 1  # the object's geom group; hand geoms are in groups 1 and 4, the goal marker in 2
     dist = mujoco.mj_ray(model, data, start, -u, group, 1, -1, geomid)
-    if dist < 0 or geomid[0] != model.geom(C.OBJECT_GEOM).id:
+    if dist < 0 or geomid[0] != model.geom(C.OBJECT_GEOM).id:  # the object's names belong to no hand
         raise RuntimeError("ray cast missed the object while placing fingertips")
     return 0.1 - dist
 
 
 def solve_ik(model: mujoco.MjModel, data: mujoco.MjData, targets: dict[str, np.ndarray],
              seed: dict[str, tuple[float, ...]], iters: int = 200, damping: float = 1e-3,
-             mid_range: float = 0.0) -> float:
+             mid_range: float = 0.0, hand: HandDescription = SHADOW) -> float:
     """Damped least squares on each finger's joints to put its tip site at ``targets[finger]``.
 
     ``mid_range`` > 0 also moves the finger, in the null space of its tip's Jacobian (the joints a 3-D
@@ -269,12 +279,12 @@ def solve_ik(model: mujoco.MjModel, data: mujoco.MjData, targets: dict[str, np.n
     jac = np.zeros((3, model.nv))
     worst = 0.0
     for f, target in targets.items():
-        joints = [model.joint(C.PREFIX + j) for j in C.FINGER_JOINTS[f]]
+        joints = [model.joint(hand.joint_name(j)) for j in hand.finger_joints[f]]
         qadr = np.array([j.qposadr[0] for j in joints])
         vadr = np.array([j.dofadr[0] for j in joints])
         lo, hi = np.array([j.range[0] for j in joints]), np.array([j.range[1] for j in joints])
         data.qpos[qadr] = seed[f]
-        site = model.site(C.TIP_SITES[f]).id
+        site = model.site(hand.tip_sites[f]).id
         for it in range(iters):
             mujoco.mj_kinematics(model, data)
             err = target - data.site_xpos[site]
@@ -302,7 +312,8 @@ def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.rand
     centre = layout.centre(cfg.fingers)
     centre[:2] += rng.uniform(-cfg.centre_jitter, cfg.centre_jitter, 2)
     quat = _quat_mul(_rotz(rng.uniform(-cfg.yaw_jitter, cfg.yaw_jitter)), BASE_QUAT.get(obj.name, (1, 0, 0, 0)))
-    model = build_scene(obj, hand, pos=centre, quat=quat)
+    desc = hand_description(cfg.hand)
+    model = build_scene(obj, hand, pos=centre, quat=quat, description=desc)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     targets = {}
@@ -311,18 +322,18 @@ def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.rand
     surface = {f: surface_distance(model, data, centre, u) for f, u in dirs.items()}
     clearance = {f: CLEARANCE for f in cfg.fingers}
     idle = ControllerConfig(idle_posture=layout.idle_posture)
-    for f in C.FINGERS:
+    for f in desc.fingers:
         if f not in cfg.fingers:
-            for j, q in zip(C.FINGER_JOINTS[f], idle.idle_q(f)):
-                data.qpos[model.joint(C.PREFIX + j).qposadr[0]] = q
+            for j, q in zip(desc.finger_joints[f], idle.idle_q(f, desc)):
+                data.qpos[model.joint(desc.joint_name(j)).qposadr[0]] = q
     seed = {f: SEED_POSTURE[f] for f in cfg.fingers}
     # A finger that reaches its target with a curled posture can wrap into the object; back that finger
     # off in 3 mm steps until nothing of the hand penetrates the object.
     for _ in range(6):
         targets = {f: centre + dirs[f] * (surface[f] + PAD_OFFSET + clearance[f]) for f in cfg.fingers}
-        solve_ik(model, data, targets, seed, mid_range=layout.mid_range)
+        solve_ik(model, data, targets, seed, mid_range=layout.mid_range, hand=desc)
         mujoco.mj_forward(model, data)
-        bad = _penetrating_fingers(model, data)
+        bad = _penetrating_fingers(model, data, desc)
         if not bad:
             return model, data.qpos.copy()
         for f in bad & set(cfg.fingers):
@@ -332,14 +343,28 @@ def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.rand
     return model, None
 
 
-def _penetrating_fingers(model: mujoco.MjModel, data: mujoco.MjData) -> set[str]:
-    """Fingers with any geom inside the object (contact distance < 0)."""
+def _penetrating_fingers(model: mujoco.MjModel, data: mujoco.MjData, hand: HandDescription = SHADOW) -> set[str]:
+    """Fingers with any geom inside the object (contact distance < 0); "palm" for a geom of no finger."""
     obj = model.geom(C.OBJECT_GEOM).id
+    finger_of = _finger_of_body(model, hand)
     out = set()
     for c in data.contact[: data.ncon]:
         if obj in (c.geom1, c.geom2) and c.dist < 0:
-            other = model.geom(c.geom2 if c.geom1 == obj else c.geom1).name.removeprefix(C.PREFIX + "C_")
-            out.add(other[:2] if other[:2] in C.FINGERS else "palm")
+            body = int(model.geom_bodyid[c.geom2 if c.geom1 == obj else c.geom1])
+            out.add(finger_of.get(body, "palm"))
+    return out
+
+
+def _finger_of_body(model: mujoco.MjModel, hand: HandDescription) -> dict[int, str]:
+    """Body id -> the finger whose base body's subtree holds it."""
+    base = {model.body(bs[0]).id: f for f, bs in hand.finger_bodies.items()}
+    out = {}
+    for b in range(model.nbody):
+        a = b
+        while a > 0 and a not in base:
+            a = int(model.body_parentid[a])
+        if a in base:
+            out[b] = base[a]
     return out
 
 
@@ -349,7 +374,7 @@ def contact_report(sim: BatchSim, i: int, fingers: tuple[str, ...]) -> tuple[set
     """Fingers whose distal geom touches the object in env ``i``, and the deepest hand-object penetration (m)."""
     m, d = sim.models[i], sim.data(i)
     obj = sim.obj_geom
-    distal = {m.geom(C.DISTAL_GEOMS[f]).id: f for f in fingers}
+    distal = {m.geom(sim.hand.pad_geoms[f]).id: f for f in fingers}
     touching, deepest = set(), 0.0
     for c in d.contact[: d.ncon]:
         if obj not in (c.geom1, c.geom2):
@@ -388,7 +413,7 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
     models = [b[0] for b in built]
     # close in zero gravity: the env models are copies, so gravity can be switched per env
     sim = BatchSim(models, SimConfig(n_envs=n_try, seed=cfg.seed, joint_stiffness=0.0,
-                                     randomization=RandomizationConfig(enabled=False)))
+                                     randomization=RandomizationConfig(enabled=False)), hand=cfg.hand)
     sim.set_state(np.arange(n_try), np.stack([b[1] for b in built]))
     for m in sim.models:
         m.opt.gravity[:] = 0.0
@@ -424,7 +449,7 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
     keep = keep[: cfg.count]
     # the settled state is the one whose contacts were just verified
     return GraspSet(object_name, cfg.fingers, settled[keep], [objects[i] for i in keep],
-                    closed[keep][:, sim.hand_qpos_adr])
+                    closed[keep][:, sim.hand_qpos_adr], hand=cfg.hand)
 
 
 def _no_grasp(object_name: str, cfg: GraspConfig, what: str) -> None:
@@ -471,7 +496,7 @@ def _robust(models: list[mujoco.MjModel], qpos: np.ndarray, spring_ref: np.ndarr
     """The candidates of ``keep`` that hold their object for ROBUST_TIME in every randomized draw."""
     rows = [i for i in keep for _ in range(ROBUST_DRAWS)]
     sim = BatchSim([models[i] for i in rows], SimConfig(n_envs=len(rows), seed=cfg.seed + 1,
-                                                        joint_stiffness=ROBUST_JOINT_STIFFNESS))
+                                                        joint_stiffness=ROBUST_JOINT_STIFFNESS), hand=cfg.hand)
     idx = np.arange(len(rows))
     sim.set_state(idx, qpos[rows])
     sim.set_spring_reference(idx, spring_ref[rows])
@@ -521,38 +546,45 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
     # version 1 hashes as before versions existed (its centre offset only where it is not zero), so that its
     # files keep their names; a later version hashes its whole layout
     version = settings.pop("version")
+    # the Shadow Hand's grasps hash as before hands were described, so that their files keep their names
+    hand_name = hand_description(settings.pop("hand")).name
     if version == 1:
         layout = [CENTRE_OFFSET[cfg.fingers]] if any(CENTRE_OFFSET[cfg.fingers]) else []
     else:
         layout = [{"version": version, "layout": LAYOUTS[version].digest(cfg.fingers)}]
+    if hand_name != SHADOW.name:
+        layout.append({"hand": hand_name})
     blob = json.dumps([ident, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
                        settings, dataclasses.asdict(hand), ROBUST_TIME,
                        ROBUST_DRAWS, ROBUST_FTODG, ROBUST_JOINT_STIFFNESS, ROBUST_GOAL_AT, ROBUST_GOAL_POS,
                        ROBUST_GOAL_ROT, ROBUST_P, ROBUST_O, 8] + layout,
                       sort_keys=True, default=str)
-    return f"{obj.name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
+    hand_part = "" if hand_name == SHADOW.name else f"{hand_name}-"
+    return f"{hand_part}{obj.name}-{'-'.join(cfg.fingers)}-{hashlib.sha1(blob.encode()).hexdigest()[:10]}.npz"
 
 
-def grasp_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"), version: int = GRASP_VERSION) -> str:
+def grasp_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"), version: int = GRASP_VERSION,
+               description: str = DEFAULT_HAND) -> str:
     """The file name of the default grasps of ``object_name`` for ``fingers`` in grasp layout ``version``;
     it hashes everything the grasp states depend on, so two runs with the same names started from the same
     grasps."""
-    return _key(object_name, GraspConfig(fingers=tuple(fingers), version=version), HandConfig())
+    return _key(object_name, GraspConfig(fingers=tuple(fingers), version=version, hand=description), HandConfig())
 
 
-def grasps_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"), version: int = GRASP_VERSION) -> bool:
+def grasps_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"), version: int = GRASP_VERSION,
+                  description: str = DEFAULT_HAND) -> bool:
     """Whether the default grasps of ``object_name`` for ``fingers`` are on disk (cache or package), i.e.
     whether :func:`load_or_make_grasps` reads them instead of generating them (seconds to minutes)."""
-    key = grasp_file(object_name, fingers, version)
+    key = grasp_file(object_name, fingers, version, description)
     return (cache_dir() / key).exists() or (PACKAGED_DIR / key).exists()
 
 
 def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
                         cfg: GraspConfig | None = None, hand: HandConfig = HandConfig(),
-                        version: int = GRASP_VERSION) -> GraspSet:
-    """Cached grasps of ``object_name`` for ``fingers`` in grasp layout ``version`` (``cfg``, where given,
-    sets both), generating and saving them on first use."""
-    cfg = cfg or GraspConfig(fingers=tuple(fingers), version=version)
+                        version: int = GRASP_VERSION, description: str = DEFAULT_HAND) -> GraspSet:
+    """Cached grasps of ``object_name`` for ``fingers`` of the hand ``description`` in grasp layout ``version``
+    (``cfg``, where given, sets all three), generating and saving them on first use."""
+    cfg = cfg or GraspConfig(fingers=tuple(fingers), version=version, hand=description)
     key = _key(object_name, cfg, hand)
     path = cache_dir() / key
     if not path.exists() and (PACKAGED_DIR / key).exists():
@@ -566,7 +598,7 @@ def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff"
             verts = None if base.vertices is None else np.asarray(s.pop("vertices"))
             s.pop("vertices", None)
             objects.append(ObjectSpec(**{**s, "size": tuple(s["size"])}, vertices=verts))
-        return GraspSet(object_name, cfg.fingers, z["qpos"], objects, z["spring_ref"])
+        return GraspSet(object_name, cfg.fingers, z["qpos"], objects, z["spring_ref"], hand=cfg.hand)
     grasps = make_grasps(object_name, cfg, hand)
     path.parent.mkdir(parents=True, exist_ok=True)
     specs = []

@@ -1,0 +1,121 @@
+"""The hands tsigl ships, and the descriptions of a user's: look a hand up by name or read its file.
+
+:data:`HANDS` holds the shipped descriptions by name (the Shadow Hand, :data:`SHADOW`);
+:func:`hand_description` gives one, or reads a description file (:func:`load_description_file`: JSON
+naming a MuJoCo model file and its parts), so every command that builds a task takes ``--hand NAME|FILE``.
+:func:`build_hand_spec` builds a hand's torque-controlled model.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import mujoco
+
+from tsigl.hand import constants as C
+from tsigl.hand.description import HandDescription
+from tsigl.hand.model import HandConfig, build_mjcf_spec, build_shadow_spec
+
+#: The Shadow Hand of gymnasium-robotics, torque-controlled (:func:`tsigl.hand.model.build_shadow_spec`).
+SHADOW = HandDescription(
+    name="shadow", fingers=C.FINGERS, finger_joints=C.FINGER_JOINTS, tip_sites=C.TIP_SITES,
+    pad_geoms=C.DISTAL_GEOMS,
+    finger_bodies={f: tuple(C.PREFIX + b for b in bs) for f, bs in C.FINGER_BODY_PREFIXES.items()},
+    torque_limits=C.TORQUE_LIMITS, build=build_shadow_spec, prefix=C.PREFIX, actuator_prefix="tsigl:M_",
+    palm_normal=(0.0, 0.0, 1.0), grasp_centre=C.GRASP_CENTRE, idle_posture=C.IDLE_POSTURE,
+)
+
+#: The hands tsigl ships, by name.
+HANDS: dict[str, HandDescription] = {"shadow": SHADOW}
+#: The hand of every task that names none.
+DEFAULT_HAND = "shadow"
+
+_FILE_CACHE: dict[tuple[str, float], HandDescription] = {}
+
+
+def is_description_file(ident: str) -> bool:
+    """Whether ``ident`` names a description file rather than a shipped hand."""
+    return isinstance(ident, str) and ident.endswith(".json")
+
+
+def hand_description(ident: str | HandDescription = DEFAULT_HAND) -> HandDescription:
+    """The description of the shipped hand ``ident`` (:data:`HANDS`), or read from the description file
+    ``ident`` (a ``.json`` path; :func:`load_description_file`). An unknown name is a one-line error."""
+    if isinstance(ident, HandDescription):
+        return ident
+    if not isinstance(ident, str) or not ident:
+        raise ValueError(f"a hand is a name ({', '.join(HANDS)}) or a description .json file, got {ident!r}")
+    if is_description_file(ident):
+        p = Path(ident)
+        if not p.is_file():
+            raise FileNotFoundError(f"no hand description file at {ident!r}")
+        key = (str(p.resolve()), p.stat().st_mtime)
+        if key not in _FILE_CACHE:
+            _FILE_CACHE[key] = load_description_file(p)
+        return _FILE_CACHE[key]
+    if ident not in HANDS:
+        raise ValueError(f"unknown hand {ident!r}; valid hands: {', '.join(HANDS)}, or a description .json file")
+    return HANDS[ident]
+
+
+#: The fields of a description file (besides "mjcf", the model file, relative to the description).
+FILE_FIELDS = ("name", "mjcf", "fingers", "finger_joints", "tip_sites", "pad_geoms", "finger_bodies",
+               "torque_limits", "prefix", "palm_normal", "grasp_centre", "idle_posture")
+
+
+def load_description_file(path: str | os.PathLike) -> HandDescription:
+    """A hand from a description file: JSON with :data:`FILE_FIELDS`, whose ``mjcf`` is the hand's MuJoCo
+    model (a path relative to the file). Its joints must be hinge joints named ``prefix + joint``; tsigl
+    deletes the model's own actuators and tendons and adds one torque motor per joint at its limit
+    (:func:`tsigl.hand.model.build_mjcf_spec`)."""
+    p = Path(path)
+    where = f"hand description {str(p)!r}"
+    try:
+        d = json.loads(p.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{where} is not valid JSON: {e.msg} at line {e.lineno}") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{where} must hold a JSON object")
+    unknown = sorted(set(d) - set(FILE_FIELDS))
+    if unknown:
+        raise ValueError(f"{where}: unknown field(s) {', '.join(unknown)}; valid fields: {', '.join(FILE_FIELDS)}")
+    missing = [k for k in ("name", "mjcf", "fingers", "finger_joints", "tip_sites", "pad_geoms", "finger_bodies",
+                           "torque_limits") if k not in d]
+    if missing:
+        raise ValueError(f"{where}: missing field(s) {', '.join(missing)}")
+    mjcf = (p.parent / d["mjcf"]).resolve()
+    if not mjcf.is_file():
+        raise FileNotFoundError(f"{where}: no model file at {str(mjcf)!r}")
+    kw: dict[str, Any] = {k: d[k] for k in FILE_FIELDS if k in d and k != "mjcf"}
+    for k in ("palm_normal", "grasp_centre"):
+        if k in kw:
+            kw[k] = tuple(kw[k])
+    try:
+        kw["torque_limits"] = {j: float(v) for j, v in kw["torque_limits"].items()}
+    except (TypeError, ValueError, AttributeError):
+        raise ValueError(f"{where}: torque_limits must map joint names to numbers") from None
+
+    try:
+        return HandDescription(build=functools.partial(build_mjcf_spec, mjcf), **kw)
+    except TypeError as e:
+        raise ValueError(f"{where}: {e}") from None
+
+
+def build_hand_spec(cfg: HandConfig = HandConfig(), hand: str | HandDescription = DEFAULT_HAND) -> mujoco.MjSpec:
+    """The torque-controlled ``hand`` (a description, a shipped hand's name or a description file) as an
+    :class:`mujoco.MjSpec`, with no object yet (see :mod:`tsigl.objects`)."""
+    hand = hand_description(hand)
+    return hand.build(cfg, hand)
+
+
+def build_hand_model(cfg: HandConfig = HandConfig(), hand: str | HandDescription = DEFAULT_HAND) -> mujoco.MjModel:
+    """Compile the hand alone (no object)."""
+    return build_hand_spec(cfg, hand).compile()
+
+
+__all__ = ["DEFAULT_HAND", "FILE_FIELDS", "HANDS", "SHADOW", "build_hand_model", "build_hand_spec", "hand_description",
+           "is_description_file", "load_description_file"]
