@@ -31,7 +31,7 @@ LAYER_OF = {name: i for i, names in enumerate(LAYERS) for name in names}
 #: only those before it, and the package's ``__init__`` counts as after all of them. tasks/: the episodes take
 #: their grasp pool from grasp_screen's grasp_pool through registry.make_task, since the screen builds a task.
 PACKAGE_ORDER: dict[str, tuple[str, ...]] = {
-    "hand": ("constants", "description", "model", "hands"),
+    "hand": ("description", "constants", "model", "hands"),
     "tasks": ("success", "methods", "config", "controller", "grasps", "goals", "goal_stats", "episode", "base",
               "e2e", "skills", "grasp_screen", "registry", "preflight"),
 }

@@ -17,6 +17,7 @@ measures is what the package would do with that layout; the package's own files 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import pathlib
@@ -59,9 +60,10 @@ def main() -> None:
 
     G.PACKAGED_DIR = pathlib.Path("/nonexistent")  # generate, never read the package's grasps
     base = G.LAYOUTS[2]
-    G.LAYOUTS[2] = G.GraspLayout(
-        {**base.centre_offset, fingers: offset}, {**base.finger_angles, fingers: dict(zip(fingers, angles))},
-        {k: v for k, v in base.object_finger_angles.items() if k[1] != fingers}, args.mid, base.idle_posture)
+    G.LAYOUTS[2] = dataclasses.replace(
+        base, centre_offset={**base.centre_offset, fingers: offset},
+        finger_angles={**base.finger_angles, fingers: dict(zip(fingers, angles))},
+        object_finger_angles={k: v for k, v in base.object_finger_angles.items() if k[1] != fingers}, mid_range=args.mid)
     make = G.load_or_make_grasps
 
     def grasps(name, f=fingers, cfg=None, hand=G.HandConfig(), version=2):

@@ -22,7 +22,7 @@ def table(old: dict, new: dict) -> str:
     if old["unit"] != new["unit"] or old["directions"] != new["directions"]:
         raise ValueError("the two results measure different things (unit or directions differ)")
     u, dirs = new["unit"], new["directions"]
-    head = (f"| object | " + " | ".join(f"{d} ({u})" for d in dirs)
+    head = ("| object | " + " | ".join(f"{d} ({u})" for d in dirs)
             + f" | smallest median ({u}) | joint margin at reset | tan θ_max |")
     lines = [head, "|---|" + "---|" * (len(dirs) + 3)]
     for obj in new["objects"]:

@@ -57,7 +57,7 @@ def test_a_bad_description_is_refused_in_one_line(changes, message):
 
 
 def test_lookups_name_the_problem(tmp_path):
-    with pytest.raises(ValueError, match="unknown hand 'leapp'; valid hands: shadow"):
+    with pytest.raises(ValueError, match="unknown hand .leapp.; valid hands: shadow, leap"):
         hand_description("leapp")
     with pytest.raises(FileNotFoundError, match="no hand description file"):
         hand_description(str(tmp_path / "nothing.json"))
@@ -74,6 +74,22 @@ def test_lookups_name_the_problem(tmp_path):
         with pytest.raises((ValueError, FileNotFoundError), match=None) as e:
             load_description_file(f)
         assert message in str(e.value), (field, str(e.value))
+    for field, value, message in (("grasp_layouts", {"2": {"centre_offset": {}}}, "grasp_layouts must map a version"),
+                                  ("grasp_layouts", {"2": {"finger_angles": {"a,b,c": {"a": 1, "b": 2, "c": 3}}}},
+                                   "no centre_offset for finger set(s) [('a', 'b', 'c')]"),
+                                  ("seed_posture", {"a": [0.1]}, "seed posture of 'a' must be one angle per joint")):
+        f = tmp_path / f"{field}.json"
+        f.write_text(json.dumps({**d, field: value}))
+        with pytest.raises(ValueError, match=None) as e:
+            load_description_file(f)
+        assert message in str(e.value), (field, str(e.value))
+    # a hand without grasp layouts builds and simulates, but makes no grasps
+    from tsigl.tasks.grasps import GraspConfig
+
+    f = tmp_path / "no_layouts.json"
+    f.write_text(json.dumps({k: v for k, v in d.items() if k != "grasp_layouts"}))
+    with pytest.raises(ValueError, match="hand 'toy' has no grasp layouts, so it cannot make grasps"):
+        GraspConfig(fingers=("a", "b", "c"), hand=str(f))
     # a part the model does not have: named when the model is built
     f = tmp_path / "typo.json"
     f.write_text(json.dumps({**d, "tip_sites": {**d["tip_sites"], "b": "b_sight"}}))
@@ -142,9 +158,47 @@ def test_tasks_take_a_hand_and_refuse_what_it_cannot_do(tsigl_cli):
     assert cfg.hand_description.name == "toy"
     with pytest.raises(ValueError, match="unknown finger\\(s\\) \\['th', 'ff', 'mf'\\] of hand 'toy'"):
         TaskConfig(hand=str(TOY))
-    with pytest.raises(ValueError, match="hand 'toy' has no grasp layouts"):
-        GraspConfig(fingers=("a", "b", "c"), hand=str(TOY))
+    # its file's grasp layout: the pre-shape of version 2, centred on its grasp centre
+    g = GraspConfig(fingers=("a", "b", "c"), hand=str(TOY), version=2)
+    layout = cfg.hand_description.grasp_layouts[2]
+    assert layout.centre(("a", "b", "c")) == pytest.approx([0.0, 0.0, 0.06]) and layout.mid_range == 0.2
+    assert layout.angles("cube", g.fingers) == {"a": 90.0, "b": 210.0, "c": 330.0}
+    with pytest.raises(ValueError, match="unknown grasp version 1 of hand 'toy'; valid: 2"):
+        GraspConfig(fingers=("a", "b", "c"), hand=str(TOY), version=1)
+    with pytest.raises(ValueError, match="no grasp layout for fingers \\('a', 'b'\\)"):
+        GraspConfig(fingers=("a", "b"), hand=str(TOY), version=2)
     for args, msg in ((["goals", "--hand", "nope"], "unknown hand 'nope'"),
                       (["goals", "--set", "hand=shadow"], "use --hand")):
         code, _, err = tsigl_cli(*args)
         assert code == 2 and msg in err and len(err.strip().splitlines()) == 1, (args, err)
+
+
+def test_the_leap_hand_builds_with_its_motors_and_its_jacobians_are_mujocos():
+    """The shipped LEAP hand (MuJoCo Playground's model): 16 torque motors at 0.2196 N·m replace its position
+    servos, and the simulator's batched readout of its four fingers matches MuJoCo's own Jacobians."""
+    from tsigl.objects import build_scene
+    from tsigl.sim.batch import BatchSim, RandomizationConfig, SimConfig
+
+    leap = hand_description("leap")
+    assert leap.fingers == ("th", "ff", "mf", "rf") and len(leap.joints) == 16
+    m = build_hand_model(hand="leap")
+    assert m.nu == 16 and np.allclose(m.actuator_ctrlrange, [[-0.2196, 0.2196]] * 16)
+    assert all(m.actuator(i).name.startswith("tsigl:M_") and m.actuator_biasprm[i, 1] == 0 for i in range(16))
+    model = build_scene("cube", pos=leap.grasp_centre, description=leap)
+    sim = BatchSim(model, SimConfig(n_envs=1, randomization=RandomizationConfig(enabled=False)), hand=leap)
+    q = sim.qpos.copy()
+    q[0, sim.hand_qpos_adr] = np.linspace(0.1, 0.8, 16)
+    sim.set_state(np.arange(1), q)
+    r = sim.readout()
+    d = mujoco.MjData(model)
+    d.qpos[:] = sim.qpos[0]
+    mujoco.mj_forward(model, d)
+    for fi, f in enumerate(leap.fingers):
+        jac = np.zeros((3, model.nv))
+        mujoco.mj_jacSite(model, d, jac, None, model.site(leap.tip_sites[f]).id)
+        cols = [model.jnt_dofadr[model.joint(j).id] for j in leap.finger_joints[f]]
+        assert np.allclose(r.J[0, fi], jac[:, cols], atol=1e-9), f
+    with pytest.raises(ValueError, match="hand 'leap' has no grasp layouts"):
+        from tsigl.tasks.grasps import GraspConfig
+
+        GraspConfig(fingers=("th", "ff", "mf"), hand="leap")

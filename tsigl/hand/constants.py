@@ -7,6 +7,8 @@ not an edit here. The object's and the goal marker's names in a scene are here t
 
 from __future__ import annotations
 
+from tsigl.hand.description import GraspLayout
+
 PREFIX = "robot0:"
 
 #: Finger order used throughout tsigl (thumb first, as in the paper: th, ff, mf, rf, lf).
@@ -70,6 +72,64 @@ IDLE_POSTURE: dict[str, tuple[float, ...]] = {
     "ff": (0.0, 1.4, 1.4, 1.0),
     "mf": (0.0, 1.4, 1.4, 1.0),
     "rf": (0.0, 1.4, 1.4, 1.0),
+    "lf": (0.0, 0.0, 1.4, 1.4, 1.0),
+}
+
+#: The grasps' pre-shapes (:class:`~tsigl.hand.description.GraspLayout`): where the object sits and from where
+#: each finger approaches it, per grasp version; and the postures the inverse kinematics starts from.
+#: Version 1 (the first reproduction's grasps, kept so that its runs resume and evaluate as they were).
+#: Offset of each finger set's grasp centre from the grasp centre, m. At the grasp centre the four-finger
+#: pre-shape leaves the thumb at its limits (THJ4, THJ2 and THJ0 on a limit for the cube, the IK 8.8 mm
+#: short); 1 cm along +y puts every thumb joint at least 18 % of its range from a limit. In the task the
+#: thumb could then tilt the object about x and y, which it could not before (see the README, skill 3).
+CENTRE_OFFSET: dict[tuple[str, ...], tuple[float, float, float]] = {
+    ("th", "ff", "mf"): (0.0, 0.0, 0.0),
+    ("th", "ff", "mf", "rf"): (0.0, 0.01, 0.0),
+}
+#: Version 1: approach direction of each finger in the VF plane (degrees from +x, the plane is parallel
+#: to the palm).
+FINGER_ANGLES: dict[tuple[str, ...], dict[str, float]] = {
+    ("th", "ff", "mf"): {"th": 90.0, "ff": 213.0, "mf": 327.0},
+    ("th", "ff", "mf", "rf"): {"th": 90.0, "ff": 205.0, "mf": 268.0, "rf": 335.0},
+}
+#: Per-object overrides of :data:`FINGER_ANGLES`: the prism has three faces, so with four fingers ff and
+#: mf share the face at 210 degrees instead of mf pressing on the edge at 270.
+OBJECT_FINGER_ANGLES: dict[tuple[str, tuple[str, ...]], dict[str, float]] = {
+    ("triangular_prism", ("th", "ff", "mf", "rf")): {"th": 90.0, "ff": 195.0, "mf": 238.0, "rf": 330.0},
+}
+
+#: The Shadow Hand's grasp layouts by version (:attr:`tsigl.tasks.grasps.GraspConfig.version`, the task
+#: setting ``grasp_version``).
+#:
+#: - 1: the layout above, the first reproduction's. Its grasps leave the hand little room: ff and mf
+#:   approach at 213 and 327 degrees, so their abduction joints FFJ3 and MFJ3 start near the ends of
+#:   their ±0.35 rad range and bound the motion across the fingers, and pushing towards the fingers (-y)
+#:   or away from the palm (+z) stalls after 1-5 mm (docs/findings/workspace.md).
+#: - 2: chosen for workspace by a search over the approach directions and the centre
+#:   (docs/findings/workspace.md#grasps-with-room-to-move-grasp-version-2): ff and mf closer to parallel, the object
+#:   nearer the thumb (+y) and the palm (-z).
+LAYOUTS: dict[int, GraspLayout] = {
+    1: GraspLayout(CENTRE_OFFSET, FINGER_ANGLES, OBJECT_FINGER_ANGLES, base=GRASP_CENTRE),
+    2: GraspLayout(
+        centre_offset={("th", "ff", "mf"): (0.0, 0.015, -0.015), ("th", "ff", "mf", "rf"): (0.0, 0.02, -0.015)},
+        finger_angles={("th", "ff", "mf"): {"th": 90.0, "ff": 230.0, "mf": 310.0},
+                       ("th", "ff", "mf", "rf"): {"th": 90.0, "ff": 232.0, "mf": 270.0, "rf": 308.0}},
+        object_finger_angles=dict(OBJECT_FINGER_ANGLES),
+        mid_range=0.2,
+        # curled, the idle ring finger's proximal phalanx touches objects held this near the palm (the
+        # bottle in 7 of 8 grasps); straight, it is 14 mm or more from every catalog object
+        idle_posture=(("rf", (0.0, 0.0, 0.0, 0.0)),),
+        base=GRASP_CENTRE,
+    ),
+}
+
+#: Pre-shape seeds for the inverse kinematics: th, ff, mf hold a 2 cm cylinder at the grasp centre (found
+#: by inverse kinematics on the hand); rf mirrors ff.
+SEED_POSTURE: dict[str, tuple[float, ...]] = {
+    "th": (1.027, 1.109, -0.189, 0.251, -0.020),
+    "ff": (0.270, 0.499, 0.020, 0.973),
+    "mf": (-0.189, 0.340, 0.524, 0.707),
+    "rf": (-0.300, 0.400, 0.500, 0.800),
     "lf": (0.0, 0.0, 1.4, 1.4, 1.0),
 }
 

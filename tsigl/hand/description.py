@@ -17,6 +17,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+
+import numpy as np
 from types import MappingProxyType
 from typing import TYPE_CHECKING
 
@@ -63,13 +65,18 @@ class HandDescription:
     """The point the grasps are centred on, world frame, m (a grasp layout offsets it per finger set)."""
     idle_posture: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
     """Each finger's joint angles while it is outside the grasp (rad), held by a joint PD."""
+    grasp_layouts: Mapping[int, GraspLayout] = field(default_factory=dict)
+    """The grasp pre-shapes by grasp version (:class:`GraspLayout`); a hand without any cannot make grasps."""
+    seed_posture: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
+    """Each finger's joint angles from which the grasps' inverse kinematics starts (rad)."""
 
     def __post_init__(self) -> None:
         where = f"hand {self.name!r}"
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"a hand description needs a name, got {self.name!r}")
         object.__setattr__(self, "fingers", tuple(self.fingers))
-        for attr in ("finger_joints", "tip_sites", "pad_geoms", "finger_bodies", "torque_limits", "idle_posture"):
+        for attr in ("finger_joints", "tip_sites", "pad_geoms", "finger_bodies", "torque_limits", "idle_posture",
+                     "seed_posture"):
             object.__setattr__(self, attr, _frozen(getattr(self, attr)))
         if len(self.fingers) < 3 or len(set(self.fingers)) != len(self.fingers):
             raise ValueError(f"{where}: needs at least 3 distinct fingers, got {self.fingers}")
@@ -92,6 +99,14 @@ class HandDescription:
             raise ValueError(f"{where}: palm_normal must be a unit 3-vector, got {self.palm_normal}")
         if len(self.grasp_centre) != 3 or not all(math.isfinite(x) for x in self.grasp_centre):
             raise ValueError(f"{where}: grasp_centre must be 3 finite numbers, got {self.grasp_centre}")
+        for f, q in self.seed_posture.items():
+            if f not in self.finger_joints or len(q) != len(self.finger_joints[f]):
+                raise ValueError(f"{where}: seed posture of {f!r} must be one angle per joint of that finger")
+        for v, layout in self.grasp_layouts.items():
+            bad = [f for fs in layout.finger_angles for f in fs if f not in self.fingers or f not in self.seed_posture]
+            if not isinstance(layout, GraspLayout) or bad:
+                raise ValueError(f"{where}: grasp layout {v} must be a GraspLayout whose fingers have seed postures"
+                                 + (f" (not {', '.join(sorted(set(bad)))})" if bad else ""))
         for f, q in self.idle_posture.items():
             if f not in self.finger_joints or len(q) != len(self.finger_joints[f]):
                 raise ValueError(f"{where}: idle posture of {f!r} must be one angle per joint of that finger")
@@ -132,4 +147,39 @@ class HandDescription:
         return fingers
 
 
-__all__ = ["HandDescription"]
+@dataclass(frozen=True)
+class GraspLayout:
+    """A hand's grasp pre-shape of one grasp version: where the object sits and from where the fingers
+    approach it. Per finger set, the grasp centre's offset from ``base`` (the hand's grasp centre, m) and
+    each finger's approach direction in the VF plane (degrees from +x); per (object, finger set) the
+    approach directions that differ (the prism's faces). :mod:`tsigl.tasks.grasps` makes the grasps."""
+
+    centre_offset: dict[tuple[str, ...], tuple[float, float, float]]
+    finger_angles: dict[tuple[str, ...], dict[str, float]]
+    object_finger_angles: dict[tuple[str, tuple[str, ...]], dict[str, float]]
+    mid_range: float = 0.0
+    """The pre-shape's pull towards the middle of each joint's range (:func:`tsigl.tasks.grasps.solve_ik`), 0 = none."""
+    idle_posture: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    """(finger, posture) for fingers outside the grasp that do not hold the controller's default
+    (the description's ``idle_posture``), as :attr:`tsigl.tasks.controller.ControllerConfig.idle_posture`."""
+    base: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """The hand's grasp centre, world frame, m, that ``centre_offset`` offsets; not part of :meth:`digest`
+    (the grasp files of the Shadow Hand were named before it was a field)."""
+
+    def centre(self, fingers: tuple[str, ...]) -> np.ndarray:
+        """The grasp centre of ``fingers``, m (world)."""
+        return np.array(self.base) + np.array(self.centre_offset[fingers])
+
+    def angles(self, object_name: str, fingers: tuple[str, ...]) -> dict[str, float]:
+        return self.object_finger_angles.get((object_name, fingers), self.finger_angles[fingers])
+
+    def digest(self, fingers: tuple[str, ...]) -> list:
+        """What of the layout a grasp of ``fingers`` depends on (part of the grasp file's hash)."""
+        per_object = sorted((o, a) for (o, f), a in self.object_finger_angles.items() if f == fingers)
+        return [list(self.centre_offset[fingers]), self.finger_angles[fingers], per_object, self.mid_range,
+                [[f, list(q)] for f, q in self.idle_posture if f not in fingers]]
+
+
+
+
+__all__ = ["GraspLayout", "HandDescription"]

@@ -17,7 +17,7 @@ from typing import Any
 import mujoco
 
 from tsigl.hand import constants as C
-from tsigl.hand.description import HandDescription
+from tsigl.hand.description import GraspLayout, HandDescription
 from tsigl.hand.model import HandConfig, build_mjcf_spec, build_shadow_spec
 
 #: The Shadow Hand of gymnasium-robotics, torque-controlled (:func:`tsigl.hand.model.build_shadow_spec`).
@@ -27,10 +27,15 @@ SHADOW = HandDescription(
     finger_bodies={f: tuple(C.PREFIX + b for b in bs) for f, bs in C.FINGER_BODY_PREFIXES.items()},
     torque_limits=C.TORQUE_LIMITS, build=build_shadow_spec, prefix=C.PREFIX, actuator_prefix="tsigl:M_",
     palm_normal=(0.0, 0.0, 1.0), grasp_centre=C.GRASP_CENTRE, idle_posture=C.IDLE_POSTURE,
+    grasp_layouts=C.LAYOUTS, seed_posture=C.SEED_POSTURE,
 )
 
-#: The hands tsigl ships, by name.
-HANDS: dict[str, HandDescription] = {"shadow": SHADOW}
+#: Where the hands shipped as data (a model file and its description) lie: ``NAME/NAME.json``.
+HANDS_DIR = Path(__file__).resolve().parent.parent / "data" / "hands"
+
+
+def _packaged(name: str) -> HandDescription:
+    return load_description_file(HANDS_DIR / name / f"{name}.json")
 #: The hand of every task that names none.
 DEFAULT_HAND = "shadow"
 
@@ -64,7 +69,8 @@ def hand_description(ident: str | HandDescription = DEFAULT_HAND) -> HandDescrip
 
 #: The fields of a description file (besides "mjcf", the model file, relative to the description).
 FILE_FIELDS = ("name", "mjcf", "fingers", "finger_joints", "tip_sites", "pad_geoms", "finger_bodies",
-               "torque_limits", "prefix", "palm_normal", "grasp_centre", "idle_posture")
+               "torque_limits", "prefix", "palm_normal", "grasp_centre", "idle_posture", "seed_posture",
+               "grasp_layouts")
 
 
 def load_description_file(path: str | os.PathLike) -> HandDescription:
@@ -98,11 +104,44 @@ def load_description_file(path: str | os.PathLike) -> HandDescription:
         kw["torque_limits"] = {j: float(v) for j, v in kw["torque_limits"].items()}
     except (TypeError, ValueError, AttributeError):
         raise ValueError(f"{where}: torque_limits must map joint names to numbers") from None
+    if "grasp_layouts" in kw:
+        kw["grasp_layouts"] = _layouts_from_file(kw["grasp_layouts"], tuple(kw.get("grasp_centre", (0, 0, 0))), where)
 
     try:
         return HandDescription(build=functools.partial(build_mjcf_spec, mjcf), **kw)
     except TypeError as e:
         raise ValueError(f"{where}: {e}") from None
+
+
+#: The hands tsigl ships, by name: the Shadow Hand, and the LEAP hand (MuJoCo Playground's model, see
+#: ``tsigl/data/hands/leap/NOTICE.md``; it has no grasp layouts yet).
+HANDS: dict[str, HandDescription] = {"shadow": SHADOW}
+HANDS["leap"] = _packaged("leap")
+
+
+def _layouts_from_file(d: Any, base: tuple[float, float, float], where: str) -> dict[int, GraspLayout]:
+    """A description file's ``grasp_layouts``: {version: {"centre_offset": {"th,ff,mf": [x, y, z]},
+    "finger_angles": {"th,ff,mf": {"th": 90, ...}}, "mid_range": 0.2}}, a finger set named by its fingers
+    joined with commas."""
+    def fingers(key: str) -> tuple[str, ...]:
+        return tuple(f.strip() for f in key.split(","))
+
+    out = {}
+    try:
+        for v, lay in d.items():
+            out[int(v)] = GraspLayout(
+                centre_offset={fingers(k): tuple(float(x) for x in o) for k, o in lay.get("centre_offset", {}).items()},
+                finger_angles={fingers(k): {f: float(a) for f, a in angles.items()}
+                               for k, angles in lay["finger_angles"].items()},
+                object_finger_angles={}, mid_range=float(lay.get("mid_range", 0.0)), base=base)
+    except (TypeError, ValueError, KeyError, AttributeError) as e:
+        raise ValueError(f"{where}: grasp_layouts must map a version to its centre_offset and finger_angles per "
+                         f"finger set ({type(e).__name__}: {e})") from None
+    for v, lay in out.items():
+        missing = [fs for fs in lay.finger_angles if fs not in lay.centre_offset]
+        if missing:
+            raise ValueError(f"{where}: grasp layout {v} has no centre_offset for finger set(s) {missing}")
+    return out
 
 
 def build_hand_spec(cfg: HandConfig = HandConfig(), hand: str | HandDescription = DEFAULT_HAND) -> mujoco.MjSpec:

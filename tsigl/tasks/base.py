@@ -34,7 +34,6 @@ from tsigl.objects import EVALUATION_OBJECTS, TRAINING_OBJECTS
 from tsigl.tasks.config import TaskConfig
 from tsigl.tasks.controller import ControllerConfig, FTODGController
 from tsigl.tasks.episode import HandEpisodes, StepResult
-from tsigl.tasks.grasps import LAYOUTS
 from tsigl.tasks.methods import (  # noqa: F401  (re-exported)
     E2E_R_DROP,
     END_TO_END_METHODS,
@@ -63,7 +62,7 @@ class Task(HandEpisodes):
     def _build_action_path(self) -> None:
         cfg = self.config
         self.controller = FTODGController(self.sim, ControllerConfig(
-            ftodg=cfg.ftodg, idle_posture=LAYOUTS[cfg.grasp_version].idle_posture))
+            ftodg=cfg.ftodg, idle_posture=cfg.idle_posture))
         self.sim.control_fn = self.controller
         self.cbf = None
         if cfg.cbf is not None and cfg.use_cbf:

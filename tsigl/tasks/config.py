@@ -305,6 +305,13 @@ class TaskConfig:
         return hand_description(self.hand)
 
     @property
+    def idle_posture(self) -> tuple[tuple[str, tuple[float, ...]], ...]:
+        """The idle fingers' postures of this task's grasp layout where they differ from the hand's default
+        (``()`` for a hand without layouts)."""
+        layout = self.hand_description.grasp_layouts.get(self.grasp_version)
+        return () if layout is None else layout.idle_posture
+
+    @property
     def gains_per_finger(self) -> int:
         return {"grasp": 0, "reposition": 3, "reorient": 6}[self.skill]
 

@@ -44,7 +44,7 @@ import numpy as np
 
 from tsigl.control.ftodg import FTODGConfig, virtual_frame_position
 from tsigl.hand import constants as C
-from tsigl.hand.description import HandDescription
+from tsigl.hand.description import GraspLayout, HandDescription
 from tsigl.hand.hands import DEFAULT_HAND, SHADOW, hand_description
 from tsigl.hand.model import HandConfig
 from tsigl.rotations import axis_angle_to_mat
@@ -55,63 +55,6 @@ from tsigl.tasks.controller import ControllerConfig, FTODGController
 
 #: The Shadow Hand's grasp centre, world frame, m (its description's ``grasp_centre``).
 GRASP_CENTRE = np.array(SHADOW.grasp_centre)
-#: Version 1 (the first reproduction's grasps, kept so that its runs resume and evaluate as they were).
-#: Offset of each finger set's grasp centre from GRASP_CENTRE, m. At GRASP_CENTRE the four-finger
-#: pre-shape leaves the thumb at its limits (THJ4, THJ2 and THJ0 on a limit for the cube, the IK 8.8 mm
-#: short); 1 cm along +y puts every thumb joint at least 18 % of its range from a limit. In the task the
-#: thumb could then tilt the object about x and y, which it could not before (see the README, skill 3).
-CENTRE_OFFSET: dict[tuple[str, ...], tuple[float, float, float]] = {
-    ("th", "ff", "mf"): (0.0, 0.0, 0.0),
-    ("th", "ff", "mf", "rf"): (0.0, 0.01, 0.0),
-}
-#: Version 1: approach direction of each finger in the VF plane (degrees from +x, the plane is parallel
-#: to the palm).
-FINGER_ANGLES: dict[tuple[str, ...], dict[str, float]] = {
-    ("th", "ff", "mf"): {"th": 90.0, "ff": 213.0, "mf": 327.0},
-    ("th", "ff", "mf", "rf"): {"th": 90.0, "ff": 205.0, "mf": 268.0, "rf": 335.0},
-}
-#: The finger sets a grasp layout exists for (every version has the same).
-FINGER_SETS: tuple[tuple[str, ...], ...] = tuple(FINGER_ANGLES)
-
-
-@dataclass(frozen=True)
-class GraspLayout:
-    """Where a grasp version puts the object and the fingers: per finger set, the grasp centre's offset
-    from :data:`GRASP_CENTRE` (m) and each finger's approach direction in the VF plane (degrees from +x);
-    per (object, finger set) the approach directions that differ (the prism's faces)."""
-
-    centre_offset: dict[tuple[str, ...], tuple[float, float, float]]
-    finger_angles: dict[tuple[str, ...], dict[str, float]]
-    object_finger_angles: dict[tuple[str, tuple[str, ...]], dict[str, float]]
-    mid_range: float = 0.0
-    """The pre-shape's pull towards the middle of each joint's range (:func:`solve_ik`), 0 = none."""
-    idle_posture: tuple[tuple[str, tuple[float, ...]], ...] = ()
-    """(finger, posture) for fingers outside the grasp that do not hold the controller's default
-    (:data:`~tsigl.tasks.controller.IDLE_POSTURE`), as :attr:`ControllerConfig.idle_posture`."""
-
-    def centre(self, fingers: tuple[str, ...]) -> np.ndarray:
-        """The grasp centre of ``fingers``, m (world)."""
-        return GRASP_CENTRE + np.array(self.centre_offset[fingers])
-
-    def angles(self, object_name: str, fingers: tuple[str, ...]) -> dict[str, float]:
-        return self.object_finger_angles.get((object_name, fingers), self.finger_angles[fingers])
-
-    def digest(self, fingers: tuple[str, ...]) -> list:
-        """What of the layout a grasp of ``fingers`` depends on (part of the grasp file's hash)."""
-        per_object = sorted((o, a) for (o, f), a in self.object_finger_angles.items() if f == fingers)
-        return [list(self.centre_offset[fingers]), self.finger_angles[fingers], per_object, self.mid_range,
-                [[f, list(q)] for f, q in self.idle_posture if f not in fingers]]
-
-
-#: Pre-shape seeds for the inverse kinematics: th, ff, mf hold a 2 cm cylinder at the grasp centre (found
-#: by inverse kinematics on this hand); rf mirrors ff.
-SEED_POSTURE: dict[str, tuple[float, ...]] = {
-    "th": (1.027, 1.109, -0.189, 0.251, -0.020),
-    "ff": (0.270, 0.499, 0.020, 0.973),
-    "mf": (-0.189, 0.340, 0.524, 0.707),
-    "rf": (-0.300, 0.400, 0.500, 0.800),
-    "lf": (0.0, 0.0, 1.4, 1.4, 1.0),
-}
 PAD_OFFSET = 0.0075
 CLEARANCE = 0.003
 CLOSE_TIME = 0.4
@@ -140,34 +83,13 @@ BASE_QUAT: dict[str, tuple[float, float, float, float]] = {
     # lying down, long axis along x: standing, its lower half would intersect the proximal phalanges
     "mustard_bottle": (0.7071067811865476, 0.0, -0.7071067811865476, 0.0),
 }
-#: Per-object overrides of :data:`FINGER_ANGLES`: the prism has three faces, so with four fingers ff and
-#: mf share the face at 210 degrees instead of mf pressing on the edge at 270.
-OBJECT_FINGER_ANGLES: dict[tuple[str, tuple[str, ...]], dict[str, float]] = {
-    ("triangular_prism", ("th", "ff", "mf", "rf")): {"th": 90.0, "ff": 195.0, "mf": 238.0, "rf": 330.0},
-}
-
-#: The grasp layouts by version (:attr:`GraspConfig.version`, the task setting ``grasp_version``).
-#:
-#: - 1: the layout above, the first reproduction's. Its grasps leave the hand little room: ff and mf
-#:   approach at 213 and 327 degrees, so their abduction joints FFJ3 and MFJ3 start near the ends of
-#:   their ±0.35 rad range and bound the motion across the fingers, and pushing towards the fingers (-y)
-#:   or away from the palm (+z) stalls after 1-5 mm (docs/findings/workspace.md).
-#: - 2: chosen for workspace by a search over the approach directions and the centre
-#:   (docs/findings/workspace.md#grasps-with-room-to-move-grasp-version-2): ff and mf closer to parallel, the object
-#:   nearer the thumb (+y) and the palm (-z).
-LAYOUTS: dict[int, GraspLayout] = {
-    1: GraspLayout(CENTRE_OFFSET, FINGER_ANGLES, OBJECT_FINGER_ANGLES),
-    2: GraspLayout(
-        centre_offset={("th", "ff", "mf"): (0.0, 0.015, -0.015), ("th", "ff", "mf", "rf"): (0.0, 0.02, -0.015)},
-        finger_angles={("th", "ff", "mf"): {"th": 90.0, "ff": 230.0, "mf": 310.0},
-                       ("th", "ff", "mf", "rf"): {"th": 90.0, "ff": 232.0, "mf": 270.0, "rf": 308.0}},
-        object_finger_angles=dict(OBJECT_FINGER_ANGLES),
-        mid_range=0.2,
-        # curled, the idle ring finger's proximal phalanx touches objects held this near the palm (the
-        # bottle in 7 of 8 grasps); straight, it is 14 mm or more from every catalog object
-        idle_posture=(("rf", (0.0, 0.0, 0.0, 0.0)),),
-    ),
-}
+#: The Shadow Hand's grasp layouts by version (its description's ``grasp_layouts``; the data, with why each
+#: value is what it is, in :mod:`tsigl.hand.constants`), and the names of its version 1 tables.
+LAYOUTS: dict[int, GraspLayout] = SHADOW.grasp_layouts
+SEED_POSTURE: dict[str, tuple[float, ...]] = dict(SHADOW.seed_posture)
+CENTRE_OFFSET, FINGER_ANGLES, OBJECT_FINGER_ANGLES = C.CENTRE_OFFSET, C.FINGER_ANGLES, C.OBJECT_FINGER_ANGLES
+#: The finger sets a grasp layout exists for (every version has the same).
+FINGER_SETS: tuple[tuple[str, ...], ...] = tuple(C.FINGER_ANGLES)
 assert tuple(LAYOUTS) == GRASP_VERSIONS, "a grasp version without a layout, or a layout without a version"
 
 
@@ -197,12 +119,15 @@ class GraspConfig:
     def __post_init__(self) -> None:
         desc = hand_description(self.hand)
         fingers = desc.check_fingers(self.fingers)
-        if desc is not SHADOW:
-            raise ValueError(f"hand {desc.name!r} has no grasp layouts: grasps are made for the Shadow Hand only")
-        if fingers not in FINGER_SETS:
-            raise ValueError(f"no grasp layout for fingers {fingers}; valid: {list(FINGER_SETS)}")
-        if isinstance(self.version, bool) or self.version not in LAYOUTS:
-            raise ValueError(f"unknown grasp version {self.version!r}; valid: {', '.join(map(str, LAYOUTS))}")
+        layouts = desc.grasp_layouts
+        if not layouts:
+            raise ValueError(f"hand {desc.name!r} has no grasp layouts, so it cannot make grasps; its description "
+                             "needs grasp_layouts and seed_posture")
+        if isinstance(self.version, bool) or self.version not in layouts:
+            raise ValueError(f"unknown grasp version {self.version!r} of hand {desc.name!r}; valid: "
+                             f"{', '.join(map(str, layouts))}")
+        if fingers not in layouts[self.version].finger_angles:
+            raise ValueError(f"no grasp layout for fingers {fingers}; valid: {list(layouts[self.version].finger_angles)}")
         if self.count < 1:
             raise ValueError(f"count must be >= 1, got {self.count}")
         if self.f_d <= 0 or self.joint_stiffness < 0 or self.centre_jitter < 0 or self.yaw_jitter < 0:
@@ -308,7 +233,7 @@ def solve_ik(model: mujoco.MjModel, data: mujoco.MjData, targets: dict[str, np.n
 
 def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.random.Generator):
     """Place one object variant and pre-shape the fingers around it; returns (model, qpos0)."""
-    layout = LAYOUTS[cfg.version]
+    layout = hand_description(cfg.hand).grasp_layouts[cfg.version]
     centre = layout.centre(cfg.fingers)
     centre[:2] += rng.uniform(-cfg.centre_jitter, cfg.centre_jitter, 2)
     quat = _quat_mul(_rotz(rng.uniform(-cfg.yaw_jitter, cfg.yaw_jitter)), BASE_QUAT.get(obj.name, (1, 0, 0, 0)))
@@ -326,7 +251,7 @@ def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.rand
         if f not in cfg.fingers:
             for j, q in zip(desc.finger_joints[f], idle.idle_q(f, desc)):
                 data.qpos[model.joint(desc.joint_name(j)).qposadr[0]] = q
-    seed = {f: SEED_POSTURE[f] for f in cfg.fingers}
+    seed = {f: desc.seed_posture[f] for f in cfg.fingers}
     # A finger that reaches its target with a curled posture can wrap into the object; back that finger
     # off in 3 mm steps until nothing of the hand penetrates the object.
     for _ in range(6):
@@ -341,6 +266,11 @@ def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.rand
         if not bad & set(cfg.fingers):
             break
     return model, None
+
+
+def _layout(cfg: GraspConfig) -> GraspLayout:
+    """The pre-shape ``cfg`` makes grasps with: its hand's layout of its version."""
+    return hand_description(cfg.hand).grasp_layouts[cfg.version]
 
 
 def _penetrating_fingers(model: mujoco.MjModel, data: mujoco.MjData, hand: HandDescription = SHADOW) -> set[str]:
@@ -418,7 +348,7 @@ def make_grasps(object_name: str, cfg: GraspConfig = GraspConfig(), hand: HandCo
     for m in sim.models:
         m.opt.gravity[:] = 0.0
     ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=cfg.fingers, f_d=cfg.f_d),
-                                                 idle_posture=LAYOUTS[cfg.version].idle_posture))
+                                                 idle_posture=_layout(cfg).idle_posture))
     hold_test(sim, ctrl, CLOSE_TIME)
     closed = sim.qpos.copy()
     for m in sim.models:
@@ -503,7 +433,7 @@ def _robust(models: list[mujoco.MjModel], qpos: np.ndarray, spring_ref: np.ndarr
     four = len(cfg.fingers) >= 4
     ctrl = FTODGController(sim, ControllerConfig(ftodg=FTODGConfig(fingers=cfg.fingers, sense_object_orientation=four,
                                                                    **ROBUST_FTODG),
-                                                 idle_posture=LAYOUTS[cfg.version].idle_posture))
+                                                 idle_posture=_layout(cfg).idle_posture))
     sim.control_fn = ctrl
     half = np.array([objects[i].half_extents.max() for i in rows])
     held = np.ones(len(rows), dtype=bool)
@@ -549,9 +479,10 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
     # the Shadow Hand's grasps hash as before hands were described, so that their files keep their names
     hand_name = hand_description(settings.pop("hand")).name
     if version == 1:
-        layout = [CENTRE_OFFSET[cfg.fingers]] if any(CENTRE_OFFSET[cfg.fingers]) else []
+        offset = _layout(cfg).centre_offset[cfg.fingers]
+        layout = [offset] if any(offset) else []
     else:
-        layout = [{"version": version, "layout": LAYOUTS[version].digest(cfg.fingers)}]
+        layout = [{"version": version, "layout": _layout(cfg).digest(cfg.fingers)}]
     if hand_name != SHADOW.name:
         layout.append({"hand": hand_name})
     blob = json.dumps([ident, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
