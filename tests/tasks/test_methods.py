@@ -594,3 +594,27 @@ def test_tsigl_safe_reads_the_fingertip_contacts_and_ramps_the_target():
     F0, Cm = cbf_mod.grasp_force_model(state, terms, task.config.ftodg, "reposition")
     rows, lower = cc.contact_rows(F0, Cm, cc.contact_normals(terms.l_n, tc.touching, tc.normal), task.config.contact_rows)
     assert np.all(np.einsum("nfrg,nfg->nfr", rows, res.K) - lower >= -res.eps[:, None, None] - 1e-6)
+
+
+def test_every_table_of_methods_is_read_from_their_records():
+    """A method is one record (tsigl.tasks.methods.METHOD_RECORDS): the task fields, skills, PPO settings,
+    labels, plot styles, speed factors and the filter benchmark's list all come from it, so a new record
+    appears in each of them with nothing else edited."""
+    from tsigl.bench.filters import METHODS as BENCHED
+    from tsigl.experiments.catalog import METHOD_LABELS
+    from tsigl.experiments.estimate import METHOD_SPEED_FACTOR
+    from tsigl.tasks.methods import END_TO_END_METHODS, METHOD_RECORDS
+    from tsigl.viz.plots import METHOD_STYLES
+
+    assert list(METHODS) == list(METHOD_RECORDS)
+    for name, m in METHOD_RECORDS.items():
+        assert m.name == name
+        assert {k: METHODS[name][k] for k in m.fields} == m.fields
+        assert METHOD_SKILLS[name] == m.skills and METHOD_LABELS[name] == m.label
+        assert METHOD_PPO.get(name, {}) == m.ppo and METHOD_SPEED_FACTOR.get(name, 1.0) == m.speed_factor
+        assert (name in END_TO_END_METHODS) == m.end_to_end and (name in BENCHED) == m.benched
+        assert METHOD_STYLES.get(name) == m.style
+    # the values the tables had before the records existed
+    assert METHOD_PPO == {"soft3": {"gamma": 0.995}} and END_TO_END_METHODS == ("e2e", "e2e-nograv")
+    assert BENCHED == ("tsigl", "tsigl-friction", "tsigl-safe", "soft1")
+    assert METHOD_SPEED_FACTOR == {"soft1": 1.2, "soft2": 1.2, "soft3": 1.2, "e2e": 0.9, "e2e-nograv": 0.9}

@@ -13,7 +13,10 @@ import time
 
 import numpy as np
 
-METHODS: tuple[str, ...] = ("tsigl", "tsigl-friction", "tsigl-safe", "soft1")
+from tsigl.tasks.methods import METHOD_RECORDS
+
+#: The methods whose filters are timed (their records' ``benched``).
+METHODS: tuple[str, ...] = tuple(n for n, m in METHOD_RECORDS.items() if m.benched)
 
 
 def run(n_envs: int = 96, nstep: int = 10, threads: int | None = None, repeats: int = 3,

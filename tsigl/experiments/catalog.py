@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from tsigl.experiments.files import _jsonable
+from tsigl.tasks.methods import METHOD_RECORDS
 from tsigl.tasks.methods import PAPER_BUDGET
 
 Log = Callable[[str], None]
@@ -101,17 +102,8 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                            "TSIGL vs fixed-gain FTODG."),
 )}
 
-METHOD_LABELS: dict[str, str] = {
-    "tsigl": "TSIGL",
-    "tsigl-friction": "TSIGL + friction rows (ours)",
-    "tsigl-safe": "TSIGL + contact-normal rows, goal ramp, grasp screen (ours)",
-    "soft1": "Soft 1 (penalty)",
-    "soft2": "Soft 2 (penalty, r_drop x3)",
-    "soft3": "Soft 3 (penalty, higher γ)",
-    "e2e": "End-to-end (joint targets)",
-    "e2e-nograv": "End-to-end, zero gravity",
-    "ftodg": "FTODG (fixed gains)",
-}
+#: How tables and figures name each method (its record's ``label``) and the fixed-gain baseline.
+METHOD_LABELS: dict[str, str] = {**{n: m.label for n, m in METHOD_RECORDS.items()}, "ftodg": "FTODG (fixed gains)"}
 
 
 # ---- configuration -------------------------------------------------------------------------------

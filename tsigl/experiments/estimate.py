@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from tsigl.tasks.methods import METHOD_RECORDS
 from tsigl import jsonio
 from tsigl.experiments import paper
 from tsigl.experiments.catalog import Log, _task_overrides
@@ -35,11 +36,9 @@ update, "eval" = collection only. skill3-reorient-easy differs from skill3-reori
 takes the skill 3 figures. At a load average of 5 the same runs measured 85-95 env-steps/s (about 3x
 slower): the estimate prints the current load, and ``--calibrate`` measures the speed now instead."""
 
-METHOD_SPEED_FACTOR: dict[str, float] = {"soft1": 1.2, "soft2": 1.2, "soft3": 1.2, "e2e": 0.9, "e2e-nograv": 0.9}
-"""Speed of a method relative to TSIGL on the same task: medians of the logged iterations of the paper-budget
-runs (96 envs, ``--threads 1``, a second run on the other core). Skill 2: soft1 441, soft2 461, soft3 463
-vs TSIGL 380 env-steps/s (the soft methods skip the CBF QP); skill 3: e2e 352 and e2e-nograv 333 vs TSIGL
-379 (the end-to-end task tracks 22 joint targets with PD torques and builds a longer observation)."""
+METHOD_SPEED_FACTOR: dict[str, float] = {n: m.speed_factor for n, m in METHOD_RECORDS.items() if m.speed_factor != 1.0}
+"""Speed of a method relative to TSIGL on the same task (its record's ``speed_factor``, where the measurements
+behind each are named)."""
 
 #: Skill 1 cost: wall seconds per simulated second of the 6-direction batch (cuboid, 19.2 s simulated
 #: in 18.7 s at the default config; 5.4 s in 5.2 s at ramp_rate 10 / ramp_max 12), measured here.

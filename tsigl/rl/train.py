@@ -51,6 +51,7 @@ from tsigl.rl.threads import UpdateThreads, torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method
 from tsigl.tasks.config import VERSION_1_FIELDS
+from tsigl.tasks.methods import METHOD_RECORDS
 from tsigl.tasks.registry import REGISTRY, make_task, task_config
 
 
@@ -145,12 +146,11 @@ class PPOConfig:
         return {"class_name": "GaussianDistribution", "init_std": self.init_std}
 
 
-#: PPO settings a method implies, over the given PPOConfig. soft3 is "soft1 with a higher γ" (paper; the
-#: value is ours): γ = 0.995 doubles the effective horizon 1/(1 − γ) from 100 to 200 control steps (5 to 10 s
-#: at 20 Hz), from about one goal's T = 4 s to two and a half, so the drop penalty and later goals weigh more.
-METHOD_PPO: dict[str, dict[str, Any]] = {
-    "soft3": {"gamma": 0.995},
-}
+#: PPO settings a method implies, over the given PPOConfig (its record's ``ppo``). soft3 is "soft1 with a
+#: higher γ" (paper; the value is ours): γ = 0.995 doubles the effective horizon 1/(1 − γ) from 100 to 200
+#: control steps (5 to 10 s at 20 Hz), from about one goal's T = 4 s to two and a half, so the drop penalty
+#: and later goals weigh more.
+METHOD_PPO: dict[str, dict[str, Any]] = {n: dict(m.ppo) for n, m in METHOD_RECORDS.items() if m.ppo}
 
 
 def ppo_overrides(pairs: list[str] | tuple[str, ...], method: str = "tsigl") -> PPOConfig:

@@ -9,6 +9,7 @@ penalties, friction coefficients and contact rows the methods use, each with whe
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -50,26 +51,69 @@ SAFE_CONTACT: dict[str, Any] = {"contact_mu": 0.6, "contact_faces": 8, "contact_
 #: filter did not drop, since the drops that the rows left were those of a few grasps.
 SAFE_GRASPS: dict[str, Any] = {"grasp_screen": True}
 
-#: Method name -> the TaskConfig fields it sets (the paper's skill-2 ablation and end-to-end baselines, and
-#: ours). PPO settings that a method implies
-#: (soft3's higher γ) are in :data:`tsigl.rl.train.METHOD_PPO`; the end-to-end task is :mod:`tsigl.tasks.e2e`.
-METHODS: dict[str, dict[str, Any]] = {
-    "tsigl": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": None},
+@dataclass(frozen=True)
+class Method:
+    """One method, everything about it in one record: the TaskConfig fields it sets, the skills it fits, the
+    PPO settings it fixes, whether its policy outputs joint targets (the end-to-end task), how tables and
+    plots name and draw it, its speed relative to TSIGL for the time estimates, and whether the filter
+    benchmark runs it. The CLI, the experiments, the plots, the estimates and the benchmark read these
+    records (through :data:`METHODS`, :data:`METHOD_SKILLS` and the tables built from them); adding a method
+    is adding one record to :data:`METHOD_RECORDS`."""
+
+    name: str
+    fields: dict[str, Any]
+    skills: tuple[str, ...]
+    label: str
+    """How tables and figures name it."""
+    style: dict[str, str] | None = None
+    """Plot colour and line style (matplotlib ``color``, ``ls``); None: the plot's own cycle."""
+    ppo: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """PPO settings the method fixes (:class:`tsigl.rl.train.PPOConfig` fields)."""
+    end_to_end: bool = False
+    """Its policy outputs a joint-position target per hand joint (:mod:`tsigl.tasks.e2e`), not FTODG gains."""
+    speed_factor: float = 1.0
+    """Env-steps/s relative to TSIGL on the same task, for :mod:`tsigl.experiments.estimate`."""
+    benched: bool = False
+    """Whether ``tsigl bench cbf`` times its filter."""
+
+
+#: Every method (the paper's skill-2 ablation and end-to-end baselines, and ours), by name. The speed factors
+#: are medians of the logged iterations of the paper-budget runs (96 envs, ``--threads 1``, a second run on
+#: the other core): skill 2 soft1 441, soft2 461, soft3 463 against TSIGL 380 env-steps/s (the soft methods
+#: skip the CBF QP); skill 3 e2e 352 and e2e-nograv 333 against TSIGL 379 (22 joint targets tracked by PD
+#: torques, a longer observation). Colours after the paper's figures: TSIGL orange, the baselines in blues.
+METHOD_RECORDS: dict[str, Method] = {m.name: m for m in (
+    Method("tsigl", {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": None}, SKILLS, "TSIGL",
+           style={"color": "#e8590c", "ls": "-"}, benched=True),
     # our addition, not the paper's: TSIGL whose CBF also keeps each commanded tip force in a friction pyramid
-    "tsigl-friction": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": FRICTION_MU},
+    Method("tsigl-friction", {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, "friction_mu": FRICTION_MU},
+           ("reposition", "reorient"), "TSIGL + friction rows (ours)", benched=True),
     # ours: TSIGL whose CBF also keeps every commanded tip force inside the friction cone, and above a normal
     # force, about the contact normal the fingertips measure (docs/findings/safe-filter.md)
-    "tsigl-safe": {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, **SAFE_CONTACT, **SAFE_GRASPS},
+    Method("tsigl-safe", {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, **SAFE_CONTACT, **SAFE_GRASPS},
+           ("reposition", "reorient"), "TSIGL + contact-normal rows, goal ramp, grasp screen (ours)", benched=True),
     # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
-    "soft1": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+    Method("soft1", {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+           ("reposition", "reorient"), "Soft 1 (penalty)", style={"color": "#1c3f94", "ls": "-"}, speed_factor=1.2,
+           benched=True),
     # soft2: soft1 with r_drop three times larger
-    "soft2": {"use_cbf": False, "r_drop": 3 * SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
-    # soft3: soft1 with a higher discount γ (a PPO setting: tsigl.rl.train.METHOD_PPO)
-    "soft3": {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+    Method("soft2", {"use_cbf": False, "r_drop": 3 * SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+           ("reposition", "reorient"), "Soft 2 (penalty, r_drop x3)", style={"color": "#4dabf7", "ls": "--"},
+           speed_factor=1.2),
+    # soft3: soft1 with a higher discount γ
+    Method("soft3", {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
+           ("reposition", "reorient"), "Soft 3 (penalty, higher γ)", style={"color": "#6c8ebf", "ls": "-."},
+           ppo={"gamma": 0.995}, speed_factor=1.2),
     # end-to-end: joint-position targets through a PD, no FTODG, no CBF; e2e-nograv with zero gravity
-    "e2e": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
-    "e2e-nograv": {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0},
-}
+    Method("e2e", {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0}, ("reorient",),
+           "End-to-end (joint targets)", style={"color": "#1c3f94", "ls": "-"}, end_to_end=True, speed_factor=0.9),
+    Method("e2e-nograv", {"use_cbf": False, "r_drop": E2E_R_DROP, "band_penalty": 0.0}, ("reorient",),
+           "End-to-end, zero gravity", style={"color": "#4dabf7", "ls": "--"}, end_to_end=True, speed_factor=0.9),
+)}
+
+#: Method name -> the TaskConfig fields it sets (from :data:`METHOD_RECORDS`, every contact/friction field
+#: named, so that switching methods never leaves another method's rows on).
+METHODS: dict[str, dict[str, Any]] = {n: dict(m.fields) for n, m in METHOD_RECORDS.items()}
 for _fields in METHODS.values():  # only our tsigl variants turn the friction/contact rows and the physics rate on
     _fields.setdefault("friction_mu", None)
     _fields.setdefault("contact_mu", None)
@@ -81,16 +125,10 @@ for _fields in METHODS.values():  # only our tsigl variants turn the friction/co
 #: of :data:`METHODS` is the method's own and is refused.
 USER_SETTABLE: tuple[str, ...] = ("grasp_screen",)
 #: Methods whose policy outputs joint-position targets for all hand joints (:mod:`tsigl.tasks.e2e`).
-END_TO_END_METHODS: tuple[str, ...] = ("e2e", "e2e-nograv")
+END_TO_END_METHODS: tuple[str, ...] = tuple(n for n, m in METHOD_RECORDS.items() if m.end_to_end)
 #: Skills each method fits: the soft methods need RL gains, the end-to-end ones the reorientation goal.
 #: "tsigl" also fits skill 1 (FTODG with no gains, for evaluation and rendering); training needs gains.
-METHOD_SKILLS: dict[str, tuple[str, ...]] = {
-    "tsigl": SKILLS,
-    "tsigl-friction": ("reposition", "reorient"),
-    "tsigl-safe": ("reposition", "reorient"),
-    **{m: ("reposition", "reorient") for m in ("soft1", "soft2", "soft3")},
-    **{m: ("reorient",) for m in END_TO_END_METHODS},
-}
+METHOD_SKILLS: dict[str, tuple[str, ...]] = {n: m.skills for n, m in METHOD_RECORDS.items()}
 
 #: Fixed gains of the "ftodg" baseline policy: action 0 = mid-range gains K_max / 2.
 FTODG_BASELINE_ACTION: float = 0.0

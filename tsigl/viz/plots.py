@@ -6,6 +6,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from tsigl.tasks.methods import METHOD_RECORDS
 from tsigl.jsonio import read_jsonl
 
 
@@ -57,16 +58,9 @@ def plot_learning_curve(metrics_jsonl: str | Path, path: str | Path) -> None:
 
 
 # ---- experiment figures (tsigl experiment NAME) ---------------------------------------------------
-#: Colours and line styles after the paper's figures: TSIGL orange, the baselines in blues.
-METHOD_STYLES: dict[str, dict] = {
-    "tsigl": {"color": "#e8590c", "ls": "-"},
-    "soft1": {"color": "#1c3f94", "ls": "-"},
-    "soft2": {"color": "#4dabf7", "ls": "--"},
-    "soft3": {"color": "#6c8ebf", "ls": "-."},
-    "e2e": {"color": "#1c3f94", "ls": "-"},
-    "e2e-nograv": {"color": "#4dabf7", "ls": "--"},
-    "ftodg": {"color": "#495057", "ls": "--"},
-}
+#: Colours and line styles of the methods (their records' ``style``, after the paper's figures) and of fixed gains.
+METHOD_STYLES: dict[str, dict] = {**{n: dict(m.style) for n, m in METHOD_RECORDS.items() if m.style},
+                                   "ftodg": {"color": "#495057", "ls": "--"}}
 
 
 #: Line styles of the k-th unnamed curve, one per pass through the ten default colours, so that up to forty
