@@ -37,7 +37,7 @@ def test_the_shipped_curves_show_the_schedule_in_the_ema_not_in_the_rate(capsys)
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
-    mod = load_script("examples/curve_aliasing.py")
+    mod = load_script("docs/findings/curve_aliasing.py")
     mod.main([str(root / "reference-results" / "ablation-skill2-paper" / "runs" / "tsigl-s1")])
     out = capsys.readouterr().out
     ema, rate = (float(out.split(k)[1].split()[0]) for k in ("varies by ", "q/(1-q) by "))

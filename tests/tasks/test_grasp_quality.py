@@ -1,4 +1,4 @@
-"""examples/grasp_quality.py: the angle between FTODG's grasp force and the sensed normals, per cached grasp."""
+"""docs/findings/grasp_quality.py: the angle between FTODG's grasp force and the sensed normals, per cached grasp."""
 
 
 import numpy as np
@@ -7,7 +7,7 @@ from tests.scripts import load_script
 
 
 def test_round_objects_are_grasped_along_their_normals_and_the_bottle_is_not():
-    mod = load_script("examples/grasp_quality.py")
+    mod = load_script("docs/findings/grasp_quality.py")
     tuna = mod.grasp_angles("tuna_can", envs=8, grasp_version=1)
     bottle = mod.grasp_angles("mustard_bottle", envs=8, grasp_version=1)
     assert len(tuna) >= 4 and len(bottle) >= 2 and all(0 <= m < 1.0 for _, _, m in tuna + bottle)

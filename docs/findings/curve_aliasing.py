@@ -1,4 +1,4 @@
-"""How much of a training curve is the episode schedule: ``python examples/curve_aliasing.py RUN [RUN ...]``.
+"""How much of a training curve is the episode schedule: ``python docs/findings/curve_aliasing.py RUN [RUN ...]``.
 
 For each run folder (its ``metrics.jsonl``), over the last two thirds of training: the success EMA's
 variation around its 200-iteration running mean, relative to its mean, and its dominant period; and the

@@ -1,4 +1,4 @@
-"""How far each cached grasp's force is from its contact normals: ``python examples/grasp_quality.py OBJECT ...``.
+"""How far each cached grasp's force is from its contact normals: ``python docs/findings/grasp_quality.py OBJECT ...``.
 
 FTODG's stable-grasp term pushes each fingertip toward the virtual frame (the tips' centroid). Where the
 contact normal the fingertip senses is θ away from that direction, the grasp force alone has a

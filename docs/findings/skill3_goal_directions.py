@@ -4,7 +4,7 @@ Prints, every 0.5 s, each env's angle to its goal; at the start, the net moment 
 reorientation forces exert about the object (does the control law push the right way?); and at the end,
 how close the fingers' joints are to their limits (can the fingers go on?). Goals never time out here.
 
-    MUJOCO_GL=egl .venv/bin/python examples/skill3_goal_directions.py [--object tuna_can] [--angle 0.2]
+    MUJOCO_GL=egl .venv/bin/python docs/findings/skill3_goal_directions.py [--object tuna_can] [--angle 0.2]
         [--action 1.0] [--set KEY=VALUE ...]
 
 ``--set`` overrides a task setting (tsigl.tasks.base.TaskConfig), e.g. ``--set joint_stiffness=0``.

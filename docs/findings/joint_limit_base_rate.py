@@ -15,7 +15,7 @@ sampled actions (``tsigl stress --policy sample:RUN``). A trained run's policy (
 ``sample:PATH``) runs on the task settings it trained with, as in ``tsigl stress``; ``--set KEY=VALUE``
 overrides a task setting (``contact_decay=0.1``, say).
 
-    MUJOCO_GL=egl .venv/bin/python examples/joint_limit_base_rate.py --seeds 1,2,3 \
+    MUJOCO_GL=egl .venv/bin/python docs/findings/joint_limit_base_rate.py --seeds 1,2,3 \
         [--object cube] [--policy bang-bang] [--method tsigl-safe] [--k-max 8000] [--envs 16] [--steps 435] \
         [--condition joint-limit] [--set KEY=VALUE ...]
 """

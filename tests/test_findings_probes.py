@@ -1,4 +1,4 @@
-"""The probe scripts of examples/: the gain-rate bound of gain_rate_probe.py, the windows of
+"""The probe scripts beside the findings (docs/findings/): the gain-rate bound of gain_rate_probe.py, the windows of
 joint_limit_base_rate.py."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from tsigl.tasks.registry import make_task
 
 
 def test_gain_rate_bound_clips_k_rl_about_the_applied_gains_and_is_undone():
-    probe = load_script("examples/gain_rate_probe.py")
+    probe = load_script("docs/findings/gain_rate_probe.py")
     task = make_task("skill2-reposition", n_envs=2, threads=1, objects=("cube",), seed=1, k_max=8000.0)
     task.reset()
     task.K[:] = 3000.0
@@ -33,7 +33,7 @@ def test_gain_rate_bound_clips_k_rl_about_the_applied_gains_and_is_undone():
 
 
 def test_joint_limit_windows_stay_inside_episodes_and_split_drops_from_the_rest():
-    probe = load_script("examples/joint_limit_base_rate.py")
+    probe = load_script("docs/findings/joint_limit_base_rate.py")
     # 5 control steps, 2 envs, 2 joints, windows of 2 steps. Env 0 ends an episode at step 1 (a time-out)
     # and drops at step 4; env 1 drops at step 2.
     at = np.zeros((5, 2, 2), bool)
@@ -62,7 +62,7 @@ def test_action_saturation_reads_the_beta_std_in_action_units():
     import torch
     from rsl_rl.modules.distribution import BetaDistribution
 
-    probe = load_script("examples/action_saturation.py")
+    probe = load_script("docs/findings/action_saturation.py")
 
     class Policy:  # the three attributes of rsl_rl's MLPModel the helper uses
         distribution = BetaDistribution(2)
@@ -96,7 +96,7 @@ def test_base_rate_probe_flags_clipped_torques_per_control_step():
     from tsigl.experiments.forensics import LIMIT_TOL
     from tsigl.hand import constants as C
 
-    probe = load_script("examples/joint_limit_base_rate.py")
+    probe = load_script("docs/findings/joint_limit_base_rate.py")
     names = [j for f in ("th", "ff", "mf") for j in C.FINGER_JOINTS[f]]
     cols = np.array([C.HAND_JOINTS.index(j) for j in names])
     out = {}

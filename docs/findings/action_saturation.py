@@ -13,7 +13,7 @@ A Beta policy's mean lies inside [-1, 1] by construction, so for it "saturated" 
 range from K_max) and mu < -1 + edge (within 5 % of 0), and the learnt std is the Beta's, averaged over
 the steps. The run's task settings (``--set k_max=8000``, ``obs_contacts``, ...) are those it trained with.
 
-    MUJOCO_GL=egl .venv/bin/python examples/action_saturation.py RUN_DIR [--checkpoint PATH] [--steps 200] \
+    MUJOCO_GL=egl .venv/bin/python docs/findings/action_saturation.py RUN_DIR [--checkpoint PATH] [--steps 200] \
         [--objects train] [--edge 0.1]
 """
 

@@ -10,7 +10,7 @@ ships. The bound is a prototype, patched into the task here, not a setting of th
 for a method: ``--rates 0 --set contact_margin=1`` runs ``tsigl-safe`` with a 1 N model margin in its rows,
 ``--set cbf_rate=physics`` filters at every physics step.
 
-    MUJOCO_GL=egl .venv/bin/python examples/gain_rate_probe.py --rates 0,500,1000 --seeds 1,2,3 \
+    MUJOCO_GL=egl .venv/bin/python docs/findings/gain_rate_probe.py --rates 0,500,1000 --seeds 1,2,3 \
         [--object cube] [--policy bang-bang] [--k-max 8000] [--envs 16] [--steps 435] [--set KEY=VALUE ...]
 """
 

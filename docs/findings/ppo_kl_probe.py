@@ -6,7 +6,7 @@ KL < desired/2, /1.5 while > 2 x desired, floor 1e-5) and once at a fixed 1e-5. 
 before each minibatch step and the KL of the whole rollout batch to the rollout policy after 1, 5, 10
 and 20 steps. The metrics' ``learning_rate`` is the value after the last minibatch only.
 
-    MUJOCO_GL=egl .venv/bin/python examples/ppo_kl_probe.py RUN_DIR [--checkpoint PATH]
+    MUJOCO_GL=egl .venv/bin/python docs/findings/ppo_kl_probe.py RUN_DIR [--checkpoint PATH]
 """
 
 from __future__ import annotations
