@@ -142,14 +142,3 @@ GOAL_BODY = "goal"
 def actuator_name(joint: str) -> str:
     """Name of the tsigl motor that drives ``joint`` (given without prefix)."""
     return f"tsigl:M_{joint}"
-
-
-def check_fingers(fingers: tuple[str, ...] | list[str]) -> tuple[str, ...]:
-    """Return ``fingers`` as a tuple, raising ``ValueError`` on unknown or repeated names."""
-    fingers = tuple(fingers)
-    bad = [f for f in fingers if f not in FINGERS]
-    if bad:
-        raise ValueError(f"unknown finger(s) {bad}; valid names: {', '.join(FINGERS)}")
-    if len(set(fingers)) != len(fingers):
-        raise ValueError(f"repeated finger names in {fingers}")
-    return fingers
