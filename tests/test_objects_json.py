@@ -220,7 +220,9 @@ def test_stress_runs_on_an_example_object_and_a_run_trained_on_it_resumes(tmp_pa
     monkeypatch.chdir(ROOT)
     # 2 grasps kept (6 candidates) instead of 8 (24): the same generation, a quarter of its ~11 s
     monkeypatch.setattr(grasps, "GraspConfig", functools.partial(grasps.GraspConfig, count=2))
-    code, out, err = tsigl_cli(*STRESS, "--objects", f"cube,{path}")
+    # every cached grasp (no screen): the screen of an object file is tested in tests/tasks/test_grasp_screen.py,
+    # and here it would cost a minute of the suite
+    code, out, err = tsigl_cli(*STRESS, "--objects", f"cube,{path}", "--set", "grasp_screen=false")
     assert code == 0, err
     res = json.loads(out)
     ident = str(ROOT / path)
