@@ -183,6 +183,8 @@ def test_the_leap_hand_builds_with_its_motors_and_its_jacobians_are_mujocos():
     assert leap.fingers == ("th", "ff", "mf", "rf") and len(leap.joints) == 16
     m = build_hand_model(hand="leap")
     assert m.nu == 16 and np.allclose(m.actuator_ctrlrange, [[-0.2196, 0.2196]] * 16)
+    # its own physics over HandConfig's defaults; the Shadow Hand keeps them
+    assert m.opt.impratio == 1.0 and build_hand_model().opt.impratio == 100.0
     assert all(m.actuator(i).name.startswith("tsigl:M_") and m.actuator_biasprm[i, 1] == 0 for i in range(16))
     model = build_scene("cube", pos=leap.grasp_centre, description=leap)
     sim = BatchSim(model, SimConfig(n_envs=1, randomization=RandomizationConfig(enabled=False)), hand=leap)
@@ -202,3 +204,14 @@ def test_the_leap_hand_builds_with_its_motors_and_its_jacobians_are_mujocos():
         from tsigl.tasks.grasps import GraspConfig
 
         GraspConfig(fingers=("th", "ff", "mf"), hand="leap")
+
+
+def test_a_description_s_physics_must_name_hand_config_fields(tmp_path):
+    d = json.loads(TOY.read_text())
+    shutil.copy(TOY.parent / "toy_hand.xml", tmp_path / "toy_hand.xml")
+    f = tmp_path / "phys.json"
+    f.write_text(json.dumps({**d, "physics": {"impratio": 5.0, "colour": 1}}))
+    with pytest.raises(ValueError, match="physics names unknown HandConfig field\\(s\\) colour"):
+        build_hand_model(hand=str(f))
+    f.write_text(json.dumps({**d, "physics": {"impratio": 5.0}}))
+    assert build_hand_model(hand=str(f)).opt.impratio == 5.0

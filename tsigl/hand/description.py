@@ -69,6 +69,10 @@ class HandDescription:
     """The grasp pre-shapes by grasp version (:class:`GraspLayout`); a hand without any cannot make grasps."""
     seed_posture: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
     """Each finger's joint angles from which the grasps' inverse kinematics starts (rad)."""
+    physics: Mapping[str, object] = field(default_factory=dict)
+    """Physics settings this hand needs other than :class:`tsigl.hand.model.HandConfig`'s defaults (field ->
+    value), applied whenever it is built: e.g. the LEAP hand's box pads are unstable at the impratio of 100
+    that the Shadow Hand's capsule tips need."""
 
     def __post_init__(self) -> None:
         where = f"hand {self.name!r}"
@@ -76,7 +80,7 @@ class HandDescription:
             raise ValueError(f"a hand description needs a name, got {self.name!r}")
         object.__setattr__(self, "fingers", tuple(self.fingers))
         for attr in ("finger_joints", "tip_sites", "pad_geoms", "finger_bodies", "torque_limits", "idle_posture",
-                     "seed_posture"):
+                     "seed_posture", "physics"):
             object.__setattr__(self, attr, _frozen(getattr(self, attr)))
         if len(self.fingers) < 3 or len(set(self.fingers)) != len(self.fingers):
             raise ValueError(f"{where}: needs at least 3 distinct fingers, got {self.fingers}")

@@ -8,6 +8,7 @@ naming a MuJoCo model file and its parts), so every command that builds a task t
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import os
@@ -70,7 +71,7 @@ def hand_description(ident: str | HandDescription = DEFAULT_HAND) -> HandDescrip
 #: The fields of a description file (besides "mjcf", the model file, relative to the description).
 FILE_FIELDS = ("name", "mjcf", "fingers", "finger_joints", "tip_sites", "pad_geoms", "finger_bodies",
                "torque_limits", "prefix", "palm_normal", "grasp_centre", "idle_posture", "seed_posture",
-               "grasp_layouts")
+               "grasp_layouts", "physics")
 
 
 def load_description_file(path: str | os.PathLike) -> HandDescription:
@@ -148,6 +149,11 @@ def build_hand_spec(cfg: HandConfig = HandConfig(), hand: str | HandDescription 
     """The torque-controlled ``hand`` (a description, a shipped hand's name or a description file) as an
     :class:`mujoco.MjSpec`, with no object yet (see :mod:`tsigl.objects`)."""
     hand = hand_description(hand)
+    if hand.physics:
+        bad = sorted(set(hand.physics) - {f.name for f in dataclasses.fields(HandConfig)})
+        if bad:
+            raise ValueError(f"hand {hand.name!r}: physics names unknown HandConfig field(s) {', '.join(bad)}")
+        cfg = dataclasses.replace(cfg, **hand.physics)
     return hand.build(cfg, hand)
 
 
