@@ -24,7 +24,7 @@ def test_the_shadow_hand_is_its_tables():
     assert SHADOW.fingers == C.FINGERS and SHADOW.tip_sites["ff"] == "robot0:S_fftip"
     assert SHADOW.finger_bodies["lf"][0] == "robot0:lfmetacarpal"
     assert SHADOW.actuator_name("THJ4") == C.actuator_name("THJ4") and SHADOW.joint_name("FFJ3") == "robot0:FFJ3"
-    assert SHADOW.gravity == pytest.approx((0.0, 0.0, 9.81))
+    assert SHADOW.palm_normal == (0.0, 0.0, 1.0)
     m = build_hand_model()
     assert m.nu == 22
     for j in SHADOW.joints:  # one motor per joint, at the description's limit

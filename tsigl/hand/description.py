@@ -17,11 +17,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-
-import numpy as np
 from types import MappingProxyType
 from typing import TYPE_CHECKING
 
+import numpy as np
 
 if TYPE_CHECKING:
     import mujoco
@@ -59,8 +58,9 @@ class HandDescription:
     actuator_prefix: str = "tsigl:M_"
     """Prefix of the motor names tsigl adds, before the short joint name."""
     palm_normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    """Direction the palm faces (palm -> grasped object), world frame; gravity "away from the palm" is
-    9.81 m/s² along it."""
+    """Direction the palm faces (palm -> grasped object), world frame. The tasks simulate gravity "away from
+    the palm" as :attr:`tsigl.hand.model.HandConfig.gravity` gives it, +z; a hand whose palm faces elsewhere
+    sets its gravity in :attr:`physics`."""
     grasp_centre: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """The point the grasps are centred on, world frame, m (a grasp layout offsets it per finger set)."""
     idle_posture: Mapping[str, tuple[float, ...]] = field(default_factory=dict)
@@ -103,17 +103,15 @@ class HandDescription:
             raise ValueError(f"{where}: palm_normal must be a unit 3-vector, got {self.palm_normal}")
         if len(self.grasp_centre) != 3 or not all(math.isfinite(x) for x in self.grasp_centre):
             raise ValueError(f"{where}: grasp_centre must be 3 finite numbers, got {self.grasp_centre}")
-        for f, q in self.seed_posture.items():
-            if f not in self.finger_joints or len(q) != len(self.finger_joints[f]):
-                raise ValueError(f"{where}: seed posture of {f!r} must be one angle per joint of that finger")
+        for what, postures in (("seed", self.seed_posture), ("idle", self.idle_posture)):
+            for f, q in postures.items():
+                if f not in self.finger_joints or len(q) != len(self.finger_joints[f]):
+                    raise ValueError(f"{where}: {what} posture of {f!r} must be one angle per joint of that finger")
         for v, layout in self.grasp_layouts.items():
             bad = [f for fs in layout.finger_angles for f in fs if f not in self.fingers or f not in self.seed_posture]
             if not isinstance(layout, GraspLayout) or bad:
                 raise ValueError(f"{where}: grasp layout {v} must be a GraspLayout whose fingers have seed postures"
                                  + (f" (not {', '.join(sorted(set(bad)))})" if bad else ""))
-        for f, q in self.idle_posture.items():
-            if f not in self.finger_joints or len(q) != len(self.finger_joints[f]):
-                raise ValueError(f"{where}: idle posture of {f!r} must be one angle per joint of that finger")
         if not callable(self.build):
             raise ValueError(f"{where}: build must be callable (HandConfig, HandDescription -> mujoco.MjSpec)")
 
@@ -126,11 +124,6 @@ class HandDescription:
     def max_finger_joints(self) -> int:
         """The most joints of any finger: per-finger arrays are zero-padded to this width."""
         return max(len(v) for v in self.finger_joints.values())
-
-    @property
-    def gravity(self) -> tuple[float, float, float]:
-        """Gravity away from the palm, m/s²."""
-        return tuple(9.81 * x for x in self.palm_normal)
 
     def joint_name(self, joint: str) -> str:
         """The model's name of ``joint``."""
@@ -182,8 +175,6 @@ class GraspLayout:
         per_object = sorted((o, a) for (o, f), a in self.object_finger_angles.items() if f == fingers)
         return [list(self.centre_offset[fingers]), self.finger_angles[fingers], per_object, self.mid_range,
                 [[f, list(q)] for f, q in self.idle_posture if f not in fingers]]
-
-
 
 
 __all__ = ["GraspLayout", "HandDescription"]

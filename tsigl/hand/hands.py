@@ -31,43 +31,6 @@ SHADOW = HandDescription(
     grasp_layouts=C.LAYOUTS, seed_posture=C.SEED_POSTURE,
 )
 
-#: Where the hands shipped as data (a model file and its description) lie: ``NAME/NAME.json``.
-HANDS_DIR = Path(__file__).resolve().parent.parent / "data" / "hands"
-
-
-def _packaged(name: str) -> HandDescription:
-    return load_description_file(HANDS_DIR / name / f"{name}.json")
-#: The hand of every task that names none.
-DEFAULT_HAND = "shadow"
-
-_FILE_CACHE: dict[tuple[str, float], HandDescription] = {}
-
-
-def is_description_file(ident: str) -> bool:
-    """Whether ``ident`` names a description file rather than a shipped hand."""
-    return isinstance(ident, str) and ident.endswith(".json")
-
-
-def hand_description(ident: str | HandDescription = DEFAULT_HAND) -> HandDescription:
-    """The description of the shipped hand ``ident`` (:data:`HANDS`), or read from the description file
-    ``ident`` (a ``.json`` path; :func:`load_description_file`). An unknown name is a one-line error."""
-    if isinstance(ident, HandDescription):
-        return ident
-    if not isinstance(ident, str) or not ident:
-        raise ValueError(f"a hand is a name ({', '.join(HANDS)}) or a description .json file, got {ident!r}")
-    if is_description_file(ident):
-        p = Path(ident)
-        if not p.is_file():
-            raise FileNotFoundError(f"no hand description file at {ident!r}")
-        key = (str(p.resolve()), p.stat().st_mtime)
-        if key not in _FILE_CACHE:
-            _FILE_CACHE[key] = load_description_file(p)
-        return _FILE_CACHE[key]
-    if ident not in HANDS:
-        raise ValueError(f"unknown hand {ident!r}; valid hands: {', '.join(HANDS)}, or a description .json file")
-    return HANDS[ident]
-
-
 #: The fields of a description file (besides "mjcf", the model file, relative to the description).
 FILE_FIELDS = ("name", "mjcf", "fingers", "finger_joints", "tip_sites", "pad_geoms", "finger_bodies",
                "torque_limits", "prefix", "palm_normal", "grasp_centre", "idle_posture", "seed_posture",
@@ -114,12 +77,6 @@ def load_description_file(path: str | os.PathLike) -> HandDescription:
         raise ValueError(f"{where}: {e}") from None
 
 
-#: The hands tsigl ships, by name: the Shadow Hand, and the LEAP hand (MuJoCo Playground's model, see
-#: ``tsigl/data/hands/leap/NOTICE.md``; it has no grasp layouts yet).
-HANDS: dict[str, HandDescription] = {"shadow": SHADOW}
-HANDS["leap"] = _packaged("leap")
-
-
 def _layouts_from_file(d: Any, base: tuple[float, float, float], where: str) -> dict[int, GraspLayout]:
     """A description file's ``grasp_layouts``: {version: {"centre_offset": {"th,ff,mf": [x, y, z]},
     "finger_angles": {"th,ff,mf": {"th": 90, ...}}, "mid_range": 0.2}}, a finger set named by its fingers
@@ -143,6 +100,52 @@ def _layouts_from_file(d: Any, base: tuple[float, float, float], where: str) -> 
         if missing:
             raise ValueError(f"{where}: grasp layout {v} has no centre_offset for finger set(s) {missing}")
     return out
+
+
+#: Where the hands shipped as data (a model file and its description) lie: ``NAME/NAME.json``.
+HANDS_DIR = Path(__file__).resolve().parent.parent / "data" / "hands"
+
+
+def _packaged(name: str) -> HandDescription:
+    return load_description_file(HANDS_DIR / name / f"{name}.json")
+
+
+#: The hands tsigl ships, by name: the Shadow Hand, and the LEAP hand (MuJoCo Playground's model, see
+#: ``tsigl/data/hands/leap/NOTICE.md``; it has no grasp layouts yet).
+HANDS: dict[str, HandDescription] = {"shadow": SHADOW}
+HANDS["leap"] = _packaged("leap")
+
+
+#: The hand of every task that names none.
+DEFAULT_HAND = "shadow"
+
+#: Description files read so far, by (resolved path, modification time).
+_FILE_CACHE: dict[tuple[str, float], HandDescription] = {}
+
+
+def is_description_file(ident: str) -> bool:
+    """Whether ``ident`` names a description file rather than a shipped hand."""
+    return isinstance(ident, str) and ident.endswith(".json")
+
+
+def hand_description(ident: str | HandDescription = DEFAULT_HAND) -> HandDescription:
+    """The description of the shipped hand ``ident`` (:data:`HANDS`), or read from the description file
+    ``ident`` (a ``.json`` path; :func:`load_description_file`). An unknown name is a one-line error."""
+    if isinstance(ident, HandDescription):
+        return ident
+    if not isinstance(ident, str) or not ident:
+        raise ValueError(f"a hand is a name ({', '.join(HANDS)}) or a description .json file, got {ident!r}")
+    if is_description_file(ident):
+        p = Path(ident)
+        if not p.is_file():
+            raise FileNotFoundError(f"no hand description file at {ident!r}")
+        key = (str(p.resolve()), p.stat().st_mtime)  # an edited file is read again
+        if key not in _FILE_CACHE:
+            _FILE_CACHE[key] = load_description_file(p)
+        return _FILE_CACHE[key]
+    if ident not in HANDS:
+        raise ValueError(f"unknown hand {ident!r}; valid hands: {', '.join(HANDS)}, or a description .json file")
+    return HANDS[ident]
 
 
 def build_hand_spec(cfg: HandConfig = HandConfig(), hand: str | HandDescription = DEFAULT_HAND) -> mujoco.MjSpec:

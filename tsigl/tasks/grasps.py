@@ -233,11 +233,10 @@ def solve_ik(model: mujoco.MjModel, data: mujoco.MjData, targets: dict[str, np.n
 
 def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.random.Generator):
     """Place one object variant and pre-shape the fingers around it; returns (model, qpos0)."""
-    layout = hand_description(cfg.hand).grasp_layouts[cfg.version]
+    desc, layout = hand_description(cfg.hand), _layout(cfg)
     centre = layout.centre(cfg.fingers)
     centre[:2] += rng.uniform(-cfg.centre_jitter, cfg.centre_jitter, 2)
     quat = _quat_mul(_rotz(rng.uniform(-cfg.yaw_jitter, cfg.yaw_jitter)), BASE_QUAT.get(obj.name, (1, 0, 0, 0)))
-    desc = hand_description(cfg.hand)
     model = build_scene(obj, hand, pos=centre, quat=quat, description=desc)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
