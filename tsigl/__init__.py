@@ -8,9 +8,10 @@ module level and inside functions): the helpers ``jsonio``, ``rotations``, ``ove
 (which draws its figures with ``viz``, imported where it draws them) -> ``demo`` -> ``cli``.
 
 ``import tsigl`` imports nothing else of the package. Where gymnasium is installed it registers the ids
-``tsigl/Skill2Reposition-v0``, ``tsigl/Skill3Reorient-v0`` and ``tsigl/Skill3ReorientEasy-v0`` (string
-entry points, so MuJoCo loads only when ``gymnasium.make`` builds an env); ``gymnasium.register_envs(tsigl)``
-then keeps the import in place for linters, as gymnasium recommends.
+``tsigl/Skill2Reposition-v0``, ``tsigl/Skill3Reorient-v0``, ``tsigl/Skill3ReorientEasy-v0`` and the LEAP
+hand's ``tsigl/LeapSkill2Reposition-v0`` (string entry points, so MuJoCo loads only when ``gymnasium.make``
+builds an env); ``gymnasium.register_envs(tsigl)`` then keeps the import in place for linters, as gymnasium
+recommends.
 """
 
 __version__ = "0.1.0"

@@ -200,10 +200,6 @@ def test_the_leap_hand_builds_with_its_motors_and_its_jacobians_are_mujocos():
         mujoco.mj_jacSite(model, d, jac, None, model.site(leap.tip_sites[f]).id)
         cols = [model.jnt_dofadr[model.joint(j).id] for j in leap.finger_joints[f]]
         assert np.allclose(r.J[0, fi], jac[:, cols], atol=1e-9), f
-    with pytest.raises(ValueError, match="hand 'leap' has no grasp layouts"):
-        from tsigl.tasks.grasps import GraspConfig
-
-        GraspConfig(fingers=("th", "ff", "mf"), hand="leap")
 
 
 def test_a_description_s_physics_must_name_hand_config_fields(tmp_path):

@@ -22,8 +22,8 @@ def test_import_tsigl_registers_the_ids_without_loading_mujoco_or_torch():
         print(ids, heavy)
     """)
     assert res.returncode == 0, res.stderr
-    assert res.stdout.strip() == ("['tsigl/Skill2Reposition-v0', 'tsigl/Skill3Reorient-v0', "
-                                  "'tsigl/Skill3ReorientEasy-v0'] []")
+    assert res.stdout.strip() == ("['tsigl/LeapSkill2Reposition-v0', 'tsigl/Skill2Reposition-v0', "
+                                  "'tsigl/Skill3Reorient-v0', 'tsigl/Skill3ReorientEasy-v0'] []")
 
 
 def test_gym_make_works_after_import_tsigl():
@@ -38,3 +38,20 @@ def test_gym_make_works_after_import_tsigl():
     """)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["ok", "reposition"]
+
+
+def test_gym_make_of_the_leap_hand_builds_its_task():
+    res = _python("""
+        import gymnasium as gym, tsigl
+        env = gym.make("tsigl/LeapSkill2Reposition-v0")
+        obs, info = env.reset(seed=0)
+        obs2, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        task = env.unwrapped.task
+        assert obs.shape == obs2.shape == env.observation_space.shape
+        # the LEAP hand's 16 motors, each at its 0.2196 N·m limit
+        limits = sorted({float(v) for v in task.sim.models[0].actuator_ctrlrange[:, 1].round(4)})
+        print(task.config.hand, task.config.skill, task.sim.models[0].nu, limits)
+        env.close()
+    """)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["leap", "reposition", "16", "[0.2196]"]

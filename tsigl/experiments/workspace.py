@@ -150,7 +150,8 @@ def workspace(task: str, objects: str | tuple[str, ...] = "train", method: str =
 
 def _grasp_pool(obj: str, cfg) -> tuple[int, np.ndarray]:
     """(number of grasps the task starts ``obj`` from, the cached grasps' qpos (K, nq)) for config ``cfg``."""
-    return len(task_grasps(obj, cfg)), load_or_make_grasps(obj, cfg.fingers, version=cfg.grasp_version).qpos
+    cached = load_or_make_grasps(obj, cfg.fingers, version=cfg.grasp_version, description=cfg.hand)
+    return len(task_grasps(obj, cfg)), cached.qpos
 
 
 def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple[str, ...], kind: str,

@@ -73,6 +73,9 @@ class HandDescription:
     """Physics settings this hand needs other than :class:`tsigl.hand.model.HandConfig`'s defaults (field ->
     value), applied whenever it is built: e.g. the LEAP hand's box pads are unstable at the impratio of 100
     that the Shadow Hand's capsule tips need."""
+    source_digest: str = ""
+    """A hash of the files a hand read from files was made from (its description and model), so that its
+    cached grasps are made again when either changes; empty for a hand built in code."""
 
     def __post_init__(self) -> None:
         where = f"hand {self.name!r}"
@@ -162,6 +165,10 @@ class GraspLayout:
     base: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """The hand's grasp centre, world frame, m, that ``centre_offset`` offsets; not part of :meth:`digest`
     (the grasp files of the Shadow Hand were named before it was a field)."""
+    object_yaw: float = 0.0
+    """Turn of every object's grasp orientation about the palm normal, degrees. The objects' orientations
+    (:data:`tsigl.tasks.grasps.BASE_QUAT`) turn their flat faces to the Shadow Hand's fingers, whose thumb
+    approaches from 90 degrees; a hand whose thumb approaches from elsewhere turns them by the difference."""
 
     def centre(self, fingers: tuple[str, ...]) -> np.ndarray:
         """The grasp centre of ``fingers``, m (world)."""
@@ -173,8 +180,10 @@ class GraspLayout:
     def digest(self, fingers: tuple[str, ...]) -> list:
         """What of the layout a grasp of ``fingers`` depends on (part of the grasp file's hash)."""
         per_object = sorted((o, a) for (o, f), a in self.object_finger_angles.items() if f == fingers)
-        return [list(self.centre_offset[fingers]), self.finger_angles[fingers], per_object, self.mid_range,
-                [[f, list(q)] for f, q in self.idle_posture if f not in fingers]]
+        out = [list(self.centre_offset[fingers]), self.finger_angles[fingers], per_object, self.mid_range,
+               [[f, list(q)] for f, q in self.idle_posture if f not in fingers]]
+        # only when set: the Shadow Hand's grasp files were named before the field existed
+        return out + [self.object_yaw] if self.object_yaw else out
 
 
 __all__ = ["GraspLayout", "HandDescription"]

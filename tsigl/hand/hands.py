@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -71,6 +72,7 @@ def load_description_file(path: str | os.PathLike) -> HandDescription:
     if "grasp_layouts" in kw:
         kw["grasp_layouts"] = _layouts_from_file(kw["grasp_layouts"], tuple(kw.get("grasp_centre", (0, 0, 0))), where)
 
+    kw["source_digest"] = hashlib.sha1(p.read_bytes() + b"\0" + mjcf.read_bytes()).hexdigest()[:12]
     try:
         return HandDescription(build=functools.partial(build_mjcf_spec, mjcf), **kw)
     except TypeError as e:
@@ -79,8 +81,8 @@ def load_description_file(path: str | os.PathLike) -> HandDescription:
 
 def _layouts_from_file(d: Any, base: tuple[float, float, float], where: str) -> dict[int, GraspLayout]:
     """A description file's ``grasp_layouts``: {version: {"centre_offset": {"th,ff,mf": [x, y, z]},
-    "finger_angles": {"th,ff,mf": {"th": 90, ...}}, "mid_range": 0.2}}, a finger set named by its fingers
-    joined with commas."""
+    "finger_angles": {"th,ff,mf": {"th": 90, ...}}, "mid_range": 0.2, "object_yaw": 90}}, a finger set named by
+    its fingers joined with commas."""
     def fingers(key: str) -> tuple[str, ...]:
         return tuple(f.strip() for f in key.split(","))
 
@@ -91,7 +93,8 @@ def _layouts_from_file(d: Any, base: tuple[float, float, float], where: str) -> 
                 centre_offset={fingers(k): tuple(float(x) for x in o) for k, o in lay.get("centre_offset", {}).items()},
                 finger_angles={fingers(k): {f: float(a) for f, a in angles.items()}
                                for k, angles in lay["finger_angles"].items()},
-                object_finger_angles={}, mid_range=float(lay.get("mid_range", 0.0)), base=base)
+                object_finger_angles={}, mid_range=float(lay.get("mid_range", 0.0)), base=base,
+                object_yaw=float(lay.get("object_yaw", 0.0)))
     except (TypeError, ValueError, KeyError, AttributeError) as e:
         raise ValueError(f"{where}: grasp_layouts must map a version to its centre_offset and finger_angles per "
                          f"finger set ({type(e).__name__}: {e})") from None
@@ -120,7 +123,7 @@ HANDS["leap"] = _packaged("leap")
 DEFAULT_HAND = "shadow"
 
 #: Description files read so far, by (resolved path, modification time).
-_FILE_CACHE: dict[tuple[str, float], HandDescription] = {}
+_FILE_CACHE: dict[tuple[str, float], tuple[HandDescription, Path, float]] = {}
 
 
 def is_description_file(ident: str) -> bool:
@@ -139,10 +142,13 @@ def hand_description(ident: str | HandDescription = DEFAULT_HAND) -> HandDescrip
         p = Path(ident)
         if not p.is_file():
             raise FileNotFoundError(f"no hand description file at {ident!r}")
-        key = (str(p.resolve()), p.stat().st_mtime)  # an edited file is read again
-        if key not in _FILE_CACHE:
-            _FILE_CACHE[key] = load_description_file(p)
-        return _FILE_CACHE[key]
+        key = (str(p.resolve()), p.stat().st_mtime)  # an edited file is read again, as is an edited model
+        hit = _FILE_CACHE.get(key)
+        if hit is None or not hit[1].is_file() or hit[1].stat().st_mtime != hit[2]:
+            desc = load_description_file(p)
+            mjcf = (p.parent / json.loads(p.read_text())["mjcf"]).resolve()
+            hit = _FILE_CACHE[key] = (desc, mjcf, mjcf.stat().st_mtime)
+        return hit[0]
     if ident not in HANDS:
         raise ValueError(f"unknown hand {ident!r}; valid hands: {', '.join(HANDS)}, or a description .json file")
     return HANDS[ident]

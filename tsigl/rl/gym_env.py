@@ -1,8 +1,8 @@
 """gymnasium views of the tasks: single envs (registered ids) and a batched ``VectorEnv``.
 
-The ids ``tsigl/Skill2Reposition-v0``, ``tsigl/Skill3Reorient-v0``, ``tsigl/Skill3ReorientEasy-v0`` are
-registered by ``import tsigl`` (:mod:`tsigl.gym_ids`); ``gymnasium.make(id, **TaskConfig overrides)``
-builds the env here. The single env wraps a one-env :class:`Task` without
+The ids ``tsigl/Skill2Reposition-v0``, ``tsigl/Skill3Reorient-v0``, ``tsigl/Skill3ReorientEasy-v0`` (and the
+LEAP hand's ``tsigl/LeapSkill2Reposition-v0``) are registered by ``import tsigl`` (:mod:`tsigl.gym_ids`);
+``gymnasium.make(id, **TaskConfig overrides)`` builds the env here. The single env wraps a one-env :class:`Task` without
 autoreset; :class:`TsiglVectorEnv` wraps an N-env task with autoreset in SAME_STEP mode (the terminal
 observation is in ``info["final_obs"]``).
 """

@@ -323,8 +323,8 @@ def grasp_files(tcfg: TaskConfig) -> dict[str, str]:
     from tsigl.tasks.grasps import grasp_file
 
     if tcfg.grasp_screen:
-        return {o: screen_file(o, tcfg.fingers, version=tcfg.grasp_version) for o in tcfg.object_names}
-    return {o: grasp_file(o, tcfg.fingers, tcfg.grasp_version) for o in tcfg.object_names}
+        return {o: screen_file(o, tcfg.fingers, version=tcfg.grasp_version, hand=tcfg.hand) for o in tcfg.object_names}
+    return {o: grasp_file(o, tcfg.fingers, tcfg.grasp_version, tcfg.hand) for o in tcfg.object_names}
 
 
 def check_same_task(old_config: dict[str, Any], tcfg: TaskConfig, what: str) -> None:

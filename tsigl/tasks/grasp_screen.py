@@ -42,7 +42,7 @@ import numpy as np
 
 from tsigl.objects import get_object, is_object_file, resolve_objects
 from tsigl.tasks.config import CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERSIONS, VERSION_1_FIELDS, TaskConfig
-from tsigl.hand.hands import DEFAULT_HAND
+from tsigl.hand.hands import DEFAULT_HAND, hand_description
 from tsigl.tasks.grasps import FINGER_SETS, PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
 from tsigl.tasks.methods import with_method
 from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task, preset_of_version
@@ -107,23 +107,25 @@ def _preset(fingers: tuple[str, ...], version: int = GRASP_VERSION):
 
 
 def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenConfig, n_envs: int,
-                        version: int = GRASP_VERSION):
+                        version: int = GRASP_VERSION, hand: str = DEFAULT_HAND):
     base = with_method(_preset(fingers, version), cfg.method)
     for name, off in CONTACT_ROW_ADDITIONS.items():  # it would change the screen; the hash omits it
         if base.contact_mu is not None and getattr(base, name) != off:
             raise ValueError(f"the screen's method {cfg.method!r} sets {name}, which the screen's file name "
                              "does not record")
     return dataclasses.replace(base, n_envs=n_envs, seed=cfg.seed, objects=(object_name,), threads=1,
-                               grasp_screen=False)
+                               grasp_screen=False, hand=hand)
 
 
 def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                cfg: ScreenConfig | None = None, version: int = GRASP_VERSION) -> str:
-    """The file name of the screen of ``object_name``'s default grasps of grasp ``version``: it hashes the
-    grasp file, the screen's settings and the task it runs, so a change to any of them screens again."""
+                cfg: ScreenConfig | None = None, version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> str:
+    """The file name of the screen of ``object_name``'s default grasps of grasp ``version`` in ``hand``: it
+    hashes the grasp file, the screen's settings and the task it runs, so a change to any of them screens again."""
     cfg = cfg or screen_config(version)
-    grasps = grasp_file(object_name, fingers, version)
-    task = dataclasses.asdict(_screen_task_config(object_name, tuple(fingers), cfg, 1, version))
+    grasps = grasp_file(object_name, fingers, version, hand)
+    task = dataclasses.asdict(_screen_task_config(object_name, tuple(fingers), cfg, 1, version, hand))
+    if task["hand"] != DEFAULT_HAND:  # the grasp file names the hand (and hashes its files): not its path
+        task["hand"] = hand_description(hand).name
     for k in ("n_envs", "objects", "threads"):  # what the screen sets per object; the grasp file names them
         task.pop(k)
     for k in NOT_IN_SCREEN_HASH:  # settings the screen's task cannot read
@@ -139,7 +141,7 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
 
 def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
                cfg: ScreenConfig | None = None, progress: bool | None = None,
-               version: int = GRASP_VERSION) -> dict[str, Any]:
+               version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> dict[str, Any]:
     """Screen every cached grasp of ``object_name`` (see the module docstring). Returns per grasp (in the
     grasp file's order) ``drops``, ``goals_reached`` and ``goals_ended``, and ``kept``, the indices of the
     grasps without a drop."""
@@ -147,9 +149,9 @@ def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
 
     cfg = cfg or screen_config(version)
     fingers = tuple(fingers)
-    gs = load_or_make_grasps(object_name, fingers, version=version)
+    gs = load_or_make_grasps(object_name, fingers, version=version, description=hand)
     k = len(gs)
-    screen_task = _screen_task_config(object_name, fingers, cfg, k * cfg.envs_per_grasp, version)
+    screen_task = _screen_task_config(object_name, fingers, cfg, k * cfg.envs_per_grasp, version, hand)
     # its pool is every cached grasp (the screen's task does not screen): grasp_pool gives it as for any task
     task = make_skill_task(screen_task, grasps=grasp_pool(screen_task))
     try:
@@ -167,20 +169,21 @@ def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
             np.add.at(ended, env_grasp, info["success"] | info["drop"] | info["timeout"])
     finally:
         task.close()
-    return {"object": object_name, "fingers": list(fingers), "grasp_file": grasp_file(object_name, fingers, version),
+    return {"object": object_name, "fingers": list(fingers), "grasp_file": grasp_file(object_name, fingers, version, hand),
             "config": dataclasses.asdict(cfg), "drops": drops.tolist(), "goals_reached": reached.tolist(),
             "goals_ended": ended.tolist(), "kept": [int(i) for i in np.flatnonzero(drops == 0)]}
 
 
 def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                       cfg: ScreenConfig | None = None, version: int = GRASP_VERSION) -> dict[str, Any]:
+                       cfg: ScreenConfig | None = None, version: int = GRASP_VERSION,
+                       hand: str = DEFAULT_HAND) -> dict[str, Any]:
     """The cached screen of ``object_name``'s grasps (the package's, else ``cache_dir()``'s), run on first use."""
     cfg = cfg or screen_config(version)
-    name = screen_file(object_name, fingers, cfg, version)
+    name = screen_file(object_name, fingers, cfg, version, hand)
     for path in (cache_dir() / name, PACKAGED_DIR / name):
         if path.exists():
             return json.loads(path.read_text())
-    res = run_screen(object_name, fingers, cfg, version=version)
+    res = run_screen(object_name, fingers, cfg, version=version, hand=hand)
     path = cache_dir() / name
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # two processes screening at once never share one
@@ -190,10 +193,10 @@ def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff",
 
 
 def screen_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                  cfg: ScreenConfig | None = None, version: int = GRASP_VERSION) -> bool:
+                  cfg: ScreenConfig | None = None, version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> bool:
     """Whether the screen of ``object_name``'s grasps is on disk (cache or package), i.e. whether
     :func:`load_or_run_screen` reads it instead of running it (minutes for an object from a file)."""
-    name = screen_file(object_name, fingers, cfg, version)
+    name = screen_file(object_name, fingers, cfg, version, hand)
     return (cache_dir() / name).exists() or (PACKAGED_DIR / name).exists()
 
 
@@ -204,8 +207,9 @@ def screened_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "m
     user can try (:func:`what_to_try`, for the task config ``task`` where given), a ``RuntimeError`` (a
     bug) for a catalog object."""
     version = version if version is not None else getattr(task, "grasp_version", GRASP_VERSION)
-    gs = load_or_make_grasps(object_name, fingers, version=version)
-    res = load_or_run_screen(object_name, fingers, cfg, version)
+    hand = getattr(task, "hand", DEFAULT_HAND)
+    gs = load_or_make_grasps(object_name, fingers, version=version, description=hand)
+    res = load_or_run_screen(object_name, fingers, cfg, version, hand)
     kept = res["kept"]
     if not kept:
         what = (f"object {get_object(object_name).name!r} ({object_name}): every one of its {len(gs)} grasps "
@@ -256,24 +260,30 @@ def grasp_pool(config: TaskConfig) -> dict[str, GraspSet]:
     return {name: task_grasps(name, config) for name in config.object_names}
 
 
-def _refresh_packaged(version: int = GRASP_VERSION) -> None:
-    """Screen the packaged grasps of grasp ``version`` of every catalog object and both finger sets, into
-    the package (the screens of other versions stay)."""
-    for fingers in FINGER_SETS:
+def _finger_sets(version: int, hand: str) -> tuple[tuple[str, ...], ...]:
+    """The finger sets ``hand``'s grasp layout ``version`` makes grasps of."""
+    return tuple(hand_description(hand).grasp_layouts[version].finger_angles)
+
+
+def _refresh_packaged(version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> None:
+    """Screen the packaged grasps of grasp ``version`` of every catalog object and every finger set of
+    ``hand``, into the package (the screens of other versions stay)."""
+    for fingers in _finger_sets(version, hand):
         for name in resolve_objects("all"):
-            res = load_or_run_screen(name, fingers, version=version)
-            path = PACKAGED_DIR / screen_file(name, fingers, version=version)
+            res = load_or_run_screen(name, fingers, version=version, hand=hand)
+            path = PACKAGED_DIR / screen_file(name, fingers, version=version, hand=hand)
             path.write_text(json.dumps(res, indent=1) + "\n")
             print(path.name, "drops per grasp", res["drops"], "kept", res["kept"], flush=True)
 
 
-def table(fingers_sets: tuple[tuple[str, ...], ...] | None = None, version: int = GRASP_VERSION) -> str:
-    """The packaged screens of grasp ``version`` as a markdown table: per object and finger set, the drops
-    of each grasp and the grasps kept."""
+def table(fingers_sets: tuple[tuple[str, ...], ...] | None = None, version: int = GRASP_VERSION,
+          hand: str = DEFAULT_HAND) -> str:
+    """The packaged screens of grasp ``version`` of ``hand`` as a markdown table: per object and finger set,
+    the drops of each grasp and the grasps kept."""
     rows = ["| fingers | object | drops per grasp | kept | goals reached / ended |", "|---|---|---|---|---|"]
-    for fingers in fingers_sets or FINGER_SETS:
+    for fingers in fingers_sets or _finger_sets(version, hand):
         for name in resolve_objects("all"):
-            path = PACKAGED_DIR / screen_file(name, fingers, version=version)
+            path = PACKAGED_DIR / screen_file(name, fingers, version=version, hand=hand)
             if not path.exists():
                 rows.append(f"| {', '.join(fingers)} | {name} | (not screened) | | |")
                 continue
@@ -286,12 +296,13 @@ def table(fingers_sets: tuple[tuple[str, ...], ...] | None = None, version: int 
 if __name__ == "__main__":
     import sys
 
-    # refresh [VERSION]: screen every catalog object into the package (minutes); table [VERSION]: print them
-    if sys.argv[1:2] in (["refresh"], ["table"]) and len(sys.argv) <= 3:
-        v = int(sys.argv[2]) if len(sys.argv) == 3 else GRASP_VERSION
+    # refresh [VERSION [HAND]]: screen every catalog object into the package (minutes); table: print them
+    if sys.argv[1:2] in (["refresh"], ["table"]) and len(sys.argv) <= 4:
+        v = int(sys.argv[2]) if len(sys.argv) >= 3 else GRASP_VERSION
+        h = sys.argv[3] if len(sys.argv) == 4 else DEFAULT_HAND
         if sys.argv[1] == "refresh":
-            _refresh_packaged(v)
+            _refresh_packaged(v, h)
         else:
-            print(table(version=v), end="")
+            print(table(version=v, hand=h), end="")
     else:
-        raise SystemExit("usage: python -m tsigl.tasks.grasp_screen refresh|table [GRASP_VERSION]")
+        raise SystemExit("usage: python -m tsigl.tasks.grasp_screen refresh|table [GRASP_VERSION [HAND]]")

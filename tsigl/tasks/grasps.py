@@ -236,7 +236,8 @@ def _candidate(obj: ObjectSpec, cfg: GraspConfig, hand: HandConfig, rng: np.rand
     desc, layout = hand_description(cfg.hand), _layout(cfg)
     centre = layout.centre(cfg.fingers)
     centre[:2] += rng.uniform(-cfg.centre_jitter, cfg.centre_jitter, 2)
-    quat = _quat_mul(_rotz(rng.uniform(-cfg.yaw_jitter, cfg.yaw_jitter)), BASE_QUAT.get(obj.name, (1, 0, 0, 0)))
+    yaw = rng.uniform(-cfg.yaw_jitter, cfg.yaw_jitter) + np.radians(layout.object_yaw)
+    quat = _quat_mul(_rotz(yaw), BASE_QUAT.get(obj.name, (1, 0, 0, 0)))
     model = build_scene(obj, hand, pos=centre, quat=quat, description=desc)
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
@@ -476,14 +477,16 @@ def _key(object_name: str, cfg: GraspConfig, hand: HandConfig) -> str:
     # files keep their names; a later version hashes its whole layout
     version = settings.pop("version")
     # the Shadow Hand's grasps hash as before hands were described, so that their files keep their names
-    hand_name = hand_description(settings.pop("hand")).name
+    desc = hand_description(settings.pop("hand"))
+    hand_name = desc.name
     if version == 1:
         offset = _layout(cfg).centre_offset[cfg.fingers]
         layout = [offset] if any(offset) else []
     else:
         layout = [{"version": version, "layout": _layout(cfg).digest(cfg.fingers)}]
     if hand_name != SHADOW.name:
-        layout.append({"hand": hand_name})
+        # a hand from files: what it was made from, and the physics it sets over HandConfig's
+        layout.append({"hand": hand_name, "source": desc.source_digest, "physics": dict(desc.physics)})
     blob = json.dumps([ident, obj.kind, obj.size, obj.mass, obj.friction, CONTACT_SOLREF, CONTACT_SOLIMP,
                        settings, dataclasses.asdict(hand), ROBUST_TIME,
                        ROBUST_DRAWS, ROBUST_FTODG, ROBUST_JOINT_STIFFNESS, ROBUST_GOAL_AT, ROBUST_GOAL_POS,
@@ -557,17 +560,17 @@ def in_reach(tips: np.ndarray, obj_pos: np.ndarray, half_extent: np.ndarray | fl
     return (dist <= np.asarray(half_extent)[..., None] + margin).all(axis=1)
 
 
-def _refresh_packaged(version: int = GRASP_VERSION) -> None:
-    """Generate the packaged grasps of every catalog object and both finger sets (default configs) in
-    layout ``version``. The files of other versions stay: runs made with them resume and evaluate."""
+def _refresh_packaged(version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> None:
+    """Generate the packaged grasps of every catalog object and every finger set of ``hand``'s layout
+    ``version`` (default configs). The files of other versions stay: runs made with them resume and evaluate."""
     from tsigl.objects import resolve_objects
 
     PACKAGED_DIR.mkdir(parents=True, exist_ok=True)
-    for fingers in FINGER_SETS:
+    for fingers in hand_description(hand).grasp_layouts[version].finger_angles:
         for name in resolve_objects("all"):
-            key = _key(name, GraspConfig(fingers=fingers, version=version), HandConfig())
+            key = _key(name, GraspConfig(fingers=fingers, version=version, hand=hand), HandConfig())
             if not (cache_dir() / key).exists():
-                load_or_make_grasps(name, fingers, version=version)
+                load_or_make_grasps(name, fingers, version=version, description=hand)
             (PACKAGED_DIR / key).write_bytes((cache_dir() / key).read_bytes())
             print(key)
 
@@ -575,4 +578,5 @@ def _refresh_packaged(version: int = GRASP_VERSION) -> None:
 if __name__ == "__main__":
     import sys
 
-    _refresh_packaged(*(int(v) for v in sys.argv[1:2]))
+    # python -m tsigl.tasks.grasps [VERSION [HAND]]
+    _refresh_packaged(*(int(v) for v in sys.argv[1:2]), *sys.argv[2:3])
