@@ -68,8 +68,12 @@ def test_an_edited_hand_file_gets_new_grasps(tmp_path):
     xml.write_text(xml.read_text().replace("<mujoco", "<mujoco ", 1))
     assert grasp_file("cube", TRIPOD, description=str(tmp_path / "leap.json")) != before
     d = json.loads((src / "leap.json").read_text())
-    d["physics"] = {"impratio": 2.0}
     shutil.copy(src / "leap_rh.xml", xml)
+    # its task settings are the screen's business (the screen's file hashes them), not the grasps'
+    d["task_settings"]["reposition"]["f_max"] = 5.0
+    (tmp_path / "leap.json").write_text(json.dumps(d))
+    assert grasp_file("cube", TRIPOD, description=str(tmp_path / "leap.json")) == before
+    d["physics"] = {"impratio": 2.0}
     (tmp_path / "leap.json").write_text(json.dumps(d))
     assert grasp_file("cube", TRIPOD, description=str(tmp_path / "leap.json")) != before
 
@@ -85,3 +89,28 @@ def test_the_grasp_screen_and_the_recorded_grasp_files_are_the_hand_s():
     for screen in (False, True):
         files = grasp_files(TaskConfig(hand="leap", objects=("cube",), grasp_screen=screen))
         assert files["cube"].startswith("screen-leap-cube-" if screen else "leap-cube-"), files
+
+
+def test_the_leap_hand_sets_its_own_forces_and_gains_and_the_user_s_win(tmp_path):
+    """The presets' forces and gains are the Shadow Hand's; the LEAP hand's motors (0.2196 N·m, a quarter
+    of the Shadow Hand's weakest) set their own, and a setting the user gives still wins."""
+    from tsigl.tasks.config import with_hand
+    from tsigl.tasks.registry import task_config
+
+    shadow = task_config("skill2-reposition")
+    leap = task_config("skill2-reposition", hand="leap")
+    assert (leap.f_min, leap.f_max, leap.f_d, leap.k_upper, leap.joint_stiffness) == (1.0, 6.0, 100.0, 1000.0, 0.06)
+    assert leap.goal_pos_range == (0.005, 0.005, 0.005) and leap.cbf.k_max == 1000.0
+    assert (shadow.f_min, shadow.f_max, shadow.k_upper) == (4.0, 25.0, 2000.0)
+    assert task_config("skill2-reposition", hand="leap", f_max=5.0).f_max == 5.0
+    assert task_config("skill2-reposition", method="tsigl-safe", hand="leap").contact_mu is not None
+    assert with_hand(shadow, "shadow") == shadow
+    d = json.loads((HANDS_DIR / "leap" / "leap.json").read_text())
+    shutil.copy(HANDS_DIR / "leap" / "leap_rh.xml", tmp_path / "leap_rh.xml")
+    for settings, msg in (({"reposition": {"f_mni": 1.0}}, "unknown task setting\\(s\\) f_mni"),
+                          ({"reposition": {"hand": "shadow"}}, "unknown task setting\\(s\\) hand"),
+                          ({"regrasp": {}}, "a skill other than grasp, reposition, reorient")):
+        f = tmp_path / f"bad{len(msg)}.json"
+        f.write_text(json.dumps({**d, "task_settings": settings}))
+        with pytest.raises(ValueError, match=f"hand 'leap': its task_settings name {msg}"):
+            task_config("skill2-reposition", hand=str(f))

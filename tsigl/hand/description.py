@@ -73,9 +73,14 @@ class HandDescription:
     """Physics settings this hand needs other than :class:`tsigl.hand.model.HandConfig`'s defaults (field ->
     value), applied whenever it is built: e.g. the LEAP hand's box pads are unstable at the impratio of 100
     that the Shadow Hand's capsule tips need."""
+    task_settings: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    """Per skill ("grasp", "reposition", "reorient"), the task settings (:class:`tsigl.tasks.config.TaskConfig`
+    fields) this hand sets over the task presets', before the user's own: the presets' forces and gains
+    are the Shadow Hand's, and a hand with weaker motors needs its own (:func:`tsigl.tasks.config.with_hand`)."""
     source_digest: str = ""
-    """A hash of the files a hand read from files was made from (its description and model), so that its
-    cached grasps are made again when either changes; empty for a hand built in code."""
+    """A hash of the files a hand read from files was made from (its model, and its description less its
+    ``task_settings``), so that its cached grasps are made again when either changes; empty for a hand
+    built in code."""
 
     def __post_init__(self) -> None:
         where = f"hand {self.name!r}"
@@ -85,6 +90,10 @@ class HandDescription:
         for attr in ("finger_joints", "tip_sites", "pad_geoms", "finger_bodies", "torque_limits", "idle_posture",
                      "seed_posture", "physics"):
             object.__setattr__(self, attr, _frozen(getattr(self, attr)))
+        if not isinstance(self.task_settings, Mapping) or not all(
+                isinstance(v, Mapping) for v in self.task_settings.values()):
+            raise ValueError(f"{where}: task_settings must map a skill to its settings")
+        object.__setattr__(self, "task_settings", _frozen({k: _frozen(v) for k, v in self.task_settings.items()}))
         if len(self.fingers) < 3 or len(set(self.fingers)) != len(self.fingers):
             raise ValueError(f"{where}: needs at least 3 distinct fingers, got {self.fingers}")
         for attr in ("finger_joints", "tip_sites", "pad_geoms", "finger_bodies"):

@@ -35,7 +35,7 @@ SHADOW = HandDescription(
 #: The fields of a description file (besides "mjcf", the model file, relative to the description).
 FILE_FIELDS = ("name", "mjcf", "fingers", "finger_joints", "tip_sites", "pad_geoms", "finger_bodies",
                "torque_limits", "prefix", "palm_normal", "grasp_centre", "idle_posture", "seed_posture",
-               "grasp_layouts", "physics")
+               "grasp_layouts", "physics", "task_settings")
 
 
 def load_description_file(path: str | os.PathLike) -> HandDescription:
@@ -72,7 +72,9 @@ def load_description_file(path: str | os.PathLike) -> HandDescription:
     if "grasp_layouts" in kw:
         kw["grasp_layouts"] = _layouts_from_file(kw["grasp_layouts"], tuple(kw.get("grasp_centre", (0, 0, 0))), where)
 
-    kw["source_digest"] = hashlib.sha1(p.read_bytes() + b"\0" + mjcf.read_bytes()).hexdigest()[:12]
+    # what the grasps depend on: the model and the description, less the task settings (the screen hashes those)
+    made_of = json.dumps({k: v for k, v in d.items() if k != "task_settings"}, sort_keys=True).encode()
+    kw["source_digest"] = hashlib.sha1(made_of + b"\0" + mjcf.read_bytes()).hexdigest()[:12]
     try:
         return HandDescription(build=functools.partial(build_mjcf_spec, mjcf), **kw)
     except TypeError as e:
@@ -113,10 +115,10 @@ def _packaged(name: str) -> HandDescription:
     return load_description_file(HANDS_DIR / name / f"{name}.json")
 
 
-#: The hands tsigl ships, by name: the Shadow Hand, and the LEAP hand (MuJoCo Playground's model, see
-#: ``tsigl/data/hands/leap/NOTICE.md``; it has no grasp layouts yet).
-HANDS: dict[str, HandDescription] = {"shadow": SHADOW}
-HANDS["leap"] = _packaged("leap")
+#: The hands tsigl ships, by name: the Shadow Hand, then every ``HANDS_DIR/NAME/NAME.json`` (the LEAP hand:
+#: MuJoCo Playground's model, see ``tsigl/data/hands/leap/NOTICE.md``). A hand ships as its folder alone.
+HANDS: dict[str, HandDescription] = {"shadow": SHADOW} | {
+    d.name: _packaged(d.name) for d in sorted(HANDS_DIR.iterdir()) if (d / f"{d.name}.json").is_file()}
 
 
 #: The hand of every task that names none.

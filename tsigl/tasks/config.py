@@ -356,3 +356,19 @@ class TaskConfig:
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+
+def with_hand(cfg: TaskConfig, hand: str) -> TaskConfig:
+    """``cfg`` on ``hand``, with the settings the hand's description sets for ``cfg``'s skill
+    (:attr:`~tsigl.hand.description.HandDescription.task_settings`): a preset's forces and gains are the
+    Shadow Hand's. A setting the caller gives afterwards still wins."""
+    desc = hand_description(hand)
+    settings = dict(desc.task_settings.get(cfg.skill, {}))
+    fields = {f.name for f in dataclasses.fields(TaskConfig)} - {"hand", "skill", "fingers", "n_envs", "seed",
+                                                                   "threads", "objects", "method"}
+    bad = sorted(set(settings) - fields)
+    if bad or set(desc.task_settings) - {"grasp", "reposition", "reorient"}:
+        what = f"unknown task setting(s) {', '.join(bad)}" if bad else "a skill other than grasp, reposition, reorient"
+        raise ValueError(f"hand {desc.name!r}: its task_settings name {what}; valid settings: {', '.join(sorted(fields))}")
+    tuples = {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
+    return dataclasses.replace(cfg, hand=hand, **tuples)
+

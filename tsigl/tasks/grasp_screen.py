@@ -41,7 +41,8 @@ from typing import Any
 import numpy as np
 
 from tsigl.objects import get_object, is_object_file, resolve_objects
-from tsigl.tasks.config import CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERSIONS, VERSION_1_FIELDS, TaskConfig
+from tsigl.tasks.config import (CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERSIONS, VERSION_1_FIELDS, TaskConfig,
+                                with_hand)
 from tsigl.hand.hands import DEFAULT_HAND, hand_description
 from tsigl.tasks.grasps import FINGER_SETS, PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
 from tsigl.tasks.methods import with_method
@@ -113,8 +114,8 @@ def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenC
         if base.contact_mu is not None and getattr(base, name) != off:
             raise ValueError(f"the screen's method {cfg.method!r} sets {name}, which the screen's file name "
                              "does not record")
-    return dataclasses.replace(base, n_envs=n_envs, seed=cfg.seed, objects=(object_name,), threads=1,
-                               grasp_screen=False, hand=hand)
+    return dataclasses.replace(with_hand(base, hand), n_envs=n_envs, seed=cfg.seed, objects=(object_name,),
+                               threads=1, grasp_screen=False)
 
 
 def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),

@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method, methods_for_skill, with_method
+from tsigl.tasks.config import with_hand
 from tsigl.tasks.e2e import make_e2e_task
 from tsigl.tasks.methods import PAPER_BUDGET  # noqa: F401  (re-exported: the budgets of the registered tasks)
 from tsigl.tasks.episode import HandEpisodes
@@ -78,6 +79,8 @@ def task_config(name: str, method: str | None = None, **overrides: Any) -> TaskC
     bad = sorted(set(overrides) - fields)
     if bad:
         raise ValueError(f"unknown TaskConfig fields {bad}; valid fields: {', '.join(sorted(fields))}")
+    if "hand" in overrides:  # the hand's own settings, then the caller's
+        cfg = with_hand(cfg, overrides["hand"])
     return dataclasses.replace(cfg, **overrides)
 
 
