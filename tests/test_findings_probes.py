@@ -119,3 +119,10 @@ def test_base_rate_probe_flags_clipped_torques_per_control_step():
     lo, hi = task.sim.jnt_range[cols, 0], task.sim.jnt_range[cols, 1]
     np.testing.assert_array_equal(flags[0], (q - lo < LIMIT_TOL) | (hi - q < LIMIT_TOL))
     task.close()
+
+
+def test_the_leap_hand_s_table_is_the_one_its_shipped_evaluations_give():
+    tables = load_script("docs/findings/leap_tables.py")
+    shipped = (tables.ROOT / "reference-results" / "leap" / "fixed-gains.md").read_text()
+    assert tables.table() == shipped
+    assert "| fixed K_max (action 1) | 0.730 | 0.657 | 0.871 | 0.922 | 0.795 | 0 |" in shipped
