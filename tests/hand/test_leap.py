@@ -114,3 +114,16 @@ def test_the_leap_hand_sets_its_own_forces_and_gains_and_the_user_s_win(tmp_path
         f.write_text(json.dumps({**d, "task_settings": settings}))
         with pytest.raises(ValueError, match=f"hand 'leap': its task_settings name {msg}"):
             task_config("skill2-reposition", hand=str(f))
+
+
+def test_a_leap_stress_run_records_the_hand_s_settings(tmp_path):
+    """The LEAP hand's settings come from its description, not from the command's overrides: the stress
+    result records the task config it ran, and its resume settings the hand's settings."""
+    from tsigl.experiments.stress import stress
+
+    res = stress("skill2-reposition", method="tsigl-safe", policy="kmax", objects="cube", envs=2, steps=3, seed=1,
+                 threads=1, out=str(tmp_path / "st"), progress=False, hand="leap")
+    assert res["hand"] == "leap" and res["task_config"]["f_max"] == 6.0 and res["task_config"]["k_max"] == 1000.0
+    assert res["total"]["env_steps"] == 6
+    settings = json.loads((tmp_path / "st" / "settings.json").read_text())["settings"]
+    assert settings["hand_settings"]["f_max"] == 6.0 and settings["task_overrides"] == {"hand": "leap"}
