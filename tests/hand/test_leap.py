@@ -103,16 +103,23 @@ def test_the_leap_hand_sets_its_own_forces_and_gains_and_the_user_s_win(tmp_path
     assert leap.goal_pos_range == (0.005, 0.005, 0.005) and leap.cbf.k_max == 1000.0
     assert (shadow.f_min, shadow.f_max, shadow.k_upper) == (4.0, 25.0, 2000.0)
     assert task_config("skill2-reposition", hand="leap", f_max=5.0).f_max == 5.0
-    assert task_config("skill2-reposition", method="tsigl-safe", hand="leap").contact_mu is not None
+    safe = task_config("skill2-reposition", method="tsigl-safe", hand="leap")
+    # tsigl-safe's torque rows, for this hand's motors; the paper's method has no contact rows to hold them
+    assert safe.contact_mu is not None and safe.contact_torque == 0.9 and safe.f_max == 6.0
+    assert task_config("skill2-reposition", method="tsigl", hand="leap").contact_torque is None
+    assert task_config("skill2-reposition", method="tsigl-safe").contact_torque is None
     assert with_hand(shadow, "shadow") == shadow
     d = json.loads((HANDS_DIR / "leap" / "leap.json").read_text())
     shutil.copy(HANDS_DIR / "leap" / "leap_rh.xml", tmp_path / "leap_rh.xml")
-    for settings, msg in (({"reposition": {"f_mni": 1.0}}, "unknown task setting\\(s\\) f_mni"),
-                          ({"reposition": {"hand": "shadow"}}, "unknown task setting\\(s\\) hand"),
-                          ({"regrasp": {}}, "a skill other than grasp, reposition, reorient")):
+    for field, settings, msg in (
+            ("task_settings", {"reposition": {"f_mni": 1.0}}, "unknown task setting\\(s\\) f_mni"),
+            ("task_settings", {"reposition": {"hand": "shadow"}}, "unknown task setting\\(s\\) hand"),
+            ("task_settings", {"regrasp": {}}, "regrasp, not one of grasp, reorient, reposition"),
+            ("method_settings", {"tsigl-sfae": {}}, "tsigl-sfae, not one of"),
+            ("method_settings", {"tsigl-safe": {"contact_torq": 0.9}}, "unknown task setting\\(s\\) contact_torq")):
         f = tmp_path / f"bad{len(msg)}.json"
-        f.write_text(json.dumps({**d, "task_settings": settings}))
-        with pytest.raises(ValueError, match=f"hand 'leap': its task_settings name {msg}"):
+        f.write_text(json.dumps({**d, field: settings}))
+        with pytest.raises(ValueError, match=f"hand 'leap': its {field} name {msg}"):
             task_config("skill2-reposition", hand=str(f))
 
 

@@ -77,6 +77,9 @@ class HandDescription:
     """Per skill ("grasp", "reposition", "reorient"), the task settings (:class:`tsigl.tasks.config.TaskConfig`
     fields) this hand sets over the task presets', before the user's own: the presets' forces and gains
     are the Shadow Hand's, and a hand with weaker motors needs its own (:func:`tsigl.tasks.config.with_hand`)."""
+    method_settings: Mapping[str, Mapping[str, object]] = field(default_factory=dict)
+    """Per method, the task settings this hand sets for that method alone, after :attr:`task_settings`: the
+    LEAP hand turns on ``tsigl-safe``'s torque rows, which its weak motors need and other methods lack."""
     source_digest: str = ""
     """A hash of the files a hand read from files was made from (its model, and its description less its
     ``task_settings``), so that its cached grasps are made again when either changes; empty for a hand
@@ -90,10 +93,11 @@ class HandDescription:
         for attr in ("finger_joints", "tip_sites", "pad_geoms", "finger_bodies", "torque_limits", "idle_posture",
                      "seed_posture", "physics"):
             object.__setattr__(self, attr, _frozen(getattr(self, attr)))
-        if not isinstance(self.task_settings, Mapping) or not all(
-                isinstance(v, Mapping) for v in self.task_settings.values()):
-            raise ValueError(f"{where}: task_settings must map a skill to its settings")
-        object.__setattr__(self, "task_settings", _frozen({k: _frozen(v) for k, v in self.task_settings.items()}))
+        for attr, what in (("task_settings", "a skill"), ("method_settings", "a method")):
+            value = getattr(self, attr)
+            if not isinstance(value, Mapping) or not all(isinstance(v, Mapping) for v in value.values()):
+                raise ValueError(f"{where}: {attr} must map {what} to its settings")
+            object.__setattr__(self, attr, _frozen({k: _frozen(v) for k, v in value.items()}))
         if len(self.fingers) < 3 or len(set(self.fingers)) != len(self.fingers):
             raise ValueError(f"{where}: needs at least 3 distinct fingers, got {self.fingers}")
         for attr in ("finger_joints", "tip_sites", "pad_geoms", "finger_bodies"):

@@ -35,7 +35,7 @@ SHADOW = HandDescription(
 #: The fields of a description file (besides "mjcf", the model file, relative to the description).
 FILE_FIELDS = ("name", "mjcf", "fingers", "finger_joints", "tip_sites", "pad_geoms", "finger_bodies",
                "torque_limits", "prefix", "palm_normal", "grasp_centre", "idle_posture", "seed_posture",
-               "grasp_layouts", "physics", "task_settings")
+               "grasp_layouts", "physics", "task_settings", "method_settings")
 
 
 def load_description_file(path: str | os.PathLike) -> HandDescription:
@@ -73,7 +73,8 @@ def load_description_file(path: str | os.PathLike) -> HandDescription:
         kw["grasp_layouts"] = _layouts_from_file(kw["grasp_layouts"], tuple(kw.get("grasp_centre", (0, 0, 0))), where)
 
     # what the grasps depend on: the model and the description, less the task settings (the screen hashes those)
-    made_of = json.dumps({k: v for k, v in d.items() if k != "task_settings"}, sort_keys=True).encode()
+    made_of = json.dumps({k: v for k, v in d.items() if k not in ("task_settings", "method_settings")},
+                         sort_keys=True).encode()
     kw["source_digest"] = hashlib.sha1(made_of + b"\0" + mjcf.read_bytes()).hexdigest()[:12]
     try:
         return HandDescription(build=functools.partial(build_mjcf_spec, mjcf), **kw)

@@ -359,16 +359,21 @@ class TaskConfig:
 
 def with_hand(cfg: TaskConfig, hand: str) -> TaskConfig:
     """``cfg`` on ``hand``, with the settings the hand's description sets for ``cfg``'s skill
-    (:attr:`~tsigl.hand.description.HandDescription.task_settings`): a preset's forces and gains are the
-    Shadow Hand's. A setting the caller gives afterwards still wins."""
+    (:attr:`~tsigl.hand.description.HandDescription.task_settings`: a preset's forces and gains are the
+    Shadow Hand's), then for its method (:attr:`~tsigl.hand.description.HandDescription.method_settings`).
+    A setting the caller gives afterwards still wins."""
     desc = hand_description(hand)
-    settings = dict(desc.task_settings.get(cfg.skill, {}))
     fields = {f.name for f in dataclasses.fields(TaskConfig)} - {"hand", "skill", "fingers", "n_envs", "seed",
                                                                    "threads", "objects", "method"}
-    bad = sorted(set(settings) - fields)
-    if bad or set(desc.task_settings) - {"grasp", "reposition", "reorient"}:
-        what = f"unknown task setting(s) {', '.join(bad)}" if bad else "a skill other than grasp, reposition, reorient"
-        raise ValueError(f"hand {desc.name!r}: its task_settings name {what}; valid settings: {', '.join(sorted(fields))}")
+    for attr, keys in (("task_settings", {"grasp", "reposition", "reorient"}), ("method_settings", set(METHODS))):
+        table = getattr(desc, attr)
+        bad = sorted(set().union(*map(set, table.values())) - fields)
+        if bad:
+            raise ValueError(f"hand {desc.name!r}: its {attr} name unknown task setting(s) {', '.join(bad)}; valid "
+                             f"settings: {', '.join(sorted(fields))}")
+        if set(table) - keys:
+            raise ValueError(f"hand {desc.name!r}: its {attr} name {', '.join(sorted(set(table) - keys))}, not one "
+                             f"of {', '.join(sorted(keys))}")
+    settings = {**desc.task_settings.get(cfg.skill, {}), **desc.method_settings.get(cfg.method, {})}
     tuples = {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
     return dataclasses.replace(cfg, hand=hand, **tuples)
-

@@ -48,10 +48,10 @@ from tsigl.tasks.grasps import FINGER_SETS, PACKAGED_DIR, GraspSet, cache_dir, g
 from tsigl.tasks.methods import with_method
 from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task, preset_of_version
 
-#: Task settings the screen cannot depend on, left out of its hash so that adding one does not rename every
-#: shipped screen: what the policy observes (the screen holds a constant action, whatever it would observe),
-#: and contact-row settings added after the screens were made (the screen filters with the paper's CBF,
-#: which has no contact rows; :func:`_screen_task_config` checks that it stays so).
+#: Task settings left out of the screen's hash, so that adding one did not rename every shipped screen:
+#: what the policy observes (the screen holds a constant action, whatever it would observe); and the
+#: contact-row settings added after the screens were made, where they are off (a hand's method settings may
+#: set them, :func:`tsigl.tasks.config.with_hand`, and then the hash has them).
 NOT_IN_SCREEN_HASH: tuple[str, ...] = ("obs_contacts", *CONTACT_ROW_ADDITIONS)
 
 #: Bump when the screen's procedure changes in a way its settings do not show (it is part of the hash).
@@ -110,10 +110,6 @@ def _preset(fingers: tuple[str, ...], version: int = GRASP_VERSION):
 def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenConfig, n_envs: int,
                         version: int = GRASP_VERSION, hand: str = DEFAULT_HAND):
     base = with_method(_preset(fingers, version), cfg.method)
-    for name, off in CONTACT_ROW_ADDITIONS.items():  # it would change the screen; the hash omits it
-        if base.contact_mu is not None and getattr(base, name) != off:
-            raise ValueError(f"the screen's method {cfg.method!r} sets {name}, which the screen's file name "
-                             "does not record")
     return dataclasses.replace(with_hand(base, hand), n_envs=n_envs, seed=cfg.seed, objects=(object_name,),
                                threads=1, grasp_screen=False)
 
@@ -129,8 +125,9 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
         task["hand"] = hand_description(hand).name
     for k in ("n_envs", "objects", "threads"):  # what the screen sets per object; the grasp file names them
         task.pop(k)
-    for k in NOT_IN_SCREEN_HASH:  # settings the screen's task cannot read
-        task.pop(k)
+    for k in NOT_IN_SCREEN_HASH:
+        if k not in CONTACT_ROW_ADDITIONS or task[k] == CONTACT_ROW_ADDITIONS[k]:
+            task.pop(k)
     # fields added after the first screens were shipped: at the value every screen of before ran, a screen's
     # task hashes without them, so that those screens keep their names (the hand: every screen was the Shadow Hand's)
     for k, before in {**VERSION_1_FIELDS, "hand": DEFAULT_HAND}.items():
