@@ -125,4 +125,4 @@ def test_the_leap_hand_s_table_is_the_one_its_shipped_evaluations_give():
     tables = load_script("docs/findings/leap_tables.py")
     shipped = (tables.ROOT / "reference-results" / "leap" / "fixed-gains.md").read_text()
     assert tables.table() == shipped
-    assert "| fixed K_max (action 1) | 0.730 | 0.657 | 0.871 | 0.922 | 0.795 | 0 |" in shipped
+    assert "| fixed K_max (action 1) | 0.500 | 0.451 | 0.718 | 0.698 | 0.592 | 0 |" in shipped

@@ -55,3 +55,16 @@ def test_gym_make_of_the_leap_hand_builds_its_task():
     """)
     assert res.returncode == 0, res.stderr
     assert res.stdout.split() == ["leap", "reposition", "16", "[0.2196]"]
+
+
+def test_every_hand_id_names_a_shipped_hand_and_a_task_its_grasps_fit():
+    from tsigl.gym_ids import HAND_GYM_IDS
+    from tsigl.hand.hands import HANDS
+    from tsigl.tasks.registry import task_config
+
+    assert HAND_GYM_IDS
+    for gid, (task, hand) in HAND_GYM_IDS.items():
+        cfg = task_config(task, hand=hand)
+        layouts = HANDS[hand].grasp_layouts[cfg.grasp_version]
+        assert cfg.fingers in layouts.finger_angles, gid
+        assert gid == f"tsigl/{hand.capitalize()}{''.join(w.capitalize() for w in task.split('-'))}-v0"
