@@ -26,7 +26,8 @@ def table() -> str:
         res = evals[name]["objects"]
         rates = [res[o]["goal_success_rate"] for o in objects]
         drops = sum(res[o]["drops"] for o in objects)
-        lines.append(f"| {label} | " + " | ".join(f"{r:.3f}" for r in rates) + f" | {sum(rates) / len(rates):.3f} | {drops} |")
+        cells = " | ".join(f"{r:.3f}" for r in rates)
+        lines.append(f"| {label} | {cells} | {sum(rates) / len(rates):.3f} | {drops} |")
     goals = json.loads((EVAL / "goals.json").read_text())
     lines += ["", f"Per-goal rates on the training objects (16 envs × 400 control steps each). The goals "
               f"(`tsigl goals --hand leap`): median step {goals['median_step'] * 1e3:.1f} mm against δ = "
