@@ -134,3 +134,12 @@ def test_a_leap_stress_run_records_the_hand_s_settings(tmp_path):
     assert res["total"]["env_steps"] == 6
     settings = json.loads((tmp_path / "st" / "settings.json").read_text())["settings"]
     assert settings["hand_settings"]["f_max"] == 6.0 and settings["task_overrides"] == {"hand": "leap"}
+
+
+def test_what_to_try_offers_only_the_finger_sets_the_task_s_hand_has():
+    from tsigl.tasks.config import TaskConfig
+    from tsigl.tasks.grasp_screen import what_to_try
+
+    assert "--set fingers=th,ff,mf,rf" in what_to_try("cube", TRIPOD, task=TaskConfig())
+    leap = what_to_try("cube", TRIPOD, task=TaskConfig(hand="leap"))
+    assert "--set fingers" not in leap and "grasp_screen=false" in leap

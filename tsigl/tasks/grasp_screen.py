@@ -44,7 +44,7 @@ from tsigl.objects import get_object, is_object_file, resolve_objects
 from tsigl.tasks.config import (CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERSIONS, VERSION_1_FIELDS, TaskConfig,
                                 with_hand)
 from tsigl.hand.hands import DEFAULT_HAND, hand_description
-from tsigl.tasks.grasps import FINGER_SETS, PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
+from tsigl.tasks.grasps import PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
 from tsigl.tasks.methods import with_method
 from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task, preset_of_version
 
@@ -233,7 +233,8 @@ def what_to_try(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
     tries = [f"its grasps unscreened (--set grasp_screen=false{rest}), with a lower K_max where they drop "
              f"(--set k_max=...; the screen holds {preset.k_upper:g} {unit} whatever k_max is set)"]
     if getattr(task, "skill", "reposition") != "reorient":  # reorientation needs all four fingers
-        others = [f for f in FINGER_SETS if tuple(f) != fingers]
+        hand = getattr(task, "hand", DEFAULT_HAND)  # the finger sets the task's hand has grasps of
+        others = [f for f in _finger_sets(getattr(task, "grasp_version", GRASP_VERSION), hand) if tuple(f) != fingers]
         tries += [f"another finger set (--set fingers={','.join(f)})" for f in others]
     friction = get_object(object_name).friction
     catalog = get_object("cube").friction
