@@ -44,7 +44,7 @@ from tsigl.objects import get_object, is_object_file, resolve_objects
 from tsigl.tasks.config import (CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERSIONS, VERSION_1_FIELDS, TaskConfig,
                                 with_hand)
 from tsigl.hand.hands import DEFAULT_HAND, hand_description
-from tsigl.tasks.grasps import PACKAGED_DIR, GraspSet, cache_dir, grasp_file, load_or_make_grasps
+from tsigl.tasks.grasps import PACKAGED_DIR, GraspSet, cache_dir, finger_sets, grasp_file, load_or_make_grasps
 from tsigl.tasks.methods import with_method
 from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task, preset_of_version
 
@@ -234,7 +234,7 @@ def what_to_try(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
              f"(--set k_max=...; the screen holds {preset.k_upper:g} {unit} whatever k_max is set)"]
     if getattr(task, "skill", "reposition") != "reorient":  # reorientation needs all four fingers
         hand = getattr(task, "hand", DEFAULT_HAND)  # the finger sets the task's hand has grasps of
-        others = [f for f in _finger_sets(getattr(task, "grasp_version", GRASP_VERSION), hand) if tuple(f) != fingers]
+        others = [f for f in finger_sets(getattr(task, "grasp_version", GRASP_VERSION), hand) if tuple(f) != fingers]
         tries += [f"another finger set (--set fingers={','.join(f)})" for f in others]
     friction = get_object(object_name).friction
     catalog = get_object("cube").friction
@@ -259,15 +259,10 @@ def grasp_pool(config: TaskConfig) -> dict[str, GraspSet]:
     return {name: task_grasps(name, config) for name in config.object_names}
 
 
-def _finger_sets(version: int, hand: str) -> tuple[tuple[str, ...], ...]:
-    """The finger sets ``hand``'s grasp layout ``version`` makes grasps of."""
-    return tuple(hand_description(hand).grasp_layouts[version].finger_angles)
-
-
 def _refresh_packaged(version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> None:
     """Screen the packaged grasps of grasp ``version`` of every catalog object and every finger set of
     ``hand``, into the package (the screens of other versions stay)."""
-    for fingers in _finger_sets(version, hand):
+    for fingers in finger_sets(version, hand):
         for name in resolve_objects("all"):
             res = load_or_run_screen(name, fingers, version=version, hand=hand)
             path = PACKAGED_DIR / screen_file(name, fingers, version=version, hand=hand)
@@ -280,7 +275,7 @@ def table(fingers_sets: tuple[tuple[str, ...], ...] | None = None, version: int 
     """The packaged screens of grasp ``version`` of ``hand`` as a markdown table: per object and finger set,
     the drops of each grasp and the grasps kept."""
     rows = ["| fingers | object | drops per grasp | kept | goals reached / ended |", "|---|---|---|---|---|"]
-    for fingers in fingers_sets or _finger_sets(version, hand):
+    for fingers in fingers_sets or finger_sets(version, hand):
         for name in resolve_objects("all"):
             path = PACKAGED_DIR / screen_file(name, fingers, version=version, hand=hand)
             if not path.exists():

@@ -560,13 +560,18 @@ def in_reach(tips: np.ndarray, obj_pos: np.ndarray, half_extent: np.ndarray | fl
     return (dist <= np.asarray(half_extent)[..., None] + margin).all(axis=1)
 
 
+def finger_sets(version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> tuple[tuple[str, ...], ...]:
+    """The finger sets ``hand``'s grasp layout ``version`` makes grasps of."""
+    return tuple(hand_description(hand).grasp_layouts[version].finger_angles)
+
+
 def _refresh_packaged(version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> None:
     """Generate the packaged grasps of every catalog object and every finger set of ``hand``'s layout
     ``version`` (default configs). The files of other versions stay: runs made with them resume and evaluate."""
     from tsigl.objects import resolve_objects
 
     PACKAGED_DIR.mkdir(parents=True, exist_ok=True)
-    for fingers in hand_description(hand).grasp_layouts[version].finger_angles:
+    for fingers in finger_sets(version, hand):
         for name in resolve_objects("all"):
             key = _key(name, GraspConfig(fingers=fingers, version=version, hand=hand), HandConfig())
             if not (cache_dir() / key).exists():
