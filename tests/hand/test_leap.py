@@ -134,6 +134,12 @@ def test_a_leap_stress_run_records_the_hand_s_settings(tmp_path):
     assert res["total"]["env_steps"] == 6
     settings = json.loads((tmp_path / "st" / "settings.json").read_text())["settings"]
     assert settings["hand_settings"]["f_max"] == 6.0 and settings["task_overrides"] == {"hand": "leap"}
+    # and its settings for the method: tsigl-safe's torque rows
+    assert settings["hand_settings"]["contact_torque"] == 0.9 == res["task_config"]["contact_torque"]
+    again = stress("skill2-reposition", method="tsigl-safe", policy="kmax", objects="cube", envs=2, steps=3, seed=1,
+                   threads=1, out=str(tmp_path / "st"), progress=False, resume=True, hand="leap")
+    # the same settings, so the finished object is read back (a changed one would be refused)
+    assert (again["total"]["env_steps"], again["total"]["drops"]) == (6, res["total"]["drops"])
 
 
 def test_what_to_try_offers_only_the_finger_sets_the_task_s_hand_has():

@@ -24,12 +24,12 @@ from tqdm import tqdm
 from tsigl import jsonio
 from tsigl.experiments.counterfactual import VARIANTS
 from tsigl.experiments.forensics import CAUSES, DEFAULT_WINDOW, DropRecorder
-from tsigl.hand.hands import hand_description
 from tsigl.objects import ALL_OBJECTS, object_label
 from tsigl.rl.snapshot import SPEED_ONLY_FIELDS
 from tsigl.rl.vecenv import EpisodeStats
 from tsigl.runfolder import ResultsFolder
 from tsigl.tasks.base import END_TO_END_METHODS
+from tsigl.tasks.config import hand_settings
 from tsigl.tasks.preflight import check_objects
 from tsigl.tasks.registry import check_task_method, default_config, make_task, task_config
 
@@ -199,9 +199,9 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
     tcfg = task_config(task, method=method, **task_overrides)
     res["grasp_version"], res["hand"] = tcfg.grasp_version, tcfg.hand
     # a hand's own settings come from its description file, not the overrides: an edited one is another run
-    hand_settings = dict(hand_description(tcfg.hand).task_settings.get(tcfg.skill, {}))
-    if hand_settings:
-        settings["hand_settings"] = hand_settings
+    own = hand_settings(tcfg.hand, tcfg.skill, tcfg.method)
+    if own:
+        settings["hand_settings"] = own
     res["task_config"] = tcfg.to_dict()
     folder = ResultsFolder(out, "stress", settings, resume=resume)  # refuses another run's folder, before any work
     objs = check_objects(task, objects, method=method, progress=progress, threads=threads,

@@ -357,11 +357,11 @@ class TaskConfig:
         return dataclasses.asdict(self)
 
 
-def with_hand(cfg: TaskConfig, hand: str) -> TaskConfig:
-    """``cfg`` on ``hand``, with the settings the hand's description sets for ``cfg``'s skill
+def hand_settings(hand: str, skill: str, method: str) -> dict[str, Any]:
+    """The task settings ``hand``'s description sets for ``skill`` and ``method``
     (:attr:`~tsigl.hand.description.HandDescription.task_settings`: a preset's forces and gains are the
-    Shadow Hand's), then for its method (:attr:`~tsigl.hand.description.HandDescription.method_settings`).
-    A setting the caller gives afterwards still wins."""
+    Shadow Hand's; then :attr:`~tsigl.hand.description.HandDescription.method_settings`), as TaskConfig values.
+    A setting the description names that TaskConfig lacks is a one-line error."""
     desc = hand_description(hand)
     fields = {f.name for f in dataclasses.fields(TaskConfig)} - {"hand", "skill", "fingers", "n_envs", "seed",
                                                                    "threads", "objects", "method"}
@@ -374,6 +374,11 @@ def with_hand(cfg: TaskConfig, hand: str) -> TaskConfig:
         if set(table) - keys:
             raise ValueError(f"hand {desc.name!r}: its {attr} name {', '.join(sorted(set(table) - keys))}, not one "
                              f"of {', '.join(sorted(keys))}")
-    settings = {**desc.task_settings.get(cfg.skill, {}), **desc.method_settings.get(cfg.method, {})}
-    tuples = {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
-    return dataclasses.replace(cfg, hand=hand, **tuples)
+    settings = {**desc.task_settings.get(skill, {}), **desc.method_settings.get(method, {})}
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
+
+
+def with_hand(cfg: TaskConfig, hand: str) -> TaskConfig:
+    """``cfg`` on ``hand``, with the settings the hand sets for its skill and method (:func:`hand_settings`).
+    A setting the caller gives afterwards still wins."""
+    return dataclasses.replace(cfg, hand=hand, **hand_settings(hand, cfg.skill, cfg.method))
