@@ -32,7 +32,7 @@ LAYER_OF = {name: i for i, names in enumerate(LAYERS) for name in names}
 #: their grasp pool from grasp_screen's grasp_pool through registry.make_task, since the screen builds a task.
 PACKAGE_ORDER: dict[str, tuple[str, ...]] = {
     "hand": ("description", "constants", "model", "hands"),
-    "tasks": ("success", "methods", "config", "controller", "grasps", "goals", "goal_stats", "episode", "base",
+    "tasks": ("success", "methods", "settings", "config", "controller", "grasps", "goals", "goal_stats", "episode", "base",
               "e2e", "skills", "grasp_screen", "registry", "preflight"),
 }
 

@@ -202,6 +202,10 @@ def grasp_test(
                        f"peak_displacement_mm={v['peak_displacement_mm']}")
 
 
+#: The end of every command's --set help.
+SET_HELP = ("KEY is GROUP.NAME or NAME alone, e.g. filter.k_max or k_max; the groups are physics, controller, "
+            "filter, goals, noise and reward (tsigl.tasks.config.TaskConfig).")
+
 #: Help of every command's --hand.
 HAND_HELP = ("The hand: a shipped hand's name (shadow) or a hand description .json file "
              "(see docs/architecture.md, 'Another hand'); default: the run's, else shadow.")
@@ -248,7 +252,7 @@ def train_cmd(
                                   "defaults: Isaac Lab's Shadow Hand rsl_rl config, see tsigl.rl.train.PPOConfig."),
     hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. --set "
-                                   "goal_pos_range=0.008,0.008,0.004); see tsigl.tasks.base.TaskConfig."),
+                                   "goals.goal_pos_range=0.008,0.008,0.004); " + SET_HELP),
     update_threads: int = typer.Option(0, help="Torch threads of the PPO update; 0: the simulator's threads "
                                        "(--set threads=N, default every core), back to 1 if another process slows it."),
 ) -> None:
@@ -287,8 +291,7 @@ def eval_cmd(
     method: str = typer.Option("", help="Deploy under this method's filter (default: the run's method, or tsigl), "
                                "e.g. tsigl-friction for a TSIGL policy with the friction rows."),
     hand: str = typer.Option("", "--hand", help=HAND_HELP),
-    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
-                                   "tsigl.tasks.base.TaskConfig."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; " + SET_HELP),
     out: str = typer.Option("", help="Results folder: each object's result kept as it finishes, result.json at the "
                             "end (default: a new results/eval-TIME)."),
     resume: bool = typer.Option(False, help="Skip the objects --out already holds (refused if it was made under "
@@ -344,7 +347,7 @@ def stress_cmd(
                                         "and with it ramped over 0.25 s and 1 s, and count the drops each avoids."),
     hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. "
-                                   "physics_dt=0.002); see tsigl.tasks.base.TaskConfig."),
+                                   "physics.physics_dt=0.002); " + SET_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     progress: bool = typer.Option(True, help="Show a progress bar (stderr)."),
 ) -> None:
@@ -377,8 +380,7 @@ def best_fixed_cmd(
     max_steps: int = typer.Option(400, help="Control steps per object and level."),
     seed: int = typer.Option(1000, help="Seed of the evaluation tasks."),
     hand: str = typer.Option("", "--hand", help=HAND_HELP),
-    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
-                                   "tsigl.tasks.base.TaskConfig."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; " + SET_HELP),
     out: str = typer.Option("", help="Results folder: each level's result on each object kept as it finishes, "
                             "result.json at the end (default: a new results/best-fixed-TIME)."),
     resume: bool = typer.Option(False, help="Skip the evaluations --out already holds (refused if it was made "
@@ -422,8 +424,7 @@ def gain_search_cmd(
     verdict_seeds: int = typer.Option(4, help="Fresh seeds on which the finalists are compared, paired."),
     verdict_envs: int = typer.Option(16, help="Environments per object in each verdict evaluation."),
     hand: str = typer.Option("", "--hand", help=HAND_HELP),
-    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; see "
-                                   "tsigl.tasks.base.TaskConfig."),
+    set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable; " + SET_HELP),
     out: str = typer.Option("", help="Results folder: each evaluation kept as it finishes, result.json at the "
                             "end (default: a new results/gain-search-TIME)."),
     resume: bool = typer.Option(False, help="Skip the evaluations --out already holds."),
@@ -513,7 +514,7 @@ def experiment_cmd(
     progress: bool = typer.Option(True, help="Show progress bars."),
     hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting in every run and evaluation, "
-                                   "KEY=VALUE, repeatable; see tsigl.tasks.base.TaskConfig."),
+                                   "KEY=VALUE, repeatable; " + SET_HELP),
     cluster: str = typer.Option("", help="'ray': every training run and evaluation is a Ray task reserving "
                                 "--threads CPUs (default 1; with --calibrate on a local Ray, the measured best of "
                                 "`tsigl bench layouts`); see docs/cluster.md."),
@@ -631,7 +632,7 @@ def goals_cmd(
     seed: int = typer.Option(0, help="Seed of the draws."),
     hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (e.g. --set "
-                                   "goal_pos_range=0.008,0.008,0.004); see tsigl.tasks.base.TaskConfig."),
+                                   "goals.goal_pos_range=0.008,0.008,0.004); " + SET_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """How much motion the task's goals ask for, drawn from its goal sampler without physics.
@@ -658,7 +659,7 @@ def workspace_cmd(
     lag: float = typer.Option(0.0, help="Error at which the motion counts as stopped, m or rad (0: the task's delta)."),
     hand: str = typer.Option("", "--hand", help=HAND_HELP),
     set_: list[str] = typer.Option([], "--set", help="Override a task setting, KEY=VALUE, repeatable (default here: "
-                                   "no randomization, noise or latency); see tsigl.tasks.base.TaskConfig."),
+                                   "no randomization, noise or latency); " + SET_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object (per grasp and direction: reach, goal "
                                  "and error at the stop, joints at a limit, tip drift)."),
     progress: bool = typer.Option(True, help="Show a progress bar per object (stderr)."),

@@ -94,7 +94,7 @@ def run(sched: Schedule, obj: str, method: str, k_max: float, envs: int, steps: 
     fingers = task.F
     cfg = task.config
     # the logged terms carry their weights; divide them out to get the raw quantities
-    weights = {"error": cfg.rew_pos_error, "maintain": cfg.rew_maintain, "success": cfg.rew_success}
+    weights = {"error": cfg.reward.rew_pos_error, "maintain": cfg.reward.rew_maintain, "success": cfg.reward.rew_success}
     if not all(weights.values()):
         raise ValueError(f"the task's reward weights must be nonzero to record the raw terms, got {weights}")
     raw = {k: 0.0 for k in weights}

@@ -61,11 +61,11 @@ def main() -> None:
         print(f"  axis {AXES[e].astype(int).tolist()}: commanded moment {np.round(moment[e], 3).tolist()} N·m, "
               f"cos to the goal axis {cos:+.2f}")
     a = np.full((n, task.num_actions), args.action)
-    steps = int(round(args.seconds / cfg.control_dt))
+    steps = int(round(args.seconds / cfg.physics.control_dt))
     for i in range(steps + 1):
-        if i % int(round(0.5 / cfg.control_dt)) == 0:
+        if i % int(round(0.5 / cfg.physics.control_dt)) == 0:
             st = task.controller.hand_state()
-            print(f"t = {i * cfg.control_dt:3.1f} s  angle to goal {np.round(rotation_angle(task.R_d, st.obj_rot), 3)}")
+            print(f"t = {i * cfg.physics.control_dt:3.1f} s  angle to goal {np.round(rotation_angle(task.R_d, st.obj_rot), 3)}")
         if i < steps:
             r = task.step(a)
             if r.info["success"].any():  # a reached goal is replaced: put this one back

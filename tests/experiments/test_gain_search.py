@@ -36,8 +36,7 @@ class _Env:
 
         class Cfg:
             gains_per_finger = gains
-
-        Cfg.delta = delta
+            goals = type("Goals", (), {"delta": delta})
         self.task = type("T", (), {"err": np.asarray(err, float), "config": Cfg})()
 
 
@@ -106,7 +105,7 @@ def test_a_uniform_policy_and_a_flat_schedule_are_the_plain_fixed_gain_evaluatio
 
         def a(obs):
             out = act(obs)
-            want = 2 * sched.levels_at(env.task.err, env.task.config.delta) - 1
+            want = 2 * sched.levels_at(env.task.err, env.task.config.goals.delta) - 1
             seen.append((out.numpy().copy(), np.tile(want, (1, 3))))
             return out
 

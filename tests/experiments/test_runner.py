@@ -372,7 +372,7 @@ def test_a_finished_run_under_other_task_settings_is_refused_not_reused(tmp_path
     d = tmp_path / "old" / "runs" / "tsigl-s1"
     d.mkdir(parents=True)
     tcfg = task_config("skill2-reposition", method="tsigl", n_envs=8, seed=1, objects=("cube",), threads=2)
-    stored = json.loads(json.dumps(tcfg.to_dict(), default=list))
+    stored = json.loads(json.dumps(tcfg.flat_dict(), default=list))  # flat, as runs recorded it then
     stored["goal_pos_range"] = [0.008, 0.008, 0.004]  # the pre-calibration default
     del stored["cbf_rate"]  # a field added later: absent means its default
     (d / "config.json").write_text(json.dumps({"task": "skill2-reposition", "method": "tsigl", "envs": 8,

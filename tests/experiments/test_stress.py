@@ -7,7 +7,6 @@ repeatable, its replay of each drop reproduces it exactly, and its counterfactua
 the goal step and not without it.
 """
 
-import dataclasses
 import json
 from types import SimpleNamespace
 
@@ -24,14 +23,11 @@ from tsigl.experiments.stress import (
     stress,
 )
 from tsigl.rl.evaluate import evaluate
-from tsigl.tasks.base import TaskConfig
 from tsigl.tasks.registry import make_task
 
 # The physics of the seeded runs, pinned so that a change of the task's defaults cannot move the drop: a
 # 2 ms step with the noslip solver's 10 iterations (the hand model's own settings)
-PHYSICS = {"physics_dt": 0.002}
-if "noslip_iterations" in {f.name for f in dataclasses.fields(TaskConfig)}:
-    PHYSICS["noslip_iterations"] = 10
+PHYSICS = {"physics_dt": 0.002, "noslip_iterations": 10}
 #: the task of grasp version 1, whose seeded cases these tests pinned
 VERSION_1 = {"grasp_version": 1, "goal_pos_range": (0.004, 0.004, 0.002)}
 # the setup of the seeded runs: 4 envs on the mustard bottle at K_max drop once in 50 steps at seed 0

@@ -99,15 +99,16 @@ def test_the_leap_hand_sets_its_own_forces_and_gains_and_the_user_s_win(tmp_path
 
     shadow = task_config("skill2-reposition")
     leap = task_config("skill2-reposition", hand="leap")
-    assert (leap.f_min, leap.f_max, leap.f_d, leap.k_upper, leap.joint_stiffness) == (1.0, 6.0, 100.0, 1000.0, 0.06)
-    assert leap.goal_pos_range == (0.005, 0.005, 0.005) and leap.cbf.k_max == 1000.0
-    assert (shadow.f_min, shadow.f_max, shadow.k_upper) == (4.0, 25.0, 2000.0)
-    assert task_config("skill2-reposition", hand="leap", f_max=5.0).f_max == 5.0
+    assert (leap.filter.f_min, leap.filter.f_max, leap.controller.f_d, leap.k_upper,
+            leap.controller.joint_stiffness) == (1.0, 6.0, 100.0, 1000.0, 0.06)
+    assert leap.goals.goal_pos_range == (0.005, 0.005, 0.005) and leap.cbf.k_max == 1000.0
+    assert (shadow.filter.f_min, shadow.filter.f_max, shadow.k_upper) == (4.0, 25.0, 2000.0)
+    assert task_config("skill2-reposition", hand="leap", f_max=5.0).filter.f_max == 5.0
     safe = task_config("skill2-reposition", method="tsigl-safe", hand="leap")
     # tsigl-safe's torque rows, for this hand's motors; the paper's method has no contact rows to hold them
-    assert safe.contact_mu is not None and safe.contact_torque == 0.9 and safe.f_max == 6.0
-    assert task_config("skill2-reposition", method="tsigl", hand="leap").contact_torque is None
-    assert task_config("skill2-reposition", method="tsigl-safe").contact_torque is None
+    assert safe.filter.contact_mu is not None and safe.filter.contact_torque == 0.9 and safe.filter.f_max == 6.0
+    assert task_config("skill2-reposition", method="tsigl", hand="leap").filter.contact_torque is None
+    assert task_config("skill2-reposition", method="tsigl-safe").filter.contact_torque is None
     assert with_hand(shadow, "shadow") == shadow
     d = json.loads((HANDS_DIR / "leap" / "leap.json").read_text())
     shutil.copy(HANDS_DIR / "leap" / "leap_rh.xml", tmp_path / "leap_rh.xml")
@@ -130,12 +131,13 @@ def test_a_leap_stress_run_records_the_hand_s_settings(tmp_path):
 
     res = stress("skill2-reposition", method="tsigl-safe", policy="kmax", objects="cube", envs=2, steps=3, seed=1,
                  threads=1, out=str(tmp_path / "st"), progress=False, hand="leap")
-    assert res["hand"] == "leap" and res["task_config"]["f_max"] == 6.0 and res["task_config"]["k_max"] == 1000.0
+    recorded = res["task_config"]["filter"]  # the stress records the task config it ran, by group
+    assert res["hand"] == "leap" and recorded["f_max"] == 6.0 and recorded["k_max"] == 1000.0
     assert res["total"]["env_steps"] == 6
     settings = json.loads((tmp_path / "st" / "settings.json").read_text())["settings"]
     assert settings["hand_settings"]["f_max"] == 6.0 and settings["task_overrides"] == {"hand": "leap"}
     # and its settings for the method: tsigl-safe's torque rows
-    assert settings["hand_settings"]["contact_torque"] == 0.9 == res["task_config"]["contact_torque"]
+    assert settings["hand_settings"]["contact_torque"] == 0.9 == res["task_config"]["filter"]["contact_torque"]
     again = stress("skill2-reposition", method="tsigl-safe", policy="kmax", objects="cube", envs=2, steps=3, seed=1,
                    threads=1, out=str(tmp_path / "st"), progress=False, resume=True, hand="leap")
     # the same settings, so the finished object is read back (a changed one would be refused)

@@ -81,7 +81,7 @@ def test_tiny_training_writes_artifacts_and_resumes(tmp_path):
               max_iterations=3, threads=2, **SHORT_GOALS)
     assert r["iteration"] == 2
     cfg = json.loads((out / "config.json").read_text())
-    assert cfg["task_config"]["use_cbf"] is True and cfg["rsl_rl"]["num_steps_per_env"] == 16
+    assert cfg["task_config"]["filter"]["use_cbf"] is True and cfg["rsl_rl"]["num_steps_per_env"] == 16
     assert cfg["rsl_rl"]["algorithm"]["desired_kl"] == 0.016
     lines = jsonio.read_jsonl(out / "metrics.jsonl")
     assert [m["iteration"] for m in lines] == [0, 1, 2]
@@ -144,7 +144,7 @@ def _first_actions(monkeypatch, run, **kw):
 
 
 def _stored_friction_mu(run):
-    return json.loads((run / "config.json").read_text())["task_config"]["friction_mu"]
+    return json.loads((run / "config.json").read_text())["task_config"]["filter"]["friction_mu"]
 
 
 @pytest.mark.slow
@@ -182,7 +182,7 @@ def test_evaluate_checkpoint_and_stochastic_actions(tmp_path, monkeypatch, tiny_
     # deployed under the friction filter: same policy, same first action, the filter's rows switched on
     res, fric = _first_actions(monkeypatch, out, method="tsigl-friction")
     assert res["method"] == "tsigl-friction" and res["trained_method"] == "tsigl" and torch.equal(fric, newest)
-    assert res["_config"].friction_mu is not None and _stored_friction_mu(out) is None
+    assert res["_config"].filter.friction_mu is not None and _stored_friction_mu(out) is None
     with pytest.raises(ValueError, match="does not act as the run's method 'tsigl'"):
         evaluate(out, "trained", "skill3-reorient", "tuna_can", envs=2, method="e2e")
     with pytest.raises(ValueError, match="unknown method 'nope'"):
@@ -335,7 +335,7 @@ def test_task_settings_from_the_cli_and_resume_refuses_a_changed_task(tmp_path):
     small = PPOConfig(hidden_dims=(32, 32), save_interval=1)
     train("skill2-reposition", envs=8, steps=16, seed=0, out=out, ppo=small, progress=False, threads=2,
           goal_pos_range=(0.008, 0.008, 0.004))
-    assert json.loads((out / "config.json").read_text())["task_config"]["goal_pos_range"] == [0.008, 0.008, 0.004]
+    assert json.loads((out / "config.json").read_text())["task_config"]["goals"]["goal_pos_range"] == [0.008, 0.008, 0.004]
     # resuming with today's default goal range would continue another task: refused, naming the field
     with pytest.raises(ValueError, match=r"its task settings differ: goal_pos_range \[0.008, 0.008, 0.004\] -> "
                                          r"\[0.0095, 0.0095, 0.0095\]"):
@@ -379,7 +379,7 @@ def test_a_run_from_before_a_field_existed_is_compared_with_the_value_it_simulat
     from tsigl.tasks.registry import task_config
 
     tcfg = task_config("skill2-reposition", n_envs=4)
-    stored = json.loads(json.dumps(tcfg.to_dict(), default=list))
+    stored = json.loads(json.dumps(tcfg.flat_dict(), default=list))  # flat, as those runs recorded it
     del stored["noslip_iterations"]  # as in every run shipped before the field: the hand model's 10
     assert task_settings_diff({"task_config": stored}, dataclasses.replace(tcfg, noslip_iterations=10)) == []
     assert task_settings_diff({"task_config": stored}, dataclasses.replace(tcfg, noslip_iterations=0)) == [

@@ -10,7 +10,8 @@ from tsigl.tasks.registry import task_config
 
 
 def _config(task="skill2-reposition", **fields):
-    tc = json.loads(json.dumps(task_config(task, method="tsigl", n_envs=8, seed=3, objects=("cube",)).to_dict(),
+    # flat, as runs recorded their settings before the groups: those runs still evaluate as they trained
+    tc = json.loads(json.dumps(task_config(task, method="tsigl", n_envs=8, seed=3, objects=("cube",)).flat_dict(),
                                default=list))
     tc.update(fields)
     return {"task": task, "method": "tsigl", "task_config": tc}
@@ -31,7 +32,7 @@ def test_evaluate_takes_the_runs_gain_range_and_the_caller_still_wins(tiny_run, 
     run = tmp_path / "run"
     shutil.copytree(tiny_run, run)
     cfg = json.loads((run / "config.json").read_text())
-    cfg["task_config"]["k_max"] = 500.0  # as `tsigl train --set k_max=500` writes it
+    cfg["task_config"]["filter"]["k_max"] = 500.0  # as `tsigl train --set filter.k_max=500` writes it
     (run / "config.json").write_text(json.dumps(cfg))
     kw = dict(objects=("cube",), envs=2, max_steps=3, threads=1)
     res = evaluate(run, **kw)
@@ -49,7 +50,7 @@ def test_stress_with_a_run_policy_takes_its_settings(tiny_run, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(tiny_run, run)
     cfg = json.loads((run / "config.json").read_text())
-    cfg["task_config"]["k_max"] = 500.0
+    cfg["task_config"]["filter"]["k_max"] = 500.0
     (run / "config.json").write_text(json.dumps(cfg))
     res = stress(policy=f"run:{run}", objects="cube", envs=2, steps=3, threads=1, forensics=False)
     assert res["task_overrides"]["k_max"] == 500.0

@@ -34,7 +34,7 @@ def test_version_1_files_keep_the_names_they_were_shipped_under():
 
 def _old_run_config(cfg: TaskConfig) -> dict:
     """config.json of a run made before grasp versions: its task settings without the two new fields."""
-    d = json.loads(json.dumps(cfg.to_dict(), default=list))
+    d = json.loads(json.dumps(cfg.flat_dict(), default=list))  # flat, as runs recorded their settings then
     d.pop("grasp_version")
     d.pop("goal_pos_offset")
     return {"task": "skill2-reposition", "task_config": d}
@@ -42,7 +42,7 @@ def _old_run_config(cfg: TaskConfig) -> dict:
 
 def test_a_run_that_recorded_no_grasp_version_is_a_version_1_run():
     v1 = preset_of_version(SKILL2_REPOSITION, 1)
-    assert v1.grasp_version == 1 and v1.goal_pos_range == VERSION_1_GOALS["all"]["goal_pos_range"]
+    assert v1.grasp_version == 1 and v1.goals.goal_pos_range == VERSION_1_GOALS["all"]["goal_pos_range"]
     old = _old_run_config(v1)
     assert task_settings_diff(old, v1) == []  # it resumes on the version-1 task
     diff = task_settings_diff(old, SKILL2_REPOSITION)
@@ -50,8 +50,8 @@ def test_a_run_that_recorded_no_grasp_version_is_a_version_1_run():
     # its evaluation runs the task it learnt: version 1 and that version's goals
     settings = trained_task_settings(old, "skill2-reposition", "tsigl")
     assert settings["grasp_version"] == 1
-    if SKILL2_REPOSITION.goal_pos_range != v1.goal_pos_range:
-        assert tuple(settings["goal_pos_range"]) == v1.goal_pos_range
+    if SKILL2_REPOSITION.goals.goal_pos_range != v1.goals.goal_pos_range:
+        assert tuple(settings["goal_pos_range"]) == v1.goals.goal_pos_range
     # resuming it on the new task is refused with the error the demo catches
     from tsigl.rl.train import OtherTaskError, check_same_task
 
@@ -65,7 +65,7 @@ def test_an_old_skill3_run_is_evaluated_on_uniform_goal_axes():
     from tsigl.tasks.skills import SKILL3_REORIENT
 
     v1 = preset_of_version(SKILL3_REORIENT, 1)
-    assert v1.goal_rot_axis_weights == (1.0, 1.0, 1.0) and v1.goal_rot_max == 0.12
+    assert v1.goals.goal_rot_axis_weights == (1.0, 1.0, 1.0) and v1.goals.goal_rot_max == 0.12
     old = _old_run_config(v1)
     old["task"] = "skill3-reorient"
     old["task_config"].pop("goal_rot_axis_weights")
@@ -100,9 +100,9 @@ def test_the_goal_box_is_centred_at_the_offset():
     RepositionGoal().sample(stub, np.arange(n))
     rel = stub.x_d - anchor
     # uniform on offset ± range: the mean is the offset (SE ~ range/sqrt(3n) < 1e-5) and the bounds are exact
-    assert np.allclose(rel.mean(0), cfg.goal_pos_offset, atol=5e-5)
-    assert np.allclose(rel.min(0), np.subtract(cfg.goal_pos_offset, cfg.goal_pos_range), atol=1e-6)
-    assert np.allclose(rel.max(0), np.add(cfg.goal_pos_offset, cfg.goal_pos_range), atol=1e-6)
+    assert np.allclose(rel.mean(0), cfg.goals.goal_pos_offset, atol=5e-5)
+    assert np.allclose(rel.min(0), np.subtract(cfg.goals.goal_pos_offset, cfg.goals.goal_pos_range), atol=1e-6)
+    assert np.allclose(rel.max(0), np.add(cfg.goals.goal_pos_offset, cfg.goals.goal_pos_range), atol=1e-6)
     # the shape of the draw (the goal size) is the offset-free one, as before offsets existed
     assert stub.goal_size.max() <= 1.0 and stub.goal_size.min() >= 0.0
 

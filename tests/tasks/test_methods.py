@@ -29,12 +29,12 @@ from tsigl.tasks.base import (
     METHODS,
     SOFT_BAND_PENALTY,
     SOFT_R_DROP,
-    TaskConfig,
     rotation_angle,
     with_method,
 )
 from tsigl.rotations import mat_to_quat
 from tsigl.tasks.e2e import E2EConfig, E2ETask, pd_torques
+from tsigl.tasks.config import flatten_settings, setting_names
 from tsigl.tasks.registry import make_task, task_config
 from tsigl.tasks.skills import SKILL2_REPOSITION
 
@@ -57,31 +57,32 @@ def _hold(task):
 def test_method_table_values():
     assert set(METHODS) == {"tsigl", "tsigl-friction", "tsigl-safe", "soft1", "soft2", "soft3", "e2e", "e2e-nograv"}
     assert set(METHOD_SKILLS) == set(METHODS) and set(METHOD_PPO) <= set(METHODS)
-    fields = {f.name for f in dataclasses.fields(TaskConfig)}
+    fields = set(setting_names(dotted=False))
     assert all(set(v) <= fields for v in METHODS.values())
     cfgs = {m: task_config("skill2-reposition", method=m) for m in ("tsigl", "soft1", "soft2", "soft3")}
-    assert cfgs["tsigl"].use_cbf and cfgs["tsigl"].r_drop == 0.0 and cfgs["tsigl"].band_penalty == 0.0
+    assert cfgs["tsigl"].filter.use_cbf and cfgs["tsigl"].reward.r_drop == 0.0 and cfgs["tsigl"].reward.band_penalty == 0.0
     for m in ("soft1", "soft2", "soft3"):
-        assert not cfgs[m].use_cbf and cfgs[m].band_penalty == SOFT_BAND_PENALTY > 0
-    assert cfgs["soft1"].r_drop == SOFT_R_DROP < 0
-    assert cfgs["soft2"].r_drop == 3 * cfgs["soft1"].r_drop
-    assert cfgs["soft3"].r_drop == cfgs["soft1"].r_drop
+        assert not cfgs[m].filter.use_cbf and cfgs[m].reward.band_penalty == SOFT_BAND_PENALTY > 0
+    assert cfgs["soft1"].reward.r_drop == SOFT_R_DROP < 0
+    assert cfgs["soft2"].reward.r_drop == 3 * cfgs["soft1"].reward.r_drop
+    assert cfgs["soft3"].reward.r_drop == cfgs["soft1"].reward.r_drop
     # soft3 = soft1 + a higher discount, a PPO setting
     assert method_ppo("soft1").gamma == PPOConfig().gamma == 0.99
     assert method_ppo("soft3").gamma == 0.995 > method_ppo("soft1").gamma
     assert method_ppo("soft3", SMALL) == dataclasses.replace(SMALL, gamma=0.995)
     # our friction-aware TSIGL: the paper's TSIGL plus the CBF's friction rows, solved by DAQP
     fr = task_config("skill2-reposition", method="tsigl-friction")
-    assert fr.use_cbf and fr.r_drop == 0.0 and fr.friction_mu == FRICTION_MU > 0
-    assert fr.cbf.friction_mu == FRICTION_MU and fr.cbf.method == "reference" and fr.cbf_rate == "control"
+    assert fr.filter.use_cbf and fr.reward.r_drop == 0.0 and fr.filter.friction_mu == FRICTION_MU > 0
+    assert fr.cbf.friction_mu == FRICTION_MU and fr.cbf.method == "reference" and fr.filter.cbf_rate == "control"
     # ours: the contact rows about the measured normal (DAQP) and the ramped VF target, at the control rate
     safe = task_config("skill2-reposition", method="tsigl-safe")
-    assert safe.friction_mu is None and safe.cbf_rate == "control" and cfgs["tsigl"].cbf_rate == "control"
-    assert safe.contact_mu == SAFE_CONTACT["contact_mu"] and safe.goal_ramp_speed == SAFE_CONTACT["goal_ramp_speed"] > 0
+    assert safe.filter.friction_mu is None and safe.filter.cbf_rate == "control"
+    assert cfgs["tsigl"].filter.cbf_rate == "control"
+    assert safe.filter.contact_mu == SAFE_CONTACT["contact_mu"]
+    assert safe.controller.goal_ramp_speed == SAFE_CONTACT["goal_ramp_speed"] > 0
     assert safe.cbf.method == "reference" and safe.contact_rows.faces == SAFE_CONTACT["contact_faces"]
-    assert all(task_config("skill2-reposition", method=m).contact_mu is None for m in ("tsigl", "tsigl-friction", "soft1"))
-    assert all(task_config("skill2-reposition", method=m).goal_ramp_speed == 0 for m in ("tsigl", "tsigl-friction",
-                                                                                         "soft1"))
+    others = [task_config("skill2-reposition", method=m) for m in ("tsigl", "tsigl-friction", "soft1")]
+    assert all(c.filter.contact_mu is None and c.controller.goal_ramp_speed == 0 for c in others)
     with pytest.raises(ValueError, match="set friction_mu or contact_mu, not both"):
         dataclasses.replace(safe, friction_mu=0.5)
     with pytest.raises(ValueError, match="contact_mu needs use_cbf=True"):
@@ -90,12 +91,12 @@ def test_method_table_values():
         dataclasses.replace(safe, contact_faces=2)
     with pytest.raises(ValueError, match="goal_ramp_speed must be >= 0"):
         dataclasses.replace(safe, goal_ramp_speed=-1.0)
-    assert cfgs["tsigl"].friction_mu is None and cfgs["tsigl"].cbf.friction_mu is None
-    assert all(task_config("skill2-reposition", method=m).friction_mu is None for m in ("soft1", "soft2", "soft3"))
+    assert cfgs["tsigl"].filter.friction_mu is None and cfgs["tsigl"].cbf.friction_mu is None
+    assert all(task_config("skill2-reposition", method=m).filter.friction_mu is None for m in ("soft1", "soft2", "soft3"))
     with pytest.raises(ValueError, match="friction_mu needs use_cbf=True"):
         dataclasses.replace(cfgs["soft1"], friction_mu=0.5)
     e2e = task_config("skill3-reorient", method="e2e")
-    assert e2e.num_actions == len(C.HAND_JOINTS) == 22 and not e2e.use_cbf and e2e.r_drop == E2E_R_DROP
+    assert e2e.num_actions == len(C.HAND_JOINTS) == 22 and not e2e.filter.use_cbf and e2e.reward.r_drop == E2E_R_DROP
 
 
 def test_unknown_method_and_mismatch_raise():
@@ -140,7 +141,7 @@ def test_method_trains_two_iterations(tmp_path, task, method):
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["method"] == method
     for k, v in METHODS[method].items():
-        assert cfg["task_config"][k] == v
+        assert flatten_settings(cfg["task_config"])[k] == v
     assert cfg["ppo"]["gamma"] == 0.99 and cfg["ppo_overrides"] == {}
     lines = read_jsonl(out / "metrics.jsonl")
     assert [m["iteration"] for m in lines] == [0, 1]
@@ -156,7 +157,7 @@ def test_method_trains_two_iterations(tmp_path, task, method):
         assert m["drops_total"] == 0 and m["reward/drop"] == 0.0 and m["reward/band"] == 0.0
     else:
         assert m["cbf_changed_fraction"] == 0.0 and m["cbf_eps_positive"] == 0
-        assert m["reward/drop"] == pytest.approx(cfg["task_config"]["r_drop"] * m["drops"] / (16 * 8))
+        assert m["reward/drop"] == pytest.approx(cfg["task_config"]["reward"]["r_drop"] * m["drops"] / (16 * 8))
     assert (out / "model_1.pt").exists()
     if method == "e2e":  # evaluate() runs the trained joint-target policy like any other
         res = evaluate(out, "trained", None, "cube", envs=4, max_steps=5, threads=2)
@@ -179,7 +180,7 @@ def test_soft3_gamma_reaches_runner_and_survives_resume(tmp_path, monkeypatch):
     assert r["iteration"] == 1
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["ppo"]["gamma"] == cfg["rsl_rl"]["algorithm"]["gamma"] == 0.995
-    assert cfg["ppo_overrides"] == {"gamma": 0.995} and cfg["task_config"]["use_cbf"] is False
+    assert cfg["ppo_overrides"] == {"gamma": 0.995} and cfg["task_config"]["filter"]["use_cbf"] is False
     assert runners[-1].alg.gamma == 0.995
     r = train("skill2-reposition", method="soft3", envs=8, steps=48, out=out, progress=False, resume=True, threads=2)
     assert r["iteration"] == 2
@@ -389,8 +390,8 @@ def test_soft_band_and_drop_penalties():
         t.sim.set_state([2], q[[2]], v[[2]])
         r = t.step(np.zeros((N, 9)))
         assert r.info["drop"].tolist() == [False, False, True, False]
-        assert r.info["reward/drop"].tolist() == [0.0, 0.0, t.config.r_drop, 0.0]
-        assert t.config.r_drop == {"soft1": SOFT_R_DROP, "soft2": 3 * SOFT_R_DROP}[method]
+        assert r.info["reward/drop"].tolist() == [0.0, 0.0, t.config.reward.r_drop, 0.0]
+        assert t.config.reward.r_drop == {"soft1": SOFT_R_DROP, "soft2": 3 * SOFT_R_DROP}[method]
         t.close()
     task.close()
 
@@ -567,7 +568,7 @@ def test_tsigl_safe_reads_the_fingertip_contacts_and_ramps_the_target():
 
     task = _task("skill2-reposition", "tsigl-safe", n=4, **QUIET)
     task.reset()
-    step = task.config.goal_ramp_speed * task.config.control_dt
+    step = task.config.controller.goal_ramp_speed * task.config.physics.control_dt
     for _ in range(12):
         before = task.x_ref.copy()
         k_rl = task.gains_from_actions(np.ones((4, 9)))

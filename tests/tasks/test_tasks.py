@@ -18,7 +18,7 @@ def _make(name, **kw):
 def test_registry_errors():
     with pytest.raises(ValueError, match="skill2-reposition"):
         make_task("nope")
-    with pytest.raises(ValueError, match="valid fields"):
+    with pytest.raises(ValueError, match="unknown task setting.*bogus; valid settings: .*filter.k_max"):
         task_config("skill2-reposition", bogus=1)
     with pytest.raises(ValueError, match="valid methods: tsigl"):
         task_config("skill2-reposition", method="soft9")
@@ -27,14 +27,14 @@ def test_registry_errors():
     with pytest.raises(ValueError, match="skill"):
         TaskConfig(skill="fly")
     with pytest.raises(dataclasses.FrozenInstanceError):
-        TaskConfig().delta = 1.0
+        TaskConfig().goals.delta = 1.0
 
 
 def test_skill_presets():
-    assert task_config("skill2-reposition").delta == 0.0025
-    assert task_config("skill3-reorient").delta == 0.1 and task_config("skill3-reorient").goal_time == 4.0
+    assert task_config("skill2-reposition").goals.delta == 0.0025
+    assert task_config("skill3-reorient").goals.delta == 0.1 and task_config("skill3-reorient").goals.goal_time == 4.0
     easy = task_config("skill3-reorient-easy")
-    assert easy.delta == 0.4 and easy.goal_time == 5.0 and easy.fingers == ("th", "ff", "mf", "rf")
+    assert easy.goals.delta == 0.4 and easy.goals.goal_time == 5.0 and easy.fingers == ("th", "ff", "mf", "rf")
     assert task_config("skill2-reposition").num_actions == 9
     assert task_config("skill3-reorient").num_actions == 24
     assert task_config("skill2-reposition").substeps == 25  # 50 ms control period of 2 ms steps
@@ -144,8 +144,8 @@ def test_goal_size_is_the_ended_goals_fraction_of_the_range(name):
 
     def size_now():
         if cfg.skill == "reorient":
-            return rotation_angle(task.R_d, task.anchor_rot) / cfg.goal_rot_max
-        return (np.abs(task.x_d - task.anchor_pos) / np.array(cfg.goal_pos_range)).max(1)
+            return rotation_angle(task.R_d, task.anchor_rot) / cfg.goals.goal_rot_max
+        return (np.abs(task.x_d - task.anchor_pos) / np.array(cfg.goals.goal_pos_range)).max(1)
 
     task.reset()
     before = size_now()

@@ -102,8 +102,8 @@ class _Trainer:
         steps = self.ppo.num_steps_per_env * self.env.num_envs
         c, u = statistics.median(self.collect), statistics.median(self.update)
         p, h = statistics.median(self.physics), statistics.median(self.hook)
-        out = {"physics_dt": self.tcfg.physics_dt, "substeps": self.tcfg.substeps,
-               "noslip_iterations": self.tcfg.noslip_iterations, "hidden_dims": list(self.ppo.hidden_dims),
+        out = {"physics_dt": self.tcfg.physics.physics_dt, "substeps": self.tcfg.substeps,
+               "noslip_iterations": self.tcfg.physics.noslip_iterations, "hidden_dims": list(self.ppo.hidden_dims),
                "update_threads": self.update_threads.n, "env_steps_per_iteration": steps,
                "env_steps_per_s": round(steps / (c + u), 1), "collect_s": round(c, 4), "update_s": round(u, 4),
                "collect_share": round(c / (c + u), 3),

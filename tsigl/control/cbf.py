@@ -46,7 +46,7 @@ from tsigl.control.ftodg import FTODGConfig, FTODGTerms, HandState, cross3
 #: Skill name -> gains per finger G.
 GAINS_PER_FINGER: dict[str, int] = {"reposition": 3, "reorient": 6}
 #: Skill name -> default upper gain limit K_max (our choice, unpublished; the tasks' default too,
-#: :attr:`tsigl.tasks.base.TaskConfig.k_max`, where the measurement behind it is): reposition P in N/m,
+#: :attr:`tsigl.tasks.settings.FilterSettings.k_max`, where the measurement behind it is): reposition P in N/m,
 #: reorientation O in N per unit of ω (ω ≈ 2 sin θ). At 300 N/m and 5 N, the values first chosen here,
 #: fixed-gain FTODG closed only ~40 % of a 1 cm goal error and reached 0.1 rad on some goals only.
 DEFAULT_K_MAX: dict[str, float] = {"reposition": 2000.0, "reorient": 10.0}

@@ -95,7 +95,7 @@ def goal_step_counterfactual(rec, i: int, model: mujoco.MjModel, tables: dict[st
     reorient = cfg.skill == "reorient"
     R_old, R_new = rec.R_d[(g - 1) % W, i], rec.R_d[g % W, i]
     k_rl = rec.k_rl[g % W, i]
-    physics_rate = cfg.cbf_rate == "physics"
+    physics_rate = cfg.filter.cbf_rate == "physics"
     dt = float(model.opt.timestep)
     limits = rec.sim.torque_limit
     out: dict[str, Any] = {"goal_step": int(g - steps[0]), "horizon_s": HORIZON_STEPS * S * dt}

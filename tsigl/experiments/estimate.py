@@ -129,7 +129,8 @@ def estimate(p: Plan, calibrated: dict[str, float] | None = None) -> dict[str, A
         if ev.is_search:  # a best-fixed level: its own size, on the training objects
             cap, n_obj, n_env = cfg.search_max_steps, len(ev.objects), cfg.search_envs
         else:
-            cap, n_obj, n_env = cfg.eval_max_steps or tc.goal_steps * tc.max_successes + 10, len(paper.DEPLOY_OBJECTS), envs
+            cap = cfg.eval_max_steps or tc.goal_steps * tc.goals.max_successes + 10
+            n_obj, n_env = len(paper.DEPLOY_OBJECTS), envs
         rate = SPEED_TABLE[ev.task]["eval"]
         if calibrated and ev.task in calibrated:  # collection runs faster than training by the table's ratio
             rate = calibrated[ev.task] * rate / SPEED_TABLE[ev.task]["train"]

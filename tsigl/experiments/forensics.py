@@ -236,7 +236,7 @@ class DropRecorder:
         lo, hi = model.jnt_range[tb["jid"], 0], model.jnt_range[tb["jid"], 1]
         limits = self.sim.torque_limit
         err, t = 0.0, 0
-        physics_rate = cfg.cbf_rate == "physics" and task.cbf is not None
+        physics_rate = cfg.filter.cbf_rate == "physics" and task.cbf is not None
         hand = self.sim.hand
         names = [[hand.finger_joints[f][k] if tb["mask"][fi, k] else "" for k in range(hand.max_finger_joints)]
                  for fi, f in enumerate(self.fingers)]
@@ -289,7 +289,7 @@ class DropRecorder:
             "steps_since_goal": int(self.since_goal[i]), "steps_since_reset": int(self.since_reset[i]),
             "goal_jump_mm": self._goal_jump(steps, i),
             "eps": self.eps[[c % self.W for c in steps], i].tolist(),
-            "f_min": float(cfg.f_min), "f_max": float(cfg.f_max),
+            "f_min": float(cfg.filter.f_min), "f_max": float(cfg.filter.f_max),
             "friction": float(model.geom_friction[tb["obj_geom"], 0]),
             "object_mass": float(model.body_mass[tb["obj_body"]]),
             "replay_error": err, "final_reach": final_reach, "obj_reach": float(task.obj_reach[i]),

@@ -117,7 +117,7 @@ class ScheduledGains:
         axis = np.arange(g) % 3  # skill 2: P on x, y, z; skill 3: O_n on x, y, z, then O_t on x, y, z
 
         def act(obs: torch.Tensor) -> torch.Tensor:
-            lv = self.levels_at(task.err, cfg.delta)[:, axis]  # (N, G)
+            lv = self.levels_at(task.err, cfg.goals.delta)[:, axis]  # (N, G)
             return torch.as_tensor(np.tile(2.0 * lv - 1.0, (1, f)), dtype=torch.float32)
 
         return act

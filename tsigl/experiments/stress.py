@@ -248,7 +248,7 @@ def _stress_object(task: str, method: str, policy: str, obj: str, envs: int, ste
             obs = r.obs
             if on_step is not None:
                 on_step()
-        physics = {"physics_dt": cfg.physics_dt, "substeps": cfg.substeps,
+        physics = {"physics_dt": cfg.physics.physics_dt, "substeps": cfg.substeps,
                    "noslip_iterations": int(t.sim.models[0].opt.noslip_iterations),
                    "cone": "elliptic" if t.sim.models[0].opt.cone else "pyramidal",
                    "impratio": float(t.sim.models[0].opt.impratio)}

@@ -126,7 +126,7 @@ def workspace(task: str, objects: str | tuple[str, ...] = "train", method: str =
     kind = "rotation" if base.skill == "reorient" else "translation"
     speed = speed or RAMP_DEFAULTS[kind][0]
     distance = distance or RAMP_DEFAULTS[kind][1]
-    lag = lag or base.delta
+    lag = lag or base.goals.delta
     names = resolve_objects(objects)
     scale, unit = (1.0, "rad") if kind == "rotation" else (1000.0, "mm")
     res: dict[str, Any] = {
@@ -136,8 +136,8 @@ def workspace(task: str, objects: str | tuple[str, ...] = "train", method: str =
         "lag": lag * scale, "settle_time": settle_time, "contact_steps": contact_steps,
         "limit_margin": limit_margin, "slip_mm": slip * 1000, "task_settings": settings, "objects": {},
     }
-    n_settle = int(round(settle_time / base.control_dt))
-    n_ramp = int(math.ceil(distance / (speed * base.control_dt)))
+    n_settle = int(round(settle_time / base.physics.control_dt))
+    n_ramp = int(math.ceil(distance / (speed * base.physics.control_dt)))
     bar = tqdm(total=len(names) * (n_settle + n_ramp), unit="step", dynamic_ncols=True, disable=not progress)
     with bar:
         for obj in names:
@@ -203,7 +203,7 @@ def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple
         untouched = np.zeros((n, len(fingers)), dtype=int)
         dropped = np.zeros(n, dtype=bool)
         actions = np.full((n, t.num_actions), action)
-        dt = cfg.control_dt
+        dt = cfg.physics.control_dt
         steps_run = 0
         for step in range(n_settle + n_ramp):
             g = min(distance, speed * dt * (step - n_settle + 1)) if step >= n_settle else 0.0

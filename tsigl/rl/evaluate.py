@@ -188,7 +188,7 @@ def _evaluate_object(task: str, method: str, policy: str | Callable, obj: str, e
                 return pol(obs, stochastic_output=stochastic)
 
         torch.manual_seed(seed)  # the stochastic samples are seeded like the task
-        first = _run_to_first_resets(env, act, max_steps or tcfg.goal_steps * tcfg.max_successes + 10,
+        first = _run_to_first_resets(env, act, max_steps or tcfg.goal_steps * tcfg.goals.max_successes + 10,
                                      on_reset=on_reset)
         drops = env.stats.drops_total
         unfinished = first < 0

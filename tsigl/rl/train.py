@@ -50,7 +50,7 @@ from tsigl.rl.snapshot import SPEED_ONLY_FIELDS, env_state, load_env_state
 from tsigl.rl.threads import UpdateThreads, torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method
-from tsigl.tasks.config import VERSION_1_FIELDS
+from tsigl.tasks.config import VERSION_1_FIELDS, flatten_settings, setting_defaults
 from tsigl.tasks.methods import METHOD_RECORDS
 from tsigl.tasks.registry import REGISTRY, make_task, task_config
 
@@ -266,11 +266,11 @@ def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str
     The grasp files each object starts from are compared too (``"grasp file of OBJ old -> new"``), where
     the run recorded them: a grasp change under the same settings is another task.
     """
-    old_task = dict(old_config.get("task_config", {}))
-    new_task = json.loads(json.dumps(tcfg.to_dict(), default=list))
-    for f in dataclasses.fields(TaskConfig):
-        if f.name not in old_task and f.default is not dataclasses.MISSING:
-            old_task[f.name] = json.loads(json.dumps(FIELDS_BEFORE_THEY_EXISTED.get(f.name, f.default), default=list))
+    old_task = flatten_settings(old_config.get("task_config", {}))
+    new_task = json.loads(json.dumps(tcfg.flat_dict(), default=list))
+    for name, default in setting_defaults().items():
+        if name not in old_task:
+            old_task[name] = json.loads(json.dumps(FIELDS_BEFORE_THEY_EXISTED.get(name, default), default=list))
     diff = sorted(k for k in set(old_task) | set(new_task)
                   if k not in SPEED_ONLY_FIELDS and old_task.get(k) != new_task.get(k))
 
@@ -301,18 +301,17 @@ def trained_task_settings(old_config: dict[str, Any], task: str, method: str) ->
 
     if old_config.get("task") != task:
         return {}
-    base = task_config(task, method=method)
-    stored = {**FIELDS_BEFORE_THEY_EXISTED, **old_config.get("task_config", {})}
+    base = task_config(task, method=method).flat_dict()
+    stored = {**FIELDS_BEFORE_THEY_EXISTED, **flatten_settings(old_config.get("task_config", {}))}
     out = {}
-    for f in dataclasses.fields(TaskConfig):
-        if f.name in NOT_INHERITED_BY_EVALUATION or f.name not in stored:
+    for name, default in base.items():
+        if name in NOT_INHERITED_BY_EVALUATION or name not in stored:
             continue
-        default = getattr(base, f.name)
-        value = stored[f.name]
+        value = stored[name]
         if isinstance(default, tuple) and isinstance(value, list):
             value = tuple(tuple(v) if isinstance(v, list) else v for v in value)
         if json.loads(json.dumps(value, default=list)) != json.loads(json.dumps(default, default=list)):
-            out[f.name] = value
+            out[name] = value
     return out
 
 

@@ -71,7 +71,7 @@ class EpisodeStats:
         for k, v in info.items():
             if k.startswith("reward/"):
                 self.reward_sums[k] = self.reward_sums.get(k, 0.0) + float(np.sum(v))
-        # an episode cut short to stagger the envs (TaskConfig.stagger_starts) is no outcome of the policy
+        # an episode cut short to stagger the envs (TaskConfig.goals.stagger_starts) is no outcome of the policy
         done = done & ~np.asarray(info.get("cut", False))
         if done.any():
             s = info["final_successes"][done]
@@ -132,7 +132,7 @@ class TsiglVecEnv(VecEnv):
         self.num_actions = task.num_actions
         self.device = device
         cfg = task.config
-        self.max_episode_length = cfg.goal_steps * cfg.max_successes
+        self.max_episode_length = cfg.goal_steps * cfg.goals.max_successes
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long)
         self.cfg = cfg.to_dict()
         self.stats = EpisodeStats(groups=getattr(task, "env_object", None))

@@ -65,7 +65,7 @@ class Task(HandEpisodes):
             ftodg=cfg.ftodg, idle_posture=cfg.idle_posture))
         self.sim.control_fn = self.controller
         self.cbf = None
-        if cfg.cbf is not None and cfg.use_cbf:
+        if cfg.cbf is not None and cfg.filter.use_cbf:
             self.cbf = (CBFFilter(cfg.cbf, cfg.ftodg) if cfg.contact_rows is None
                         else ContactCBFFilter(cfg.cbf, cfg.contact_rows, cfg.ftodg))
         # the motors' limits, for the contact rows' torque rows: fixed by the model, read once
@@ -82,7 +82,7 @@ class Task(HandEpisodes):
         self.K = np.zeros((self.n, self.F, max(cfg.gains_per_finger, 1)))
         self._k_rl = self.K.copy()  # the policy's gains of the current control period (unfiltered)
         self._substep_eps = np.zeros(self.n)
-        if self.cbf is not None and cfg.cbf_rate == "physics":
+        if self.cbf is not None and cfg.filter.cbf_rate == "physics":
             self.controller.gain_filter = self._filter_at_physics_step
         self.err = np.zeros((self.n, 3))
         self.err_prev = np.zeros((self.n, 3))
@@ -96,7 +96,7 @@ class Task(HandEpisodes):
     def _move_target(self, idx: np.ndarray | None = None) -> None:
         """The controller's VF target one control step further towards the goal (all of the way when the
         ramp is off or for ``idx``, the envs just reset: they start from their own VF, then ramp)."""
-        speed = self.config.goal_ramp_speed
+        speed = self.config.controller.goal_ramp_speed
         if speed <= 0 or not self.goal.ramps:
             self.x_ref = self.x_d
             return
@@ -107,7 +107,7 @@ class Task(HandEpisodes):
             return
         gap = self.x_d - self.x_ref
         dist = np.linalg.norm(gap, axis=1, keepdims=True)
-        step = speed * self.config.control_dt
+        step = speed * self.config.physics.control_dt
         self.x_ref += np.where(dist > step, gap * (step / np.maximum(dist, 1e-300)), gap)
 
     def _errors(self, state, terms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -174,7 +174,7 @@ class Task(HandEpisodes):
             ((r.tips - self.grasp_centre) / 0.05).reshape(self.n, -1),
             (tipv / 0.1).reshape(self.n, -1),
             self.err * err_scale,
-            (self.err - self.err_prev) / cfg.control_dt * err_scale * 0.1,
+            (self.err - self.err_prev) / cfg.physics.control_dt * err_scale * 0.1,
         ]
         parts += self.goal.obs_terms(self, r)
         if cfg.obs_contacts:
@@ -188,7 +188,7 @@ class Task(HandEpisodes):
     def step(self, actions: np.ndarray) -> StepResult:
         cfg = self.config
         _, a = self._delayed_actions(actions)
-        self.a_filt = cfg.action_filter * a + (1 - cfg.action_filter) * self.a_filt
+        self.a_filt = cfg.controller.action_filter * a + (1 - cfg.controller.action_filter) * self.a_filt
         info: dict[str, Any] = {}
         band_violation = np.zeros(self.n)
         cbf_changed = np.zeros(self.n, dtype=bool)
@@ -206,7 +206,7 @@ class Task(HandEpisodes):
                 self.K = k_rl
                 a_rows, b_rows = grasp_force_rows(state, terms, cfg.ftodg, cfg.skill)
                 p = np.einsum("nfg,nfg->nf", a_rows, k_rl) + b_rows
-                h_min, h_max = p - cfg.f_min, cfg.f_max - p
+                h_min, h_max = p - cfg.filter.f_min, cfg.filter.f_max - p
             band_violation = (np.maximum(0, -h_min) + np.maximum(0, -h_max)).sum(1)
         self._apply_gains()
         self._substep_eps[:] = 0.0
@@ -219,16 +219,16 @@ class Task(HandEpisodes):
         self.err_prev = self.err
         e, comp, dist = self._errors(state, terms)
         self.err = e
-        success, drop, terminated, truncated = self._track(dist <= cfg.delta, state.tips, state.obj_pos)
+        success, drop, terminated, truncated = self._track(dist <= cfg.goals.delta, state.tips, state.obj_pos)
 
         # reward: a dict of named terms (already multiplied by their scales)
         lam = self.goal.error_weight(cfg)
         rew = {
             "error": lam * comp.sum(1),
-            "maintain": cfg.rew_maintain * (comp <= cfg.delta).sum(1),
-            "success": cfg.rew_success * success,
-            "drop": cfg.r_drop * drop,
-            "band": -cfg.band_penalty * band_violation,
+            "maintain": cfg.reward.rew_maintain * (comp <= cfg.goals.delta).sum(1),
+            "success": cfg.reward.rew_success * success,
+            "drop": cfg.reward.r_drop * drop,
+            "band": -cfg.reward.band_penalty * band_violation,
         }
         info.update(error=dist, cbf_changed=cbf_changed, cbf_eps=eps, band_violation=band_violation)
         return self._finish_step(rew, info, success, drop, terminated, truncated)

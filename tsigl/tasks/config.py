@@ -1,31 +1,36 @@
 """The settings of one batched skill task: :class:`TaskConfig`, validated when it is made, and what it implies.
 
-Besides the fields (skill, fingers, envs, timing, goals, randomization, the CBF and method settings), it
-derives the control loop's numbers (substeps, hold and goal steps, the action dimension) and the configs
-of the controller, the CBF filter and its contact rows.
+It holds the task's identity (skill, hand, fingers, method, objects, grasp set, envs, seed) and one group of
+settings per concern (:mod:`tsigl.tasks.settings`), and derives the control loop's numbers (substeps, hold
+and goal steps, the action dimension) and the configs of the controller, the CBF filter and its contact
+rows. Settings are named ``group.name`` or by name alone (:func:`flatten_settings`), and a run's recorded
+config loads in either form (:meth:`TaskConfig.from_dict`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from tsigl.control.cbf import DEFAULT_K_MAX, CBFConfig
 from tsigl.control.cbf_contact import ContactRowsConfig
 from tsigl.control.ftodg import FTODGConfig
 from tsigl.hand.description import HandDescription
 from tsigl.hand.hands import DEFAULT_HAND, hand_description
-from tsigl.hand.model import NOSLIP_ITERATIONS, PHYSICS_DT
 from tsigl.objects import resolve_objects
 from tsigl.tasks.methods import END_TO_END_METHODS, METHODS, SKILLS
+from tsigl.tasks.settings import (  # noqa: F401  (CONTACT_ROW_ADDITIONS re-exported: its readers import it from here)
+    CONTACT_ROW_ADDITIONS,
+    GROUPS,
+    ControllerSettings,
+    FilterSettings,
+    GoalSettings,
+    NoiseSettings,
+    PhysicsSettings,
+    RewardSettings,
+)
 
-
-#: Our additions to the contact rows, each with its "off" value: set to anything else, they need the contact
-#: rows (method tsigl-safe), and the grasp screen (:mod:`tsigl.tasks.grasp_screen`), whose file names omit
-#: them, must run without them.
-CONTACT_ROW_ADDITIONS: dict[str, Any] = {"contact_decay": 1.0, "contact_torque": None}
 
 #: The grasp layouts (:data:`tsigl.tasks.grasps.LAYOUTS`) and the one new tasks use. Version 1 is the first
 #: reproduction's (its runs recorded no version, and mean 1); version 2 was chosen for workspace.
@@ -37,9 +42,18 @@ VERSION_1_FIELDS: dict[str, Any] = {"grasp_version": 1, "goal_pos_offset": (0.0,
                                     "goal_rot_axis_weights": (1.0, 1.0, 1.0)}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class TaskConfig:
-    """One skill task over N environments. Defaults: skill 2 (VF reposition). Use ``dataclasses.replace``."""
+    """One skill task over N environments. Defaults: skill 2 (VF reposition).
+
+    The task's identity (skill, hand, fingers, method, objects, grasp set, envs, seed) is held here; every
+    other setting lives in one of six groups by concern: :attr:`physics`, :attr:`controller`, :attr:`filter`,
+    :attr:`goals`, :attr:`noise` and :attr:`reward` (:mod:`tsigl.tasks.settings`), read as
+    ``cfg.filter.k_max``. Make and change one with settings by their dotted name or their name alone, which
+    is unique across the groups and is the name runs recorded before the groups existed:
+    ``TaskConfig(skill="reorient", **{"filter.k_max": 8.0})``, ``dataclasses.replace(cfg, k_max=8.0)``, or a
+    whole group, ``TaskConfig(filter=FilterSettings(...))``; a setting given by name wins over its group.
+    """
 
     skill: str = "reposition"
     """"grasp" (skill 1, hold still, no RL gains), "reposition" (skill 2) or "reorient" (skill 3)."""
@@ -48,160 +62,83 @@ class TaskConfig:
     hand: str = DEFAULT_HAND
     """The hand: a shipped hand's name (:data:`tsigl.hand.hands.HANDS`) or a hand description file (.json,
     :func:`tsigl.hand.hands.load_description_file`). Its description names the fingers, joints and motors."""
+    method: str = "tsigl"
+    """Training method, one of :data:`METHODS`; sets ``use_cbf``, ``r_drop``, ``band_penalty``, ``friction_mu``
+    and ``cbf_rate``."""
+    objects: str | tuple[str, ...] = "train"
+    """Objects of the envs: "train" (cube, cuboid, cylinder, cone), "eval" or names."""
     n_envs: int = 96
     """Number of parallel environments."""
     seed: int = 0
     """Seed of goals, grasp assignment, physics randomization, noise and latency."""
     threads: int | None = None
     """Simulator worker threads; None = every core."""
-    physics_dt: float = PHYSICS_DT
-    """Physics step, s (written into every model's ``opt.timestep``); 2 ms, the hand model's
-    (:data:`tsigl.hand.model.PHYSICS_DT` says what else was measured)."""
-    noslip_iterations: int = NOSLIP_ITERATIONS
-    """MuJoCo noslip post-solver iterations, written into every model's ``opt.noslip_iterations``; 0 turns
-    the noslip solver off. 10, the hand model's: noslip removes the residual tangential creep of soft
-    contacts at about a third of the cost of a physics step on the grasp scenes, and TSIGL trained with
-    more drops without it (docs/findings/training-speed.md)."""
-    control_dt: float = 0.05
-    """Control period, s (20 Hz); must be an integer multiple of ``physics_dt``."""
-    delta: float = 0.0025
-    """Success tolerance δ: m on ‖X_d − X_VF‖ (skills 1-2) or rad on the object's rotation error (3)."""
-    goal_time: float = 4.0
-    """T, time allowed per goal, s (the timer restarts at every success)."""
-    hold_time: float = 1.5
-    """Time the error must stay within δ for a success, s."""
-    max_successes: int = 50
-    """Consecutive successes that end an episode (terminated)."""
-    stagger_starts: bool = False
-    """Cut each env's first episode after U{1 … max_successes} successes (ours, not the paper's), so that
-    the envs' episodes stop ending together. Envs that start in step end their 50-success episodes in step,
-    and a success EMA over resets then samples the schedule, not the policy: in our training curves it
-    oscillates with a period of about 1,500 control steps. A cut episode ends truncated (PPO bootstraps it,
-    as at a time-out), counts as no time-out, and its successes are left out of the EMA. Training only:
-    an evaluation, which counts the successes at each env's first reset, refuses it."""
-    goal_pos_range: tuple[float, float, float] = (0.0095, 0.0095, 0.0095)
-    """Half-widths of the uniform goal offset of X_d from the X_VF at reset (plus :attr:`goal_pos_offset`),
-    m (x, y in the VF plane, z along the palm normal); unpublished, our choice. The consecutive-success
-    count is about q / (1 − q) for a per-goal success rate q, so the range is calibrated where fixed mid
-    gains (the paper's FTODG baseline) reach about 94 % of the goals. Measured on grasp version 2 with
-    fixed-gain FTODG on the training objects (``tsigl eval --policy ftodg --task skill2-reposition
-    --objects train --envs 32 --max-steps 400 --ftodg-action 0 --set goal_pos_range=R,R,R --json``, the
-    mean of the objects' ``goal_success_rate``): R = 6 mm 0.999, 8 mm 0.984, 9 mm 0.959, 9.5 mm 0.949,
-    10 mm 0.927; K_max (``--ftodg-action 1``) at 9.5 mm 0.988, with 10 drops in 128 envs × 400 steps. At
-    9.5 mm the median distance between consecutive goals is 12.6 mm, 5.0 δ (``tsigl goals``), inside the
-    grasps' reach (``tsigl workspace``: medians of 10-28 mm per direction;
-    docs/findings/workspace.md). Grasp version 1 left the hand 1-5 mm in some directions, so its range was
-    (4, 4, 2) mm (:data:`tsigl.tasks.skills.VERSION_1_GOALS`), a median step of 1.8 δ."""
-    goal_rot_max: float = 0.3
-    """Largest goal rotation from the object's orientation at reset, rad, about a random axis
-    (:attr:`goal_rot_axis_weights`; angle uniform in [0, goal_rot_max]). The skill-3 presets set 0.22 about
-    axes in the x-z plane, calibrated on grasp version 2 with fixed-gain FTODG on the training objects
-    (``tsigl eval --policy ftodg --task skill3-reorient --objects train --envs 16 --max-steps 400
-    --ftodg-action A --set goal_rot_max=R --set goal_rot_axis_weights=1,0,1 --json``, the mean of the
-    objects' ``goal_success_rate``), mid gains (A = 0): R = 0.22 rad 0.931, 0.25 rad 0.911, 0.35 rad 0.676;
-    K_max (A = 1) at 0.22 rad 0.993; no drops in any. The grasps allow no more at these gains: their tilt
-    about x reaches 0.1-0.36 rad, about z 0.2-0.53 rad, about y a few hundredths (``tsigl workspace --task
-    skill3-reorient``, docs/findings/workspace.md), so the median angle between consecutive goals is 0.153
-    rad, 1.5 δ. Grasp version 1's presets set 0.12 about a uniform axis (mid gains 95 %, K_max 99 %)."""
-    goal_pos_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Centre of the skill-2 goal box relative to the X_VF at reset, m (ours): the box need not be centred
-    where the grasp starts, when the grasp has more room one way than the other."""
     grasp_version: int = GRASP_VERSION
     """Which grasp layout the task's cached grasps come from (:data:`tsigl.tasks.grasps.LAYOUTS`): 1, the
     first reproduction's, whose grasps leave the hand little room to move; 2, chosen for workspace. Part of
     each grasp file's name, so a run records it with its grasp files."""
-    goal_rot_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    """Skill 3 (ours): the goal rotation's axis is a standard normal draw scaled by these per world axis (x
-    across the fingers, y from the fingers to the thumb, z along the palm normal), then normalized: (1, 1, 1)
-    is a uniform axis, a zero leaves that axis out. The grasps cannot tilt the object about y beyond a few
-    hundredths of a radian (``tsigl workspace --task skill3-reorient``), so goals about it are goals no gain
-    reaches."""
-    drop_margin: float = 0.02
-    """A drop: some tip farther than (object's largest half extent + this) from the object centre, m."""
-    f_d: float = 400.0
-    """FTODG stable-grasp stiffness f_d, N/m."""
-    damping: float = 0.05
-    """FTODG joint damping C, N·m·s/rad."""
-    joint_stiffness: float = 0.25
-    """Passive joint springs, N·m/rad, with rest posture = the grasp's hand posture at every reset. The
-    skill-3 presets set 0.1 (on the same goals, K_max reached 59 % of goals up to 0.3 rad at 0.25, 72 % at
-    0.1 and 76 % at 0: the springs resist tilting the object)."""
-    k_max: float | None = None
-    """K_max of every gain (N/m for P, N for O); None = 2000 N/m for reposition, 10 N for reorient.
-    Measured (8 envs, no CBF, all gains at K_max for 3 s): P = 300 N/m closed ~40 % of a 1 cm goal
-    error, 1000 N/m ~70 %, 3000 N/m ~75 % with drops; O = 5-15 N reached 0.1 rad on some goals only."""
-    action_filter: float = 0.5
-    """Weight α of the new action in the moving average a_f ← α a + (1 − α) a_f (1 = no filter)."""
-    method: str = "tsigl"
-    """Training method, one of :data:`METHODS`; sets ``use_cbf``, ``r_drop``, ``band_penalty``, ``friction_mu``
-    and ``cbf_rate``."""
-    use_cbf: bool = True
-    """Filter the gains with the CBF QP (16)."""
-    f_min: float = 4.0
-    """CBF lower projected grasp force, N. Measured stable grasp at f_d = 400: 7-16 N per finger."""
-    f_max: float = 25.0
-    """CBF upper projected grasp force, N."""
-    r_drop: float = 0.0
-    """Reward at a drop (0 for TSIGL; negative for the soft baselines)."""
-    band_penalty: float = 0.0
-    """Soft-constraint penalty per N of predicted force outside [f_min, f_max] (0 for TSIGL)."""
-    cbf_rate: str = "control"
-    """When the CBF filters the gains: "control" (the paper: once per control step, right after the policy)
-    or "physics" (our addition: also at every physics step, for the state of that step, so the band and
-    friction rows hold between policy steps too; the policy's gains K_RL stay fixed over the period)."""
-    friction_mu: float | None = None
-    """Our addition: the CBF's friction-pyramid coefficient (:class:`tsigl.control.cbf.CBFConfig`), None = off
-    (the paper's filter). Set by the "tsigl-friction" method."""
-    contact_mu: float | None = None
-    """Our addition: the friction coefficient of the CBF's rows about the contact normal the fingertips
-    measure (:class:`tsigl.control.cbf_contact.ContactRowsConfig`), None = off. Set by "tsigl-safe"."""
-    contact_faces: int = 8
-    """Friction rows per finger of the contact rows (a regular polygon inside the cone)."""
-    contact_floor: float = 1.0
-    """Lowest commanded force along the measured contact normal, N (contact rows)."""
-    contact_margin: float = 0.0
-    """Margin Δ of the contact rows for the static force model's error, N."""
-    contact_decay: float = 1.0
-    """Our addition, γ in (0, 1] of the contact rows' slack decay (1 = off): per control step each row's
-    slack may fall to no less than 1 − γ of its slack at the gains applied before, a discrete-time CBF
-    condition in the gains (:class:`tsigl.control.cbf_contact.ContactRowsConfig`)."""
-    contact_torque: float | None = None
-    """Our addition, torque rows of the contact rows (None = off): each grasping joint's commanded torque
-    stays within this fraction, in (0, 1], of its motor limit, which the simulator clips it to
-    (:class:`tsigl.control.cbf_contact.ContactRowsConfig`)."""
-    goal_ramp_speed: float = 0.0
-    """Our addition, skill 2 only (0 = off, the paper's goal step): the controller's VF target moves to a
-    new goal at this speed, m/s, one move per control step, instead of jumping to it; the goal, the
-    error in the observation and the success test stay the task's. The filter sees the moving target."""
     grasp_screen: bool = False
     """Our addition (False = the paper's pool of every cached grasp): start only from the cached grasps that
     K_max through the paper's filter did not drop in the grasp screen (:mod:`tsigl.tasks.grasp_screen`).
     Set by "tsigl-safe"."""
-    objects: str | tuple[str, ...] = "train"
-    """Objects of the envs: "train" (cube, cuboid, cylinder, cone), "eval" or names."""
-    randomize: bool = True
-    """Physics randomization at every reset (friction, joint properties, object mass)."""
     obs_contacts: bool = False
     """Our addition (False = the paper's observation): append the fingertips' contact sensing, as tactile
     tips report it, per finger whether it touches the object (±1) and the unit normal of its deepest
     contact, world frame (zero where it does not touch). It gives a policy what the gains alone cannot
     tell it: where each contact sits on the tip and when one is lost."""
-    obs_noise_std: float = 0.01
-    """Gaussian noise on the (scaled, ~unit-range) observations."""
-    obs_latency_max: int = 1
-    """Largest observation latency, control steps (each env draws one in [0, max] at reset)."""
-    action_noise_std: float = 0.02
-    """Gaussian noise on the actions, in action units ([-1, 1])."""
-    action_latency_max: int = 1
-    """Largest action latency, control steps."""
-    rew_pos_error: float = -50.0
-    """λ_k for k = x, y, z, per m of |e_k| (skills 1-2)."""
-    rew_rot_error: float = -2.0
-    """λ_k for k = n, t, per rad of error (skill 3)."""
-    rew_maintain: float = 0.1
-    """r_maintain,k per step while |e_k| ≤ δ (per component)."""
-    rew_success: float = 25.0
-    """Bonus at each success."""
+    physics: PhysicsSettings = PhysicsSettings()
+    """The simulation: step, solver, control period, randomization, the drop criterion."""
+    controller: ControllerSettings = ControllerSettings()
+    """FTODG's constants and the action path to its gains."""
+    filter: FilterSettings = FilterSettings()
+    """The CBF QP's band, gain bound, rate and optional rows."""
+    goals: GoalSettings = GoalSettings()
+    """Tolerance, timing, success cap and goal distributions."""
+    noise: NoiseSettings = NoiseSettings()
+    """Observation and action noise and latency."""
+    reward: RewardSettings = RewardSettings()
+    """The reward's weights."""
+
+    def __init__(self, **settings: Any) -> None:
+        groups: dict[str, Any] = {}
+        for name, cls in GROUPS.items():
+            given = settings.pop(name, None)
+            if isinstance(given, dict):  # a nested config.json
+                given = cls(**given)
+            if given is not None and not isinstance(given, cls):
+                raise TypeError(f"TaskConfig {name} must be a {cls.__name__}, got {type(given).__name__}")
+            groups[name] = given
+        leaves: dict[str, dict[str, Any]] = {name: {} for name in GROUPS}
+        top: dict[str, Any] = {}
+        for key, value in settings.items():
+            group, _, leaf = key.rpartition(".")
+            if group and SETTING_GROUPS.get(leaf) != group:
+                raise TypeError(f"unknown task setting {key!r}; valid settings: {', '.join(setting_names())}")
+            if leaf in SETTING_GROUPS:
+                if leaf in leaves[SETTING_GROUPS[leaf]]:
+                    raise TypeError(f"task setting {leaf!r} given twice")
+                leaves[SETTING_GROUPS[leaf]][leaf] = value
+            elif not group and key in _TOP_DEFAULTS:
+                top[key] = value
+            else:
+                raise TypeError(f"unknown task setting {key!r}; valid settings: {', '.join(setting_names())}")
+        for name, default in _TOP_DEFAULTS.items():
+            object.__setattr__(self, name, top.get(name, default))
+        for name, cls in GROUPS.items():
+            base = groups[name]
+            if base is None:
+                value = cls(**leaves[name]) if leaves[name] else _GROUP_DEFAULTS[name]
+            else:
+                value = dataclasses.replace(base, **leaves[name]) if leaves[name] else base
+            object.__setattr__(self, name, value)
+        self.__post_init__()
+
+    if not TYPE_CHECKING:
+        def __getattr__(self, name: str) -> Any:
+            # only reached for a missing attribute: a flat name of before the groups gets a pointer to its group
+            if name in SETTING_GROUPS:
+                raise AttributeError(f"TaskConfig has no attribute {name!r}: it is {SETTING_GROUPS[name]}.{name}")
+            raise AttributeError(f"TaskConfig has no attribute {name!r}")
 
     def __post_init__(self) -> None:
         if self.skill not in SKILLS:
@@ -209,72 +146,14 @@ class TaskConfig:
         object.__setattr__(self, "fingers", self.hand_description.check_fingers(tuple(self.fingers)))
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}; valid methods: {', '.join(METHODS)}")
-        if not isinstance(self.n_envs, int) or self.n_envs < 1:
+        if isinstance(self.n_envs, bool) or not isinstance(self.n_envs, int) or self.n_envs < 1:
             raise ValueError(f"n_envs must be a positive integer, got {self.n_envs}")
-        for name in ("physics_dt", "control_dt", "delta", "goal_time", "hold_time", "f_d", "drop_margin"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be > 0, got {v!r}")
-        ratio = self.control_dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
-            raise ValueError(f"control_dt {self.control_dt} s must be an integer multiple of physics_dt "
-                             f"{self.physics_dt} s")
-        if self.hold_time > self.goal_time:
-            raise ValueError(f"hold_time {self.hold_time} s exceeds goal_time {self.goal_time} s")
-        if not isinstance(self.grasp_screen, bool):
-            raise ValueError(f"grasp_screen must be true or false, got {self.grasp_screen!r}")
-        if not isinstance(self.obs_contacts, bool):
-            raise ValueError(f"obs_contacts must be true or false, got {self.obs_contacts!r}")
-        if not isinstance(self.stagger_starts, bool):
-            raise ValueError(f"stagger_starts must be true or false, got {self.stagger_starts!r}")
-        if not isinstance(self.max_successes, int) or self.max_successes < 1:
-            raise ValueError(f"max_successes must be a positive integer, got {self.max_successes}")
-        object.__setattr__(self, "goal_pos_range", tuple(float(v) for v in self.goal_pos_range))
-        if len(self.goal_pos_range) != 3 or not all(math.isfinite(v) and v >= 0 for v in self.goal_pos_range):
-            raise ValueError(f"goal_pos_range must be 3 values >= 0, got {self.goal_pos_range}")
-        object.__setattr__(self, "goal_pos_offset", tuple(float(v) for v in self.goal_pos_offset))
-        if len(self.goal_pos_offset) != 3 or not all(math.isfinite(v) for v in self.goal_pos_offset):
-            raise ValueError(f"goal_pos_offset must be 3 finite values (m), got {self.goal_pos_offset}")
-        object.__setattr__(self, "goal_rot_axis_weights", tuple(float(v) for v in self.goal_rot_axis_weights))
-        w = self.goal_rot_axis_weights
-        if len(w) != 3 or not all(math.isfinite(v) and v >= 0 for v in w) or not any(w):
-            raise ValueError(f"goal_rot_axis_weights must be 3 values >= 0, not all zero, got {w}")
+        for name in ("grasp_screen", "obs_contacts"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if isinstance(self.grasp_version, bool) or self.grasp_version not in GRASP_VERSIONS:
             raise ValueError(f"unknown grasp_version {self.grasp_version!r}; valid: "
                              f"{', '.join(map(str, GRASP_VERSIONS))}")
-        for name in ("goal_rot_max", "damping", "joint_stiffness", "obs_noise_std", "action_noise_std",
-                     "goal_ramp_speed"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if self.friction_mu is not None and not (isinstance(self.friction_mu, (int, float))
-                                                 and math.isfinite(self.friction_mu) and self.friction_mu > 0):
-            raise ValueError(f"friction_mu must be > 0 or None, got {self.friction_mu!r}")
-        if self.cbf_rate not in ("control", "physics"):
-            raise ValueError(f"cbf_rate must be 'control' or 'physics', got {self.cbf_rate!r}")
-        if self.cbf_rate == "physics" and not self.use_cbf:
-            raise ValueError("cbf_rate='physics' needs use_cbf=True")
-        if self.friction_mu is not None and not self.use_cbf:
-            raise ValueError("friction_mu needs use_cbf=True: the friction rows are part of the CBF filter")
-        if self.contact_mu is not None:
-            if not self.use_cbf:
-                raise ValueError("contact_mu needs use_cbf=True: the contact rows are part of the CBF filter")
-            if self.friction_mu is not None:
-                raise ValueError("set friction_mu or contact_mu, not both: both are friction rows of the CBF")
-            _ = self.contact_rows  # validates mu, faces, floor, margin, decay and torque fraction
-        else:
-            for name, off in CONTACT_ROW_ADDITIONS.items():
-                if getattr(self, name) != off:
-                    raise ValueError(f"{name}={getattr(self, name)} needs the contact rows (method tsigl-safe); "
-                                     "without them it would change nothing")
-        if self.k_max is not None and not self.k_max > 0:
-            raise ValueError(f"k_max must be > 0, got {self.k_max}")
-        if not 0 < self.action_filter <= 1:
-            raise ValueError(f"action_filter must lie in (0, 1], got {self.action_filter}")
-        if not 0 <= self.f_min < self.f_max:
-            raise ValueError(f"need 0 <= f_min < f_max, got {self.f_min}, {self.f_max}")
-        for name in ("obs_latency_max", "action_latency_max", "noslip_iterations"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
-                raise ValueError(f"{name} must be an integer >= 0")
         if self.skill == "reorient" and len(self.fingers) < 4:
             raise ValueError("skill 'reorient' uses four fingers (th, ff, mf, rf)")
         if isinstance(self.objects, list):
@@ -285,15 +164,15 @@ class TaskConfig:
     @property
     def substeps(self) -> int:
         """Physics steps per control step."""
-        return int(round(self.control_dt / self.physics_dt))
+        return self.physics.substeps
 
     @property
     def hold_steps(self) -> int:
-        return int(round(self.hold_time / self.control_dt))
+        return self.goals.steps(self.physics.control_dt)[0]
 
     @property
     def goal_steps(self) -> int:
-        return int(round(self.goal_time / self.control_dt))
+        return self.goals.steps(self.physics.control_dt)[1]
 
     @property
     def object_names(self) -> tuple[str, ...]:
@@ -325,36 +204,104 @@ class TaskConfig:
 
     @property
     def k_upper(self) -> float:
-        if self.k_max is not None:
-            return float(self.k_max)
+        """K_max of every gain: :attr:`FilterSettings.k_max`, or the skill's default where it is None."""
+        if self.filter.k_max is not None:
+            return float(self.filter.k_max)
         return 0.0 if self.skill == "grasp" else DEFAULT_K_MAX[self.skill]
 
     @property
     def ftodg(self) -> FTODGConfig:
-        return FTODGConfig(fingers=self.fingers, f_d=self.f_d, damping=self.damping,
+        return FTODGConfig(fingers=self.fingers, f_d=self.controller.f_d, damping=self.controller.damping,
                            sense_object_orientation=self.skill == "reorient")
 
     @property
     def contact_rows(self) -> ContactRowsConfig | None:
         """The CBF's rows about the measured contact normal, or None (off)."""
-        if self.contact_mu is None:
-            return None
-        return ContactRowsConfig(mu=self.contact_mu, faces=self.contact_faces, normal_floor=self.contact_floor,
-                                 model_margin=self.contact_margin, decay=self.contact_decay,
-                                 torque_fraction=self.contact_torque)
+        return self.filter.contact_rows
 
     @property
     def cbf(self) -> CBFConfig | None:
         if self.skill == "grasp":
             return None
+        f = self.filter
         # the friction and contact rows are solved by DAQP (CBFConfig.friction_mu, tsigl.control.cbf_contact)
-        if self.friction_mu is not None or self.contact_mu is not None:
-            return CBFConfig(skill=self.skill, f_min=self.f_min, f_max=self.f_max, k_max=self.k_upper,
-                             friction_mu=self.friction_mu, method="reference")
-        return CBFConfig(skill=self.skill, f_min=self.f_min, f_max=self.f_max, k_max=self.k_upper)
+        if f.friction_mu is not None or f.contact_mu is not None:
+            return CBFConfig(skill=self.skill, f_min=f.f_min, f_max=f.f_max, k_max=self.k_upper,
+                             friction_mu=f.friction_mu, method="reference")
+        return CBFConfig(skill=self.skill, f_min=f.f_min, f_max=f.f_max, k_max=self.k_upper)
+
+    def setting(self, name: str) -> Any:
+        """The value of one setting by its dotted name or its name alone (``"filter.k_max"``, ``"k_max"``,
+        ``"seed"``)."""
+        group, _, leaf = name.rpartition(".")
+        if leaf in SETTING_GROUPS and group in ("", SETTING_GROUPS[leaf]):
+            return getattr(getattr(self, SETTING_GROUPS[leaf]), leaf)
+        if not group and name in _TOP_DEFAULTS:
+            return getattr(self, name)
+        raise ValueError(f"unknown task setting {name!r}; valid settings: {', '.join(setting_names())}")
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The config as a run records it: the task's identity, then one dict per group."""
+        return {**{k: getattr(self, k) for k in _TOP_DEFAULTS},
+                **{g: dataclasses.asdict(getattr(self, g)) for g in GROUPS}}
+
+    def flat_dict(self) -> dict[str, Any]:
+        """Every setting by its name alone, as runs recorded them before the groups existed: what the grasp
+        screen's file names and a run's settings checks hash and compare, so that they did not change."""
+        return flatten_settings(self.to_dict())
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TaskConfig:
+        """The config a run recorded (:meth:`to_dict`), in either form: grouped, or flat as runs recorded it
+        before the groups existed. A name TaskConfig does not know is a one-line error."""
+        return cls(**flatten_settings(d))
+
+
+#: The task's identity, the fields of TaskConfig outside the groups, with their defaults.
+_TOP_DEFAULTS: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(TaskConfig) if f.name not in GROUPS}
+#: Each group's defaults, made once.
+_GROUP_DEFAULTS: dict[str, Any] = {name: cls() for name, cls in GROUPS.items()}
+#: The group of each grouped setting, by its name alone (names are unique across the groups: checked here).
+SETTING_GROUPS: dict[str, str] = {}
+for _group, _cls in GROUPS.items():
+    for _f in dataclasses.fields(_cls):
+        assert _f.name not in SETTING_GROUPS and _f.name not in _TOP_DEFAULTS, f"setting {_f.name} named twice"
+        SETTING_GROUPS[_f.name] = _group
+
+
+def setting_names(dotted: bool = True) -> list[str]:
+    """Every task setting: the identity's names, then each group's settings as ``group.name`` (or alone)."""
+    return list(_TOP_DEFAULTS) + [f"{g}.{n}" if dotted else n for n, g in SETTING_GROUPS.items()]
+
+
+def setting_defaults() -> dict[str, Any]:
+    """Every setting's class default, by its name alone."""
+    return TaskConfig().flat_dict()
+
+
+def flatten_settings(d: dict[str, Any]) -> dict[str, Any]:
+    """Task settings keyed by name alone, from a grouped dict (``{"filter": {"k_max": ...}}``), dotted names
+    (``{"filter.k_max": ...}``) or flat names; a setting named twice is a one-line error."""
+    out: dict[str, Any] = {}
+
+    def put(key: str, value: Any) -> None:
+        group, _, leaf = key.rpartition(".")
+        if group and SETTING_GROUPS.get(leaf) != group:
+            raise ValueError(f"unknown task setting {key!r}; valid settings: {', '.join(setting_names())}")
+        if leaf in out:
+            raise ValueError(f"task setting {leaf!r} given twice")
+        out[leaf] = value
+
+    for key, value in d.items():
+        if key in GROUPS and isinstance(value, dict):
+            for leaf, v in value.items():
+                put(f"{key}.{leaf}", v)
+        elif key in GROUPS and dataclasses.is_dataclass(value) and not isinstance(value, type):
+            for leaf, v in dataclasses.asdict(value).items():
+                put(f"{key}.{leaf}", v)
+        else:
+            put(key, value)
+    return out
 
 
 def hand_settings(hand: str, skill: str, method: str) -> dict[str, Any]:
@@ -363,10 +310,12 @@ def hand_settings(hand: str, skill: str, method: str) -> dict[str, Any]:
     Shadow Hand's; then :attr:`~tsigl.hand.description.HandDescription.method_settings`), as TaskConfig values.
     A setting the description names that TaskConfig lacks is a one-line error."""
     desc = hand_description(hand)
-    fields = {f.name for f in dataclasses.fields(TaskConfig)} - {"hand", "skill", "fingers", "n_envs", "seed",
-                                                                   "threads", "objects", "method"}
+    fields = set(setting_names(dotted=False)) - {"hand", "skill", "fingers", "n_envs", "seed", "threads", "objects",
+                                                  "method"}
+    tables = {}
     for attr, keys in (("task_settings", {"grasp", "reposition", "reorient"}), ("method_settings", set(METHODS))):
-        table = getattr(desc, attr)
+        table = {k: _flat_or_unknown(v) for k, v in getattr(desc, attr).items()}
+        tables[attr] = table
         bad = sorted(set().union(*map(set, table.values())) - fields)
         if bad:
             raise ValueError(f"hand {desc.name!r}: its {attr} name unknown task setting(s) {', '.join(bad)}; valid "
@@ -374,8 +323,17 @@ def hand_settings(hand: str, skill: str, method: str) -> dict[str, Any]:
         if set(table) - keys:
             raise ValueError(f"hand {desc.name!r}: its {attr} name {', '.join(sorted(set(table) - keys))}, not one "
                              f"of {', '.join(sorted(keys))}")
-    settings = {**desc.task_settings.get(skill, {}), **desc.method_settings.get(method, {})}
+    settings = {**tables["task_settings"].get(skill, {}), **tables["method_settings"].get(method, {})}
     return {k: tuple(v) if isinstance(v, list) else v for k, v in settings.items()}
+
+
+def _flat_or_unknown(settings: dict[str, Any]) -> dict[str, Any]:
+    """``settings`` by name alone where a dotted name is right; a wrong dotted name is kept, to be reported."""
+    out = {}
+    for key, value in settings.items():
+        group, _, leaf = key.rpartition(".")
+        out[leaf if group and SETTING_GROUPS.get(leaf) == group else key] = value
+    return out
 
 
 def with_hand(cfg: TaskConfig, hand: str) -> TaskConfig:

@@ -20,7 +20,7 @@ FTODG controller, no CBF filter and none of their state. Two methods (:data:`tsi
 Choices, after Isaac Lab's ``ShadowHandEnvCfg`` / ``ShadowHandOpenAIEnvCfg`` and ``inhand_manipulation_env``:
 
 - targets ``q* = lo + (a + 1)/2 (hi − lo)`` per joint (Isaac Lab's ``scale``), then the moving average
-  ``q* ← α q*_new + (1 − α) q*``, clipped to [lo, hi]. α is :attr:`TaskConfig.action_filter` (0.5), the
+  ``q* ← α q*_new + (1 − α) q*``, clipped to [lo, hi]. α is :attr:`TaskConfig.controller.action_filter` (0.5), the
   weight the TSIGL tasks use on their gains, so that the two methods differ in the action space only
   (Isaac Lab: 1.0; its OpenAI variant: 0.3). At reset ``q*`` is the joint posture (Isaac Lab's
   ``prev_targets = dof_pos``), and the action latency line is filled with the action of that posture.
@@ -29,7 +29,7 @@ Choices, after Isaac Lab's ``ShadowHandEnvCfg`` / ``ShadowHandOpenAIEnvCfg`` and
 - reward terms (named, logged as ``reward/<name>``): ``dist`` −10 × ‖p_obj − p_goal‖ (m), with p_goal the
   object's position at reset (Isaac Lab's ``in_hand_pos``); ``rot`` 1/(|θ| + 0.1) with θ the rotation
   error; ``action`` −2e-4 × Σa²; ``success`` 250 per success (counted by the SuccessTracker, as in skill 3);
-  ``drop`` :attr:`TaskConfig.r_drop` at a drop.
+  ``drop`` :attr:`TaskConfig.reward.r_drop` at a drop.
 - observation (Isaac Lab's "full" obs, in the skill tasks' units so the observation noise means the same):
   joint positions scaled to [-1, 1]; 0.2 × joint velocities; object position, quaternion, linear velocity
   and 0.2 × angular velocity; goal position and quaternion; the relative rotation R_obj R_dᵀ as a
@@ -241,7 +241,7 @@ class E2ETask(HandEpisodes):
     def step(self, actions: np.ndarray) -> StepResult:
         cfg, e = self.config, self.e2e
         policy_a, a = self._delayed_actions(actions)
-        alpha = cfg.action_filter
+        alpha = cfg.controller.action_filter
         self.pd.target = np.clip(alpha * self.targets_from_actions(a) + (1 - alpha) * self.pd.target,
                                  self._lo, self._hi)
         self.last_action = policy_a
@@ -252,7 +252,7 @@ class E2ETask(HandEpisodes):
         r = self.sim.readout(self.fingers)
         angle = rotation_angle(self.R_d, r.obj_rot)
         dist = np.linalg.norm(r.obj_pos - self.x_d, axis=1)
-        success, drop, terminated, truncated = self._track(angle <= cfg.delta, r.tips, r.obj_pos)
+        success, drop, terminated, truncated = self._track(angle <= cfg.goals.delta, r.tips, r.obj_pos)
 
         # Isaac Lab's in-hand reward as named terms (already multiplied by their scales)
         rew = {
@@ -260,7 +260,7 @@ class E2ETask(HandEpisodes):
             "rot": e.rew_rot / (angle + e.rot_eps),
             "action": e.rew_action * (policy_a ** 2).sum(1),
             "success": e.rew_success * success,
-            "drop": cfg.r_drop * drop,
+            "drop": cfg.reward.r_drop * drop,
         }
         info = {"error": angle, "cbf_changed": np.zeros(self.n, dtype=bool), "cbf_eps": np.zeros(self.n),
                 "band_violation": np.zeros(self.n)}

@@ -23,7 +23,7 @@ per-goal timer ``goal_time`` restarts. An episode ends at ``max_successes`` cons
 bootstraps it). Drop: the object is out of reach of a finger, i.e. some fingertip is farther than the
 object's largest half extent plus ``drop_margin`` (2 cm) from the object's centre.
 
-With :attr:`TaskConfig.stagger_starts` each env's first episode is cut (truncated, ``info["cut"]``) after a
+With :attr:`TaskConfig.goals.stagger_starts` each env's first episode is cut (truncated, ``info["cut"]``) after a
 random number of successes, so that the envs' episodes do not end in step.
 
 A subclass adds its action path (see :class:`HandEpisodes`). The attributes stay flat on the task object,
@@ -139,15 +139,16 @@ class HandEpisodes:
                   for i in range(self.n)]
         self.env_object = np.array([pool[j][0] for j in assign])
         self.grasp_qpos = np.stack([pool[j][1] for j in assign])
-        self.obj_reach = np.array([pool[j][3] for j in assign]) + cfg.drop_margin
+        self.obj_reach = np.array([pool[j][3] for j in assign]) + cfg.physics.drop_margin
         models = []
         for j in assign:
             m = pool[j][2]
-            set_step_settings(m, cfg.physics_dt, cfg.noslip_iterations)
+            set_step_settings(m, cfg.physics.physics_dt, cfg.physics.noslip_iterations)
             models.append(m)
-        rand = RandomizationConfig(enabled=cfg.randomize)
+        rand = RandomizationConfig(enabled=cfg.physics.randomize)
         self.sim = BatchSim(models, SimConfig(n_envs=self.n, threads=cfg.threads, seed=cfg.seed,
-                                              joint_stiffness=cfg.joint_stiffness, randomization=rand), hand=cfg.hand)
+                                              joint_stiffness=cfg.controller.joint_stiffness, randomization=rand),
+                            hand=cfg.hand)
         self.grasp_hand_q = np.stack([pool[j][4] for j in assign])
 
     def _build_action_path(self) -> None:
@@ -160,14 +161,14 @@ class HandEpisodes:
         root = np.random.SeedSequence(seed)
         g_goal, g_sim, g_obs, g_act, g_lat = (np.random.default_rng(s) for s in root.spawn(5))
         # successes that end each env's current episode; a sixth stream, so the five above stay as they were
-        self.episode_cap = np.full(self.n, cfg.max_successes)
-        if cfg.stagger_starts:
-            self.episode_cap[:] = np.random.default_rng(root.spawn(1)[0]).integers(1, cfg.max_successes + 1, self.n)
+        self.episode_cap = np.full(self.n, cfg.goals.max_successes)
+        if cfg.goals.stagger_starts:
+            self.episode_cap[:] = np.random.default_rng(root.spawn(1)[0]).integers(1, cfg.goals.max_successes + 1, self.n)
         self.rng = g_goal
         self.sim.rng = g_sim
         self._lat_rng = g_lat
-        self.obs_line = DelayLine(self.n, self.obs_dim, cfg.obs_latency_max, cfg.obs_noise_std, g_obs)
-        self.act_line = DelayLine(self.n, self.num_actions, cfg.action_latency_max, cfg.action_noise_std, g_act)
+        self.obs_line = DelayLine(self.n, self.obs_dim, cfg.noise.obs_latency_max, cfg.noise.obs_noise_std, g_obs)
+        self.act_line = DelayLine(self.n, self.num_actions, cfg.noise.action_latency_max, cfg.noise.action_noise_std, g_act)
 
     # ---- goals ---------------------------------------------------------------------------------
     def _sample_goals(self, idx: np.ndarray) -> None:
@@ -208,8 +209,8 @@ class HandEpisodes:
         self.episode_length[idx] = 0
         # a delayed first action is the action path's resting one, so the latency line holds no stale action
         self.act_line.reset(idx, self._reset_action_path(idx))
-        self.obs_line.latency[idx] = self._lat_rng.integers(0, cfg.obs_latency_max + 1, len(idx))
-        self.act_line.latency[idx] = self._lat_rng.integers(0, cfg.action_latency_max + 1, len(idx))
+        self.obs_line.latency[idx] = self._lat_rng.integers(0, cfg.noise.obs_latency_max + 1, len(idx))
+        self.act_line.latency[idx] = self._lat_rng.integers(0, cfg.noise.action_latency_max + 1, len(idx))
 
     def _reset_action_path(self, idx: np.ndarray) -> np.ndarray:
         """Reset the action path's state of envs ``idx`` (after the goals); return their resting actions."""
@@ -239,7 +240,7 @@ class HandEpisodes:
             self._sample_goals(np.flatnonzero(success))
         reach = np.linalg.norm(tips - obj_pos[:, None, :], axis=-1).max(1)
         drop = reach > self.obj_reach
-        terminated = drop | (self.tracker.successes >= self.config.max_successes)
+        terminated = drop | (self.tracker.successes >= self.config.goals.max_successes)
         self._cut = ~terminated & ~timeout & (self.tracker.successes >= self.episode_cap)
         return success, drop, terminated, (timeout | self._cut) & ~terminated
 
@@ -261,7 +262,7 @@ class HandEpisodes:
         obs = self.obs_line.push(raw)
         if self.autoreset and done.any():
             idx = np.flatnonzero(done)
-            self.episode_cap[idx] = self.config.max_successes  # only first episodes are cut
+            self.episode_cap[idx] = self.config.goals.max_successes  # only first episodes are cut
             info["terminal_obs"] = obs.astype(np.float32)
             self._reset_envs(idx)
             raw = self._raw_obs()

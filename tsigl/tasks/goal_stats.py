@@ -68,7 +68,7 @@ def goal_statistics(config: TaskConfig, draws: int = DEFAULT_DRAWS, seed: int = 
         raise TypeError(f"config must be a TaskConfig, got {type(config).__name__}")
     if not isinstance(draws, int) or draws < 2:
         raise ValueError(f"draws must be an integer >= 2, got {draws!r}")
-    per = config.max_successes if goals_per_episode is None else goals_per_episode
+    per = config.goals.max_successes if goals_per_episode is None else goals_per_episode
     if not isinstance(per, int) or per < 1:
         raise ValueError(f"goals_per_episode must be a positive integer, got {per!r}")
     episodes = -(-draws // per)
@@ -76,7 +76,7 @@ def goal_statistics(config: TaskConfig, draws: int = DEFAULT_DRAWS, seed: int = 
     reset = np.eye(3) if config.skill == "reorient" else np.zeros(3)
     from_reset = _distance(config, goals, np.broadcast_to(reset, goals.shape))  # (per, episodes)
     steps = _distance(config, goals[1:], goals[:-1]) if per > 1 else np.zeros((0, episodes))
-    d = config.delta
+    d = config.goals.delta
     at_draw = np.concatenate([from_reset[0], steps.ravel()])
     out: dict[str, Any] = {
         "skill": config.skill,
@@ -93,10 +93,10 @@ def goal_statistics(config: TaskConfig, draws: int = DEFAULT_DRAWS, seed: int = 
         "seed": seed,
     }
     if config.skill == "reorient":
-        out["goal_rot_max"] = config.goal_rot_max
+        out["goal_rot_max"] = config.goals.goal_rot_max
     elif config.skill == "reposition":  # skill 1's goal is the reset pose, whatever the range says
-        out["goal_pos_range"] = list(config.goal_pos_range)
-        out["goal_pos_offset"] = list(config.goal_pos_offset)
+        out["goal_pos_range"] = list(config.goals.goal_pos_range)
+        out["goal_pos_offset"] = list(config.goals.goal_pos_offset)
     return out
 
 

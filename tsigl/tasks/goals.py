@@ -33,7 +33,7 @@ if TYPE_CHECKING:
 class PositionGoal:
     """A goal position X_d for the grasp's VF, drawn around X_VF at reset within ``_range`` (m)."""
 
-    #: the controller's VF target may ramp towards X_d (TaskConfig.goal_ramp_speed)
+    #: the controller's VF target may ramp towards X_d (TaskConfig.controller.goal_ramp_speed)
     ramps = False
     #: observation scale of the error: 1 cm
     err_scale = 1.0 / 0.01
@@ -66,7 +66,7 @@ class PositionGoal:
 
     def error_weight(self, config: TaskConfig) -> float:
         """λ of the reward's error term, per m of |e_k|."""
-        return config.rew_pos_error
+        return config.reward.rew_pos_error
 
     def obs_terms(self, task: Task, readout) -> list[np.ndarray]:
         """The goal's part of the observation: X_d relative to the grasp centre, in 5 cm."""
@@ -92,10 +92,10 @@ class RepositionGoal(PositionGoal):
     ramps = True
 
     def _range(self, config: TaskConfig) -> np.ndarray:
-        return np.array(config.goal_pos_range)
+        return np.array(config.goals.goal_pos_range)
 
     def _offset(self, config: TaskConfig) -> np.ndarray:
-        return np.array(config.goal_pos_offset)
+        return np.array(config.goals.goal_pos_offset)
 
     def _size(self, u: np.ndarray) -> np.ndarray:
         return np.abs(u).max(1)
@@ -115,10 +115,10 @@ class ReorientGoal:
 
     def sample(self, task: HandEpisodes, idx: np.ndarray) -> None:
         m = len(idx)
-        axis = task.rng.normal(size=(m, 3)) * np.array(task.config.goal_rot_axis_weights)
+        axis = task.rng.normal(size=(m, 3)) * np.array(task.config.goals.goal_rot_axis_weights)
         axis /= np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-300)
         frac = task.rng.uniform(0.0, 1.0, m)
-        task.R_d[idx] = axis_angle_to_mat(axis, frac * task.config.goal_rot_max) @ task.anchor_rot[idx]
+        task.R_d[idx] = axis_angle_to_mat(axis, frac * task.config.goals.goal_rot_max) @ task.anchor_rot[idx]
         task.x_d[idx] = task.anchor_pos[idx]
         task.goal_size[idx] = frac
 
@@ -133,7 +133,7 @@ class ReorientGoal:
 
     def error_weight(self, config: TaskConfig) -> float:
         """λ of the reward's error term, per rad."""
-        return config.rew_rot_error
+        return config.reward.rew_rot_error
 
     def obs_terms(self, task: Task, readout) -> list[np.ndarray]:
         """The goal's and the object's orientation, each as the first two columns of its matrix."""

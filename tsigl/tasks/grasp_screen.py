@@ -120,7 +120,7 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
     hashes the grasp file, the screen's settings and the task it runs, so a change to any of them screens again."""
     cfg = cfg or screen_config(version)
     grasps = grasp_file(object_name, fingers, version, hand)
-    task = dataclasses.asdict(_screen_task_config(object_name, tuple(fingers), cfg, 1, version, hand))
+    task = _screen_task_config(object_name, tuple(fingers), cfg, 1, version, hand).flat_dict()
     if task["hand"] != DEFAULT_HAND:  # the grasp file names the hand (and hashes its files): not its path
         task["hand"] = hand_description(hand).name
     for k in ("n_envs", "objects", "threads"):  # what the screen sets per object; the grasp file names them

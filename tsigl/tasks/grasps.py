@@ -65,7 +65,7 @@ ROBUST_TIME = 3.0
 ROBUST_GOAL_AT = 1.0
 ROBUST_DRAWS = 4
 #: the excitation: goal ranges and the baseline's mid-range gains (K_max / 2). ROBUST_GOAL_POS is the skill-2
-#: range the packaged grasps were made with; the task's default is now half of it (TaskConfig.goal_pos_range),
+#: range the packaged grasps were made with; the task's default is now half of it (TaskConfig.goals.goal_pos_range),
 #: so the excitation is harsher than the goals. Changing it changes every grasp file's hash key.
 ROBUST_GOAL_POS = (0.008, 0.008, 0.004)
 ROBUST_GOAL_ROT = 0.3

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from typing import Any
 
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method, methods_for_skill, with_method
-from tsigl.tasks.config import with_hand
+from tsigl.tasks.config import flatten_settings, setting_names, with_hand
 from tsigl.tasks.e2e import make_e2e_task
 from tsigl.tasks.methods import PAPER_BUDGET  # noqa: F401  (re-exported: the budgets of the registered tasks)
 from tsigl.tasks.episode import HandEpisodes
@@ -70,15 +70,16 @@ def check_task_method(name: str, method: str) -> None:
 
 
 def task_config(name: str, method: str | None = None, **overrides: Any) -> TaskConfig:
-    """The default config of ``name`` with ``method`` applied, then ``overrides`` (unknown fields raise)."""
+    """The default config of ``name`` with ``method`` applied, then ``overrides``, by dotted name or name alone
+    (``**{"filter.k_max": 500}`` or ``k_max=500``); an unknown setting is a one-line error."""
     cfg = default_config(name)
     if method is not None:
         check_task_method(name, method)
         cfg = with_method(cfg, method)
-    fields = {f.name for f in dataclasses.fields(TaskConfig)}
-    bad = sorted(set(overrides) - fields)
+    overrides = flatten_settings(overrides)
+    bad = sorted(set(overrides) - set(setting_names(dotted=False)))
     if bad:
-        raise ValueError(f"unknown TaskConfig fields {bad}; valid fields: {', '.join(sorted(fields))}")
+        raise ValueError(f"unknown task setting(s) {', '.join(bad)}; valid settings: {', '.join(setting_names())}")
     if "hand" in overrides:  # the hand's own settings, then the caller's
         cfg = with_hand(cfg, overrides["hand"])
     return dataclasses.replace(cfg, **overrides)

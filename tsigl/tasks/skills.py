@@ -15,10 +15,10 @@ U(±4, ±4, ±2 mm) and θ ~ U(0, 0.12 rad) about a uniform axis.
 
 Both ranges are calibrated the same way: fixed mid-range gains (the paper's FTODG baseline) reach about
 94 % of the goals (skill 2: 0.949; skill 3: 0.931), and K_max about 99 % (0.988, 0.993), so learned gains
-have room (TaskConfig.goal_pos_range, TaskConfig.goal_rot_max). In skill 2, K_max drops objects (10 in
+have room (TaskConfig.goals.goal_pos_range, TaskConfig.goals.goal_rot_max). In skill 2, K_max drops objects (10 in
 128 envs × 400 steps) where mid gains drop none: the gains must be chosen.
 Skill 3 also lowers the passive joint springs to 0.1 N·m/rad: at 0.25 they resisted tilts of the object
-enough to stall FTODG short of δ (TaskConfig.joint_stiffness). With δ = 0.4 rad above the whole goal range,
+enough to stall FTODG short of δ (TaskConfig.controller.joint_stiffness). With δ = 0.4 rad above the whole goal range,
 the simplified skill 3 asks mainly that the object be held within 0.4 rad of each goal for 1.5 s.
 """
 

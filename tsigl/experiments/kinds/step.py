@@ -88,8 +88,8 @@ def step_response(run_dir: str | Path | None, policy: str, cfg: ExperimentConfig
     finally:
         env.close()
     E = np.array(errs)  # (T, N)
-    t = np.arange(len(E)) * tcfg.control_dt
-    return {"t": t.tolist(), "error": E.T.tolist(), "delta": tcfg.delta, "dropped": int((~alive).sum()),
+    t = np.arange(len(E)) * tcfg.physics.control_dt
+    return {"t": t.tolist(), "error": E.T.tolist(), "delta": tcfg.goals.delta, "dropped": int((~alive).sum()),
             "method": method}
 
 
