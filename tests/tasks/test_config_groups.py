@@ -1,7 +1,9 @@
 """TaskConfig's settings by concern: six groups, dotted names, and the flat names runs recorded before them."""
 
+import copy
 import dataclasses
 import json
+import pickle
 from pathlib import Path
 
 import pytest
@@ -65,6 +67,8 @@ def test_recorded_configs_load_grouped_or_flat():
     flat = json.loads(json.dumps(cfg.flat_dict(), default=list))
     assert flat["k_max"] == 900.0 and TaskConfig.from_dict(flat) == cfg
     assert flatten_settings(grouped) == flat
+    # what Ray and the checkpoints do with a config: pickle and copy it
+    assert pickle.loads(pickle.dumps(cfg)) == cfg and copy.deepcopy(cfg) == cfg and hash(copy.copy(cfg)) == hash(cfg)
     # a run shipped before the groups: its recorded flat settings make the same task as today's presets
     shipped = Path(__file__).resolve().parents[2] / "reference-results" / "leap" / "train-s0" / "config.json"
     run = json.loads(shipped.read_text())
