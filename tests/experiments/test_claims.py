@@ -287,3 +287,28 @@ def test_each_row_says_which_grasp_version_its_sources_ran(tmp_path):
     assert task_label(both) == "grasps v1, v2" and task_label([]) == ""
     # the shipped results are all version 1
     assert {x.task for x in claims(REPO / "reference-results") if x.sources} == {"grasps v1"}
+
+
+def test_a_newer_grasp_versions_experiment_wins_over_more_seeds_of_an_older_one(tmp_path):
+    import json
+
+    from tsigl.experiments.claims import Results
+
+    def experiment(name, version, seeds):
+        d = tmp_path / name
+        for seed in seeds:
+            run = d / "runs" / f"tsigl-s{seed}"
+            run.mkdir(parents=True)
+            task = {"f_d": 400.0} if version is None else {"grasp_version": version, "filter": {"k_max": None}}
+            (run / "config.json").write_text(json.dumps({"task": "skill2-reposition", "task_config": task}))
+        (d / "summary.json").write_text(json.dumps({"experiment": "ablation-skill2", "results": {
+            "tsigl": {"steps_per_env": 40000, "seeds": list(seeds)}}}))
+        return d
+
+    old = experiment("ablation-skill2-paper", None, (1, 2, 3))  # recorded before versions: version 1
+    assert Results.load(tmp_path).training("ablation-skill2", 40000)[0] == old
+    more = experiment("ablation-skill2-v1-more", 1, (1, 2, 3, 4))
+    assert Results.load(tmp_path).training("ablation-skill2", 40000)[0] == more  # same version: more seeds
+    new = experiment("ablation-skill2-v2", 2, (1,))
+    assert Results.load(tmp_path).training("ablation-skill2", 40000)[0] == new
+    assert Results.load(tmp_path).training("ablation-skill2", 50000) is None  # none trained that long

@@ -102,15 +102,17 @@ class Results:
         return p.relative_to(self.root).as_posix()
 
     def training(self, experiment: str, budget: int) -> tuple[Path, dict] | None:
-        """The folder of ``experiment`` whose runs all trained at least ``budget`` steps per env (the most
-        seeds wins), or None."""
+        """The folder of ``experiment`` whose runs all trained at least ``budget`` steps per env, or None. Of
+        several, the newest grasp version's wins (the task the claims are about now; the older folders stay
+        the older version's evidence), then the most seeds."""
         best = None
         for d, s in self.experiments.get(experiment, []):
             res = s.get("results") or {}
             if res and all(r.get("steps_per_env", 0) >= budget for r in res.values()):
-                n = sum(len(r.get("seeds", [])) for r in res.values())
-                if best is None or n > best[0]:
-                    best = (n, d, s)
+                runs = tuple(self.rel(c) for c in sorted(d.glob("runs/*/config.json")))
+                rank = (max(grasp_versions(self.root, runs), default=1), sum(len(r.get("seeds", [])) for r in res.values()))
+                if best is None or rank > best[0]:
+                    best = (rank, d, s)
         return None if best is None else (best[1], best[2])
 
     def ema_curve(self, folder: Path, key: str) -> list[float] | None:
