@@ -128,3 +128,24 @@ def test_grasp_layout_search_refuses_bad_arguments(monkeypatch, capsys):
         monkeypatch.setattr("sys.argv", ["grasp_layout_search.py", *argv])
         with pytest.raises(SystemExit, match=message):
             mod.main()
+
+
+def test_drop_timing_from_the_shipped_drops_of_the_paper_filter_at_k_max(capsys):
+    import json
+    from pathlib import Path
+
+    dt = load_script("docs/findings/drop_timing.py")
+    folder = Path("reference-results/stress-1e6-v2/skill2-reposition-tsigl-kmax")
+    res, drops = dt.load(folder)
+    out = dt.summary(res, drops)
+    # the drop records agree with the run's own counts
+    assert out["drops"] == res["total"]["drops"] == 178
+    assert out["primary"] == {k: v for k, v in res["total"]["drops_by_cause"].items() if v}
+    assert sum(out["steps_since_goal"].values()) == 178 and out[f"within_{dt.SOON}_steps_of_a_goal"] == 174
+    # the drops follow larger goal steps than the task draws: their median above the task's upper quartile
+    assert out["goal_jump_mm_quartiles"][1] > out["task_step_quartiles_mm"][2]
+    assert out["task_step_quartiles_mm"][1] == 12.6  # the task's median step, as `tsigl goals` prints it
+    dt.main([str(folder)])
+    assert json.loads(capsys.readouterr().out) == json.loads(json.dumps(out))
+    with pytest.raises(SystemExit, match="no result.json"):
+        dt.main([str(folder.parent)])

@@ -24,6 +24,9 @@ def test_a_one_axis_box_matches_the_closed_form():
     # two goals an episode: half of them are first goals (against the reset), half are second goals
     assert s["inside_delta_at_draw"] == pytest.approx((d / a + prev) / 2, abs=0.005)
     assert s["median_step"] == pytest.approx((2 - math.sqrt(2)) * a, rel=0.01)
+    # the quartiles of that triangular distribution: F(x) = q at x = 2a (1 - sqrt(1 - q))
+    want = [2 * a * (1 - math.sqrt(1 - q)) for q in (0.25, 0.5, 0.75)]
+    assert s["step_quartiles"] == pytest.approx(want, rel=0.015) and s["step_quartiles"][1] == s["median_step"]
     assert s["median_from_reset"] == pytest.approx(a / 2, rel=0.01)
 
 

@@ -13,7 +13,7 @@ identity (reorient) here. An episode is ``goals_per_episode`` draws (default the
 ``max_successes``: an episode that reaches the cap):
 
 - ``median_step``: median distance between consecutive goals of an episode, m (reposition, ‖ΔX_d‖) or rad
-  (reorient, the angle between consecutive R_d);
+  (reorient, the angle between consecutive R_d), and ``step_quartiles``, its quartiles;
 - ``inside_delta_of_reset``: share of goals within δ of the reset pose;
 - ``inside_delta_of_previous``: share of an episode's later goals within δ of the goal before, where the
   object is, to within δ, when a success draws the next goal;
@@ -83,6 +83,7 @@ def goal_statistics(config: TaskConfig, draws: int = DEFAULT_DRAWS, seed: int = 
         "unit": "rad" if config.skill == "reorient" else "m",
         "delta": d,
         "median_step": float(np.median(steps)) if steps.size else None,
+        "step_quartiles": [float(q) for q in np.quantile(steps, (0.25, 0.5, 0.75))] if steps.size else None,
         "median_step_over_delta": float(np.median(steps) / d) if steps.size else None,
         "median_from_reset": float(np.median(from_reset)),
         "inside_delta_at_draw": float((at_draw <= d).mean()),
