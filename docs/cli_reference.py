@@ -111,6 +111,12 @@ object), minutes each at many envs. None of them throws finished work away:
   folder made under other settings is refused, naming every field that differs (`seed 0 -> 2;
   task_overrides.k_max (unset) -> 1500.0`), and so, without `--resume`, is a folder that already holds a
   run. The thread count is not a setting: it changes only the speed.
+- **One writer per folder.** While a command writes a folder (these, and `tsigl train --out` and
+  `tsigl experiment --out`), a second command on it is refused in one line naming the first and its pid
+  (`'results/mine' is being written by tsigl stress (pid 4242); wait for it to end, or give another
+  --out`), so that a `--resume` started while the run still goes cannot mix two runs in it. The lock is the
+  system's and ends with the process, so a killed run leaves none behind; the folder keeps an empty-looking
+  `.lock` file.
 
 ```bash
 tsigl stress --method tsigl-safe --objects A.json,B.json,C.json,D.json --out results/mine --json

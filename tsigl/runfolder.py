@@ -15,16 +15,22 @@ before it, and a rerun must not redo them. :class:`ResultsFolder` is the bookkee
 is refused, naming the fields. Without it, a folder that already holds a run is refused too, so that two
 runs never mix in one folder. ``out=None`` keeps nothing (a library caller that wants the result only).
 
+One process writes a folder at a time: :func:`holding` takes a lock on it (``.lock`` inside, an advisory
+``flock`` that the system drops when the process ends, so a killed run leaves none behind), and a second
+command on the same folder while the first runs is a one-line :class:`FolderInUse`. ``tsigl train``,
+``tsigl experiment`` and every command that keeps its results here take it.
+
 A layer of its own, just after the helpers (it writes with :mod:`tsigl.jsonio`), so that every layer that
 loops over objects may use it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +42,76 @@ SETTINGS_FILE, FINISHED_FILE, RESULT_FILE = "settings.json", "finished.jsonl", "
 #: The errors a unit's work raises that are the input's (an object the hand cannot hold, a bad file): the
 #: unit is named under ``errors`` and the next one runs. Anything else is a bug and propagates.
 USER_ERRORS: tuple[type[Exception], ...] = (ValueError, FileNotFoundError, FileExistsError, KeyError)
+
+
+#: The lock file :func:`holding` keeps in a folder it writes.
+LOCK_FILE = ".lock"
+#: The folders this process holds: resolved path -> (file descriptor, depth), so that a command that runs
+#: another on the same folder (an experiment's training run) holds it once
+_HELD: dict[str, tuple[int, int]] = {}
+
+
+class FolderInUse(FileExistsError):
+    """Another process is writing the folder (:func:`holding`)."""
+
+
+def _lock(fd: int) -> bool:
+    try:
+        import fcntl
+    except ImportError:  # no flock on this system: no lock, as before locks existed
+        return True
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    return True
+
+
+@contextlib.contextmanager
+def holding(folder: str | os.PathLike, what: str) -> Iterator[Path]:
+    """Hold ``folder`` (made if missing) against other processes while the block runs; ``what`` (the command)
+    is written into the lock file, for the error another process gets: :class:`FolderInUse`. Re-entrant in
+    one process."""
+    path = Path(folder)
+    path.mkdir(parents=True, exist_ok=True)
+    key = str(path.resolve())
+    if key in _HELD:
+        fd, depth = _HELD[key]
+        _HELD[key] = (fd, depth + 1)
+    else:
+        fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+        if not _lock(fd):
+            holder = os.read(fd, 200).decode(errors="replace").strip() or "another process"
+            os.close(fd)
+            raise FolderInUse(f"{str(path)!r} is being written by {holder}; wait for it to end, or give another "
+                              "--out")
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{what} (pid {os.getpid()})\n".encode())
+        _HELD[key] = (fd, 1)
+    try:
+        yield path
+    finally:
+        fd, depth = _HELD[key]
+        if depth > 1:
+            _HELD[key] = (fd, depth - 1)
+        else:
+            del _HELD[key]
+            os.close(fd)  # drops the lock; the file stays, since removing it would race the next holder
+
+
+def in_use(folder: str | os.PathLike) -> str | None:
+    """What holds ``folder`` in another process (the text of its lock file), or None."""
+    path = Path(folder)
+    f = path / LOCK_FILE
+    if not f.is_file() or str(path.resolve()) in _HELD:
+        return None
+    fd = os.open(f, os.O_RDWR)
+    try:
+        if _lock(fd):
+            return None  # closing the descriptor below drops the lock again
+        return os.read(fd, 200).decode(errors="replace").strip() or "another process"
+    finally:
+        os.close(fd)
 
 
 class ObjectErrors(ValueError):
@@ -111,6 +187,7 @@ class ResultsFolder:
         self.errors: dict[str, str] = {}
         self.interrupted = False
         self.resumed = 0
+        self._held: contextlib.ExitStack | None = None
         if self.path is not None:
             self._check(bool(resume))
 
@@ -118,6 +195,9 @@ class ResultsFolder:
         p = self.path
         if p.exists() and not p.is_dir():
             raise FileExistsError(f"--out {str(p)!r} is a file, not a folder")
+        holder = in_use(p) if p.is_dir() else None
+        if holder is not None:
+            raise FolderInUse(f"{str(p)!r} is being written by {holder}; wait for it to end, or give another --out")
         f = p / SETTINGS_FILE
         if not f.is_file():
             return  # a new folder (resume or not): nothing to skip
@@ -152,10 +232,13 @@ class ResultsFolder:
         return done
 
     def start(self) -> None:
-        """Make the folder and write its settings (kept as they are when resuming)."""
+        """Make the folder, hold it until :meth:`finish` (:func:`holding`) and write its settings (kept as they
+        are when resuming)."""
         if self.path is None:
             return
-        self.path.mkdir(parents=True, exist_ok=True)
+        if self._held is None:
+            self._held = contextlib.ExitStack()
+            self._held.enter_context(holding(self.path, f"tsigl {self.command}"))
         f = self.path / SETTINGS_FILE
         if not f.exists():
             write_atomic(f, jsonio.dumps({"command": self.command, "settings": self.settings}, indent=2) + "\n")
@@ -221,6 +304,9 @@ class ResultsFolder:
         if self.path is not None:
             self.path.mkdir(parents=True, exist_ok=True)
             write_atomic(self.path / RESULT_FILE, jsonio.dumps(result, indent=2) + "\n")
+        if self._held is not None:
+            self._held.close()
+            self._held = None
         if self.interrupted:
             raise Interrupted(self.where(), result)
         return result

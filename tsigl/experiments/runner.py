@@ -127,6 +127,7 @@ from tsigl.experiments.provenance import (  # noqa: F401  (re-exported)
     versions,
 )
 from tsigl.experiments.tables import _budget_notes, _fmt, _join_sources, _mean_std, markdown_tables  # noqa: F401
+from tsigl.runfolder import holding
 
 
 def _progress(total: int, desc: str, enabled: bool):
@@ -152,77 +153,78 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
     # would give a new plot module on top of old modules loaded at the start, which may not fit it
     import tsigl.viz.plots  # noqa: F401
     out = p.out
-    out.mkdir(parents=True, exist_ok=True)
-    calibrated = calibrate(p, log) if cfg.calibrate and any(not j.reused for j in p.runs) else None
-    est = estimate(p, calibrated)
-    log(describe(p, est))
-    start, t0 = _now(), time.time()
-    # each call keeps its own versions: a folder trained over several sittings may span machines, and runs
-    # repeat bit for bit only on the same CPU and libraries
-    session = {"start": start, "command": cfg.command(), "argv": argv, "estimate_s": round(est["total_s"], 1),
-               "versions": versions()}
+    # one writer per experiment folder: the same experiment started twice on it is refused while one runs
+    with holding(out, f"tsigl experiment {cfg.name}"):
+        calibrated = calibrate(p, log) if cfg.calibrate and any(not j.reused for j in p.runs) else None
+        est = estimate(p, calibrated)
+        log(describe(p, est))
+        start, t0 = _now(), time.time()
+        # each call keeps its own versions: a folder trained over several sittings may span machines, and runs
+        # repeat bit for bit only on the same CPU and libraries
+        session = {"start": start, "command": cfg.command(), "argv": argv, "estimate_s": round(est["total_s"], 1),
+                   "versions": versions()}
 
-    def started(old: dict[str, Any]) -> dict[str, Any]:
-        if old and old.get("experiment") != cfg.name:
-            raise ValueError(f"{out} holds experiment {old.get('experiment')!r}, not {cfg.name!r}; use another --out")
-        return {"experiment": cfg.name, "title": cfg.experiment.title, "command": cfg.command(), "argv": argv,
-                "api_overrides": cfg.api_overrides(), "status": "running", "start": old.get("start", start),
-                "versions": session["versions"], "estimate": est, "sessions": old.get("sessions", []) + [session]}
+        def started(old: dict[str, Any]) -> dict[str, Any]:
+            if old and old.get("experiment") != cfg.name:
+                raise ValueError(f"{out} holds experiment {old.get('experiment')!r}, not {cfg.name!r}; use another --out")
+            return {"experiment": cfg.name, "title": cfg.experiment.title, "command": cfg.command(), "argv": argv,
+                    "api_overrides": cfg.api_overrides(), "status": "running", "start": old.get("start", start),
+                    "versions": session["versions"], "estimate": est, "sessions": old.get("sessions", []) + [session]}
 
-    meta = _update_meta(out, started)
+        meta = _update_meta(out, started)
 
-    trained, skipped = [], []
-    n_jobs = len(p.objects) + len(p.runs) + len(p.evals) + len(p.steps)
-    with _progress(n_jobs, cfg.name, cfg.progress) as bar:
-        def say(msg: str) -> None:  # keep the progress bar intact around log lines
-            if bar is not None:
-                bar.clear()
-            log(msg)
-            if bar is not None:
-                bar.refresh()
-
-        def step_done(desc: str) -> None:
-            if bar is not None:
-                bar.set_description(f"{cfg.name}: {desc}")
-                bar.update(1)
-
-        summary: dict[str, Any]
-        if p.objects:
-            _, summary = _do_grasp(p, bar)
-        if execute is not None:  # elsewhere (a cluster), as its tasks end
-            trained, skipped = execute(p, say, step_done)
-        else:
-            for job in p.runs:
+        trained, skipped = [], []
+        n_jobs = len(p.objects) + len(p.runs) + len(p.evals) + len(p.steps)
+        with _progress(n_jobs, cfg.name, cfg.progress) as bar:
+            def say(msg: str) -> None:  # keep the progress bar intact around log lines
                 if bar is not None:
-                    bar.set_description(f"{cfg.name}: {job.key}")
-                (trained if _train_job(job, cfg, say) else skipped).append(job.key)
-                step_done(job.key)
-            for ev in p.evals:
-                _run_eval(ev, cfg)
-                step_done(f"eval {ev.skill} {_eval_label(ev)}")
-            for st in p.steps:
-                _run_step(st, cfg)
-                step_done(f"step {st.run.key if st.run else 'ftodg'}")
+                    bar.clear()
+                log(msg)
+                if bar is not None:
+                    bar.refresh()
 
-    kind = cfg.experiment.kind
-    if kind == "training":
-        summary = _summarize_training(p)
-    elif kind == "deploy":
-        summary = _summarize_deploy(p)
-    elif kind == "step":
-        summary = _summarize_step(p)
-    exp = cfg.experiment
-    # a training table also holds runs that earlier calls finished: name the command that gives all of them
-    command = summary.pop("command", None) or cfg.command()
-    summary = {"experiment": cfg.name, "title": exp.title, "description": exp.description,
-               "paper_figure": exp.paper_figure, "command": command, **summary}
-    summary.setdefault("notes", [])
-    _write_json(out / "summary.json", summary)
-    (out / "table.md").write_text(markdown_tables(summary))
-    end = _now()
-    session.update(end=end, wall_s=round(time.time() - t0, 1), trained=trained, skipped=skipped)
-    meta = finish_meta(out, meta, session)
-    log(f"done in {_hms(session['wall_s'])}: {out}/table.md, summary.json, {len(summary['figures'])} figures")
-    return {**summary, "trained": trained, "skipped": skipped, "wall_s": session["wall_s"]}
+            def step_done(desc: str) -> None:
+                if bar is not None:
+                    bar.set_description(f"{cfg.name}: {desc}")
+                    bar.update(1)
+
+            summary: dict[str, Any]
+            if p.objects:
+                _, summary = _do_grasp(p, bar)
+            if execute is not None:  # elsewhere (a cluster), as its tasks end
+                trained, skipped = execute(p, say, step_done)
+            else:
+                for job in p.runs:
+                    if bar is not None:
+                        bar.set_description(f"{cfg.name}: {job.key}")
+                    (trained if _train_job(job, cfg, say) else skipped).append(job.key)
+                    step_done(job.key)
+                for ev in p.evals:
+                    _run_eval(ev, cfg)
+                    step_done(f"eval {ev.skill} {_eval_label(ev)}")
+                for st in p.steps:
+                    _run_step(st, cfg)
+                    step_done(f"step {st.run.key if st.run else 'ftodg'}")
+
+        kind = cfg.experiment.kind
+        if kind == "training":
+            summary = _summarize_training(p)
+        elif kind == "deploy":
+            summary = _summarize_deploy(p)
+        elif kind == "step":
+            summary = _summarize_step(p)
+        exp = cfg.experiment
+        # a training table also holds runs that earlier calls finished: name the command that gives all of them
+        command = summary.pop("command", None) or cfg.command()
+        summary = {"experiment": cfg.name, "title": exp.title, "description": exp.description,
+                   "paper_figure": exp.paper_figure, "command": command, **summary}
+        summary.setdefault("notes", [])
+        _write_json(out / "summary.json", summary)
+        (out / "table.md").write_text(markdown_tables(summary))
+        end = _now()
+        session.update(end=end, wall_s=round(time.time() - t0, 1), trained=trained, skipped=skipped)
+        meta = finish_meta(out, meta, session)
+        log(f"done in {_hms(session['wall_s'])}: {out}/table.md, summary.json, {len(summary['figures'])} figures")
+        return {**summary, "trained": trained, "skipped": skipped, "wall_s": session["wall_s"]}
 
 

@@ -46,6 +46,7 @@ import numpy as np
 import torch
 
 from tsigl import jsonio
+from tsigl.runfolder import holding
 from tsigl.rl.snapshot import SPEED_ONLY_FIELDS, env_state, load_env_state
 from tsigl.rl.threads import UpdateThreads, torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
@@ -396,110 +397,113 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
     ppo = method_ppo(method, ppo)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    cfg_path = out / "config.json"
-    if resume and cfg_path.exists():
-        old = json.loads(cfg_path.read_text())
-        if old["task"] != task or old["method"] != method or old["envs"] != envs:
-            raise ValueError(f"cannot resume {out}: it holds task {old['task']}/{old['method']} with "
-                             f"{old['envs']} envs, not {task}/{method} with {envs}")
-        # the task must be the one the run started with: a changed default or override would silently
-        # continue a different task
-        check_same_task(old, tcfg, f"cannot resume {out}")
-        # the run keeps the PPO settings it started with (the method's overrides included)
-        stored = ppo_from_dict(old["ppo"])
-        if ppo_given and stored != ppo:
-            diff = [f.name for f in dataclasses.fields(PPOConfig) if getattr(stored, f.name) != getattr(ppo, f.name)]
-            raise ValueError(f"cannot resume {out}: its PPO settings differ in {', '.join(diff)}")
-        ppo = stored
-    iterations = max(1, math.ceil(steps / ppo.num_steps_per_env))
-    config = {"task": task, "method": method, "envs": envs, "steps_per_env": steps, "seed": seed,
-              "iterations": iterations, "task_config": tcfg.to_dict(), "grasp_files": grasp_files(tcfg),
-              "ppo": dataclasses.asdict(ppo), "ppo_overrides": METHOD_PPO.get(method, {}), "rsl_rl": ppo.to_rsl_rl()}
-    cfg_path.write_text(json.dumps(config, indent=2, default=list))
+    # one writer per run folder: a second train or resume of it while this one runs is refused
+    with holding(out, "tsigl train"):
+        cfg_path = out / "config.json"
+        if resume and cfg_path.exists():
+            old = json.loads(cfg_path.read_text())
+            if old["task"] != task or old["method"] != method or old["envs"] != envs:
+                raise ValueError(f"cannot resume {out}: it holds task {old['task']}/{old['method']} with "
+                                 f"{old['envs']} envs, not {task}/{method} with {envs}")
+            # the task must be the one the run started with: a changed default or override would silently
+            # continue a different task
+            check_same_task(old, tcfg, f"cannot resume {out}")
+            # the run keeps the PPO settings it started with (the method's overrides included)
+            stored = ppo_from_dict(old["ppo"])
+            if ppo_given and stored != ppo:
+                diff = [f.name for f in dataclasses.fields(PPOConfig) if getattr(stored, f.name) != getattr(ppo, f.name)]
+                raise ValueError(f"cannot resume {out}: its PPO settings differ in {', '.join(diff)}")
+            ppo = stored
+        iterations = max(1, math.ceil(steps / ppo.num_steps_per_env))
+        config = {"task": task, "method": method, "envs": envs, "steps_per_env": steps, "seed": seed,
+                  "iterations": iterations, "task_config": tcfg.to_dict(), "grasp_files": grasp_files(tcfg),
+                  "ppo": dataclasses.asdict(ppo), "ppo_overrides": METHOD_PPO.get(method, {}), "rsl_rl": ppo.to_rsl_rl()}
+        cfg_path.write_text(json.dumps(config, indent=2, default=list))
 
-    torch.manual_seed(seed)
-    np.random.seed(seed)
-    env = TsiglVecEnv(make_task(task, config=tcfg))
-    runner = make_runner(env, ppo)
-    (out / "model.txt").write_text(runner.model_summary)
-    if upd is None:
-        upd = UpdateThreads(env.task.sim.config.n_threads)
-    alg = runner.alg
-    start_it = 0
-    metrics_path = out / "metrics.jsonl"
-    ck = latest_checkpoint(out) if resume else None
-    episodes = None
-    if ck is not None:
-        if is_policy_only(ck):
-            raise ValueError(f"{ck} holds only the policy (an archived run); training cannot resume from it. "
-                             "Resume from the original run folder, or train into a new --out")
-        infos = runner.load(str(ck)) or {}
-        start_it = runner.current_learning_iteration + 1
-        if update_threads is None:
-            # go on with the count the run had, so that it continues as if uninterrupted; checkpoints
-            # written before the count was recorded trained on one thread
-            upd = UpdateThreads(min(upd.n, int(infos.get("update_threads", 1))))
-        episodes = _restore_rollout_state(env, infos, ck)
-        if metrics_path.exists():  # drop lines of iterations after the checkpoint
-            lines = [ln for ln in metrics_path.read_text().splitlines()
-                     if ln.strip() and json.loads(ln)["iteration"] < start_it]
-            metrics_path.write_text("".join(ln + "\n" for ln in lines))
-    elif metrics_path.exists():
-        metrics_path.unlink()
+        torch.manual_seed(seed)
+        np.random.seed(seed)
+        env = TsiglVecEnv(make_task(task, config=tcfg))
+        runner = make_runner(env, ppo)
+        (out / "model.txt").write_text(runner.model_summary)
+        if upd is None:
+            upd = UpdateThreads(env.task.sim.config.n_threads)
+        alg = runner.alg
+        start_it = 0
+        metrics_path = out / "metrics.jsonl"
+        ck = latest_checkpoint(out) if resume else None
+        episodes = None
+        if ck is not None:
+            if is_policy_only(ck):
+                raise ValueError(f"{ck} holds only the policy (an archived run); training cannot resume from it. "
+                                 "Resume from the original run folder, or train into a new --out")
+            infos = runner.load(str(ck)) or {}
+            start_it = runner.current_learning_iteration + 1
+            if update_threads is None:
+                # go on with the count the run had, so that it continues as if uninterrupted; checkpoints
+                # written before the count was recorded trained on one thread
+                upd = UpdateThreads(min(upd.n, int(infos.get("update_threads", 1))))
+            episodes = _restore_rollout_state(env, infos, ck)
+            if metrics_path.exists():  # drop lines of iterations after the checkpoint
+                lines = [ln for ln in metrics_path.read_text().splitlines()
+                         if ln.strip() and json.loads(ln)["iteration"] < start_it]
+                metrics_path.write_text("".join(ln + "\n" for ln in lines))
+        elif metrics_path.exists():
+            metrics_path.unlink()
 
-    from torch.utils.tensorboard import SummaryWriter
+        from torch.utils.tensorboard import SummaryWriter
 
-    writer = SummaryWriter(str(out / "tb"), flush_secs=10)
-    end_it = iterations if max_iterations is None else min(iterations, start_it + max_iterations)
-    bar = None
-    if progress:
-        from tqdm import tqdm
+        writer = SummaryWriter(str(out / "tb"), flush_secs=10)
+        end_it = iterations if max_iterations is None else min(iterations, start_it + max_iterations)
+        bar = None
+        if progress:
+            from tqdm import tqdm
 
-        per_it = ppo.num_steps_per_env * envs
-        bar = tqdm(total=iterations * per_it, initial=start_it * per_it, unit="step", dynamic_ncols=True)
-    obs = env.get_observations()
-    alg.train_mode()
-    last: dict[str, Any] = {}
-    with contextlib.ExitStack() as stack:
-        stop = stack.enter_context(_stop_requests())
-        stack.callback(writer.close)
-        if bar is not None:
-            stack.callback(bar.close)
-        stack.callback(env.close)
-        for it in range(start_it, end_it):
-            env.stats.clear()
-            n_threads = upd.n
-            obs, losses, collect_s, learn_s = ppo_iteration(alg, env, obs, ppo.num_steps_per_env, n_threads)
-            upd.record(learn_s)
-            if upd.n != n_threads:
-                print(f"PPO update back on {upd.n} torch thread: {upd.why}", file=sys.stderr)
-            runner.current_learning_iteration = it
-            m = {"iteration": it, "env_steps": (it + 1) * ppo.num_steps_per_env * envs,
-                 "steps_per_env": (it + 1) * ppo.num_steps_per_env, **env.stats.summary(),
-                 **{f"loss/{k}": float(v) for k, v in losses.items()},
-                 "learning_rate": float(alg.learning_rate), "action_std": float(alg.get_policy().output_std.detach().mean()),
-                 "collect_time": collect_s, "learn_time": learn_s, "update_threads": n_threads,
-                 "steps_per_s": ppo.num_steps_per_env * envs / (collect_s + learn_s),
-                 # "restored": the run goes on exactly as if uninterrupted. "restarted" (a checkpoint without
-                 # the env's state): every episode restarted, and for a while only the short ones (early
-                 # failures) end, so the success EMA dips after this row (the per-goal rate much less)
-                 **({"resumed": True, "resumed_episodes": episodes} if it == start_it and start_it > 0 else {})}
-            m = jsonio.finite(m)
-            with metrics_path.open("a") as f:
-                f.write(jsonio.dumps(m) + "\n")
-            for k, v in m.items():
-                if isinstance(v, (int, float)) and k != "iteration":
-                    writer.add_scalar(k, v, it)
-            if (it + 1) % ppo.save_interval == 0 or it == iterations - 1 or stop:
-                _save(runner, env, out, it, upd.n)
+            per_it = ppo.num_steps_per_env * envs
+            bar = tqdm(total=iterations * per_it, initial=start_it * per_it, unit="step", dynamic_ncols=True)
+        obs = env.get_observations()
+        alg.train_mode()
+        last: dict[str, Any] = {}
+        with contextlib.ExitStack() as stack:
+            stop = stack.enter_context(_stop_requests())
+            stack.callback(writer.close)
             if bar is not None:
-                bar.update(ppo.num_steps_per_env * envs)
-                bar.set_postfix(succ_ema=f"{env.stats.success_ema:.2f}", drops=env.stats.drops_total)
-            last = m
-            if stop:  # even after the last iteration: the caller (an experiment's next run) must stop too
-                raise TrainingInterrupted(f"{stop[0]}: stopped {out} after iteration {it + 1}/{iterations}, "
-                                          f"checkpointed as model_{it}.pt; resume to go on from there")
-    return {**last, "out": str(out), "iterations": iterations}
+                stack.callback(bar.close)
+            stack.callback(env.close)
+            for it in range(start_it, end_it):
+                env.stats.clear()
+                n_threads = upd.n
+                obs, losses, collect_s, learn_s = ppo_iteration(alg, env, obs, ppo.num_steps_per_env, n_threads)
+                upd.record(learn_s)
+                if upd.n != n_threads:
+                    print(f"PPO update back on {upd.n} torch thread: {upd.why}", file=sys.stderr)
+                runner.current_learning_iteration = it
+                m = {"iteration": it, "env_steps": (it + 1) * ppo.num_steps_per_env * envs,
+                     "steps_per_env": (it + 1) * ppo.num_steps_per_env, **env.stats.summary(),
+                     **{f"loss/{k}": float(v) for k, v in losses.items()},
+                     "learning_rate": float(alg.learning_rate),
+                     "action_std": float(alg.get_policy().output_std.detach().mean()),
+                     "collect_time": collect_s, "learn_time": learn_s, "update_threads": n_threads,
+                     "steps_per_s": ppo.num_steps_per_env * envs / (collect_s + learn_s),
+                     # "restored": the run goes on exactly as if uninterrupted. "restarted" (a checkpoint without
+                     # the env's state): every episode restarted, and for a while only the short ones (early
+                     # failures) end, so the success EMA dips after this row (the per-goal rate much less)
+                     **({"resumed": True, "resumed_episodes": episodes} if it == start_it and start_it > 0 else {})}
+                m = jsonio.finite(m)
+                with metrics_path.open("a") as f:
+                    f.write(jsonio.dumps(m) + "\n")
+                for k, v in m.items():
+                    if isinstance(v, (int, float)) and k != "iteration":
+                        writer.add_scalar(k, v, it)
+                if (it + 1) % ppo.save_interval == 0 or it == iterations - 1 or stop:
+                    _save(runner, env, out, it, upd.n)
+                if bar is not None:
+                    bar.update(ppo.num_steps_per_env * envs)
+                    bar.set_postfix(succ_ema=f"{env.stats.success_ema:.2f}", drops=env.stats.drops_total)
+                last = m
+                if stop:  # even after the last iteration: the caller (an experiment's next run) must stop too
+                    raise TrainingInterrupted(f"{stop[0]}: stopped {out} after iteration {it + 1}/{iterations}, "
+                                              f"checkpointed as model_{it}.pt; resume to go on from there")
+        return {**last, "out": str(out), "iterations": iterations}
 
 
 def _ppo_losses(update_result: Any) -> dict[str, float]:
