@@ -115,8 +115,8 @@ object), minutes each at many envs. None of them throws finished work away:
   `tsigl experiment --out`), a second command on it is refused in one line naming the first and its pid
   (`'results/mine' is being written by tsigl stress (pid 4242); wait for it to end, or give another
   --out`), so that a `--resume` started while the run still goes cannot mix two runs in it. The lock is the
-  system's and ends with the process, so a killed run leaves none behind; the folder keeps an empty-looking
-  `.lock` file.
+  system's and ends with the process, so a killed run leaves none behind; the folder keeps a small
+  `.lock` file naming the last writer.
 
 ```bash
 tsigl stress --method tsigl-safe --objects A.json,B.json,C.json,D.json --out results/mine --json
