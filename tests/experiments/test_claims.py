@@ -285,8 +285,9 @@ def test_each_row_says_which_grasp_version_its_sources_ran(tmp_path):
     assert grasp_versions(tmp_path, ("evals/e.json",)) == [2]
     both = grasp_versions(tmp_path, ("exp/runs/tsigl-s1/metrics.jsonl", "evals/e.json"))
     assert task_label(both) == "grasps v1, v2" and task_label([]) == ""
-    # the shipped results are all version 1
-    assert {x.task for x in claims(REPO / "reference-results") if x.sources} == {"grasps v1"}
+    # the shipped results are version 1's, but for the stress claim, whose skill-2 set is version 2's
+    rows = {x.key: x.task for x in claims(REPO / "reference-results") if x.sources}
+    assert "v2" in rows.pop("safe-stress") and set(rows.values()) == {"grasps v1"}
 
 
 def test_a_newer_grasp_versions_experiment_wins_over_more_seeds_of_an_older_one(tmp_path):
@@ -312,3 +313,29 @@ def test_a_newer_grasp_versions_experiment_wins_over_more_seeds_of_an_older_one(
     new = experiment("ablation-skill2-v2", 2, (1,))
     assert Results.load(tmp_path).training("ablation-skill2", 40000)[0] == new
     assert Results.load(tmp_path).training("ablation-skill2", 50000) is None  # none trained that long
+
+
+def test_the_stress_claim_reads_the_newest_grasp_versions_complete_set(tmp_path):
+    import json
+
+    from tsigl.experiments.claims import Results, _stress_runs
+
+    def run(folder, method, policy, version):
+        d = tmp_path / folder / f"skill3-reorient-{method}-{policy}"
+        d.mkdir(parents=True)
+        res = {"task": "skill3-reorient", "method": method, "policy": policy, "task_overrides": {}}
+        if version is not None:
+            res["grasp_version"] = version
+        (d / "result.json").write_text(json.dumps(res))
+
+    for method, policy in (("tsigl-safe", "random"), ("tsigl-safe", "bang-bang"), ("tsigl-safe", "kmax"),
+                           ("tsigl", "kmax")):
+        run("stress-1e6", method, policy, None)  # recorded before versions: version 1
+    for policy in ("random", "bang-bang", "kmax"):
+        run("stress-1e6-v2", "tsigl-safe", policy, 2)
+    folder, runs = _stress_runs(Results.load(tmp_path), "skill3-reorient")
+    assert folder == "stress-1e6" and len(runs) == 4  # version 2's set lacks the paper filter's K_max
+    run("stress-1e6-v2", "tsigl", "kmax", 2)
+    folder, runs = _stress_runs(Results.load(tmp_path), "skill3-reorient")
+    assert folder == "stress-1e6-v2" and {k[0] for k in runs} == {"tsigl-safe", "tsigl"}
+    assert _stress_runs(Results.load(tmp_path), "skill2-reposition")[1] == {}

@@ -546,14 +546,26 @@ STRESS_STEPS: int = 1_000_000
 STRESS_RATE_SHARE: float = 0.95
 
 
-def _stress_runs(r: Results, task: str) -> dict[tuple[str, str], tuple[Path, dict]]:
-    """(method, policy) -> the shipped stress run of ``task`` at the method's own settings (no ``--set``)."""
-    runs = {}
-    for f in sorted((r.root / "stress-1e6").glob("*/result.json")):
-        res = json.loads(f.read_text())
-        if res.get("task") == task and not res.get("task_overrides"):
-            runs[(res["method"], res["policy"])] = (f, res)
-    return runs
+def _stress_runs(r: Results, task: str) -> tuple[str, dict[tuple[str, str], tuple[Path, dict]]]:
+    """The shipped stress folder (``stress-1e6*``) the claim reads for ``task``, and its (method, policy) -> run
+    of ``task`` at the method's own settings (no ``--set``). Of the folders that hold the claim's whole set
+    (tsigl-safe under every policy, tsigl at K_max), the newest grasp version's; where none does, the one
+    that holds the most of it."""
+    found = []
+    for d in sorted(r.root.glob("stress-1e6*")):
+        runs, versions = {}, set()
+        for f in sorted(d.glob("*/result.json")):
+            res = json.loads(f.read_text())
+            if res.get("task") == task and not res.get("task_overrides"):
+                runs[(res["method"], res["policy"])] = (f, res)
+                versions.add(res.get("grasp_version", 1))
+        need = [("tsigl-safe", p) for p in STRESS_POLICIES] + [("tsigl", "kmax")]
+        have = sum(k in runs for k in need)
+        found.append(((have == len(need), max(versions, default=1) if have == len(need) else 0, have), d.name, runs))
+    if not found:
+        return "stress-1e6", {}
+    _, name, runs = max(found, key=lambda x: x[0])
+    return name, runs
 
 
 def _stress_claim(r: Results) -> ClaimRow:
@@ -564,10 +576,10 @@ def _stress_claim(r: Results) -> ClaimRow:
             f"tsigl's")
     cmds, sources, ok, held, parts = [], [], [], [], []
     for skill, task in (("skill 2", "skill2-reposition"), ("skill 3", "skill3-reorient")):
-        cmds += [f"benchmarks/stress_million.sh tsigl-safe 48 870 reference-results/stress-1e6 {task}",
+        folder, runs = _stress_runs(r, task)
+        cmds += [f"benchmarks/stress_million.sh tsigl-safe 48 870 reference-results/{folder} {task}",
                  f"tsigl stress --task {task} --method tsigl --policy kmax --objects all --envs 48 --steps 870 "
                  f"--seed 1 --threads 1 --json"]
-        runs = _stress_runs(r, task)
         safe = [runs.get(("tsigl-safe", p)) for p in STRESS_POLICIES]
         base = runs.get(("tsigl", "kmax"))
         if not all(safe) or base is None:
