@@ -49,10 +49,10 @@ def _convert(text: str, tp: Any) -> Any:
     raise ValueError(text)
 
 
-def _settable(cls: type) -> dict[str, tuple[str, Any]]:
-    """Every name a ``KEY=VALUE`` may use -> (the field's name alone, its annotation). A field whose type is a
-    dataclass is a group: its fields are set as ``GROUP.FIELD``, or by the field's name alone where no other
-    field has it."""
+def _settable(cls: type) -> tuple[dict[str, tuple[str, Any]], list[str]]:
+    """Every name a ``KEY=VALUE`` may use -> (the field's name alone, its annotation), and the names an error
+    lists (each setting once: a group's field by its dotted name). A field whose type is a dataclass is a
+    group: its fields are set as ``GROUP.FIELD``, or by the field's name alone where no other field has it."""
     hints = typing.get_type_hints(cls)
     out: dict[str, tuple[str, Any]] = {}
     leaves: dict[str, list[str]] = {}
@@ -65,10 +65,11 @@ def _settable(cls: type) -> dict[str, tuple[str, Any]]:
                 leaves.setdefault(g.name, []).append(f"{f.name}.{g.name}")
         else:
             out[f.name] = (f.name, tp)
+    shown = list(out)
     for leaf, dotted in leaves.items():
         if len(dotted) == 1 and leaf not in out:
             out[leaf] = out[dotted[0]]
-    return out
+    return out, shown
 
 
 def parse_overrides(cls: type, pairs: list[str] | tuple[str, ...], label: str,
@@ -76,9 +77,7 @@ def parse_overrides(cls: type, pairs: list[str] | tuple[str, ...], label: str,
     """Typed ``{field: value}`` for ``KEY=VALUE`` strings over dataclass ``cls``; ``label`` names it in
     errors ("PPO", "task"); ``fixed`` maps keys that may not be set to the reason. A group's field (a field
     of a dataclass-typed field) is set as ``GROUP.FIELD`` or by its name alone, and keyed by its name alone."""
-    settable = _settable(cls)
-    shown = [k for k in settable if "." in k or settable[k][0] == k and not any(
-        d.endswith("." + k) for d in settable)]
+    settable, shown = _settable(cls)
     fixed = fixed or {}
     values: dict[str, Any] = {}
     for pair in pairs:

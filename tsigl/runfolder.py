@@ -55,6 +55,15 @@ class FolderInUse(FileExistsError):
     """Another process is writing the folder (:func:`holding`)."""
 
 
+def _holder(fd: int) -> str:
+    """What the lock file open as ``fd`` says holds it."""
+    return os.read(fd, 200).decode(errors="replace").strip() or "another process"
+
+
+def _busy(path: Path, holder: str) -> FolderInUse:
+    return FolderInUse(f"{str(path)!r} is being written by {holder}; wait for it to end, or give another --out")
+
+
 def _lock(fd: int) -> bool:
     try:
         import fcntl
@@ -81,10 +90,9 @@ def holding(folder: str | os.PathLike, what: str) -> Iterator[Path]:
     else:
         fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
         if not _lock(fd):
-            holder = os.read(fd, 200).decode(errors="replace").strip() or "another process"
+            holder = _holder(fd)
             os.close(fd)
-            raise FolderInUse(f"{str(path)!r} is being written by {holder}; wait for it to end, or give another "
-                              "--out")
+            raise _busy(path, holder)
         os.ftruncate(fd, 0)
         os.write(fd, f"{what} (pid {os.getpid()})\n".encode())
         _HELD[key] = (fd, 1)
@@ -107,9 +115,7 @@ def in_use(folder: str | os.PathLike) -> str | None:
         return None
     fd = os.open(f, os.O_RDWR)
     try:
-        if _lock(fd):
-            return None  # closing the descriptor below drops the lock again
-        return os.read(fd, 200).decode(errors="replace").strip() or "another process"
+        return None if _lock(fd) else _holder(fd)  # closing the descriptor below drops a lock taken here
     finally:
         os.close(fd)
 
@@ -197,7 +203,7 @@ class ResultsFolder:
             raise FileExistsError(f"--out {str(p)!r} is a file, not a folder")
         holder = in_use(p) if p.is_dir() else None
         if holder is not None:
-            raise FolderInUse(f"{str(p)!r} is being written by {holder}; wait for it to end, or give another --out")
+            raise _busy(p, holder)
         f = p / SETTINGS_FILE
         if not f.is_file():
             return  # a new folder (resume or not): nothing to skip

@@ -17,6 +17,8 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
+
 FIELDS = ("object", "env", "steps_since_goal", "goal_jump_mm", "saturated_joint")
 SOON = 4  # control steps (0.2 s) after a goal switch
 
@@ -40,11 +42,6 @@ def load(folder: Path) -> tuple[dict, list[dict]]:
     return res, json.loads(kept.read_text())["drops"]
 
 
-def quantiles(values: list[float], qs=(0.25, 0.5, 0.75)) -> list[float]:
-    v = sorted(values)
-    return [v[min(len(v) - 1, int(q * len(v)))] for q in qs]
-
-
 def summary(res: dict, drops: list[dict]) -> dict:
     """The figures: drops within SOON control steps of a goal, the goal steps before drops against the task's
     consecutive-goal distances, the primary causes and the saturated joints."""
@@ -65,7 +62,7 @@ def summary(res: dict, drops: list[dict]) -> dict:
         "drops": len(drops),
         f"within_{SOON}_steps_of_a_goal": sum(1 for d in drops if (d["steps_since_goal"] or 99) <= SOON),
         "steps_since_goal": dict(sorted(Counter(d["steps_since_goal"] for d in drops).items(), key=lambda kv: kv[0] or 0)),
-        "goal_jump_mm_quartiles": [round(q, 1) for q in quantiles(jumps)] if jumps else None,
+        "goal_jump_mm_quartiles": [round(float(q), 1) for q in np.quantile(jumps, (0.25, 0.5, 0.75))] if jumps else None,
         "task_step_quartiles_mm": [round(1000 * q, 1) for q in task["step_quartiles"]],
         "primary": dict(Counter(d["primary"] for d in drops).most_common()),
         "saturated_joints": dict(Counter(j for d in drops for j in (d["saturated_joint"] or {}).values()).most_common()),

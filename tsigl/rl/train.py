@@ -396,8 +396,7 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
     ppo_given = ppo is not None
     ppo = method_ppo(method, ppo)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    # one writer per run folder: a second train or resume of it while this one runs is refused
+    # one writer per run folder (made here): a second train or resume of it while this one runs is refused
     with holding(out, "tsigl train"):
         cfg_path = out / "config.json"
         if resume and cfg_path.exists():

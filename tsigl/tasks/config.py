@@ -108,20 +108,19 @@ class TaskConfig:
             if given is not None and not isinstance(given, cls):
                 raise TypeError(f"TaskConfig {name} must be a {cls.__name__}, got {type(given).__name__}")
             groups[name] = given
+        try:
+            named = flatten_settings(settings)
+        except ValueError as e:  # a wrong group or a setting named twice: a bad keyword, as dataclasses say it
+            raise TypeError(str(e)) from None
         leaves: dict[str, dict[str, Any]] = {name: {} for name in GROUPS}
         top: dict[str, Any] = {}
-        for key, value in settings.items():
-            group, _, leaf = key.rpartition(".")
-            if group and SETTING_GROUPS.get(leaf) != group:
-                raise TypeError(f"unknown task setting {key!r}; valid settings: {', '.join(setting_names())}")
+        for leaf, value in named.items():
             if leaf in SETTING_GROUPS:
-                if leaf in leaves[SETTING_GROUPS[leaf]]:
-                    raise TypeError(f"task setting {leaf!r} given twice")
                 leaves[SETTING_GROUPS[leaf]][leaf] = value
-            elif not group and key in _TOP_DEFAULTS:
-                top[key] = value
+            elif leaf in _TOP_DEFAULTS:
+                top[leaf] = value
             else:
-                raise TypeError(f"unknown task setting {key!r}; valid settings: {', '.join(setting_names())}")
+                raise TypeError(f"unknown task setting {leaf!r}; valid settings: {', '.join(setting_names())}")
         for name, default in _TOP_DEFAULTS.items():
             object.__setattr__(self, name, top.get(name, default))
         for name, cls in GROUPS.items():
@@ -168,11 +167,11 @@ class TaskConfig:
 
     @property
     def hold_steps(self) -> int:
-        return self.goals.steps(self.physics.control_dt)[0]
+        return int(round(self.goals.hold_time / self.physics.control_dt))
 
     @property
     def goal_steps(self) -> int:
-        return self.goals.steps(self.physics.control_dt)[1]
+        return int(round(self.goals.goal_time / self.physics.control_dt))
 
     @property
     def object_names(self) -> tuple[str, ...]:
@@ -233,11 +232,11 @@ class TaskConfig:
     def setting(self, name: str) -> Any:
         """The value of one setting by its dotted name or its name alone (``"filter.k_max"``, ``"k_max"``,
         ``"seed"``)."""
-        group, _, leaf = name.rpartition(".")
-        if leaf in SETTING_GROUPS and group in ("", SETTING_GROUPS[leaf]):
+        leaf = name_alone(name)
+        if leaf in SETTING_GROUPS:
             return getattr(getattr(self, SETTING_GROUPS[leaf]), leaf)
-        if not group and name in _TOP_DEFAULTS:
-            return getattr(self, name)
+        if leaf in _TOP_DEFAULTS:
+            return getattr(self, leaf)
         raise ValueError(f"unknown task setting {name!r}; valid settings: {', '.join(setting_names())}")
 
     def to_dict(self) -> dict[str, Any]:
@@ -279,15 +278,23 @@ def setting_defaults() -> dict[str, Any]:
     return TaskConfig().flat_dict()
 
 
+def name_alone(key: str) -> str:
+    """The name alone of the setting ``key`` names, dotted (``"filter.k_max"``) or not (``"k_max"``, returned
+    as it is, known or not: the caller says what it accepts); a dotted name whose group does not hold that
+    setting is a one-line ValueError."""
+    group, _, leaf = key.rpartition(".")
+    if group and SETTING_GROUPS.get(leaf) != group:
+        raise ValueError(f"unknown task setting {key!r}; valid settings: {', '.join(setting_names())}")
+    return leaf
+
+
 def flatten_settings(d: dict[str, Any]) -> dict[str, Any]:
     """Task settings keyed by name alone, from a grouped dict (``{"filter": {"k_max": ...}}``), dotted names
     (``{"filter.k_max": ...}``) or flat names; a setting named twice is a one-line error."""
     out: dict[str, Any] = {}
 
     def put(key: str, value: Any) -> None:
-        group, _, leaf = key.rpartition(".")
-        if group and SETTING_GROUPS.get(leaf) != group:
-            raise ValueError(f"unknown task setting {key!r}; valid settings: {', '.join(setting_names())}")
+        leaf = name_alone(key)
         if leaf in out:
             raise ValueError(f"task setting {leaf!r} given twice")
         out[leaf] = value
@@ -331,8 +338,10 @@ def _flat_or_unknown(settings: dict[str, Any]) -> dict[str, Any]:
     """``settings`` by name alone where a dotted name is right; a wrong dotted name is kept, to be reported."""
     out = {}
     for key, value in settings.items():
-        group, _, leaf = key.rpartition(".")
-        out[leaf if group and SETTING_GROUPS.get(leaf) == group else key] = value
+        try:
+            out[name_alone(key)] = value
+        except ValueError:
+            out[key] = value
     return out
 
 

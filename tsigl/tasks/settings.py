@@ -266,10 +266,6 @@ class GoalSettings:
             raise ValueError(f"goal_rot_axis_weights must be 3 values >= 0, not all zero, got {w}")
         _non_negative(self, "goal_rot_max")
 
-    def steps(self, control_dt: float) -> tuple[int, int]:
-        """(hold steps, goal steps) at control period ``control_dt``."""
-        return int(round(self.hold_time / control_dt)), int(round(self.goal_time / control_dt))
-
 
 @dataclass(frozen=True)
 class NoiseSettings:
