@@ -28,12 +28,14 @@ LAYER_OF = {name: i for i, names in enumerate(LAYERS) for name in names}
 
 
 #: The modules of a package in order, lowest first: each may import (at module level or inside a function)
-#: only those before it, and the package's ``__init__`` counts as after all of them. tasks/: the episodes take
-#: their grasp pool from grasp_screen's grasp_pool through registry.make_task, since the screen builds a task.
+#: only those before it, and the package's ``__init__`` counts as after all of them (its ``__main__`` after that).
+#: tasks/: the episodes take their grasp pool from grasp_screen's grasp_pool through registry.make_task, since
+#: the screen builds a task. cli/: the command modules register on the apps of common.
 PACKAGE_ORDER: dict[str, tuple[str, ...]] = {
     "hand": ("description", "constants", "model", "hands"),
     "tasks": ("success", "methods", "settings", "config", "controller", "grasps", "goals", "goal_stats", "episode", "base",
               "e2e", "skills", "grasp_screen", "registry", "preflight"),
+    "cli": ("common", "bench", "runs", "studies"),
 }
 
 
@@ -130,6 +132,7 @@ def _order_violations(package: str, order: tuple[str, ...]) -> list[str]:
     of the package that is not before it in ``order`` (the package's ``__init__`` is after every module)."""
     rank = {f"tsigl.{package}.{m}": i for i, m in enumerate(order)}
     rank[f"tsigl.{package}"] = len(order)
+    rank[f"tsigl.{package}.__main__"] = len(order) + 1  # ``python -m``: runs the package, so comes after it
     bad = []
     for path in sorted((ROOT / package).glob("*.py")):
         own = _module_name(path)
@@ -143,7 +146,7 @@ def _order_violations(package: str, order: tuple[str, ...]) -> list[str]:
 
 def test_every_ordered_package_lists_its_modules():
     for package, order in PACKAGE_ORDER.items():
-        modules = {p.stem for p in (ROOT / package).glob("*.py") if p.name != "__init__.py"}
+        modules = {p.stem for p in (ROOT / package).glob("*.py") if p.name not in ("__init__.py", "__main__.py")}
         assert len(set(order)) == len(order), f"{package}: a module listed twice"
         assert modules - set(order) == set(), f"modules of tsigl/{package}/ missing from PACKAGE_ORDER"
         assert set(order) - modules == set(), f"PACKAGE_ORDER names modules tsigl/{package}/ does not have"

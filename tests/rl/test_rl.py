@@ -321,7 +321,7 @@ def test_beta_policy_trains_samples_inside_the_bounds_and_deploys(tmp_path):
 
 @pytest.mark.slow
 def test_task_settings_from_the_cli_and_resume_refuses_a_changed_task(tmp_path):
-    from tsigl.cli import _task_settings
+    from tsigl.cli.common import task_settings as _task_settings
 
     assert _task_settings(["goal_pos_range=0.008,0.008,0.004", "k_max=none", "f_min=3"]) == {
         "goal_pos_range": (0.008, 0.008, 0.004), "k_max": None, "f_min": 3.0}
