@@ -114,10 +114,10 @@ def test_layouts_reject_bad_input():
             bench.layouts(**kw)
 
 
-def test_a_local_ray_with_calibrate_gives_each_task_the_measured_layouts_threads(monkeypatch):
+def test_calibrate_takes_the_measured_best_layout(monkeypatch):
     from types import SimpleNamespace
 
-    from tsigl.experiments import cluster
+    from tsigl.experiments import estimate
 
     calls = []
 
@@ -129,9 +129,9 @@ def test_a_local_ray_with_calibrate_gives_each_task_the_measured_layouts_threads
     monkeypatch.setattr(bench, "layouts", fake_layouts)
     job = SimpleNamespace(task="skill3-reorient", envs=8, reused=False)
     logs = []
-    assert cluster.measured_threads(SimpleNamespace(runs=[SimpleNamespace(task="x", envs=1, reused=True), job]),
-                                    logs.append) == 1
+    assert estimate.measured_layout(SimpleNamespace(runs=[SimpleNamespace(task="x", envs=1, reused=True), job]),
+                                    logs.append) == {"runs": 2, "threads": 1}
     assert calls == [("skill3-reorient", 8, 2)]  # the first run still to train
     assert logs == ["layouts: 1 run(s) x 2 thread(s) 500 env-steps/s, 2 run(s) x 1 thread(s) 640 env-steps/s; "
-                    "tasks get 1 CPU(s) each"]
-    assert cluster.measured_threads(SimpleNamespace(runs=[SimpleNamespace(task="x", envs=1, reused=True)])) is None
+                    "best: 2 side by side, 1 thread(s) each"]
+    assert estimate.measured_layout(SimpleNamespace(runs=[SimpleNamespace(task="x", envs=1, reused=True)])) is None

@@ -37,8 +37,13 @@ def experiment_cmd(
     search_envs: int = typer.Option(16, help="deploy: envs per training object in each best-fixed level."),
     search_max_steps: int = typer.Option(400, help="deploy: control steps per training object in each best-fixed "
                                          "level."),
-    threads: int = typer.Option(None, help="Simulator threads (default: every core)."),
-    calibrate: bool = typer.Option(False, help="Time a short training run per task before estimating the time."),
+    threads: int = typer.Option(None, help="Simulator threads (default: every core; with --parallel, the cores "
+                                "shared among the runs)."),
+    parallel: int = typer.Option(None, help="Training runs side by side on this machine, each in a process of its "
+                                 "own (default: one after another; with --calibrate, the measured best of `tsigl "
+                                 "bench layouts`)."),
+    calibrate: bool = typer.Option(False, help="Time a short training run per task before estimating the time; "
+                                   "without --threads and --parallel, also choose how many runs go side by side."),
     dry_run: bool = typer.Option(False, "--dry-run", help="Print the plan and the expected time; run nothing."),
     progress: bool = typer.Option(True, help="Show progress bars."),
     hand: str = typer.Option("", "--hand", help=HAND_HELP),
@@ -55,6 +60,8 @@ def experiment_cmd(
         raise UserError(f"unknown --cluster {cluster!r}; valid: ray")
     if address and not cluster:
         raise UserError("--address needs --cluster ray")
+    if parallel is not None and cluster:
+        raise UserError("--parallel runs on this machine; on a Ray cluster every run is a task of its own")
     from tsigl.experiments import runner
 
     exp = runner.EXPERIMENTS.get(name)
@@ -73,10 +80,11 @@ def experiment_cmd(
     cfg = runner.ExperimentConfig(
         name, steps=steps, out=out or None, methods=tuple(m.strip() for m in methods.split(",")) if methods else None,
         objects=objects, runs=runner.parse_runs(runs) if runs else (), eval_envs=eval_envs,
-        eval_max_steps=eval_max_steps, threads=threads, calibrate=calibrate, progress=progress,
+        eval_max_steps=eval_max_steps, threads=threads, parallel=parallel, calibrate=calibrate, progress=progress,
         search_levels=search_levels, search_envs=search_envs, search_max_steps=search_max_steps,
         task_overrides=tuple(task_settings(set_, options=("threads",), hand=hand).items()), **kw)
     if dry_run:
+        cfg = runner.local_layout(cfg, runner.plan(cfg), typer.echo) if not cluster else cfg
         p = runner.plan(cfg)
         typer.echo(runner.describe(p, runner.estimate(p, runner.calibrate(p, typer.echo) if calibrate else None)))
         return

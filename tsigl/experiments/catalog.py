@@ -180,7 +180,11 @@ class ExperimentConfig:
     step_time: float = 4.0
     """step-response: how long the step is followed, s (the paper's T)."""
     threads: int | None = None
-    """Simulator threads (None = every core)."""
+    """Simulator threads (None = every core; with ``parallel`` > 1, the cores shared among the runs)."""
+    parallel: int | None = None
+    """Training runs side by side on this machine, each in its own process (None = one after another in this
+    process, unless ``calibrate`` with ``threads`` None chooses from a measurement;
+    :mod:`tsigl.experiments.side_by_side`)."""
     calibrate: bool = False
     """Measure env-steps/s with a short timed training run per task before estimating the time."""
     progress: bool = True
@@ -200,8 +204,8 @@ class ExperimentConfig:
         if not self.seeds or any(not isinstance(s, int) or s < 0 for s in self.seeds) \
                 or len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"bad seeds {self.seeds!r}: give distinct integers >= 0")
-        for fname in ("steps", "envs", "eval_envs", "eval_max_steps", "step_envs", "threads", "search_envs",
-                      "search_max_steps"):
+        for fname in ("steps", "envs", "eval_envs", "eval_max_steps", "step_envs", "threads", "parallel",
+                      "search_envs", "search_max_steps"):
             v = getattr(self, fname)
             if v is not None and (not isinstance(v, int) or v < 1):
                 raise ValueError(f"{fname} must be a positive integer, got {v!r}")
@@ -253,7 +257,7 @@ class ExperimentConfig:
         if self.runs:
             a += ["--runs", ",".join(f"{s}={p}" for s, p in self.runs)]
         for opt, v in (("--eval-envs", self.eval_envs), ("--eval-max-steps", self.eval_max_steps),
-                       ("--threads", self.threads)):
+                       ("--threads", self.threads), ("--parallel", self.parallel)):
             if v is not None:
                 a += [opt, str(v)]
         if self.experiment.kind == "deploy":

@@ -69,9 +69,12 @@ def run_experiment_on_ray(cfg: runner.ExperimentConfig, address: str | None = No
     started on this machine, else a new local Ray with this machine's cores). ``executor``: the keyword
     arguments of :class:`RayExecutor`.
     """
+    if (cfg.parallel or 1) > 1:
+        raise ValueError("parallel applies on this machine; on a Ray cluster every run is a task of its own")
     ray = import_ray()  # before anything is planned or written
     if cfg.threads is None and cfg.calibrate and address is None and not ray.is_initialized():
-        cfg = dataclasses.replace(cfg, threads=measured_threads(runner.plan(cfg), log))
+        best = runner.measured_layout(runner.plan(cfg), log)
+        cfg = dataclasses.replace(cfg, threads=best and best["threads"])
     cfg = dataclasses.replace(cfg, threads=cfg.threads or DEFAULT_THREADS)
     runner.plan(cfg)  # every check of the settings and folders, before a Ray starts or meta.json is written
     started = connect(ray, address)
@@ -81,21 +84,6 @@ def run_experiment_on_ray(cfg: runner.ExperimentConfig, address: str | None = No
     finally:
         if started:
             ray.shutdown()
-
-
-def measured_threads(p, log: runner.Log = print) -> int | None:
-    """Threads per task for a Ray on this machine, from :func:`tsigl.bench.train.layouts` timed now on the
-    plan's first training task to run: the way of sharing the cores among runs that trains fastest in all.
-    None (the default of one) when the plan trains nothing."""
-    from tsigl.bench.train import layouts
-
-    todo = [j for j in p.runs if not j.reused]
-    if not todo:
-        return None
-    lay = layouts(todo[0].task, envs=todo[0].envs, iterations=2)
-    log("layouts: " + ", ".join(f"{r['runs']} run(s) x {r['threads']} thread(s) {r['env_steps_per_s']:.0f} env-steps/s"
-                                for r in lay["layouts"]) + f"; tasks get {lay['best']['threads']} CPU(s) each")
-    return lay["best"]["threads"]
 
 
 def connect(ray, address: str | None) -> bool:

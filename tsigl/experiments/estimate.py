@@ -86,10 +86,35 @@ def calibrate(p: Plan, log: Log = print) -> dict[str, float]:
     return speeds
 
 
+def measured_layout(p: Plan, log: Log = print) -> dict[str, int] | None:
+    """How to share this machine's cores among the plan's runs, from :func:`tsigl.bench.train.layouts` timed
+    now on its first training task to run: the ``runs`` side by side and ``threads`` each that train fastest
+    in all. None when the plan trains nothing."""
+    from tsigl.bench.train import layouts
+
+    todo = [j for j in p.runs if not j.reused]
+    if not todo:
+        return None
+    lay = layouts(todo[0].task, envs=todo[0].envs, iterations=2)
+    log("layouts: " + ", ".join(f"{r['runs']} run(s) x {r['threads']} thread(s) {r['env_steps_per_s']:.0f} env-steps/s"
+                                for r in lay["layouts"])
+        + f"; best: {lay['best']['runs']} side by side, {lay['best']['threads']} thread(s) each")
+    return dict(lay["best"])
+
+
+def _lanes_wall(seconds: list[float], lanes: int) -> float:
+    """Wall time of jobs of ``seconds`` each, ``lanes`` at a time, started in order as lanes free up."""
+    ends = [0.0] * max(1, lanes)
+    for s in seconds:
+        ends[ends.index(min(ends))] += s
+    return max(ends)
+
+
 def estimate(p: Plan, calibrated: dict[str, float] | None = None) -> dict[str, Any]:
     """Expected wall-clock seconds of what is left to do in ``p``, with the source of every speed."""
     cfg = p.config
     out: dict[str, Any] = {"train_s": 0.0, "eval_s": 0.0, "grasp_s": 0.0, "sources": {}, "runs_left": 0}
+    run_s: list[float] = []
     if p.objects:
         from tsigl.experiments.grasp_test import GraspTestConfig
 
@@ -117,8 +142,10 @@ def estimate(p: Plan, calibrated: dict[str, float] | None = None) -> dict[str, A
         if sps is None:
             sps = SPEED_TABLE.get(job.task, SPEED_TABLE["skill2-reposition"])["train"] * f
             src = f"SPEED_TABLE, measured here at load 2-3{by}"
-        out["train_s"] += left * job.ppo.num_steps_per_env * job.envs / sps
+        run_s.append(left * job.ppo.num_steps_per_env * job.envs / sps)
         out["sources"][job.key] = f"{sps:.0f} env-steps/s ({src})"
+    # side by side, each run at the speed above (measured alone, runs beside each other go somewhat slower)
+    out["train_s"] = _lanes_wall(run_s, cfg.parallel or 1)
     from tsigl.tasks.registry import task_config
 
     envs = cfg.eval_envs or cfg.envs
@@ -179,6 +206,8 @@ def describe(p: Plan, est: dict[str, Any]) -> str:
     if p.steps:
         lines.append(f"  {len(p.steps)} step responses ({cfg.step_envs} envs, {cfg.step_angle} rad)")
     parts = [f"{k} {_hms(est[k + '_s'])}" for k in ("grasp", "train", "eval") if est[k + "_s"] > 0]
+    if (cfg.parallel or 1) > 1 and new:
+        lines.append(f"  {cfg.parallel} runs side by side, {cfg.threads} thread(s) each, one process per run")
     lines.append(f"  expected wall time on this machine: ~{_hms(est['total_s'])}"
                  + (f" ({', '.join(parts)})" if parts else " (everything is done already)"))
     for k, v in est["sources"].items():

@@ -45,6 +45,8 @@ estimates), :mod:`~tsigl.experiments.provenance` (``meta.json``, versions, CPU),
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import os
 import time
 from collections.abc import Callable
 from typing import Any
@@ -70,6 +72,7 @@ from tsigl.experiments.estimate import (  # noqa: F401  (re-exported)
     calibrate,
     describe,
     estimate,
+    measured_layout,
 )
 from tsigl.experiments.files import _jsonable, _write_csv, _write_json  # noqa: F401  (re-exported)
 from tsigl.experiments.kinds.deploy import (  # noqa: F401  (re-exported)
@@ -138,6 +141,19 @@ def _progress(total: int, desc: str, enabled: bool):
     return tqdm(total=total, desc=desc, unit="job", dynamic_ncols=True, position=0, leave=True)
 
 
+def local_layout(cfg: ExperimentConfig, p: Plan, log: Log) -> ExperimentConfig:
+    """``cfg`` with its runs' layout on this machine settled: with ``calibrate`` and neither ``parallel`` nor
+    ``threads`` given, the measured best (:func:`measured_layout`); runs side by side without ``threads``
+    share the cores."""
+    if cfg.calibrate and cfg.parallel is None and cfg.threads is None:
+        best = measured_layout(p, log)
+        if best is not None:
+            cfg = dataclasses.replace(cfg, parallel=best["runs"], threads=best["threads"])
+    if (cfg.parallel or 1) > 1 and cfg.threads is None:
+        cfg = dataclasses.replace(cfg, threads=max(1, (os.cpu_count() or 1) // cfg.parallel))
+    return cfg
+
+
 def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Log = print,
                    execute: Callable[[Plan, Log, Callable[[str], None]], tuple[list[str], list[str]]] | None = None,
                    ) -> dict[str, Any]:
@@ -155,6 +171,9 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
     out = p.out
     # one writer per experiment folder: the same experiment started twice on it is refused while one runs
     with holding(out, f"tsigl experiment {cfg.name}"):
+        if execute is None:
+            cfg = local_layout(cfg, p, log)
+            p = plan(cfg)
         calibrated = calibrate(p, log) if cfg.calibrate and any(not j.reused for j in p.runs) else None
         est = estimate(p, calibrated)
         log(describe(p, est))
@@ -194,11 +213,16 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
             if execute is not None:  # elsewhere (a cluster), as its tasks end
                 trained, skipped = execute(p, say, step_done)
             else:
-                for job in p.runs:
-                    if bar is not None:
-                        bar.set_description(f"{cfg.name}: {job.key}")
-                    (trained if _train_job(job, cfg, say) else skipped).append(job.key)
-                    step_done(job.key)
+                if (cfg.parallel or 1) > 1:  # on this machine, each run in a process of its own
+                    from tsigl.experiments.side_by_side import train_side_by_side
+
+                    trained, skipped = train_side_by_side(p.runs, cfg, say, step_done)
+                else:
+                    for job in p.runs:
+                        if bar is not None:
+                            bar.set_description(f"{cfg.name}: {job.key}")
+                        (trained if _train_job(job, cfg, say) else skipped).append(job.key)
+                        step_done(job.key)
                 for ev in p.evals:
                     _run_eval(ev, cfg)
                     step_done(f"eval {ev.skill} {_eval_label(ev)}")
