@@ -539,7 +539,7 @@ def load_or_make_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff"
         d = {k: v for k, v in dataclasses.asdict(o).items() if k != "vertices"}
         d["vertices"] = None if o.vertices is None else o.vertices.tolist()
         specs.append(d)
-    tmp = path.with_suffix(".tmp.npz")
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")  # runs side by side may build the same grasps
     np.savez(tmp, qpos=grasps.qpos, spring_ref=grasps.spring_ref, objects=json.dumps(specs))
     os.replace(tmp, path)
     return grasps
