@@ -23,8 +23,9 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/tsigl demo
 
+# the tests in one process per core (pytest-xdist): most are single-threaded simulations
 test: $(STAMP)
-	$(BIN)/python -m pytest -x
+	$(BIN)/python -m pytest -x -n auto
 
 lint: $(STAMP)
 	$(BIN)/ruff check tsigl tests benchmarks
