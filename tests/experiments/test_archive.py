@@ -85,7 +85,7 @@ def test_archive_refuses_what_would_lose_or_mix_results(experiment, tmp_path):
     started = tmp_path / "started"  # a first call still running: no table yet
     started.mkdir()
     (started / "meta.json").write_text(json.dumps({"experiment": "ablation-skill2", "status": "running"}))
-    with pytest.raises(FileNotFoundError, match="no summary.json, table.md: .* pass --partial"):
+    with pytest.raises(FileNotFoundError, match="no summary.json, table.md: .* pass --partial or --curves"):
         archive_experiment(started, dst)
     with pytest.raises(ValueError, match="is the experiment folder itself"):
         archive_experiment(experiment, experiment)
@@ -129,6 +129,42 @@ def test_a_partial_archive_resumes_where_the_run_stopped(experiment, tmp_path):
     assert [r["iteration"] for r in got] == [0, 1] and got[1]["resumed_episodes"] == "restored"
     for a, b in zip(got, ref, strict=True):
         assert {k: v for k, v in a.items() if k not in timing} == {k: v for k, v in b.items() if k not in timing}
+
+
+def test_a_curves_archive_keeps_the_learning_curve_and_refuses_to_start_the_run_again(experiment, tmp_path,
+                                                                                      tsigl_cli):
+    dst = tmp_path / "arch"
+    code, out, _ = tsigl_cli("archive", str(experiment), "--out", str(dst), "--curves")
+    res = json.loads(out)
+    assert code == 0 and res["curves"] == ["soft1-s1"] and res["unfinished"] == [] and res["left_out"] == []
+    run, src = dst / "runs" / "soft1-s1", experiment / "runs" / "soft1-s1"
+    assert sorted(p.name for p in run.iterdir()) == ["config.json", "metrics.jsonl", "progress.json"]
+    assert (run / "metrics.jsonl").read_bytes() == (src / "metrics.jsonl").read_bytes()
+    assert json.loads((run / "progress.json").read_text())["iterations_logged"] == 1
+    assert json.loads((dst / "archive.json").read_text())["curves"]["soft1-s1"]["iterations_done"] == 1
+    # neither the experiment nor train starts the run again over its shipped curve: one line, before any work
+    for call in (lambda: run_experiment(_tiny(dst, methods=("soft1",)), log=lambda s: None),
+                 lambda: train("skill2-reposition", "soft1", seed=1, out=run, resume=True, **SETTINGS)):
+        with pytest.raises(ValueError, match="archived without checkpoints .*progress.json.*cannot resume"):
+            call()
+    assert (run / "metrics.jsonl").read_bytes() == (src / "metrics.jsonl").read_bytes()
+    # a later curve replaces it; a curve never replaces a checkpoint that could resume
+    assert archive_experiment(experiment, dst, replace=True, curves=True)["curves"] == ["soft1-s1"]
+    with pytest.raises(ValueError, match="would drop or set back: soft1-s1"):
+        archive_experiment(experiment, dst, replace=True)
+    resumable = tmp_path / "resumable"
+    archive_experiment(experiment, resumable, partial=True)
+    with pytest.raises(ValueError, match="would drop or set back: soft1-s1"):
+        archive_experiment(experiment, resumable, replace=True, curves=True)
+    with pytest.raises(ValueError, match="not both"):
+        archive_experiment(experiment, tmp_path / "x", partial=True, curves=True)
+    # a run still training: the line being written when the copy is made is left out
+    running = tmp_path / "running"
+    shutil.copytree(experiment, running)
+    with (running / "runs" / "soft1-s1" / "metrics.jsonl").open("a") as f:
+        f.write('{"iteration": 1, "env_st')
+    archive_experiment(running, tmp_path / "y", curves=True)
+    assert (tmp_path / "y" / "runs" / "soft1-s1" / "metrics.jsonl").read_bytes() == (src / "metrics.jsonl").read_bytes()
 
 
 def test_a_single_run_is_archived_with_its_policy_and_evaluations(tiny_run, experiment, tmp_path):

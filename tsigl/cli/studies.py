@@ -108,13 +108,15 @@ def archive_cmd(
                                  "(refused if it holds a run that SRC lacks or has not got as far)."),
     partial: bool = typer.Option(False, "--partial", help="Keep unfinished runs too, each with its newest "
                                  "checkpoint whole (~13 MB), so that the experiment can resume from the copy."),
+    curves: bool = typer.Option(False, "--curves", help="Keep unfinished runs too, each with its settings and "
+                                "learning curve only (config.json, metrics.jsonl): small, but they cannot resume."),
 ) -> None:
     """Copy an experiment folder without TensorBoard files or intermediate checkpoints, each finished run's
     final checkpoint reduced to its policy: small enough to keep, still read by report, eval and experiment.
     A single training run folder is copied the same way (its files, evaluations and policy)."""
     from tsigl.experiments.archive import archive
 
-    typer.echo(jsonio.dumps(archive(src, out, replace=replace, partial=partial)))
+    typer.echo(jsonio.dumps(archive(src, out, replace=replace, partial=partial, curves=curves)))
 
 
 @app.command("report")

@@ -13,7 +13,10 @@ copy keeps:
 Left out: TensorBoard files, intermediate checkpoints, and unfinished runs; ``archive.json`` and the
 returned summary name what was left out. With ``partial=True`` (``--partial``) an unfinished run is kept
 with its newest checkpoint whole (about 13 MB: resuming needs the critic, the optimizer and the env's
-state), so the experiment can go on elsewhere, exactly where it stopped.
+state), so the experiment can go on elsewhere, exactly where it stopped. With ``curves=True``
+(``--curves``) an unfinished run is kept without any checkpoint: its ``config.json`` and ``metrics.jsonl``
+(a few hundred KB), with a ``progress.json`` that marks it, so the copy shows how far each run got and what
+it learnt so far; such a run cannot resume, and training refuses to start it again over its curve.
 
 A single training run that no experiment wrote (``tsigl train --out RUN``: a study's run) is archived the
 same way by :func:`archive_run` (``tsigl archive RUN --out DST``; :func:`archive` tells the two apart by ``meta.json``):
@@ -68,11 +71,17 @@ def _finished_runs(exp: Path) -> tuple[dict[str, Path], list[str]]:
 
 
 def _copy_run_files(run_src: Path, run_dst: Path) -> None:
-    """Copy a run folder's :data:`RUN_FILES` (those it has) into a new folder ``run_dst``."""
+    """Copy a run folder's :data:`RUN_FILES` (those it has) into a new folder ``run_dst``; of a run still
+    training, ``metrics.jsonl`` up to its last whole line."""
     run_dst.mkdir(parents=True)
     for f in RUN_FILES:
         if (run_src / f).is_file():
             shutil.copy2(run_src / f, run_dst / f)
+    metrics = run_dst / "metrics.jsonl"
+    if metrics.is_file():
+        data = metrics.read_bytes()
+        if data and not data.endswith(b"\n"):  # a line being written as it was copied
+            metrics.write_bytes(data[:data.rfind(b"\n") + 1])
 
 
 def _fresh_tmp(dst: Path) -> Path:
@@ -106,26 +115,51 @@ def _experiment_name(d: Path) -> str:
     return meta["experiment"]
 
 
+def _logged(run: Path) -> int:
+    """Iterations in run folder ``run``'s ``metrics.jsonl`` (0 without one)."""
+    try:
+        return sum(1 for ln in (run / "metrics.jsonl").read_text().splitlines() if ln.strip())
+    except OSError:
+        return 0
+
+
+def _set_back(key: str, src: Path, dst: Path, partial: bool, curves: bool) -> bool:
+    """Whether the new archive would drop or set back unfinished run ``key`` of the old archive ``dst``."""
+    from tsigl.rl.train import latest_checkpoint
+
+    old, new = dst / "runs" / key, src / "runs" / key
+    if not (partial or curves) or not new.is_dir():
+        return True
+    if partial:
+        return _existing_iterations(new) < _existing_iterations(old)
+    # a curve replaces a curve that is no longer, but never a checkpoint that could resume
+    return latest_checkpoint(old) is not None or _logged(new) < _logged(old)
+
+
 def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = False,
-                       partial: bool = False) -> dict[str, Any]:
+                       partial: bool = False, curves: bool = False) -> dict[str, Any]:
     """Write the compact copy of experiment folder ``src`` to ``dst`` (see the module docstring).
 
     ``dst`` must not exist unless ``replace``; then it must hold an archive of the same experiment, and
     every run in it must be in ``src`` too, as far along or further, so that replacing it loses nothing.
-    ``partial`` keeps unfinished runs with their newest checkpoint whole. Returns a summary: the runs
-    kept, the ones left out (and why) and the bytes before and after.
+    ``partial`` keeps unfinished runs with their newest checkpoint whole; ``curves`` keeps them with their
+    settings and learning curve only. Returns a summary: the runs kept, the ones left out (and why) and the
+    bytes before and after.
     """
-    from tsigl.rl.train import latest_checkpoint, policy_digest, write_policy_checkpoint
+    from tsigl.rl.train import CURVE_ONLY, latest_checkpoint, policy_digest, write_policy_checkpoint
 
+    if partial and curves:
+        raise ValueError("give --partial (unfinished runs with a checkpoint to resume from) or --curves (their "
+                         "learning curves only), not both")
     src, dst = Path(src), Path(dst)
     name = _experiment_name(src)
     if src.resolve() == dst.resolve():
         raise ValueError(f"--out {dst} is the experiment folder itself; archive to another folder")
     finished, unfinished = _finished_runs(src)
     missing = [f for f in TOP_FILES if not (src / f).is_file()]
-    if missing and not partial:
+    if missing and not (partial or curves):
         raise FileNotFoundError(f"{src} has no {', '.join(missing)}: no call of the experiment has finished yet; "
-                                "finish it, or pass --partial to carry its unfinished runs")
+                                "finish it, or pass --partial or --curves to carry its unfinished runs")
     if dst.exists():
         if not replace:
             raise FileExistsError(f"{dst} exists; pass --replace to replace it with a fresh archive of {src}")
@@ -137,12 +171,11 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
         if lost:
             raise ValueError(f"{dst} holds finished runs that {src} lacks: {', '.join(lost)}; copy them into "
                              f"{src}/runs first (and rerun the experiment command to update its table)")
-        behind = sorted(k for k in old_unfinished if k not in finished and (
-            not partial or k not in unfinished
-            or _existing_iterations(src / "runs" / k) < _existing_iterations(dst / "runs" / k)))
+        behind = sorted(k for k in old_unfinished if k not in finished and _set_back(k, src, dst, partial, curves))
         if behind:
             raise ValueError(f"{dst} holds unfinished runs that this archive would drop or set back: "
-                             f"{', '.join(behind)}; pass --partial, or copy them into {src}/runs first")
+                             f"{', '.join(behind)}; pass --partial or --curves as before, or copy them into "
+                             f"{src}/runs first")
         shutil.rmtree(dst)
 
     tmp = _fresh_tmp(dst)
@@ -170,11 +203,19 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
         _copy_run_files(run_src, run_dst)
         shutil.copy2(ck, run_dst / ck.name)
         kept_unfinished[key] = {"checkpoint": ck.name, "iterations_done": _existing_iterations(run_src)}
-    left_out = [f"{k} (unfinished)" for k in unfinished if k not in kept_unfinished]
+    kept_curves: dict[str, Any] = {}
+    for key in unfinished if curves else []:
+        run_src, run_dst = src / "runs" / key, tmp / "runs" / key
+        _copy_run_files(run_src, run_dst)
+        kept_curves[key] = {"iterations_logged": _logged(run_src), "iterations_done": _existing_iterations(run_src)}
+        (run_dst / CURVE_ONLY).write_text(jsonio.dumps(
+            {**kept_curves[key], "note": "archived without checkpoints: a learning curve so far, not resumable"},
+            indent=2) + "\n")
+    left_out = [f"{k} (unfinished)" for k in unfinished if k not in kept_unfinished and k not in kept_curves]
     _publish(tmp, dst, {"experiment": name, "source": str(src), "runs": runs, "unfinished": kept_unfinished,
-                        "left_out": left_out})
+                        "curves": kept_curves, "left_out": left_out})
     return {"experiment": name, "out": str(dst), "runs": sorted(runs), "unfinished": sorted(kept_unfinished),
-            "left_out": left_out,
+            "curves": sorted(kept_curves), "left_out": left_out,
             "source_bytes": _folder_bytes(src), "bytes": _folder_bytes(dst)}
 
 
@@ -211,12 +252,14 @@ def archive_run(src: str | Path, dst: str | Path, *, replace: bool = False) -> d
             "source_bytes": _folder_bytes(src), "bytes": _folder_bytes(dst)}
 
 
-def archive(src: str | Path, dst: str | Path, *, replace: bool = False, partial: bool = False) -> dict[str, Any]:
+def archive(src: str | Path, dst: str | Path, *, replace: bool = False, partial: bool = False,
+            curves: bool = False) -> dict[str, Any]:
     """``tsigl archive``: :func:`archive_run` for a training run folder (``config.json``, no ``meta.json``),
     else :func:`archive_experiment`."""
     src = Path(src)
     if (src / "config.json").is_file() and not (src / "meta.json").is_file():
-        if partial:
-            raise ValueError("--partial is for experiment folders; a single run is archived finished")
+        if partial or curves:
+            raise ValueError(f"--{'partial' if partial else 'curves'} is for experiment folders; a single run is "
+                             "archived finished")
         return archive_run(src, dst, replace=replace)
-    return archive_experiment(src, dst, replace=replace, partial=partial)
+    return archive_experiment(src, dst, replace=replace, partial=partial, curves=curves)

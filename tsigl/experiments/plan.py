@@ -133,9 +133,10 @@ def _check_run_dir(job: TrainJob, cfg: ExperimentConfig) -> None:
     The task settings are compared as ``tsigl train --resume`` compares them, so a folder trained under
     other defaults (an older goal range, say) is refused rather than silently reused as finished.
     """
-    from tsigl.rl.train import check_same_task
+    from tsigl.rl.train import check_resumable, check_same_task
     from tsigl.tasks.registry import task_config
 
+    check_resumable(job.dir)
     cfg_path = job.dir / "config.json"
     if cfg_path.exists():
         old = json.loads(cfg_path.read_text())

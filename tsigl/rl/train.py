@@ -189,6 +189,20 @@ def latest_checkpoint(out: str | Path) -> Path | None:
     return cks[-1][1] if cks else None
 
 
+CURVE_ONLY = "progress.json"
+"""Written by ``tsigl archive --curves`` into each unfinished run it keeps without checkpoints: the run's settings
+and learning curve so far, which show how far it got but cannot resume."""
+
+
+def check_resumable(out: str | Path) -> None:
+    """A one-line ValueError if run folder ``out`` is an unfinished run archived without its checkpoints, where a
+    resume would silently start the run again over its shipped learning curve."""
+    out = Path(out)
+    if (out / CURVE_ONLY).is_file() and latest_checkpoint(out) is None:
+        raise ValueError(f"{out} holds the learning curve of an unfinished run archived without checkpoints "
+                         f"({CURVE_ONLY}); it cannot resume: train into another folder, or delete it to start again")
+
+
 POLICY_ONLY_INFOS = ("success_ema", "drops_total", "success_ema_by_object")
 """The counters a policy-only checkpoint keeps of ``infos``; the env state and random streams are dropped."""
 
@@ -429,6 +443,8 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
         alg = runner.alg
         start_it = 0
         metrics_path = out / "metrics.jsonl"
+        if resume:
+            check_resumable(out)
         ck = latest_checkpoint(out) if resume else None
         episodes = None
         if ck is not None:
