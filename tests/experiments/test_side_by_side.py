@@ -94,15 +94,18 @@ def test_a_run_that_fails_is_raised_and_stops_the_others(tmp_path):
     from tsigl.experiments.plan import TrainJob
     from tsigl.experiments.side_by_side import train_side_by_side
 
-    cfg = ExperimentConfig("ablation-skill2", out=str(tmp_path / "a"), parallel=2, **GRID)
+    cfg = ExperimentConfig("ablation-skill2", out=str(tmp_path / "a"), parallel=2, **{**GRID, "progress": True})
     ppo = PPOConfig(**PPO_KW)
     jobs = [TrainJob("long", "skill2-reposition", "tsigl", 1, 16 * 10_000, 8, ppo, tmp_path / "long"),
             TrainJob("bad", "skill2-reposition", "tsigl", 1, 16, 0, ppo, tmp_path / "bad")]  # 0 envs: refused
     logs, ended = [], []
     with pytest.raises(ValueError, match="envs"):
-        train_side_by_side(jobs, cfg, logs.append, ended.append)
+        train_side_by_side(jobs, cfg, logs.append, ended.append, progress_every=0.2)
     assert ended == [] and mp.active_children() == []  # the long run was stopped, and waited for
     assert any(x.startswith("bad failed: ") and "stopping the other runs" in x for x in logs)
+    block = next(x for x in logs if x.startswith("runs side by side:")).splitlines()  # progress while they ran
+    assert block[1].split()[:4] == ["long", "running", "iteration", "0/10000,"]
+    assert block[2].split()[:2] == ["bad", "running"]
 
 
 def test_the_layout_of_runs_side_by_side(monkeypatch, tmp_path):

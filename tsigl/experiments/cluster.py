@@ -29,7 +29,6 @@ printed every ``progress_every`` seconds while ``progress`` is on, and once at t
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import secrets
 import signal
@@ -41,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from tsigl.experiments import runner
+from tsigl.experiments.kinds.training import last_metrics_row, progress_line
 
 INSTALL_HINT = "pip install 'tsigl[cluster]'"
 DEFAULT_THREADS = 1
@@ -139,23 +139,6 @@ def _probe(marker: str, token: str) -> tuple[str, bool]:
     return _node(), _sees_marker(marker, token)
 
 
-def _last_row(path: Path) -> dict[str, Any] | None:
-    """The last whole line of a ``metrics.jsonl`` (None if it has none yet)."""
-    try:
-        with path.open("rb") as f:
-            f.seek(0, os.SEEK_END)
-            f.seek(max(0, f.tell() - 65536))
-            lines = f.read().splitlines()
-    except OSError:
-        return None
-    for ln in reversed(lines):
-        try:
-            return json.loads(ln)
-        except ValueError:  # a line being written
-            continue
-    return None
-
-
 class _Reporter(threading.Thread):
     """Inside a training task: sends the run's last metrics line to the progress board every
     :data:`REPORT_EVERY` seconds. ``kill`` (tests): ``(marker file, iteration)``: once that iteration's
@@ -177,7 +160,7 @@ class _Reporter(threading.Thread):
                 last = time.time()
 
     def push(self) -> None:
-        row = _last_row(self.run_dir / "metrics.jsonl")
+        row = last_metrics_row(self.run_dir / "metrics.jsonl")
         self.board.report.remote(self.key, {"node": self.node, "seq": self.seq, "row": row and {
             k: row.get(k) for k in ("iteration", "steps_per_env", "consecutive_successes_ema", "drops_total",
                                     "steps_per_s")}})
@@ -483,15 +466,7 @@ class _Session:
             if job.reused:
                 continue
             st, rep = state(job.key, "skipped")
-            row = (rep or {}).get("row") or {}
-            it = row["iteration"] + 1 if row else runner._existing_iterations(job.dir)
-            n = job.ppo.num_steps_per_env
-            line = f"  {job.key:<20} {st:<8} iteration {it}/{job.iterations}, {it * n}/{job.iterations * n} steps/env"
-            if row:
-                line += (f", success EMA {runner._fmt(row.get('consecutive_successes_ema'), 2)}, "
-                         f"{row.get('drops_total')} drops")
-                if st == "running" and row.get("steps_per_s"):
-                    line += f", ETA {runner._hms((job.iterations - it) * n * job.envs / row['steps_per_s'])}"
+            line = progress_line(job, st, (rep or {}).get("row"))
             if rep:
                 line += f", on {rep['node']}"
             lines.append(line)

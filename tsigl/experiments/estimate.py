@@ -24,6 +24,7 @@ from tsigl.experiments.kinds.deploy import _eval_cached
 from tsigl.experiments.kinds.grasp import _grasp_cached
 from tsigl.experiments.kinds.step import _step_cached
 from tsigl.experiments.plan import Plan, TrainJob, _existing_iterations, _measured_speed, _run_seeds
+from tsigl.experiments.tables import _hms
 
 SPEED_TABLE: dict[str, dict[str, float]] = {
     "skill2-reposition": {"train": 265.0, "eval": 307.0},
@@ -169,15 +170,6 @@ def estimate(p: Plan, calibrated: dict[str, float] | None = None) -> dict[str, A
             out["eval_s"] += cfg.step_envs * cfg.step_time / 0.05 / SPEED_TABLE["skill3-reorient"]["eval"] + 5
     out["total_s"] = out["train_s"] + out["eval_s"] + out["grasp_s"]
     return out
-
-
-def _hms(s: float) -> str:
-    s = max(0.0, float(s))
-    if s < 90:
-        return f"{s:.0f} s"
-    if s < 5400:
-        return f"{s / 60:.0f} min"
-    return f"{s / 3600:.1f} h"
 
 
 def describe(p: Plan, est: dict[str, Any]) -> str:

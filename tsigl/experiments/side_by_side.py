@@ -21,12 +21,16 @@ import multiprocessing.connection
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
 from tsigl.experiments.catalog import ExperimentConfig, Log
-from tsigl.experiments.kinds.training import _train_job
+from tsigl.experiments.kinds.training import _train_job, last_metrics_row, progress_line
 from tsigl.experiments.plan import TrainJob
+
+PROGRESS_EVERY = 300.0
+"""Seconds between two progress blocks (one line per run) while the runs train."""
 
 
 def _log_line(msg: str) -> None:
@@ -62,10 +66,10 @@ class _Lanes:
         send.close()
         self.live[recv] = (proc, job)
 
-    def finished(self) -> list[tuple[TrainJob, tuple[str, Any]]]:
-        """Wait for at least one run to end; each that ended with what it sent."""
+    def finished(self, timeout: float | None = None) -> list[tuple[TrainJob, tuple[str, Any]]]:
+        """Wait for a run to end, at most ``timeout`` seconds; each that ended with what it sent."""
         out = []
-        for recv in multiprocessing.connection.wait(list(self.live)):
+        for recv in multiprocessing.connection.wait(list(self.live), timeout):
             proc, job = self.live.pop(recv)
             try:
                 msg = recv.recv()
@@ -89,22 +93,47 @@ class _Lanes:
         self.live.clear()
 
 
-def train_side_by_side(jobs: list[TrainJob], cfg: ExperimentConfig, log: Log,
-                       done: Callable[[str], None]) -> tuple[list[str], list[str]]:
+def _progress(jobs: list[TrainJob], state: dict[str, str]) -> str:
+    """A block of one line per run: its state, iteration, success EMA, drops and ETA."""
+    return "\n".join(["runs side by side:"] + [progress_line(j, state.get(j.key, "waiting"), last_metrics_row(
+        j.dir / "metrics.jsonl")) for j in jobs if not j.reused])
+
+
+def train_side_by_side(jobs: list[TrainJob], cfg: ExperimentConfig, log: Log, done: Callable[[str], None],
+                       progress_every: float | None = None) -> tuple[list[str], list[str]]:
     """Train (resume) ``jobs``, ``cfg.parallel`` at a time, each in its own process; the run keys that
-    trained and those that were finished already, each run's key passed to ``done`` as it ends. A run that
-    fails, or a signal, stops the others at their next checkpoint and is raised here."""
+    trained and those that were finished already, each run's key passed to ``done`` as it ends. While
+    ``cfg.progress``, a block of one line per run is logged every ``progress_every`` seconds (default
+    :data:`PROGRESS_EVERY`) and once at the end. A run that fails, or a signal, stops the others at their
+    next checkpoint and is raised here."""
     wcfg = dataclasses.replace(cfg, progress=False)  # a bar per process would garble the terminal
-    todo, trained, skipped, stopped = list(jobs), [], [], []
+    every = PROGRESS_EVERY if progress_every is None else progress_every
+    state: dict[str, str] = {}
+    trained, skipped, stopped = [], [], []
+    todo = []
+    for job in jobs:  # what is finished needs no process of its own
+        if job.reused or job.final_checkpoint.exists():
+            (trained if _train_job(job, cfg, log) else skipped).append(job.key)
+            state[job.key] = "skipped"
+            done(job.key)
+        else:
+            todo.append(job)
     lanes = _Lanes(cfg.parallel)
     # a SIGTERM to this process stops the runs as a Ctrl-C does (signals reach only the main thread)
     main = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
     try:
+        shown = time.monotonic()
         while todo or lanes.live:
             while todo and len(lanes.live) < lanes.n:
-                lanes.start(todo.pop(0), wcfg)
-            for job, (kind, value) in lanes.finished():
+                job = todo.pop(0)
+                lanes.start(job, wcfg)
+                state[job.key] = "running"
+            if cfg.progress and time.monotonic() - shown >= every:
+                log(_progress(jobs, state))
+                shown = time.monotonic()
+            wait = max(0.01, every - (time.monotonic() - shown)) if cfg.progress else None
+            for job, (kind, value) in lanes.finished(wait):
                 if kind == "error":
                     log(f"{job.key} failed: {value}; stopping the other runs at their next checkpoint")
                     todo.clear()
@@ -112,9 +141,13 @@ def train_side_by_side(jobs: list[TrainJob], cfg: ExperimentConfig, log: Log,
                     raise value
                 if kind == "stopped":
                     stopped.append(job.key)
+                    state[job.key] = "stopped"
                     continue
                 (trained if value else skipped).append(job.key)
+                state[job.key] = "finished" if value else "skipped"
                 done(job.key)
+        if cfg.progress:
+            log(_progress(jobs, state))
         if stopped:
             raise KeyboardInterrupt(f"{', '.join(stopped)} stopped at a checkpoint; resume the experiment to go on")
         order = {job.key: i for i, job in enumerate(jobs)}  # the plan's order, not the order they ended in

@@ -11,6 +11,16 @@ from tsigl.experiments import paper
 from tsigl.experiments.plan import TrainJob
 
 
+def _hms(s: float) -> str:
+    """A duration for people: seconds below 90 s, minutes below 90 min, else hours."""
+    s = max(0.0, float(s))
+    if s < 90:
+        return f"{s:.0f} s"
+    if s < 5400:
+        return f"{s / 60:.0f} min"
+    return f"{s / 3600:.1f} h"
+
+
 def _fmt(x: Any, nd: int = 1) -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "—"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -29,7 +30,7 @@ from tsigl.experiments.plan import (
     _run_seeds,
     _training_job,
 )
-from tsigl.experiments.tables import _budget_notes, _join_sources, _mean_std
+from tsigl.experiments.tables import _budget_notes, _fmt, _hms, _join_sources, _mean_std
 
 WINDOW = 50
 """Iterations averaged in the "last 50 iterations" figures: the EMA moves only at episode ends, so one
@@ -74,6 +75,37 @@ def _train_job(job: TrainJob, cfg: ExperimentConfig, log: Log) -> bool:
         raise RuntimeError(f"training {job.key} ended without its final checkpoint {job.final_checkpoint}")
     _write_json(summary_path, {**_run_summary(job), "finished": True, "wall_s_last_session": time.time() - t0})
     return True
+
+
+def last_metrics_row(path: Path) -> dict[str, Any] | None:
+    """The last whole line of a ``metrics.jsonl`` being written (None if it has none yet)."""
+    try:
+        with path.open("rb") as f:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 65536))
+            lines = f.read().splitlines()
+    except OSError:
+        return None
+    for ln in reversed(lines):
+        try:
+            return json.loads(ln)
+        except ValueError:  # a line being written
+            continue
+    return None
+
+
+def progress_line(job: TrainJob, state: str, row: dict[str, Any] | None) -> str:
+    """One line of a grid's progress: the run's state, iteration, steps, success EMA, drops and, running, its
+    ETA; ``row`` is its last metrics line (None: none yet)."""
+    row = row or {}
+    it = row["iteration"] + 1 if row else _existing_iterations(job.dir)
+    n = job.ppo.num_steps_per_env
+    line = f"  {job.key:<20} {state:<8} iteration {it}/{job.iterations}, {it * n}/{job.iterations * n} steps/env"
+    if row:
+        line += f", success EMA {_fmt(row.get('consecutive_successes_ema'), 2)}, {row.get('drops_total')} drops"
+        if state == "running" and row.get("steps_per_s"):
+            line += f", ETA {_hms((job.iterations - it) * n * job.envs / row['steps_per_s'])}"
+    return line
 
 
 def goal_rate_curve(rows: list[dict], window: int = WINDOW) -> list[float]:
