@@ -198,8 +198,12 @@ def describe(p: Plan, est: dict[str, Any]) -> str:
     if p.steps:
         lines.append(f"  {len(p.steps)} step responses ({cfg.step_envs} envs, {cfg.step_angle} rad)")
     parts = [f"{k} {_hms(est[k + '_s'])}" for k in ("grasp", "train", "eval") if est[k + "_s"] > 0]
+    left = [j for j in new if _existing_iterations(j.dir) < j.iterations]
     if (cfg.parallel or 1) > 1 and new:
         lines.append(f"  {cfg.parallel} runs side by side, {cfg.threads} thread(s) each, one process per run")
+    elif len(left) > 1 and (os.cpu_count() or 1) > 1:
+        lines.append(f"  one run after another; --parallel {min(len(left), os.cpu_count() or 1)} trains that many at "
+                     "once, sharing the cores (--calibrate measures the best layout)")
     lines.append(f"  expected wall time on this machine: ~{_hms(est['total_s'])}"
                  + (f" ({', '.join(parts)})" if parts else " (everything is done already)"))
     for k, v in est["sources"].items():
