@@ -125,15 +125,13 @@ def _logged(run: Path) -> int:
 
 def _set_back(key: str, src: Path, dst: Path, partial: bool, curves: bool) -> bool:
     """Whether the new archive would drop or set back unfinished run ``key`` of the old archive ``dst``."""
-    from tsigl.rl.train import latest_checkpoint
-
     old, new = dst / "runs" / key, src / "runs" / key
     if not (partial or curves) or not new.is_dir():
         return True
     if partial:
         return _existing_iterations(new) < _existing_iterations(old)
     # a curve replaces a curve that is no longer, but never a checkpoint that could resume
-    return latest_checkpoint(old) is not None or _logged(new) < _logged(old)
+    return _existing_iterations(old) > 0 or _logged(new) < _logged(old)
 
 
 def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = False,
@@ -207,7 +205,7 @@ def archive_experiment(src: str | Path, dst: str | Path, *, replace: bool = Fals
     for key in unfinished if curves else []:
         run_src, run_dst = src / "runs" / key, tmp / "runs" / key
         _copy_run_files(run_src, run_dst)
-        kept_curves[key] = {"iterations_logged": _logged(run_src), "iterations_done": _existing_iterations(run_src)}
+        kept_curves[key] = {"iterations_logged": _logged(run_dst), "iterations_done": _existing_iterations(run_src)}
         (run_dst / CURVE_ONLY).write_text(jsonio.dumps(
             {**kept_curves[key], "note": "archived without checkpoints: a learning curve so far, not resumable"},
             indent=2) + "\n")

@@ -171,9 +171,9 @@ def run_experiment(cfg: ExperimentConfig, argv: list[str] | None = None, log: Lo
     out = p.out
     # one writer per experiment folder: the same experiment started twice on it is refused while one runs
     with holding(out, f"tsigl experiment {cfg.name}"):
-        if execute is None:
-            cfg = local_layout(cfg, p, log)
-            p = plan(cfg)
+        laid_out = local_layout(cfg, p, log) if execute is None else cfg
+        if laid_out is not cfg:  # the plan of the settled layout (its estimate and command)
+            cfg, p = laid_out, plan(laid_out)
         calibrated = calibrate(p, log) if cfg.calibrate and any(not j.reused for j in p.runs) else None
         est = estimate(p, calibrated)
         log(describe(p, est))

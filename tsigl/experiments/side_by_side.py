@@ -113,7 +113,8 @@ def train_side_by_side(jobs: list[TrainJob], cfg: ExperimentConfig, log: Log, do
     todo = []
     for job in jobs:  # what is finished needs no process of its own
         if job.reused or job.final_checkpoint.exists():
-            (trained if _train_job(job, cfg, log) else skipped).append(job.key)
+            _train_job(job, cfg, log)  # trains nothing; writes a missing run summary
+            skipped.append(job.key)
             state[job.key] = "skipped"
             done(job.key)
         else:

@@ -412,6 +412,8 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
     out = Path(out)
     # one writer per run folder (made here): a second train or resume of it while this one runs is refused
     with holding(out, "tsigl train"):
+        if resume:  # before the task is built
+            check_resumable(out)
         cfg_path = out / "config.json"
         if resume and cfg_path.exists():
             old = json.loads(cfg_path.read_text())
@@ -443,8 +445,6 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
         alg = runner.alg
         start_it = 0
         metrics_path = out / "metrics.jsonl"
-        if resume:
-            check_resumable(out)
         ck = latest_checkpoint(out) if resume else None
         episodes = None
         if ck is not None:
