@@ -339,3 +339,28 @@ def test_the_stress_claim_reads_the_newest_grasp_versions_complete_set(tmp_path)
     folder, runs = _stress_runs(Results.load(tmp_path), "skill3-reorient")
     assert folder == "stress-1e6-v2" and {k[0] for k in runs} == {"tsigl-safe", "tsigl"}
     assert _stress_runs(Results.load(tmp_path), "skill2-reposition")[1] == {}
+
+
+def test_the_stress_share_carries_its_binomial_standard_error(results):
+    import json
+    import math
+
+    from tsigl.experiments.claims import _rate_share
+
+    # by hand: 0.9 of 1000 goals over 0.96 of 1200: 0.9375 x sqrt(0.1 / 900 + 0.04 / 1152) = 0.01132
+    share, se = _rate_share({"goal_success_rate": 0.9, "goals_ended": 1000},
+                            {"goal_success_rate": 0.96, "goals_ended": 1200})
+    assert share == pytest.approx(0.9375) and se == pytest.approx(0.011321, abs=1e-6)
+    # the error shrinks as the count grows, and a run that does not count its goals shows none
+    assert _rate_share({"goal_success_rate": 0.9, "goals_ended": 4000},
+                       {"goal_success_rate": 0.96, "goals_ended": 4800})[1] == pytest.approx(se / 2)
+    assert _rate_share({"goal_success_rate": 0.9}, {"goal_success_rate": 0.96, "goals_ended": 10})[1] is None
+    # in the row: the spam can's counted share, 0.92 of 500 goals over 0.98 of 600
+    for f in (results / "stress-1e6").glob("skill2-reposition-*-kmax-0/result.json"):
+        res = json.loads(f.read_text())
+        res["objects"]["spam_can"]["goals_ended"] = 500 if res["method"] == "tsigl-safe" else 600
+        f.write_text(json.dumps(res))
+    row = {r.key: r for r in claims(results)}["safe-stress"]
+    se = 0.92 / 0.98 * math.sqrt(0.08 / (0.92 * 500) + 0.02 / (0.98 * 600))
+    assert f"skill 2: 0 in 1,020,000, tuna 0.990, spam 0.939 ± {se:.3f}, prism 0.970" in row.ours
+    assert "skill 3: 0 in 1,020,000, tuna 0.990, spam 0.939, prism" in row.ours

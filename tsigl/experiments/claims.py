@@ -568,12 +568,23 @@ def _stress_runs(r: Results, task: str) -> tuple[str, dict[tuple[str, str], tupl
     return name, runs
 
 
+def _rate_share(safe: dict, base: dict) -> tuple[float, float | None]:
+    """``safe``'s per-goal rate over ``base``'s (two stress summaries of one object), and its binomial standard
+    error where both count their goals (first order in the two rates' errors; the goals of one env are taken
+    as independent, so it is a lower bound on the spread of a rerun with other seeds)."""
+    share = safe["goal_success_rate"] / base["goal_success_rate"]
+    if not all(x.get("goals_ended") for x in (safe, base)):
+        return share, None
+    rel = [(1.0 - x["goal_success_rate"]) / (x["goal_success_rate"] * x["goals_ended"]) for x in (safe, base)]
+    return share, share * math.sqrt(sum(rel))
+
+
 def _stress_claim(r: Results) -> ClaimRow:
     key = "safe-stress"
     claim = f"tsigl-safe: 0 drops in 10⁶ stress env-steps per skill, ≥ {STRESS_RATE_SHARE:.0%} of tsigl's K_max goal rate"
     rule = (f"per skill: 0 drops in >= {STRESS_STEPS:,} env-steps of random, bang-bang and K_max gains on all eight "
             f"objects, and per evaluation object K_max's per-goal rate through tsigl-safe >= {STRESS_RATE_SHARE} x "
-            f"tsigl's")
+            f"tsigl's (each share shown ± its binomial standard error where the runs count their goals)")
     cmds, sources, ok, held, parts = [], [], [], [], []
     for skill, task in (("skill 2", "skill2-reposition"), ("skill 3", "skill3-reorient")):
         folder, runs = _stress_runs(r, task)
@@ -588,12 +599,12 @@ def _stress_claim(r: Results) -> ClaimRow:
         steps = sum(x[1]["total"]["env_steps"] for x in safe)
         drops = sum(x[1]["total"]["drops"] for x in safe)
         kmax = runs[("tsigl-safe", "kmax")][1]["objects"]
-        shares = {o: kmax[o]["goal_success_rate"] / base[1]["objects"][o]["goal_success_rate"]
+        shares = {o: _rate_share(kmax[o], base[1]["objects"][o])
                   for o in paper.DEPLOY_OBJECTS if o in kmax and o in base[1]["objects"]}
         held.append(drops == 0 and steps >= STRESS_STEPS)
-        ok += [held[-1]] + [v >= STRESS_RATE_SHARE for v in shares.values()]
-        parts.append(f"{skill}: {drops} in {steps:,}, "
-                     + ", ".join(f"{OBJECT_LABELS[o]} {v:.3f}" for o, v in shares.items()))
+        ok += [held[-1]] + [v >= STRESS_RATE_SHARE for v, _ in shares.values()]
+        parts.append(f"{skill}: {drops} in {steps:,}, " + ", ".join(
+            f"{OBJECT_LABELS[o]} {v:.3f}" + ("" if se is None else f" ± {se:.3f}") for o, (v, se) in shares.items()))
         sources += [r.rel(x[0]) for x in (*safe, base)]
     # a drop anywhere is a no, however the goal rates compare
     verdict = _parts(ok) if all(held) else False
