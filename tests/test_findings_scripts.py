@@ -149,3 +149,18 @@ def test_drop_timing_from_the_shipped_drops_of_the_paper_filter_at_k_max(capsys)
     assert json.loads(capsys.readouterr().out) == json.loads(json.dumps(out))
     with pytest.raises(SystemExit, match="no result.json"):
         dt.main([str(folder.parent)])
+
+
+def test_kmax_goal_loss_counts_the_goals_the_stress_test_counts():
+    """Split by grasp and by goal size, the study's goals add up to those of `tsigl stress` on the same run."""
+    from tsigl.experiments.stress import stress
+
+    kl = load_script("docs/findings/kmax_goal_loss.py")
+    out = kl.loss("skill2-reposition", "cube", "tsigl", envs=8, steps=150, seed=3, overrides={})
+    ref = stress(task="skill2-reposition", method="tsigl", policy="kmax", objects=("cube",), envs=8, steps=150,
+                 seed=3, threads=1, forensics=False)["objects"]["cube"]
+    assert ref["goals_ended"] > 0
+    assert out["goals_ended"] == ref["goals_ended"] == sum(out["goals_per_grasp"]) == sum(out["goals_per_size_quarter"])
+    assert out["rate"] == pytest.approx(ref["goal_success_rate"], abs=1e-4)
+    assert sum(out["envs_per_grasp"]) == 8 and sum(out["drops_per_grasp"]) == ref["drops"]
+    assert kl.main(["--object", "cube", "--set", "bad"]) == 2
