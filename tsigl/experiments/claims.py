@@ -8,7 +8,8 @@ its parts hold), or ``"missing"`` (the runs it needs are not in the folder). Eve
 the verdict is reached, so a reader can redo it by hand. Nothing here is typed in from a run: point
 ``root`` at another results folder and every row follows its data.
 
-Only the standard library and :mod:`tsigl.experiments.paper` are imported, so the command is instant.
+Only the standard library and the small modules :mod:`~tsigl.experiments.paper`, :mod:`~tsigl.experiments.provenance`
+and :mod:`~tsigl.experiments.claims_table` (the row and its markdown) are imported, so the command is instant.
 """
 
 from __future__ import annotations
@@ -16,14 +17,14 @@ from __future__ import annotations
 import csv
 import json
 import math
-import re
 import shlex
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
 
 from tsigl.experiments import paper
+from tsigl.experiments.claims_table import (MARKERS, STYLES, ClaimRow, Verdict, marked_block, render_markdown,
+                                           replace_block, verdict_text, write_tables)
 from tsigl.experiments.provenance import grasp_versions, task_label
 
 #: Iterations averaged for "success EMA over the last 50 iterations" (the experiment tables' window).
@@ -33,30 +34,7 @@ CLOSE_ENOUGH = 0.9
 #: A run "diverges" when its 50-iteration mean EMA ends below this fraction of its own peak.
 DIVERGED = 0.5
 
-Verdict = bool | str  # True, False, "partial" or "missing"
 OBJECT_LABELS = {"tuna_can": "tuna", "spam_can": "spam", "triangular_prism": "prism", "mustard_bottle": "bottle"}
-
-
-@dataclass(frozen=True)
-class ClaimRow:
-    """One claim and our verdict on it."""
-
-    key: str
-    claim: str
-    by: str  #: "paper" or "ours"
-    figure: str  #: where the paper shows it ("—" for ours)
-    paper: str  #: the paper's figure, in its wording
-    ours: str  #: ours, computed from the results folder
-    reproduced: Verdict
-    rule: str  #: how ``reproduced`` is decided
-    commands: tuple[str, ...] = ()  #: the commands that made the files used (or would make missing ones)
-    sources: tuple[str, ...] = ()  #: the files read, relative to the results folder
-    task: str = ""  #: the grasp versions of the tasks its sources ran ("grasps v1"), from :func:`grasp_versions`
-
-    def as_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["commands"], d["sources"] = list(self.commands), list(self.sources)
-        return d
 
 
 # ---- reading a results folder ---------------------------------------------------------------------
@@ -622,69 +600,6 @@ def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
             _best_fixed_claim(r, "skill3", "skill3-reorient", "tsigl-safe"),
             _friction_claim(r), _stress_claim(r), _safe_training_claim(r)]
     return [replace(x, task=task_label(grasp_versions(r.root, x.sources))) for x in rows]
-
-
-# ---- output ---------------------------------------------------------------------------------------
-def verdict_text(v: Verdict) -> str:
-    return {True: "yes", False: "no"}.get(v, v) if isinstance(v, bool) else str(v)
-
-
-def _cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
-
-
-#: table styles: the columns each has (``summary`` for the README, ``commands`` for docs/results/claims.md)
-STYLES: dict[str, tuple[str, ...]] = {
-    "summary": ("claim", "paper's figure", "reproduced"),
-    "full": ("claim", "paper's figure", "paper", "ours", "reproduced", "task"),
-    "commands": ("claim", "paper's figure", "paper", "ours", "reproduced", "task", "made by"),
-}
-
-
-def render_markdown(rows: list[ClaimRow], style: str = "full") -> str:
-    """The claims as a markdown table, with the columns of ``style`` (see :data:`STYLES`)."""
-    if style not in STYLES:
-        raise ValueError(f"unknown table style {style!r}; choose from {', '.join(STYLES)}")
-    head = STYLES[style]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for x in rows:
-        cell = {"claim": x.claim + (" (ours)" if x.by == "ours" else ""), "paper's figure": x.figure,
-                "paper": x.paper, "ours": x.ours, "reproduced": f"**{verdict_text(x.reproduced)}**",
-                "made by": "<br>".join(f"`{c}`" for c in x.commands), "task": x.task}
-        lines.append("| " + " | ".join(_cell(cell[c]) for c in head) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def marked_block(text: str, name: str = "claims") -> str | None:
-    """The text between ``<!-- NAME:begin -->`` and ``<!-- NAME:end -->`` (stripped), or None."""
-    m = re.search(rf"<!-- {name}:begin -->\n(.*?)<!-- {name}:end -->", text, re.S)
-    return None if m is None else m.group(1).strip() + "\n"
-
-
-def replace_block(text: str, block: str, name: str = "claims") -> str:
-    """``text`` with its marked block replaced by ``block``; ValueError if the markers are missing."""
-    if marked_block(text, name) is None:
-        raise ValueError(f"no <!-- {name}:begin --> ... <!-- {name}:end --> markers")
-    return re.sub(rf"(<!-- {name}:begin -->\n).*?(<!-- {name}:end -->)", lambda m: m.group(1) + block + m.group(2),
-                  text, flags=re.S)
-
-
-#: marker name -> the style of the table between its markers
-MARKERS: dict[str, str] = {"claims-summary": "summary", "claims": "full", "claims-commands": "commands"}
-
-
-def write_tables(path: str | Path, rows: list[ClaimRow]) -> list[str]:
-    """Rewrite every marked claims table in the file ``path`` (``<!-- NAME:begin -->`` ... ``<!-- NAME:end -->``
-    for each NAME of :data:`MARKERS`); returns the marker names found, ValueError if none."""
-    path = Path(path)
-    text = path.read_text()
-    found = [name for name in MARKERS if marked_block(text, name) is not None]
-    if not found:
-        raise ValueError(f"{path}: no claims table markers (<!-- NAME:begin --> with NAME one of {', '.join(MARKERS)})")
-    for name in found:
-        text = replace_block(text, render_markdown(rows, MARKERS[name]), name)
-    path.write_text(text)
-    return found
 
 
 __all__ = ["MARKERS", "STYLES", "ClaimRow", "Results", "claims", "grasp_versions", "marked_block", "render_markdown",
