@@ -164,3 +164,19 @@ def test_kmax_goal_loss_counts_the_goals_the_stress_test_counts():
     assert out["rate"] == pytest.approx(ref["goal_success_rate"], abs=1e-4)
     assert sum(out["envs_per_grasp"]) == 8 and sum(out["drops_per_grasp"]) == ref["drops"]
     assert kl.main(["--object", "cube", "--set", "bad"]) == 2
+
+
+def test_edge_contact_use_reads_real_contacts_inside_their_cone():
+    """The real contact forces lie in MuJoCo's friction cone (ratio <= 1), the grasp holds the object
+    (every finger touches in the first steps), and the model ratios are read for every step and env."""
+    ec = load_script("docs/findings/edge_contact_use.py")
+    use = ec.contact_use("skill2-reposition", "cube", "tsigl", "+x", distance=0.004)
+    T, N, F = use["real"].shape
+    assert F == 3 and N >= 1 and T > 10 and use["disp_mm"].shape == (T, N)
+    assert use["disp_mm"][-1].max() == pytest.approx(4.0, abs=0.5)  # the ramp's end, mm
+    assert (use["real"] >= 0).all() and use["real"].max() <= 1.0 + 1e-6
+    assert (use["real"][:3] > 0).all()  # all three tips in contact at the start
+    for m in ec.MODELS:
+        assert use[m].shape == (T, N, F) and np.isfinite(use[m]).all() and (use[m] >= 0).all()
+    assert "| 0-1 |" in ec.table(use)
+    assert ec.main(["--object", "cube", "--direction", "up"]) == 2
