@@ -123,3 +123,37 @@ def test_version_2_grasps_push_towards_the_fingers_where_version_1_stalled():
     assert all(g["directions"]["-y"]["reach"] < 5.0 for g in old["grasps"])
     # the grasp summary: joint margins at the reset, version 2 farther from every limit
     assert new["grasp_summary"]["min_joint_margin"] > old["grasp_summary"]["median_joint_margin"]
+
+
+def test_a_stop_is_the_filters_only_where_the_hand_goes_further_without_it():
+    """The spam can's version-2 grasps at K_max. Skill 2: the paper's filter keeps about 0.9 of the gains at
+    the -y stop, and with the filter off the same ramp goes further (as soft1, which has none, does); at +x it
+    keeps them. tsigl-safe's rows cut far more and stop it sooner. Skill 3, -y: the filter cuts the gains at
+    the stop too, but the tilt without it is no larger, so the stop stays a stall."""
+    kw = dict(objects=("spam_can",), action=1.0, distance=0.02, threads=1)
+    res = {m: workspace("skill2-reposition", method=m, directions=("-y", "+x"), **kw)["objects"]["spam_can"]
+           for m in ("tsigl", "soft1", "tsigl-safe")}
+    margin = 0.25  # a tenth of the lag, mm
+    for m, r in res.items():
+        for g in r["grasps"]:
+            for d in ("-y", "+x"):
+                x = g["directions"][d]
+                assert 0.0 <= x["filter_share"] <= 1.0 and 0.0 <= x["gains_kept"] <= 1.0 + 1e-9
+                if x["bound"] == "filter":
+                    assert x["gains_kept"] < 0.95 and x["reach_without_filter"] > x["reach"] + margin, (m, d, x)
+                if "reach_without_filter" in x:  # the ramp without the filter is soft1's
+                    soft = next(h for h in res["soft1"]["grasps"] if h["grasp"] == g["grasp"])["directions"][d]
+                    assert x["reach_without_filter"] == pytest.approx(soft["reach"], abs=0.05), (m, d)
+    assert all(g["directions"][d]["gains_kept"] == 1.0 and "reach_without_filter" not in g["directions"][d]
+               for g in res["soft1"]["grasps"] for d in ("-y", "+x"))  # no filter, nothing cut, no rerun
+    s = {m: r["summary"] for m, r in res.items()}
+    assert s["tsigl"]["-y"]["bounds"].get("filter", 0) >= 1 and "filter" not in s["tsigl"]["+x"]["bounds"]
+    assert s["soft1"]["-y"]["median_reach"] > s["tsigl"]["-y"]["median_reach"] + 1.0
+    assert s["soft1"]["+x"]["median_reach"] == pytest.approx(s["tsigl"]["+x"]["median_reach"], abs=0.1)
+    assert s["tsigl-safe"]["-y"]["bounds"] == {"filter": 8}
+    assert s["tsigl-safe"]["-y"]["median_reach"] < s["tsigl"]["-y"]["median_reach"] - 2.0
+    tilt = workspace("skill3-reorient", objects=("spam_can",), directions=("-y",), threads=1)["objects"]["spam_can"]
+    for g in tilt["grasps"]:
+        x = g["directions"]["-y"]
+        assert x["bound"] == "stall" and x["reach_without_filter"] < x["reach"] + 0.01
+    assert sum(g["directions"]["-y"]["gains_kept"] < 0.95 for g in tilt["grasps"]) >= 4  # the filter did cut

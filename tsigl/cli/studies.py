@@ -204,7 +204,8 @@ def workspace_cmd(
     progress: bool = typer.Option(True, help="Show a progress bar per object (stderr)."),
 ) -> None:
     """How far fixed-gain FTODG moves the VF (mm) or turns the object (rad) from each cached grasp.
-    Slowly ramped goals along each signed axis: the reach and what stops it (joint limit, contact, slip, drop, stall)."""
+    Slowly ramped goals along each signed axis: the reach and what stops it (joint limit, contact, slip, drop,
+    the filter, stall)."""
     from tsigl.experiments.workspace import markdown, workspace
 
     for name, v in (("speed", speed), ("distance", distance), ("lag", lag)):

@@ -30,8 +30,16 @@ this order:
   carries load holds the finger back whichever way FTODG's own torque on the joint points;
 - ``slip``: a fingertip moved more than ``slip`` in the object's frame since the reset, naming the finger
   (rolling of the tip moves it too, so the drift is kept for every stop);
-- else ``stall``: the error grew with no limit loaded, the gain too weak against the springs, gravity and
-  the contact forces.
+- ``filter``: the method's gain filter kept less than :data:`FILTER_KEPT` of the gains asked for (their
+  sum), on average over the last :data:`FILTER_WINDOW` control steps before the stop, *and* the same ramp
+  with the filter off (:data:`NO_FILTER`) goes further, by more than a tenth of ``lag``: its rows held the
+  motion back, not the hand. Every direction where the filter cut the gains so records
+  ``reach_without_filter``; where that reach is no longer, the stop stays a stall;
+- else ``stall``: the error grew with no limit loaded and the gains as asked, too weak against the springs,
+  gravity and the contact forces.
+
+Every direction also records ``filter_share``, the share of the ramp's control steps up to the stop in which
+the filter changed the gains, and ``gains_kept``, that average share of the asked gains at the stop.
 
 An env that follows the goal to ``distance`` is bounded by ``ramp end``, whatever is at a limit then. A
 loaded limit at the stop is where the motion stopped, not proof that it alone stopped it.
@@ -56,6 +64,7 @@ from tsigl.tasks.base import END_TO_END_METHODS
 from tsigl.tasks.grasp_screen import task_grasps
 from tsigl.tasks.grasps import load_or_make_grasps
 from tsigl.tasks.registry import check_task_method, make_task, task_config
+from tsigl.tasks.settings import CONTACT_ROW_ADDITIONS
 from tsigl.tasks.success import rotation_angle
 
 #: the six signed world axes, in the order of the tables
@@ -67,6 +76,14 @@ RAMP_DEFAULTS = {"translation": (0.004, 0.03), "rotation": (0.1, 0.6)}
 #: the least torque, N·m, that a joint's limit must carry to count as what bounds a direction: 2 % of a finger
 #: motor's limit (0.7-2.4 N·m); a limit that the joint merely touches is listed, not named the bound
 MIN_LIMIT_LOAD = 0.02
+#: a stop is the filter's when it kept less than FILTER_KEPT of the asked gains over the FILTER_WINDOW control
+#: steps before it. Measured on the spam can's version-2 grasps at K_max through the paper's filter: at the
+#: +x stop it kept 0.98-1.0 of them, and the reach is the same without a filter (soft1); at the -y stop 0.90,
+#: and without a filter the hand goes 2.2 mm further (11.8 against 9.7 mm)
+FILTER_WINDOW, FILTER_KEPT = 5, 0.95
+#: the task settings that turn every gain filter off, for the counterfactual ramp of a ``filter`` stop
+NO_FILTER: dict[str, Any] = {"use_cbf": False, "cbf_rate": "control", "friction_mu": None, "contact_mu": None,
+                             **CONTACT_ROW_ADDITIONS}
 #: the nominal measurement: no physics randomization, noise or latency (overridable with task settings)
 NOMINAL = {"randomize": False, "obs_noise_std": 0.0, "action_noise_std": 0.0, "obs_latency_max": 0,
            "action_latency_max": 0}
@@ -139,13 +156,39 @@ def workspace(task: str, objects: str | tuple[str, ...] = "train", method: str =
     n_settle = int(round(settle_time / base.physics.control_dt))
     n_ramp = int(math.ceil(distance / (speed * base.physics.control_dt)))
     bar = tqdm(total=len(names) * (n_settle + n_ramp), unit="step", dynamic_ncols=True, disable=not progress)
+
+    def measure(obj: str, directions: tuple[str, ...], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        return _measure_object(task, method, obj, float(action), directions, kind, speed, distance, lag, n_settle,
+                               n_ramp, contact_steps, limit_margin, slip, {**settings, **(extra or {})}, bar.update)
+
     with bar:
         for obj in names:
             bar.set_description(f"workspace {object_label(obj)}")
-            res["objects"][obj] = _measure_object(task, method, obj, float(action), dirs, kind, speed, distance,
-                                                  lag, n_settle, n_ramp, contact_steps, limit_margin, slip,
-                                                  settings, bar.update)
+            res["objects"][obj] = out = measure(obj, dirs)
+            if base.filter.use_cbf:
+                def without_filter(directions, obj=obj):
+                    bar.total += n_settle + n_ramp
+                    return measure(obj, directions, NO_FILTER)
+
+                _confirm_filter_bounds(out, dirs, without_filter, 0.1 * lag * scale)
     return res
+
+
+def _confirm_filter_bounds(out: dict[str, Any], dirs: tuple[str, ...], without_filter, margin: float) -> None:
+    """Keep an object's ``filter`` stops only where the same ramp without the filter (``without_filter``,
+    called once with the directions that need it) goes further than ``margin`` (result units); the others are
+    stalls. Every direction of those gets each grasp's ``reach_without_filter``."""
+    flagged = tuple(d for d in dirs if any(g["directions"][d]["bound"] == "filter" for g in out["grasps"]))
+    if not flagged:
+        return
+    free = {g["grasp"]: g["directions"] for g in without_filter(flagged)["grasps"]}
+    for g in out["grasps"]:
+        for d in flagged:
+            x = g["directions"][d]
+            x["reach_without_filter"] = free[g["grasp"]][d]["reach"]
+            if x["bound"] == "filter" and not x["reach_without_filter"] > x["reach"] + margin:
+                x["bound"] = "stall"
+    out["summary"] = _summary(out["grasps"], dirs)
 
 
 def _grasp_pool(obj: str, cfg) -> tuple[int, np.ndarray]:
@@ -202,6 +245,9 @@ def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple
         rec: dict[str, np.ndarray] = {}
         untouched = np.zeros((n, len(fingers)), dtype=int)
         dropped = np.zeros(n, dtype=bool)
+        # the filter's changes of the gains: in the last FILTER_WINDOW control steps, and over the ramp
+        kept = np.ones((FILTER_WINDOW, n))
+        ramp_changed, ramp_steps = np.zeros(n), np.zeros(n)
         actions = np.full((n, t.num_actions), action)
         dt = cfg.physics.control_dt
         steps_run = 0
@@ -227,13 +273,20 @@ def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple
             touching = sim.tip_contacts(fingers).touching
             untouched = np.where(touching, 0, untouched + 1)
             dropped |= np.asarray(out.info["drop"], dtype=bool)
+            cut = np.asarray(out.info["cbf_changed"], dtype=bool)
+            asked = t.asked_gains.reshape(n, -1).sum(1)
+            kept[step % FILTER_WINDOW] = np.where(asked > 0, t.K.reshape(n, -1).sum(1) / np.maximum(asked, 1e-300), 1.0)
+            if step >= n_settle:
+                ramp_steps += ~stopped
+                ramp_changed += cut & ~stopped
             lost = (untouched >= contact_steps).any(1)
             stop = ~stopped & (dropped | lost | ((err > lag) & (step >= n_settle)))
             best = np.where(stopped, best, np.maximum(best, disp))
             if stop.any():
                 drift = np.linalg.norm(tips_obj - tips0, axis=2)
                 _record(rec, stop, n, step=step, goal=g, disp=best, err=err, q=r.q, drop=dropped,
-                        untouched=untouched >= contact_steps, drift=drift, load=_limit_loads(sim, stop, jids))
+                        untouched=untouched >= contact_steps, drift=drift, load=_limit_loads(sim, stop, jids),
+                        gains_kept=kept.mean(0), filter_share=ramp_changed / np.maximum(ramp_steps, 1))
                 stop_step[stop] = step
                 stopped |= stop
             if stopped.all():
@@ -245,7 +298,8 @@ def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple
             r, _, tips_obj = readings()
             _record(rec, left, n, step=steps_run - 1, goal=distance, disp=best, err=err, q=r.q, drop=dropped,
                     untouched=untouched >= contact_steps, drift=np.linalg.norm(tips_obj - tips0, axis=2),
-                    load=_limit_loads(sim, left, jids))
+                    load=_limit_loads(sim, left, jids), gains_kept=kept.mean(0),
+                    filter_share=ramp_changed / np.maximum(ramp_steps, 1))
         scale = 1.0 if kind == "rotation" else 1000.0
         grasps: dict[int, dict[str, Any]] = {}
         for i in range(n):
@@ -314,6 +368,7 @@ def _direction_result(i: int, rec, followed: bool, scale: float, dt: float, n_se
         "error_at_stop": round(float(rec["err"][i]) * scale, 4),
         "time": round((int(rec["step"][i]) + 1 - n_settle) * dt, 3),
         "tip_drift_mm": {f: round(float(drift[j]) * 1000, 2) for j, f in enumerate(fingers)},
+        "filter_share": round(float(rec["filter_share"][i]), 3), "gains_kept": round(float(rec["gains_kept"][i]), 3),
     }
     joints = [{"joint": names[f][k], "limit": "high" if lim[f, k] > 0 else "low", "q": round(float(q[f, k]), 4),
                "range": [round(float(lo[f, k]), 4), round(float(hi[f, k]), 4)],
@@ -334,6 +389,8 @@ def _direction_result(i: int, rec, followed: bool, scale: float, dt: float, n_se
         out["since_reset"] = worst["since_reset"]
     elif slipped:
         out["bound"], out["finger"] = "slip", slipped[int(np.argmax([drift[fingers.index(f)] for f in slipped]))]
+    elif rec["gains_kept"][i] < FILTER_KEPT:
+        out["bound"] = "filter"
     else:
         out["bound"] = "stall"
     return out
@@ -341,7 +398,7 @@ def _direction_result(i: int, rec, followed: bool, scale: float, dt: float, n_se
 
 def bound_label(d: dict[str, Any]) -> str:
     """What bounds one direction, in a few words: "THJ4 high", "THJ4 high (at reset)", "contact lost ff",
-    "slip th", "drop", "stall" or "ramp end"."""
+    "slip th", "drop", "filter", "stall" or "ramp end"."""
     if d["bound"] == "joint limit":
         return d["joint"] + (" (at reset)" if d.get("since_reset") else "")
     if d["bound"] in ("contact lost", "slip"):

@@ -154,6 +154,12 @@ class Task(HandEpisodes):
             return self.cbf(k_rl, state, terms, tc.touching, tc.normal, self.K, self._torque_limits)
         return self.cbf(k_rl, state, terms)
 
+    @property
+    def asked_gains(self) -> np.ndarray:
+        """(N, F, G): the gains the actions of the current control period asked for, before the filter
+        (:attr:`K` holds those applied)."""
+        return self._k_rl
+
     def gains_from_actions(self, actions: np.ndarray) -> np.ndarray:
         """Actions (N, d) in [-1, 1] -> K_RL (N, F, G) in [0, K_max] (no filter)."""
         G = self.config.gains_per_finger
