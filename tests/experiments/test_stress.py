@@ -232,6 +232,9 @@ def test_stress_counts_the_drops_that_eval_counts_and_repeats(tmp_path):
     assert e["unfinished_envs"] > 0  # eval ran all 50 steps, as stress does
     assert obj["drops"] == e["drops"] == 1 and obj["env_steps"] == 200
     assert obj["goals_ended"] == e["goals_ended"] and obj["goal_success_rate"] == e["goal_success_rate"]
+    # split by the goal's size as eval splits it, every ended goal in one quarter
+    assert obj["goal_success_by_size"] == e["goal_success_by_size"]
+    assert sum(b["goals"] for b in obj["goal_success_by_size"]) == obj["goals_ended"] > 0
     assert sum(obj["drops_by_cause"].values()) == 1 and obj["replay_failed"] == 0
     assert res["physics"]["physics_dt"] == 0.002 and res["physics"]["substeps"] == 25
     assert json.loads((tmp_path / "result.json").read_text()) == json.loads(json.dumps(res))

@@ -275,7 +275,9 @@ def _object_summary(stats: EpisodeStats, evidence: list[dict[str, Any]], env_ste
                     forensics: bool) -> dict[str, Any]:
     out: dict[str, Any] = {"drops": int(stats.drops), "env_steps": int(env_steps),
                            "goals_reached": int(stats.goals_reached), "goals_ended": int(stats.goals_ended),
-                           "goal_success_rate": stats.goal_success_rate}
+                           "goal_success_rate": stats.goal_success_rate,
+                           # where in the goal range the goals are lost (quarters of the goal's size)
+                           "goal_success_by_size": stats.goal_success_by_size}
     if forensics:
         cls = [ev["classification"] for ev in evidence]
         out["drops_by_cause"] = dict(Counter(c["primary"] for c in cls).most_common())
