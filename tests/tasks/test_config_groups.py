@@ -128,3 +128,35 @@ def test_the_cli_takes_a_dotted_setting(tsigl_cli):
     code, out, err = tsigl_cli(*args, "--set", "filter.delta=0.1")
     assert code == 2 and out == "" and err.startswith("error: unknown task setting 'filter.delta'")
     assert err.count("\n") == 1 and "goals.delta" in err
+
+
+def test_f_d_per_finger_reaches_the_controller_and_survives_a_config_file():
+    """The paper's f_d,i: one value per finger weighs the virtual frame (eq. 1) and scales each finger's
+    stable-grasp force (eq. 2); a run's config.json holds it as a list and loads it back as the same config."""
+    import numpy as np
+
+    from tsigl.control.ftodg import ftodg_terms
+    from tsigl.tasks.registry import make_task
+
+    assert parse_overrides(TaskConfig, ["f_d=1600,400,400"], "task") == {"f_d": (1600.0, 400.0, 400.0)}
+    cfg = task_config("skill2-reposition", f_d=(1600, 400, 400), n_envs=2, objects=("cube",), threads=1)
+    assert TaskConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    t = make_task("skill2-reposition", config=cfg)
+    try:
+        t.reset()
+        state = t.controller.hand_state()
+        terms = ftodg_terms(state, cfg.ftodg)
+        tips = state.tips  # (N, 3 fingers, 3), th first
+        w = np.array([1600.0, 400.0, 400.0])
+        np.testing.assert_allclose(terms.x_vf, np.einsum("f,nfk->nk", w, tips) / w.sum(), atol=1e-12)
+        f = terms.f_stable
+        np.testing.assert_allclose(f[:, 0], 1600.0 * (terms.x_vf - tips[:, 0]), atol=1e-9)
+        np.testing.assert_allclose(f[:, 1], 400.0 * (terms.x_vf - tips[:, 1]), atol=1e-9)
+        np.testing.assert_allclose(f.sum(axis=1), 0.0, atol=1e-9)  # the grasp forces balance
+    finally:
+        t.close()
+    with pytest.raises(ValueError, match="f_d has 2 values for the 3 fingers th, ff, mf"):
+        task_config("skill2-reposition", f_d=(800, 400))
+    for bad in ((0, 400, 400), (float("nan"), 1, 1), ()):
+        with pytest.raises(ValueError, match="f_d must be > 0"):
+            task_config("skill2-reposition", f_d=bad)

@@ -155,6 +155,9 @@ class TaskConfig:
                              f"{', '.join(map(str, GRASP_VERSIONS))}")
         if self.skill == "reorient" and len(self.fingers) < 4:
             raise ValueError("skill 'reorient' uses four fingers (th, ff, mf, rf)")
+        if isinstance(self.controller.f_d, tuple) and len(self.controller.f_d) != len(self.fingers):
+            raise ValueError(f"f_d has {len(self.controller.f_d)} values for the {len(self.fingers)} fingers "
+                             f"{', '.join(self.fingers)}: give one, or one per finger")
         if isinstance(self.objects, list):
             object.__setattr__(self, "objects", tuple(self.objects))
         resolve_objects(self.objects)  # validates

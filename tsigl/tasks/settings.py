@@ -97,8 +97,9 @@ class PhysicsSettings:
 class ControllerSettings:
     """FTODG's own constants and the path from the policy's action to its gains."""
 
-    f_d: float = 400.0
-    """FTODG stable-grasp stiffness f_d, N/m."""
+    f_d: float | tuple[float, ...] = 400.0
+    """FTODG stable-grasp stiffness f_d, N/m: one for every finger, or one per finger in the order of the
+    task's ``fingers`` (the paper's f_d,i; also the weights of the virtual frame, eq. 1)."""
     damping: float = 0.05
     """FTODG joint damping C, N·m·s/rad."""
     joint_stiffness: float = 0.25
@@ -113,7 +114,13 @@ class ControllerSettings:
     error in the observation and the success test stay the task's. The filter sees the moving target."""
 
     def __post_init__(self) -> None:
-        _positive(self, "f_d")
+        if isinstance(self.f_d, (list, tuple)):  # per finger (a run's config.json holds a list)
+            object.__setattr__(self, "f_d", tuple(self.f_d))
+            if not self.f_d or any(isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v)
+                                                                and v > 0) for v in self.f_d):
+                raise ValueError(f"f_d must be > 0 N/m for every finger, got {self.f_d!r}")
+        else:
+            _positive(self, "f_d")
         _non_negative(self, "damping", "joint_stiffness", "goal_ramp_speed")
         if not 0 < self.action_filter <= 1:
             raise ValueError(f"action_filter must lie in (0, 1], got {self.action_filter}")
