@@ -23,9 +23,11 @@ QUARTERS = 4
 
 
 def _typed(text: str):
-    """A ``--set`` value: true/false, an integer, else a float."""
+    """A ``--set`` value: true/false, an integer, a float, or comma-separated floats (one per finger)."""
     if text in ("true", "false"):
         return text == "true"
+    if "," in text:
+        return tuple(float(v) for v in text.split(","))
     try:
         return int(text)
     except ValueError:
