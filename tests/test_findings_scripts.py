@@ -151,18 +151,19 @@ def test_drop_timing_from_the_shipped_drops_of_the_paper_filter_at_k_max(capsys)
         dt.main([str(folder.parent)])
 
 
-def test_kmax_goal_loss_counts_the_goals_the_stress_test_counts():
-    """Split by grasp and by goal size, the study's goals add up to those of `tsigl stress` on the same run."""
-    from tsigl.experiments.stress import stress
-
+def test_kmax_goal_loss_passes_settings_the_method_fixes_and_reports_both_splits():
+    """The study sets what tsigl-safe fixes (the goal ramp), which `tsigl stress --set` refuses: the stress run
+    records it; and it gives that run's splits by grasp and by goal size."""
     kl = load_script("docs/findings/kmax_goal_loss.py")
-    out = kl.loss("skill2-reposition", "cube", "tsigl", envs=8, steps=150, seed=3, overrides={})
-    ref = stress(task="skill2-reposition", method="tsigl", policy="kmax", objects=("cube",), envs=8, steps=150,
-                 seed=3, threads=1, forensics=False)["objects"]["cube"]
-    assert ref["goals_ended"] > 0
-    assert out["goals_ended"] == ref["goals_ended"] == sum(out["goals_per_grasp"]) == sum(out["goals_per_size_quarter"])
-    assert out["rate"] == pytest.approx(ref["goal_success_rate"], abs=1e-4)
-    assert sum(out["envs_per_grasp"]) == 8 and sum(out["drops_per_grasp"]) == ref["drops"]
+    kw = dict(envs=8, steps=150, seed=3)
+    own = kl.loss("skill2-reposition", "cube", "tsigl-safe", overrides={}, **kw)
+    off = kl.loss("skill2-reposition", "cube", "tsigl-safe", overrides={"goal_ramp_speed": 0.0}, **kw)
+    for out in (own, off):
+        assert out["goals_ended"] > 0
+        assert sum(g["goals"] for g in out["goal_success_by_grasp"]) == out["goals_ended"]
+        assert sum(b["goals"] for b in out["goal_success_by_size"]) == out["goals_ended"]
+    assert own["settings"] == {} and off["settings"] == {"goal_ramp_speed": 0.0}
+    assert kl._typed("1600,400,400") == (1600.0, 400.0, 400.0) and kl._typed("true") is True
     assert kl.main(["--object", "cube", "--set", "bad"]) == 2
 
 

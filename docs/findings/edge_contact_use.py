@@ -36,10 +36,7 @@ def contact_use(task: str, obj: str, method: str, direction: str, distance: floa
     recorder: dict = {}
 
     def ratios(rec, model, d, tb, f_tip, d_vf):
-        F = len(rec.fingers)
-        r = {k: np.zeros((1, F)) for k in ("normal", "tangential", "ratio", "mu", "slip_speed", "cmd_normal",
-                                           "cmd_ratio", "normal_angle")}
-        r.update({k: np.zeros(1) for k in ("pivot_rate", "pivot_align", "max_normal", "other_normal", "obj_speed")})
+        r = forensics.contact_record(1, len(rec.fingers))
         rec._read_contacts(model, d, tb, r, 0, f_tip, d_vf)
         return r
 

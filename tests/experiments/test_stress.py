@@ -235,6 +235,12 @@ def test_stress_counts_the_drops_that_eval_counts_and_repeats(tmp_path):
     # split by the goal's size as eval splits it, every ended goal in one quarter
     assert obj["goal_success_by_size"] == e["goal_success_by_size"]
     assert sum(b["goals"] for b in obj["goal_success_by_size"]) == obj["goals_ended"] > 0
+    # and by the cached grasp each env holds: every env, goal and drop in one grasp's entry
+    grasps = obj["goal_success_by_grasp"]
+    assert sum(g["envs"] for g in grasps) == SEEDED["envs"] and sum(g["goals"] for g in grasps) == obj["goals_ended"]
+    assert sum(g["drops"] for g in grasps) == obj["drops"]
+    reached = sum(g["rate"] * g["goals"] for g in grasps if g["goals"])
+    assert reached == pytest.approx(obj["goals_reached"])
     assert sum(obj["drops_by_cause"].values()) == 1 and obj["replay_failed"] == 0
     assert res["physics"]["physics_dt"] == 0.002 and res["physics"]["substeps"] == 25
     assert json.loads((tmp_path / "result.json").read_text()) == json.loads(json.dumps(res))

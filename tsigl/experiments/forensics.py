@@ -225,12 +225,9 @@ class DropRecorder:
         tb = self._tables_for(model)
         mujoco.mj_setState(model, d, self.start_state[first % self.W, i], _INTEGRATION)
         F, T = len(self.fingers), len(steps) * self.S
-        rec = {k: np.zeros((T, F)) for k in ("normal", "tangential", "ratio", "mu", "slip_speed", "band_p",
-                                             "cmd_normal", "cmd_ratio", "normal_angle")}
-        rec.update(saturated=np.zeros((T, F), bool), at_limit=np.zeros((T, F), bool),
-                   pivot_rate=np.zeros(T), pivot_align=np.zeros(T), max_normal=np.zeros(T),
-                   other_normal=np.zeros(T), reach=np.zeros(T), obj_speed=np.zeros(T), control=np.zeros(T, int),
-                   filter_step=np.zeros(T, bool))
+        rec = contact_record(T, F)
+        rec.update(band_p=np.zeros((T, F)), saturated=np.zeros((T, F), bool), at_limit=np.zeros((T, F), bool),
+                   reach=np.zeros(T), control=np.zeros(T, int), filter_step=np.zeros(T, bool))
         sat_joint: dict[int, str] = {}
         lim_joint: dict[int, str] = {}
         lo, hi = model.jnt_range[tb["jid"], 0], model.jnt_range[tb["jid"], 1]
@@ -398,6 +395,14 @@ class DropRecorder:
                 if r > best:
                     best, align = r, r / wn if wn > 0 else 0.0
         rec["pivot_rate"][t], rec["pivot_align"][t] = best, align
+
+
+def contact_record(T: int, F: int) -> dict[str, np.ndarray]:
+    """Zeroed arrays for ``T`` physics steps of ``F`` fingers: what :meth:`DropRecorder._read_contacts` fills."""
+    rec = {k: np.zeros((T, F)) for k in ("normal", "tangential", "ratio", "mu", "slip_speed", "cmd_normal",
+                                         "cmd_ratio", "normal_angle")}
+    rec.update({k: np.zeros(T) for k in ("pivot_rate", "pivot_align", "max_normal", "other_normal", "obj_speed")})
+    return rec
 
 
 # ---- classification ------------------------------------------------------------------------------------

@@ -30,6 +30,7 @@ from tsigl.rl.vecenv import EpisodeStats
 from tsigl.runfolder import ResultsFolder
 from tsigl.tasks.base import END_TO_END_METHODS
 from tsigl.tasks.config import hand_settings
+from tsigl.tasks.grasp_screen import cached_grasp_index
 from tsigl.tasks.preflight import check_objects
 from tsigl.tasks.registry import check_task_method, default_config, make_task, task_config
 
@@ -238,11 +239,13 @@ def _stress_object(task: str, method: str, policy: str, obj: str, envs: int, ste
         obs = t.reset()
         rec = DropRecorder(t, window, counterfactual=counterfactual) if forensics else None
         stats = EpisodeStats()
+        by_grasp = _GraspCounts(cached_grasp_index(t))
         evidence: list[dict[str, Any]] = []
         for _ in range(steps):
             r = t.step(pol(obs))
             done = r.terminated | r.truncated
             stats.update(r.info, done)
+            by_grasp.update(r.info)
             if rec is not None:
                 evidence.extend(rec.after_step(r.info, done))
             obs = r.obs
@@ -260,7 +263,28 @@ def _stress_object(task: str, method: str, policy: str, obj: str, envs: int, ste
         with open(out_dir / f"drops_{object_label(obj)}.jsonl", "w") as f:  # a file object's name, not path
             for ev in evidence:
                 f.write(jsonio.dumps(_rounded(ev)) + "\n")
-    return {"summary": _object_summary(stats, evidence, envs * steps, forensics), "physics": physics}
+    summary = {**_object_summary(stats, evidence, envs * steps, forensics), "goal_success_by_grasp": by_grasp.table()}
+    return {"summary": summary, "physics": physics}
+
+
+class _GraspCounts:
+    """Goals reached and ended, and drops, per cached grasp of the object (each env keeps its grasp)."""
+
+    def __init__(self, grasp: np.ndarray):
+        self.grasp = grasp
+        self.reached, self.ended, self.drops = (np.zeros(int(grasp.max()) + 1, dtype=int) for _ in range(3))
+
+    def update(self, info: dict) -> None:
+        np.add.at(self.reached, self.grasp, info["success"])
+        np.add.at(self.ended, self.grasp, info["success"] | info["timeout"] | info["drop"])  # as goals_ended
+        np.add.at(self.drops, self.grasp, info["drop"])
+
+    def table(self) -> list[dict[str, Any]]:
+        """One entry per grasp some env holds: its number in the cache, envs, goals ended, rate, drops."""
+        envs = np.bincount(self.grasp, minlength=len(self.ended))
+        return [{"grasp": int(k), "envs": int(envs[k]), "goals": int(self.ended[k]),
+                 "rate": float(self.reached[k] / self.ended[k]) if self.ended[k] else None, "drops": int(self.drops[k])}
+                for k in np.flatnonzero(envs)]
 
 
 def _policy_seed(seed: int, obj: str) -> int:

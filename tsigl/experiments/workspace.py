@@ -61,8 +61,7 @@ from tsigl.control.ftodg import ftodg_terms
 from tsigl.objects import object_label, resolve_objects
 from tsigl.rotations import axis_angle_to_mat, mat_to_quat
 from tsigl.tasks.base import END_TO_END_METHODS
-from tsigl.tasks.grasp_screen import task_grasps
-from tsigl.tasks.grasps import load_or_make_grasps
+from tsigl.tasks.grasp_screen import cached_grasp_index, task_grasps
 from tsigl.tasks.registry import check_task_method, make_task, task_config
 from tsigl.tasks.settings import CONTACT_ROW_ADDITIONS
 from tsigl.tasks.success import rotation_angle
@@ -191,17 +190,11 @@ def _confirm_filter_bounds(out: dict[str, Any], dirs: tuple[str, ...], without_f
     out["summary"] = _summary(out["grasps"], dirs)
 
 
-def _grasp_pool(obj: str, cfg) -> tuple[int, np.ndarray]:
-    """(number of grasps the task starts ``obj`` from, the cached grasps' qpos (K, nq)) for config ``cfg``."""
-    cached = load_or_make_grasps(obj, cfg.fingers, version=cfg.grasp_version, description=cfg.hand)
-    return len(task_grasps(obj, cfg)), cached.qpos
-
-
 def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple[str, ...], kind: str,
                     speed: float, distance: float, lag: float, n_settle: int, n_ramp: int, contact_steps: int,
                     limit_margin: float, slip: float, settings: dict[str, Any], on_step) -> dict[str, Any]:
     probe = task_config(task, method=method, objects=(obj,), **settings)
-    n_grasps, cached_qpos = _grasp_pool(obj, probe)
+    n_grasps = len(task_grasps(obj, probe))  # the grasps the task starts obj from
     D = len(dirs)
     cfg = task_config(task, method=method, objects=(obj,), n_envs=n_grasps * D, **settings)
     t = make_task(task, config=cfg, autoreset=False)
@@ -209,7 +202,7 @@ def _measure_object(task: str, method: str, obj: str, action: float, dirs: tuple
         t.reset()
         n = t.n
         # which cached grasp each env holds (the task spreads the pool evenly: each one D times)
-        grasp = np.array([int(np.argmin(np.abs(cached_qpos - q).max(1))) for q in t.grasp_qpos])
+        grasp = cached_grasp_index(t)
         d_idx = np.zeros(n, dtype=int)
         for k in np.unique(grasp):
             envs = np.flatnonzero(grasp == k)

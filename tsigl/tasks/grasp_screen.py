@@ -251,6 +251,16 @@ def task_grasps(object_name: str, task) -> GraspSet:
     return load_or_make_grasps(object_name, task.fingers, version=task.grasp_version, description=task.hand)
 
 
+def cached_grasp_index(task) -> np.ndarray:
+    """(N,) for each env of the built task ``task``, which of its object's cached grasps it starts from, by
+    their order in the cache (:func:`load_or_make_grasps`), so that a screened pool's grasps keep their
+    numbers."""
+    cfg = task.config
+    cached = {o: load_or_make_grasps(o, cfg.fingers, version=cfg.grasp_version, description=cfg.hand).qpos
+              for o in set(task.env_object)}
+    return np.array([int(np.argmin(np.abs(cached[o] - q).max(1))) for o, q in zip(task.env_object, task.grasp_qpos)])
+
+
 def grasp_pool(config: TaskConfig) -> dict[str, GraspSet]:
     """The grasp pool of a task of config ``config``: each of ``config.object_names``, in order, mapped to
     the grasps its envs start from (:func:`task_grasps`). What a task's constructor takes as ``grasps``."""
