@@ -364,3 +364,31 @@ def test_the_stress_share_carries_its_binomial_standard_error(results):
     se = 0.92 / 0.98 * math.sqrt(0.08 / (0.92 * 500) + 0.02 / (0.98 * 600))
     assert f"skill 2: 0 in 1,020,000, tuna 0.990, spam 0.939 ± {se:.3f}, prism 0.970" in row.ours
     assert "skill 3: 0 in 1,020,000, tuna 0.990, spam 0.939, prism" in row.ours
+
+
+def test_the_stress_claim_reads_the_newest_revision_of_tsigl_safe(tmp_path):
+    import json
+
+    from tsigl.experiments.claims import Results, _stress_runs
+
+    def run(folder, method, policy, revision):
+        d = tmp_path / folder / f"skill2-reposition-{method}-{policy}"
+        d.mkdir(parents=True)
+        res = {"task": "skill2-reposition", "method": method, "policy": policy, "task_overrides": {},
+               "grasp_version": 2}
+        if revision is not None:
+            res["method_revision"] = revision
+        (d / "result.json").write_text(json.dumps(res))
+
+    for folder, revision in (("stress-1e6-v2", None), ("stress-1e6-v2-r2", 2)):
+        for policy in ("random", "bang-bang", "kmax"):
+            run(folder, "tsigl-safe", policy, revision)
+        run(folder, "tsigl", "kmax", None)
+    folder, runs = _stress_runs(Results.load(tmp_path), "skill2-reposition")
+    assert folder == "stress-1e6-v2-r2" and runs[("tsigl-safe", "random")][1]["method_revision"] == 2
+    # a folder whose tsigl-safe runs mix two definitions is no whole set, however new
+    run("stress-1e6-v3-mixed", "tsigl-safe", "random", 3)
+    for policy in ("bang-bang", "kmax"):
+        run("stress-1e6-v3-mixed", "tsigl-safe", policy, 2)
+    run("stress-1e6-v3-mixed", "tsigl", "kmax", None)
+    assert _stress_runs(Results.load(tmp_path), "skill2-reposition")[0] == "stress-1e6-v2-r2"

@@ -29,13 +29,17 @@ FLAT_FIELDS_BEFORE_THE_GROUPS = (
     "cbf_rate friction_mu contact_mu contact_faces contact_floor contact_margin contact_decay contact_torque "
     "goal_ramp_speed grasp_screen objects randomize obs_contacts obs_noise_std obs_latency_max action_noise_std "
     "action_latency_max rew_pos_error rew_rot_error rew_maintain rew_success").split()
+#: Fields added since, each of which a screen's file name leaves out at the value every screen of before ran
+#: (tests/tasks/test_grasp_versions.py checks the shipped names)
+FIELDS_ADDED_SINCE = ["thumb_f_d_scale"]
 
 
 def test_the_groups_hold_every_setting_of_before_once():
     assert set(GROUPS) == {"physics", "controller", "filter", "goals", "noise", "reward"}
     flat = TaskConfig().flat_dict()
-    assert sorted(flat) == sorted(FLAT_FIELDS_BEFORE_THE_GROUPS) and len(flat) == len(FLAT_FIELDS_BEFORE_THE_GROUPS)
-    assert set(setting_names(dotted=False)) == set(FLAT_FIELDS_BEFORE_THE_GROUPS)
+    every = FLAT_FIELDS_BEFORE_THE_GROUPS + FIELDS_ADDED_SINCE
+    assert sorted(flat) == sorted(every) and len(flat) == len(every)
+    assert set(setting_names(dotted=False)) == set(every)
     assert SETTING_GROUPS["k_max"] == "filter" and SETTING_GROUPS["delta"] == "goals"
     assert SETTING_GROUPS["physics_dt"] == "physics" and SETTING_GROUPS["f_d"] == "controller"
     assert SETTING_GROUPS["obs_noise_std"] == "noise" and SETTING_GROUPS["r_drop"] == "reward"

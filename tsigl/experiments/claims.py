@@ -26,6 +26,7 @@ from tsigl.experiments import paper
 from tsigl.experiments.claims_table import (MARKERS, STYLES, ClaimRow, Verdict, marked_block, render_markdown,
                                            replace_block, verdict_text, write_tables)
 from tsigl.experiments.provenance import grasp_versions, task_label
+from tsigl.tasks.methods import method_revision
 
 #: Iterations averaged for "success EMA over the last 50 iterations" (the experiment tables' window).
 WINDOW = 50
@@ -527,19 +528,25 @@ STRESS_RATE_SHARE: float = 0.95
 def _stress_runs(r: Results, task: str) -> tuple[str, dict[tuple[str, str], tuple[Path, dict]]]:
     """The shipped stress folder (``stress-1e6*``) the claim reads for ``task``, and its (method, policy) -> run
     of ``task`` at the method's own settings (no ``--set``). Of the folders that hold the claim's whole set
-    (tsigl-safe under every policy, tsigl at K_max), the newest grasp version's; where none does, the one
-    that holds the most of it."""
+    (tsigl-safe under every policy, tsigl at K_max), the newest grasp version's, and of those the newest
+    revision of tsigl-safe (:attr:`tsigl.tasks.methods.Method.revision`); where none does, the one that
+    holds the most of it."""
     found = []
     for d in sorted(r.root.glob("stress-1e6*")):
-        runs, versions = {}, set()
+        runs, versions, revisions = {}, set(), set()
         for f in sorted(d.glob("*/result.json")):
             res = json.loads(f.read_text())
             if res.get("task") == task and not res.get("task_overrides"):
                 runs[(res["method"], res["policy"])] = (f, res)
                 versions.add(res.get("grasp_version", 1))
+                if res["method"] == "tsigl-safe":
+                    revisions.add(res.get("method_revision", 1))
         need = [("tsigl-safe", p) for p in STRESS_POLICIES] + [("tsigl", "kmax")]
         have = sum(k in runs for k in need)
-        found.append(((have == len(need), max(versions, default=1) if have == len(need) else 0, have), d.name, runs))
+        # one folder, one revision: a folder whose tsigl-safe runs mix revisions holds no whole set
+        whole = have == len(need) and len(revisions) == 1
+        rank = (whole, max(versions, default=1) if whole else 0, max(revisions, default=1) if whole else 0, have)
+        found.append((rank, d.name, runs))
     if not found:
         return "stress-1e6", {}
     _, name, runs = max(found, key=lambda x: x[0])
@@ -581,7 +588,11 @@ def _stress_claim(r: Results) -> ClaimRow:
                   for o in paper.DEPLOY_OBJECTS if o in kmax and o in base[1]["objects"]}
         held.append(drops == 0 and steps >= STRESS_STEPS)
         ok += [held[-1]] + [v >= STRESS_RATE_SHARE for v, _ in shares.values()]
-        parts.append(f"{skill}: {drops} in {steps:,}, " + ", ".join(
+        revision = runs[("tsigl-safe", "kmax")][1].get("method_revision", 1)
+        # named once the method has had a second definition: which one these figures are of
+        named = revision != 1 or method_revision("tsigl-safe") != 1
+        parts.append(f"{skill}{f' (tsigl-safe revision {revision})' if named else ''}: {drops} in {steps:,}, "
+                     + ", ".join(
             f"{OBJECT_LABELS[o]} {v:.3f}" + ("" if se is None else f" ± {se:.3f}") for o, (v, se) in shares.items()))
         sources += [r.rel(x[0]) for x in (*safe, base)]
     # a drop anywhere is a no, however the goal rates compare

@@ -31,6 +31,7 @@ from tsigl.runfolder import ResultsFolder
 from tsigl.tasks.base import END_TO_END_METHODS
 from tsigl.tasks.config import hand_settings
 from tsigl.tasks.grasp_screen import cached_grasp_index
+from tsigl.tasks.methods import method_revision
 from tsigl.tasks.preflight import check_objects
 from tsigl.tasks.registry import check_task_method, default_config, make_task, task_config
 
@@ -188,6 +189,11 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
     res: dict[str, Any] = {"task": task, "method": method, "policy": policy, "envs": int(envs), "steps": int(steps),
                            "seed": int(seed), "forensics": bool(forensics), "counterfactual": bool(counterfactual),
                            "task_overrides": dict(task_overrides), "objects": {}}
+    # which definition of the method ran; a revision-1 record (written before revisions existed) names none,
+    # so it is only named from 2 on, and a folder of another revision refuses to resume under this one
+    revision = method_revision(method)
+    if revision != 1:
+        res["method_revision"] = revision
     # what an object's result depends on; the thread count changes only the speed
     settings = {**{k: v for k, v in res.items() if k != "objects"}, "window": int(window),
                 "task_overrides": {k: v for k, v in task_overrides.items() if k not in SPEED_ONLY_FIELDS}}

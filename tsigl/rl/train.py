@@ -52,7 +52,7 @@ from tsigl.rl.threads import UpdateThreads, torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method
 from tsigl.tasks.config import VERSION_1_FIELDS, flatten_settings, setting_defaults
-from tsigl.tasks.methods import METHOD_RECORDS
+from tsigl.tasks.methods import METHOD_RECORDS, method_revision
 from tsigl.tasks.registry import REGISTRY, make_task, task_config
 
 
@@ -269,7 +269,7 @@ def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
 
 #: TaskConfig fields added after runs were shipped, whose default differs from what those runs simulated:
 #: the value a run's config.json means by leaving the field out (the hand model's noslip iterations).
-FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10, **VERSION_1_FIELDS}
+FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10, "thumb_f_d_scale": 1.0, **VERSION_1_FIELDS}
 
 
 def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str]:
@@ -430,7 +430,8 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
                 raise ValueError(f"cannot resume {out}: its PPO settings differ in {', '.join(diff)}")
             ppo = stored
         iterations = max(1, math.ceil(steps / ppo.num_steps_per_env))
-        config = {"task": task, "method": method, "envs": envs, "steps_per_env": steps, "seed": seed,
+        config = {"task": task, "method": method, "method_revision": method_revision(method), "envs": envs,
+                  "steps_per_env": steps, "seed": seed,
                   "iterations": iterations, "task_config": tcfg.to_dict(), "grasp_files": grasp_files(tcfg),
                   "ppo": dataclasses.asdict(ppo), "ppo_overrides": METHOD_PPO.get(method, {}), "rsl_rl": ppo.to_rsl_rl()}
         cfg_path.write_text(json.dumps(config, indent=2, default=list))

@@ -212,8 +212,19 @@ class TaskConfig:
         return 0.0 if self.skill == "grasp" else DEFAULT_K_MAX[self.skill]
 
     @property
+    def ftodg_f_d(self) -> float | tuple[float, ...]:
+        """FTODG's f_d as the controller gets it: :attr:`ControllerSettings.f_d`, with the thumb's (the hand's
+        first finger, where the task uses it) times :attr:`ControllerSettings.thumb_f_d_scale`."""
+        c = self.controller
+        thumb = self.hand_description.fingers[0]
+        if c.thumb_f_d_scale == 1.0 or thumb not in self.fingers:
+            return c.f_d
+        per_finger = c.f_d if isinstance(c.f_d, tuple) else (float(c.f_d),) * len(self.fingers)
+        return tuple(v * c.thumb_f_d_scale if f == thumb else v for f, v in zip(self.fingers, per_finger))
+
+    @property
     def ftodg(self) -> FTODGConfig:
-        return FTODGConfig(fingers=self.fingers, f_d=self.controller.f_d, damping=self.controller.damping,
+        return FTODGConfig(fingers=self.fingers, f_d=self.ftodg_f_d, damping=self.controller.damping,
                            sense_object_orientation=self.skill == "reorient")
 
     @property

@@ -110,8 +110,10 @@ def _preset(fingers: tuple[str, ...], version: int = GRASP_VERSION):
 def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenConfig, n_envs: int,
                         version: int = GRASP_VERSION, hand: str = DEFAULT_HAND):
     base = with_method(_preset(fingers, version), cfg.method)
+    # the screen fixes a grasp version's pool once, for every method and revision that starts from it: it
+    # holds K_max through the method's filter at the paper's f_d, whatever thumb a later revision adds
     return dataclasses.replace(with_hand(base, hand), n_envs=n_envs, seed=cfg.seed, objects=(object_name,),
-                               threads=1, grasp_screen=False)
+                               threads=1, grasp_screen=False, thumb_f_d_scale=1.0)
 
 
 def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
@@ -130,7 +132,7 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
             task.pop(k)
     # fields added after the first screens were shipped: at the value every screen of before ran, a screen's
     # task hashes without them, so that those screens keep their names (the hand: every screen was the Shadow Hand's)
-    for k, before in {**VERSION_1_FIELDS, "hand": DEFAULT_HAND}.items():
+    for k, before in {**VERSION_1_FIELDS, "hand": DEFAULT_HAND, "thumb_f_d_scale": 1.0}.items():
         if task[k] == before:
             task.pop(k)
     blob = json.dumps([SCREEN_VERSION, grasps, dataclasses.asdict(cfg), task], sort_keys=True, default=str)

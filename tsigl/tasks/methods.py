@@ -75,6 +75,11 @@ class Method:
     """Env-steps/s relative to TSIGL on the same task, for :mod:`tsigl.experiments.estimate`."""
     benched: bool = False
     """Whether ``tsigl bench cbf`` times its filter."""
+    skill_fields: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
+    """TaskConfig fields it sets in one skill only, over :attr:`fields` (skill name -> fields)."""
+    revision: int = 1
+    """Which definition of the method this is: raised when what the method sets changes, so that runs
+    and stress results, which record it, say which one they measured (a record without it means 1)."""
 
 
 #: Every method (the paper's skill-2 ablation and end-to-end baselines, and ours), by name. The speed factors
@@ -119,6 +124,7 @@ for _fields in METHODS.values():  # only our tsigl variants turn the friction/co
     _fields.setdefault("contact_mu", None)
     _fields.setdefault("cbf_rate", "control")
     _fields.setdefault("grasp_screen", False)
+    _fields.setdefault("thumb_f_d_scale", 1.0)
 #: Fields a method sets that a user may still set for any method (``--set``): which cached grasps the envs
 #: start from is a choice of the task's grasp pool, not of the method's filter, and comparing methods on the
 #: same grasps (or ``tsigl-safe`` on all of them) is how the screen's share is measured. Every other field
@@ -151,4 +157,15 @@ def check_method(method: str, skill: str | None = None) -> None:
 def with_method(cfg: TaskConfig, method: str) -> TaskConfig:
     """``cfg`` with ``method`` and the fields it implies (see :data:`METHODS`); the method must fit the skill."""
     check_method(method, cfg.skill)
-    return dataclasses.replace(cfg, method=method, **METHODS[method])
+    return dataclasses.replace(cfg, method=method, **method_fields(method, cfg.skill))
+
+
+def method_fields(method: str, skill: str) -> dict[str, Any]:
+    """The TaskConfig fields ``method`` sets in ``skill``: :data:`METHODS`' and its skill's own."""
+    return {**METHODS[method], **METHOD_RECORDS[method].skill_fields.get(skill, {})}
+
+
+def method_revision(method: str) -> int:
+    """The revision of ``method``'s definition that this code runs (:attr:`Method.revision`)."""
+    check_method(method)
+    return METHOD_RECORDS[method].revision

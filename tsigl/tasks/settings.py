@@ -108,6 +108,10 @@ class ControllerSettings:
     0.1 and 76 % at 0: the springs resist tilting the object)."""
     action_filter: float = 0.5
     """Weight α of the new action in the moving average a_f ← α a + (1 − α) a_f (1 = no filter)."""
+    thumb_f_d_scale: float = 1.0
+    """Our addition (1 = the paper's f_d): the thumb's f_d is this many times the one it is given (``f_d``, or
+    its own value of a per-finger ``f_d``). A heavier thumb pulls the virtual frame towards it (eq. 1), so the
+    fingers opposite it push more nearly along their contact normals. Set by "tsigl-safe" in skill 2."""
     goal_ramp_speed: float = 0.0
     """Our addition, skill 2 only (0 = off, the paper's goal step): the controller's VF target moves to a
     new goal at this speed, m/s, one move per control step, instead of jumping to it; the goal, the
@@ -121,6 +125,7 @@ class ControllerSettings:
                 raise ValueError(f"f_d must be > 0 N/m for every finger, got {self.f_d!r}")
         else:
             _positive(self, "f_d")
+        _positive(self, "thumb_f_d_scale")
         _non_negative(self, "damping", "joint_stiffness", "goal_ramp_speed")
         if not 0 < self.action_filter <= 1:
             raise ValueError(f"action_filter must lie in (0, 1], got {self.action_filter}")
