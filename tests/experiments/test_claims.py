@@ -392,3 +392,22 @@ def test_the_stress_claim_reads_the_newest_revision_of_tsigl_safe(tmp_path):
         run("stress-1e6-v3-mixed", "tsigl-safe", policy, 2)
     run("stress-1e6-v3-mixed", "tsigl", "kmax", None)
     assert _stress_runs(Results.load(tmp_path), "skill2-reposition")[0] == "stress-1e6-v2-r2"
+
+
+def test_a_rows_task_names_the_revision_of_a_method_that_has_had_two(tmp_path):
+    import json
+
+    from tsigl.experiments.provenance import method_revisions, task_label
+
+    run = tmp_path / "safety" / "runs" / "tsigl-safe-s1"
+    run.mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"method": "tsigl-safe", "task_config": {"grasp_version": 2}}))
+    (run / "metrics.jsonl").write_text("")
+    (tmp_path / "stress.json").write_text(json.dumps({"method": "tsigl-safe", "method_revision": 2}))
+    (tmp_path / "paper.json").write_text(json.dumps({"method": "tsigl"}))
+    sources = ("safety/runs/tsigl-safe-s1/metrics.jsonl", "stress.json", "paper.json", "missing.json")
+    # the run's config.json names no revision (written before them): 1; tsigl never changed, so it is not named
+    assert method_revisions(tmp_path, sources, {"tsigl-safe": 2}) == ["tsigl-safe r1", "tsigl-safe r2"]
+    assert method_revisions(tmp_path, sources, {}) == []
+    assert task_label([2], ["tsigl-safe r2"]) == "grasps v2; tsigl-safe r2"
+    assert task_label([1, 2]) == "grasps v1, v2" and task_label([]) == ""

@@ -25,8 +25,8 @@ from pathlib import Path
 from tsigl.experiments import paper
 from tsigl.experiments.claims_table import (MARKERS, STYLES, ClaimRow, Verdict, marked_block, render_markdown,
                                            replace_block, verdict_text, write_tables)
-from tsigl.experiments.provenance import grasp_versions, task_label
-from tsigl.tasks.methods import method_revision
+from tsigl.experiments.provenance import grasp_versions, method_revisions, task_label
+from tsigl.tasks.methods import METHODS, method_revision
 
 #: Iterations averaged for "success EMA over the last 50 iterations" (the experiment tables' window).
 WINDOW = 50
@@ -610,7 +610,10 @@ def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
             _best_fixed_claim(r, "skill2", "skill2-reposition", "tsigl-safe"),
             _best_fixed_claim(r, "skill3", "skill3-reorient", "tsigl-safe"),
             _friction_claim(r), _stress_claim(r), _safe_training_claim(r)]
-    return [replace(x, task=task_label(grasp_versions(r.root, x.sources))) for x in rows]
+    # which definition of a method a row's figures are of, once one has had a second
+    changed = {m: method_revision(m) for m in METHODS if method_revision(m) != 1}
+    return [replace(x, task=task_label(grasp_versions(r.root, x.sources), method_revisions(r.root, x.sources, changed)))
+            for x in rows]
 
 
 __all__ = ["MARKERS", "STYLES", "ClaimRow", "Results", "claims", "grasp_versions", "marked_block", "render_markdown",

@@ -119,26 +119,40 @@ def _version_in(d: Any) -> int | None:
     return None
 
 
+def _record_of(root: Path, src: str) -> Any:
+    """The JSON that says which task made ``src`` (a path relative to ``root``): a training run's
+    ``config.json`` for a file in its folder, else the file itself; None where neither reads as JSON."""
+    path = root / src
+    run = next((p for p in [path.parent, *path.parents] if (p / "config.json").is_file() and p != root), None)
+    target = run / "config.json" if run is not None else path
+    if target.suffix != ".json" or not target.is_file():
+        return None
+    try:
+        return json.loads(target.read_text())
+    except (OSError, ValueError):
+        return None
+
+
 def grasp_versions(root: str | Path, sources: tuple[str, ...]) -> list[int]:
     """The grasp versions of the tasks that made ``sources`` (paths relative to ``root``), sorted. A file in a
     training run's folder is that run's (its ``config.json``); another JSON file is the first
     ``grasp_version`` it records. Files written before grasp versions existed record none: version 1."""
-    root = Path(root)
-    found: set[int] = set()
+    return sorted({_version_in(_record_of(Path(root), src)) or 1 for src in sources})
+
+
+def method_revisions(root: str | Path, sources: tuple[str, ...], current: dict[str, int]) -> list[str]:
+    """``"METHOD rN"`` for each revision of a method that ``sources`` ran, of the methods whose definition has
+    changed (``current``: method -> its revision now, only those above 1), sorted. A record that names a
+    method but no ``method_revision`` was written before revisions existed: revision 1."""
+    found: set[tuple[str, int]] = set()
     for src in sources:
-        path = root / src
-        run = next((p for p in [path.parent, *path.parents] if (p / "config.json").is_file() and p != root), None)
-        target = run / "config.json" if run is not None else path
-        version = None
-        if target.suffix == ".json" and target.is_file():
-            try:
-                version = _version_in(json.loads(target.read_text()))
-            except (OSError, ValueError):
-                version = None
-        found.add(version or 1)
-    return sorted(found)
+        record = _record_of(Path(root), src)
+        if isinstance(record, dict) and record.get("method") in current:
+            found.add((record["method"], int(record.get("method_revision", 1))))
+    return [f"{m} r{n}" for m, n in sorted(found)]
 
 
-def task_label(versions: list[int]) -> str:
-    """``"grasps v1"``, ``"grasps v1, v2"``; "" where nothing was read."""
-    return f"grasps {', '.join(f'v{v}' for v in versions)}" if versions else ""
+def task_label(versions: list[int], revisions: list[str] = ()) -> str:
+    """``"grasps v1"``, ``"grasps v1, v2"``, ``"grasps v2; tsigl-safe r2"``; "" where nothing was read."""
+    label = f"grasps {', '.join(f'v{v}' for v in versions)}" if versions else ""
+    return "; ".join(x for x in (label, ", ".join(revisions)) if x)
