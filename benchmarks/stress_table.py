@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 from collections import defaultdict
 from pathlib import Path
 
@@ -23,10 +24,12 @@ SCREENED = ", screened grasps"
 
 
 def label(r: dict) -> str:
-    """The row's method: its name, marked where the grasp screen or another task setting was set by hand."""
+    """The row's method: its name, with its revision where that is not the first (``method_revision``), and
+    marked where the grasp screen or another task setting was set by hand."""
     overrides = dict(r.get("task_overrides", {}))
     screened = SCREENED if overrides.pop("grasp_screen", False) else ""
-    return r["method"] + screened + "".join(f", {k}={v:g}" if isinstance(v, float) else f", {k}={v}"
+    revision = f", revision {r['method_revision']}" if r.get("method_revision", 1) != 1 else ""
+    return r["method"] + revision + screened + "".join(f", {k}={v:g}" if isinstance(v, float) else f", {k}={v}"
                                            for k, v in sorted(overrides.items()))
 
 
@@ -71,7 +74,8 @@ def ratios(results: dict[tuple[str, str, str], dict], task: str, policy: str = "
     """Per object, the per-goal success rate of ``policy`` through ``tsigl-safe`` over that through the paper's
     filter, on every grasp and (where it ran) on the screened grasps: the test that the filter holds the
     object without freezing the hand."""
-    safe = results.get((task, "tsigl-safe", policy))
+    safe = next((r for (t, m, p), r in results.items()
+                 if (t, p) == (task, policy) and re.fullmatch(r"tsigl-safe(, revision \d+)?", m)), None)
     paper = results.get((task, "tsigl", policy))
     if safe is None or paper is None:
         return ""

@@ -104,6 +104,27 @@ def test_stress_table_lists_a_trained_runs_policy_by_its_folder(tmp_path):
     assert st._policy_shown("run:x/y") == "deterministic `y`"
 
 
+def test_stress_table_names_a_later_revision_and_takes_it_for_the_goal_rate_ratio(tmp_path):
+    import json
+
+    st = load_script("benchmarks/stress_table.py")
+
+    def result(method, rate, revision=None):
+        obj = {"drops": 0, "goals_reached": 9, "goals_ended": 10, "goal_success_rate": rate}
+        r = {"task": "skill2-reposition", "method": method, "policy": "kmax", "envs": 2, "steps": 5, "seed": 1,
+             "task_overrides": {}, "objects": {"spam_can": obj},
+             "total": {"env_steps": 10, "drops": 0, "goals_reached": 9, "goals_ended": 10, "goal_success_rate": rate,
+                       "drops_by_cause": {}}}
+        return {**r, "method_revision": revision} if revision else r
+
+    for name, r in {"safe": result("tsigl-safe", 0.8, 2), "paper": result("tsigl", 0.5)}.items():
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "result.json").write_text(json.dumps(r))
+    results = st.load(tmp_path)
+    assert st.table(results, "skill2-reposition").splitlines()[2].startswith("| `tsigl-safe`, revision 2 | kmax |")
+    assert "| spam_can | 0.800 | 0.500 | 1.600 |" in st.ratios(results, "skill2-reposition")
+
+
 def test_workspace_versions_table_from_the_shipped_results():
     import json
     from pathlib import Path
