@@ -152,8 +152,10 @@ def test_every_verdict_is_computed_from_the_folder(results):
     # both skills 0 drops in 1,020,000 env-steps; K_max's rate shares 0.99, 0.939, 0.970, 1.054 (the cube is no
     # evaluation object, and the screened tsigl run is not the paper's filter on its grasps)
     assert v["safe-stress"] == "partial"
+    # the fixture's results name no revision: revision 1, named since tsigl-safe has had a second
     assert rows["safe-stress"].ours == ("drops; K_max rate over tsigl's: " + "; ".join(
-        f"skill {k}: 0 in 1,020,000, tuna 0.990, spam 0.939, prism 0.970, bottle 1.054" for k in (2, 3)))
+        f"skill {k} (tsigl-safe revision 1): 0 in 1,020,000, tuna 0.990, spam 0.939, prism 0.970, bottle 1.054"
+        for k in (2, 3)))
     assert len(rows["safe-stress"].sources) == 8
     # the tsigl-safe deployments are not tsigl's (checkpoint folder tsigl-safe-sN, the filter's name in "method")
     assert rows["deploy-skill3"].ours.startswith("FTODG / TSIGL: tuna 30.0 / 40.0, 41.0")
@@ -287,7 +289,11 @@ def test_each_row_says_which_grasp_version_its_sources_ran(tmp_path):
     assert task_label(both) == "grasps v1, v2" and task_label([]) == ""
     # the shipped results are version 1's, but for the stress claim, whose skill-2 set is version 2's
     rows = {x.key: x.task for x in claims(REPO / "reference-results") if x.sources}
-    assert "v2" in rows.pop("safe-stress") and set(rows.values()) == {"grasps v1"}
+    # (skill 2 of tsigl-safe's revision 2, skill 3 of its revision 1), and tsigl-safe's rows name their revision
+    assert rows.pop("safe-stress") == "grasps v2; tsigl-safe r1, tsigl-safe r2"
+    assert {rows.pop(k) for k in ("safe-training", "skill2-learnt-vs-best-fixed-tsigl-safe",
+                                  "skill3-learnt-vs-best-fixed-tsigl-safe")} == {"grasps v1; tsigl-safe r1"}
+    assert set(rows.values()) == {"grasps v1"}
 
 
 def test_a_newer_grasp_versions_experiment_wins_over_more_seeds_of_an_older_one(tmp_path):
@@ -362,8 +368,8 @@ def test_the_stress_share_carries_its_binomial_standard_error(results):
         f.write_text(json.dumps(res))
     row = {r.key: r for r in claims(results)}["safe-stress"]
     se = 0.92 / 0.98 * math.sqrt(0.08 / (0.92 * 500) + 0.02 / (0.98 * 600))
-    assert f"skill 2: 0 in 1,020,000, tuna 0.990, spam 0.939 ± {se:.3f}, prism 0.970" in row.ours
-    assert "skill 3: 0 in 1,020,000, tuna 0.990, spam 0.939, prism" in row.ours
+    assert f"skill 2 (tsigl-safe revision 1): 0 in 1,020,000, tuna 0.990, spam 0.939 ± {se:.3f}, prism 0.970" in row.ours
+    assert "skill 3 (tsigl-safe revision 1): 0 in 1,020,000, tuna 0.990, spam 0.939, prism" in row.ours
 
 
 def test_the_stress_claim_reads_the_newest_revision_of_tsigl_safe(tmp_path):

@@ -141,7 +141,8 @@ def test_a_stop_is_the_filters_only_where_the_hand_goes_further_without_it():
                 assert 0.0 <= x["filter_share"] <= 1.0 and 0.0 <= x["gains_kept"] <= 1.0 + 1e-9
                 if x["bound"] == "filter":
                     assert x["gains_kept"] < 0.95 and x["reach_without_filter"] > x["reach"] + margin, (m, d, x)
-                if "reach_without_filter" in x:  # the ramp without the filter is soft1's
+                if "reach_without_filter" in x and m == "tsigl":  # the ramp without the filter is soft1's
+                    # (tsigl-safe's is not: its thumb is stiffer than soft1's in skill 2, revision 2)
                     soft = next(h for h in res["soft1"]["grasps"] if h["grasp"] == g["grasp"])["directions"][d]
                     assert x["reach_without_filter"] == pytest.approx(soft["reach"], abs=0.05), (m, d)
     assert all(g["directions"][d]["gains_kept"] == 1.0 and "reach_without_filter" not in g["directions"][d]

@@ -76,3 +76,12 @@ def test_a_stress_result_names_a_later_revision_and_its_folder_refuses_another(m
     assert stress(out=tmp_path / "r2", **kw)["method_revision"] == 2
     with pytest.raises(ValueError, match="method_revision"):
         stress(out=tmp_path / "r1", resume=True, **kw)
+
+
+def test_tsigl_safe_revision_2_has_a_heavier_thumb_in_skill_2_only():
+    assert M.method_revision("tsigl-safe") == 2 and M.method_revision("tsigl") == 1
+    assert task_config("skill2-reposition", method="tsigl-safe").ftodg.f_d == (1200.0, 400.0, 400.0)
+    assert task_config("skill3-reorient", method="tsigl-safe").ftodg.f_d == 400.0  # skill 3 unchanged
+    assert task_config("skill2-reposition", method="tsigl").ftodg.f_d == 400.0  # the paper's method unchanged
+    # measured on the Shadow Hand only: the LEAP hand keeps revision 1's thumb
+    assert task_config("skill2-reposition", method="tsigl-safe", hand="leap").controller.thumb_f_d_scale == 1.0

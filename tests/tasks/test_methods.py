@@ -298,9 +298,9 @@ def test_tsigl_safe_torque_rows_get_the_motor_limits_and_keep_the_commanded_torq
     for torque in (None, 0.8):  # the same bang-bang gains over the wider range, without and with the rows
         seen.clear()
         rng = np.random.default_rng(6)
-        # on grasp version 1's grasps, where the seeded case was measured
+        # on grasp version 1's grasps and tsigl-safe revision 1's thumb, where the seeded case was measured
         task = _task("skill2-reposition", "tsigl-safe", contact_torque=torque, k_max=8000.0, grasp_version=1,
-                     goal_pos_range=(0.004, 0.004, 0.002), **QUIET)
+                     goal_pos_range=(0.004, 0.004, 0.002), thumb_f_d_scale=1.0, **QUIET)
         assert task.cbf.rows.torque_fraction == torque
         m = task.sim.base_model
         expected = np.zeros((3, 5))

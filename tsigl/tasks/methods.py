@@ -50,6 +50,11 @@ SAFE_CONTACT: dict[str, Any] = {"contact_mu": 0.6, "contact_faces": 8, "contact_
 #: ...and the grasp screen (:mod:`tsigl.tasks.grasp_screen`): only grasps that K_max through the paper's
 #: filter did not drop, since the drops that the rows left were those of a few grasps.
 SAFE_GRASPS: dict[str, Any] = {"grasp_screen": True}
+#: ...and, since revision 2, in skill 2 a thumb three times as stiff as the other fingers (f_d 1200 against
+#: 400 N/m): the first and middle fingers then push more nearly along their contact normals, so the friction
+#: rows leave FTODG its workspace (spam can −y 5.1 -> 7.4 mm) and K_max through the filter keeps its goals
+#: (spam can 0.915 -> 0.974); four times lost the round tuna can's, and skill 3's prism lost at four times.
+SAFE_THUMB: dict[str, dict[str, Any]] = {"reposition": {"thumb_f_d_scale": 3.0}}
 
 @dataclass(frozen=True)
 class Method:
@@ -96,7 +101,8 @@ METHOD_RECORDS: dict[str, Method] = {m.name: m for m in (
     # ours: TSIGL whose CBF also keeps every commanded tip force inside the friction cone, and above a normal
     # force, about the contact normal the fingertips measure (docs/findings/safe-filter.md)
     Method("tsigl-safe", {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, **SAFE_CONTACT, **SAFE_GRASPS},
-           ("reposition", "reorient"), "TSIGL + contact-normal rows, goal ramp, grasp screen (ours)", benched=True),
+           ("reposition", "reorient"), "TSIGL + contact-normal rows, goal ramp, grasp screen (ours)", benched=True,
+           skill_fields=SAFE_THUMB, revision=2),
     # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
     Method("soft1", {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
            ("reposition", "reorient"), "Soft 1 (penalty)", style={"color": "#1c3f94", "ls": "-"}, speed_factor=1.2,
