@@ -45,7 +45,7 @@ from tsigl.tasks.config import (CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERS
                                 with_hand)
 from tsigl.hand.hands import DEFAULT_HAND, hand_description
 from tsigl.tasks.grasps import PACKAGED_DIR, GraspSet, cache_dir, finger_sets, grasp_file, load_or_make_grasps
-from tsigl.tasks.methods import with_method
+from tsigl.tasks.methods import METHODS, check_method
 from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task, preset_of_version
 
 #: Task settings left out of the screen's hash, so that adding one did not rename every shipped screen:
@@ -109,11 +109,13 @@ def _preset(fingers: tuple[str, ...], version: int = GRASP_VERSION):
 
 def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenConfig, n_envs: int,
                         version: int = GRASP_VERSION, hand: str = DEFAULT_HAND):
-    base = with_method(_preset(fingers, version), cfg.method)
     # the screen fixes a grasp version's pool once, for every method and revision that starts from it: it
-    # holds K_max through the method's filter at the paper's f_d, whatever thumb a later revision adds
+    # holds K_max through the method's filter (its fields for every skill), not through the controller
+    # changes a later revision makes in one skill (Method.skill_fields: a heavier thumb, another f_d)
+    check_method(cfg.method, _preset(fingers, version).skill)
+    base = dataclasses.replace(_preset(fingers, version), method=cfg.method, **METHODS[cfg.method])
     return dataclasses.replace(with_hand(base, hand), n_envs=n_envs, seed=cfg.seed, objects=(object_name,),
-                               threads=1, grasp_screen=False, thumb_f_d_scale=1.0)
+                               threads=1, grasp_screen=False)
 
 
 def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
