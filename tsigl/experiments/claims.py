@@ -25,8 +25,8 @@ from pathlib import Path
 from tsigl.experiments import paper
 from tsigl.experiments.claims_table import (MARKERS, STYLES, ClaimRow, Verdict, marked_block, render_markdown,
                                            replace_block, verdict_text, write_tables)
-from tsigl.experiments.provenance import grasp_versions, method_revisions, task_label
-from tsigl.tasks.methods import METHODS, method_revision
+from tsigl.experiments.provenance import grasp_versions, source_label, task_label
+from tsigl.tasks.methods import METHOD_RECORDS, method_revision
 
 #: Iterations averaged for "success EMA over the last 50 iterations" (the experiment tables' window).
 WINDOW = 50
@@ -611,9 +611,8 @@ def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
             _best_fixed_claim(r, "skill3", "skill3-reorient", "tsigl-safe"),
             _friction_claim(r), _stress_claim(r), _safe_training_claim(r)]
     # which definition of a method a row's figures are of, once one has had a second
-    changed = {m: method_revision(m) for m in METHODS if method_revision(m) != 1}
-    return [replace(x, task=task_label(grasp_versions(r.root, x.sources), method_revisions(r.root, x.sources, changed)))
-            for x in rows]
+    changed = {name: m.revision for name, m in METHOD_RECORDS.items() if m.revision != 1}
+    return [replace(x, task=source_label(r.root, x.sources, changed)) for x in rows]
 
 
 __all__ = ["MARKERS", "STYLES", "ClaimRow", "Results", "claims", "grasp_versions", "marked_block", "render_markdown",

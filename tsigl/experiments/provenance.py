@@ -137,18 +137,29 @@ def grasp_versions(root: str | Path, sources: tuple[str, ...]) -> list[int]:
     """The grasp versions of the tasks that made ``sources`` (paths relative to ``root``), sorted. A file in a
     training run's folder is that run's (its ``config.json``); another JSON file is the first
     ``grasp_version`` it records. Files written before grasp versions existed record none: version 1."""
-    return sorted({_version_in(_record_of(Path(root), src)) or 1 for src in sources})
+    return _versions_in([_record_of(Path(root), src) for src in sources])
 
 
 def method_revisions(root: str | Path, sources: tuple[str, ...], current: dict[str, int]) -> list[str]:
     """``"METHOD rN"`` for each revision of a method that ``sources`` ran, of the methods whose definition has
     changed (``current``: method -> its revision now, only those above 1), sorted. A record that names a
     method but no ``method_revision`` was written before revisions existed: revision 1."""
-    found: set[tuple[str, int]] = set()
-    for src in sources:
-        record = _record_of(Path(root), src)
-        if isinstance(record, dict) and record.get("method") in current:
-            found.add((record["method"], int(record.get("method_revision", 1))))
+    return _revisions_in([_record_of(Path(root), src) for src in sources], current)
+
+
+def source_label(root: str | Path, sources: tuple[str, ...], current: dict[str, int]) -> str:
+    """:func:`task_label` of ``sources``' grasp versions and method revisions, each source read once."""
+    records = [_record_of(Path(root), src) for src in sources]
+    return task_label(_versions_in(records), _revisions_in(records, current))
+
+
+def _versions_in(records: list[Any]) -> list[int]:
+    return sorted({_version_in(record) or 1 for record in records})
+
+
+def _revisions_in(records: list[Any], current: dict[str, int]) -> list[str]:
+    found = {(rec["method"], int(rec.get("method_revision", 1))) for rec in records
+             if isinstance(rec, dict) and rec.get("method") in current}
     return [f"{m} r{n}" for m, n in sorted(found)]
 
 

@@ -112,8 +112,9 @@ def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenC
     # the screen fixes a grasp version's pool once, for every method and revision that starts from it: it
     # holds K_max through the method's filter (its fields for every skill), not through the controller
     # changes a later revision makes in one skill (Method.skill_fields: a heavier thumb, another f_d)
-    check_method(cfg.method, _preset(fingers, version).skill)
-    base = dataclasses.replace(_preset(fingers, version), method=cfg.method, **METHODS[cfg.method])
+    preset = _preset(fingers, version)
+    check_method(cfg.method, preset.skill)
+    base = dataclasses.replace(preset, method=cfg.method, **METHODS[cfg.method])
     return dataclasses.replace(with_hand(base, hand), n_envs=n_envs, seed=cfg.seed, objects=(object_name,),
                                threads=1, grasp_screen=False)
 

@@ -131,6 +131,10 @@ for _fields in METHODS.values():  # only our tsigl variants turn the friction/co
     _fields.setdefault("cbf_rate", "control")
     _fields.setdefault("grasp_screen", False)
     _fields.setdefault("thumb_f_d_scale", 1.0)
+# a field some method sets in one skill must be one every method sets, so that switching methods resets it
+# (with_method): add it above with its default before a Method's skill_fields name it
+assert all(k in f for m in METHOD_RECORDS.values() for sf in m.skill_fields.values() for k in sf
+           for f in METHODS.values()), "a Method's skill_fields name a field the other methods do not set"
 #: Fields a method sets that a user may still set for any method (``--set``): which cached grasps the envs
 #: start from is a choice of the task's grasp pool, not of the method's filter, and comparing methods on the
 #: same grasps (or ``tsigl-safe`` on all of them) is how the screen's share is measured. Every other field
