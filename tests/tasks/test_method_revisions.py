@@ -78,6 +78,15 @@ def test_a_stress_result_names_a_later_revision_and_its_folder_refuses_another(m
         stress(out=tmp_path / "r1", resume=True, **kw)
 
 
+def test_the_grasp_scale_multiplies_every_fingers_f_d_before_the_thumbs():
+    assert task_config("skill3-reorient", f_d_scale=0.75).ftodg.f_d == 300.0  # one f_d stays one f_d
+    per = task_config("skill3-reorient", f_d=(500.0, 300.0, 200.0, 100.0), f_d_scale=0.5, thumb_f_d_scale=2.0)
+    assert per.ftodg.f_d == (500.0, 150.0, 100.0, 50.0)  # th: 500 x 0.5 x 2
+    assert task_config("skill2-reposition", f_d_scale=2.0, thumb_f_d_scale=3.0).ftodg.f_d == (2400.0, 800.0, 800.0)
+    with pytest.raises(ValueError, match="f_d_scale must be > 0"):
+        task_config("skill3-reorient", f_d_scale=math.nan)
+
+
 def test_tsigl_safe_revision_2_has_a_heavier_thumb_in_skill_2_only():
     assert M.method_revision("tsigl-safe") == 2 and M.method_revision("tsigl") == 1
     assert task_config("skill2-reposition", method="tsigl-safe").ftodg.f_d == (1200.0, 400.0, 400.0)
@@ -85,3 +94,21 @@ def test_tsigl_safe_revision_2_has_a_heavier_thumb_in_skill_2_only():
     assert task_config("skill2-reposition", method="tsigl").ftodg.f_d == 400.0  # the paper's method unchanged
     # measured on the Shadow Hand only: the LEAP hand keeps revision 1's thumb
     assert task_config("skill2-reposition", method="tsigl-safe", hand="leap").controller.thumb_f_d_scale == 1.0
+
+
+def test_a_resumed_run_stays_the_revision_it_started_as(monkeypatch, tmp_path):
+    from tsigl.rl.train import PPOConfig, train
+
+    kw = dict(task="skill2-reposition", method="tsigl", envs=2, steps=32, seed=0, out=tmp_path / "run",
+              ppo=PPOConfig(hidden_dims=(8,), save_interval=1), progress=False, threads=1)
+    train(max_iterations=1, **kw)
+    # a later revision that changes skill 3 alone: the skill-2 run's settings are the same, so it resumes...
+    rec = dataclasses.replace(M.METHOD_RECORDS["tsigl"], skill_fields={"reorient": {"f_d_scale": 0.5}}, revision=2)
+    monkeypatch.setitem(M.METHOD_RECORDS, "tsigl", rec)
+    assert train(resume=True, **kw)["iteration"] == 1
+    # ...and still says which definition it trained under
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["method_revision"] == 1
+    # a new run is the new revision
+    kw["out"] = tmp_path / "new"
+    train(max_iterations=1, **kw)
+    assert json.loads((tmp_path / "new" / "config.json").read_text())["method_revision"] == 2

@@ -34,6 +34,7 @@ from tsigl.tasks.base import (
 )
 from tsigl.rotations import mat_to_quat
 from tsigl.tasks.e2e import E2EConfig, E2ETask, pd_torques
+from tsigl.tasks.methods import method_fields
 from tsigl.tasks.config import flatten_settings, setting_names
 from tsigl.tasks.registry import make_task, task_config
 from tsigl.tasks.skills import SKILL2_REPOSITION
@@ -140,7 +141,7 @@ def test_method_trains_two_iterations(tmp_path, task, method):
     assert r["iteration"] == 1 and r["iterations"] == 2 and r["env_steps"] == 2 * 16 * 8
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["method"] == method
-    for k, v in METHODS[method].items():
+    for k, v in method_fields(method, task.split("-")[1]).items():  # with the method's per-skill fields
         assert flatten_settings(cfg["task_config"])[k] == v
     assert cfg["ppo"]["gamma"] == 0.99 and cfg["ppo_overrides"] == {}
     lines = read_jsonl(out / "metrics.jsonl")

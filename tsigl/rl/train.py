@@ -269,7 +269,8 @@ def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
 
 #: TaskConfig fields added after runs were shipped, whose default differs from what those runs simulated:
 #: the value a run's config.json means by leaving the field out (the hand model's noslip iterations).
-FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10, "thumb_f_d_scale": 1.0, **VERSION_1_FIELDS}
+FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10, "thumb_f_d_scale": 1.0, "f_d_scale": 1.0,
+                                                   **VERSION_1_FIELDS}
 
 
 def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str]:
@@ -415,6 +416,7 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
         if resume:  # before the task is built
             check_resumable(out)
         cfg_path = out / "config.json"
+        revision = method_revision(method)
         if resume and cfg_path.exists():
             old = json.loads(cfg_path.read_text())
             if old["task"] != task or old["method"] != method or old["envs"] != envs:
@@ -429,8 +431,11 @@ def train(task: str = "skill2-reposition", method: str = "tsigl", envs: int = 96
                 diff = [f.name for f in dataclasses.fields(PPOConfig) if getattr(stored, f.name) != getattr(ppo, f.name)]
                 raise ValueError(f"cannot resume {out}: its PPO settings differ in {', '.join(diff)}")
             ppo = stored
+            # the same task settings (checked above): the run stays the revision it started as, although a
+            # later revision that changed another skill's settings resumes it
+            revision = int(old.get("method_revision", 1))
         iterations = max(1, math.ceil(steps / ppo.num_steps_per_env))
-        config = {"task": task, "method": method, "method_revision": method_revision(method), "envs": envs,
+        config = {"task": task, "method": method, "method_revision": revision, "envs": envs,
                   "steps_per_env": steps, "seed": seed,
                   "iterations": iterations, "task_config": tcfg.to_dict(), "grasp_files": grasp_files(tcfg),
                   "ppo": dataclasses.asdict(ppo), "ppo_overrides": METHOD_PPO.get(method, {}), "rsl_rl": ppo.to_rsl_rl()}

@@ -213,13 +213,16 @@ class TaskConfig:
 
     @property
     def ftodg_f_d(self) -> float | tuple[float, ...]:
-        """FTODG's f_d as the controller gets it: :attr:`ControllerSettings.f_d`, with the thumb's (the hand's
-        first finger, where the task uses it) times :attr:`ControllerSettings.thumb_f_d_scale`."""
+        """FTODG's f_d as the controller gets it: :attr:`ControllerSettings.f_d` times
+        :attr:`ControllerSettings.f_d_scale`, with the thumb's (the hand's first finger, where the task uses it)
+        also times :attr:`ControllerSettings.thumb_f_d_scale`."""
         c = self.controller
+        f_d = c.f_d if c.f_d_scale == 1.0 else (
+            tuple(v * c.f_d_scale for v in c.f_d) if isinstance(c.f_d, tuple) else float(c.f_d) * c.f_d_scale)
         thumb = self.hand_description.fingers[0]
         if c.thumb_f_d_scale == 1.0 or thumb not in self.fingers:
-            return c.f_d
-        per_finger = c.f_d if isinstance(c.f_d, tuple) else (float(c.f_d),) * len(self.fingers)
+            return f_d
+        per_finger = f_d if isinstance(f_d, tuple) else (float(f_d),) * len(self.fingers)
         return tuple(v * c.thumb_f_d_scale if f == thumb else v for f, v in zip(self.fingers, per_finger))
 
     @property

@@ -135,7 +135,8 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
             task.pop(k)
     # fields added after the first screens were shipped: at the value every screen of before ran, a screen's
     # task hashes without them, so that those screens keep their names (the hand: every screen was the Shadow Hand's)
-    for k, before in {**VERSION_1_FIELDS, "hand": DEFAULT_HAND, "thumb_f_d_scale": 1.0}.items():
+    for k, before in {**VERSION_1_FIELDS, "hand": DEFAULT_HAND, "thumb_f_d_scale": 1.0,
+                      "f_d_scale": 1.0}.items():
         if task[k] == before:
             task.pop(k)
     blob = json.dumps([SCREEN_VERSION, grasps, dataclasses.asdict(cfg), task], sort_keys=True, default=str)

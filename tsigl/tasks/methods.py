@@ -54,7 +54,7 @@ SAFE_GRASPS: dict[str, Any] = {"grasp_screen": True}
 #: 400 N/m): the first and middle fingers then push more nearly along their contact normals, so the friction
 #: rows leave FTODG its workspace (spam can −y 5.1 -> 7.4 mm) and K_max through the filter keeps its goals
 #: (spam can 0.915 -> 0.974); four times lost the round tuna can's, and skill 3's prism lost at four times.
-SAFE_THUMB: dict[str, dict[str, Any]] = {"reposition": {"thumb_f_d_scale": 3.0}}
+SAFE_STIFFNESS: dict[str, dict[str, Any]] = {"reposition": {"thumb_f_d_scale": 3.0}}
 
 @dataclass(frozen=True)
 class Method:
@@ -102,7 +102,7 @@ METHOD_RECORDS: dict[str, Method] = {m.name: m for m in (
     # force, about the contact normal the fingertips measure (docs/findings/safe-filter.md)
     Method("tsigl-safe", {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, **SAFE_CONTACT, **SAFE_GRASPS},
            ("reposition", "reorient"), "TSIGL + contact-normal rows, goal ramp, grasp screen (ours)", benched=True,
-           skill_fields=SAFE_THUMB, revision=2),
+           skill_fields=SAFE_STIFFNESS, revision=2),
     # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
     Method("soft1", {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
            ("reposition", "reorient"), "Soft 1 (penalty)", style={"color": "#1c3f94", "ls": "-"}, speed_factor=1.2,
@@ -131,6 +131,7 @@ for _fields in METHODS.values():  # only our tsigl variants turn the friction/co
     _fields.setdefault("cbf_rate", "control")
     _fields.setdefault("grasp_screen", False)
     _fields.setdefault("thumb_f_d_scale", 1.0)
+    _fields.setdefault("f_d_scale", 1.0)
 # a field some method sets in one skill must be one every method sets, so that switching methods resets it
 # (with_method): add it above with its default before a Method's skill_fields name it
 assert all(k in f for m in METHOD_RECORDS.values() for sf in m.skill_fields.values() for k in sf

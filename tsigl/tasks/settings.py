@@ -108,6 +108,11 @@ class ControllerSettings:
     0.1 and 76 % at 0: the springs resist tilting the object)."""
     action_filter: float = 0.5
     """Weight α of the new action in the moving average a_f ← α a + (1 − α) a_f (1 = no filter)."""
+    f_d_scale: float = 1.0
+    """Our addition (1 = the paper's f_d): every finger's f_d is this many times the one it is given. A lighter
+    grasp presses less on the contacts, so the same gains tilt the object further (skill 3). Set by
+    "tsigl-safe" in skill 3; a scale rather than an f_d, so that switching methods resets it and a user's own
+    ``f_d`` still applies."""
     thumb_f_d_scale: float = 1.0
     """Our addition (1 = the paper's f_d): the thumb's f_d is this many times the one it is given (``f_d``, or
     its own value of a per-finger ``f_d``). A heavier thumb pulls the virtual frame towards it (eq. 1), so the
@@ -125,6 +130,7 @@ class ControllerSettings:
                 raise ValueError(f"f_d must be > 0 N/m for every finger, got {self.f_d!r}")
         else:
             _positive(self, "f_d")
+        _positive(self, "f_d_scale")
         _positive(self, "thumb_f_d_scale")
         _non_negative(self, "damping", "joint_stiffness", "goal_ramp_speed")
         if not 0 < self.action_filter <= 1:
