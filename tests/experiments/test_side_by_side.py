@@ -65,7 +65,7 @@ def test_side_by_side_runs_match_the_runs_one_after_another_through_a_sigterm(on
     script.write_text(SIDE_BY_SIDE)
     cmd = [sys.executable, str(script), str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
+    deadline = time.time() + 600  # a guard against a hang, not a timing: a loaded machine takes minutes
     while min(_rows(out / "runs" / k / "metrics.jsonl") for k in KEYS) < 2:  # both runs under way
         assert proc.poll() is None and time.time() < deadline, proc.communicate()
         time.sleep(0.02)
