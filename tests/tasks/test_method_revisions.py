@@ -4,6 +4,7 @@ stands for, a method can set a field in one skill only, and runs of an older def
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -87,13 +88,32 @@ def test_the_grasp_scale_multiplies_every_fingers_f_d_before_the_thumbs():
         task_config("skill3-reorient", f_d_scale=math.nan)
 
 
-def test_tsigl_safe_revision_2_has_a_heavier_thumb_in_skill_2_only():
-    assert M.method_revision("tsigl-safe") == 2 and M.method_revision("tsigl") == 1
+def test_tsigl_safe_revision_3_sets_a_heavier_thumb_in_skill_2_and_a_lighter_grasp_in_skill_3():
+    assert M.method_revision("tsigl-safe") == 3 and M.method_revision("tsigl") == 1
     assert task_config("skill2-reposition", method="tsigl-safe").ftodg.f_d == (1200.0, 400.0, 400.0)
-    assert task_config("skill3-reorient", method="tsigl-safe").ftodg.f_d == 400.0  # skill 3 unchanged
+    assert task_config("skill3-reorient", method="tsigl-safe").ftodg.f_d == 300.0
     assert task_config("skill2-reposition", method="tsigl").ftodg.f_d == 400.0  # the paper's method unchanged
-    # measured on the Shadow Hand only: the LEAP hand keeps revision 1's thumb
-    assert task_config("skill2-reposition", method="tsigl-safe", hand="leap").controller.thumb_f_d_scale == 1.0
+    assert task_config("skill3-reorient", method="tsigl").ftodg.f_d == 400.0
+    # switching back to the paper's method resets both scales
+    back = M.with_method(task_config("skill3-reorient", method="tsigl-safe"), "tsigl")
+    assert back.controller.f_d_scale == 1.0 and back.ftodg.f_d == 400.0
+    # measured on the Shadow Hand only: the LEAP hand keeps revision 1's f_d in both skills
+    for task in ("skill2-reposition", "skill3-reorient"):
+        leap = task_config(task, method="tsigl-safe", hand="leap").controller
+        assert (leap.thumb_f_d_scale, leap.f_d_scale) == (1.0, 1.0)
+
+
+def test_the_shipped_revision_3_stress_ran_the_controller_main_runs():
+    """The candidate's stress ran f_d 300 set directly; revision 3 sets it as f_d 400 x 0.75: the same FTODG."""
+    root = Path(__file__).resolve().parents[2] / "reference-results" / "stress-1e6-v2-r3"
+    result = json.loads((root / "skill3-reorient-tsigl-safe-kmax" / "result.json").read_text())
+    assert result["method_revision"] == 3
+    from tsigl.tasks.config import flatten_settings
+
+    f_d = flatten_settings(result["task_config"])["f_d"]
+    assert f_d == 300.0  # the candidate set it directly
+    ran = task_config("skill3-reorient", method="tsigl-safe", f_d=f_d, f_d_scale=1.0)
+    assert ran.ftodg == task_config("skill3-reorient", method="tsigl-safe").ftodg
 
 
 def test_a_resumed_run_stays_the_revision_it_started_as(monkeypatch, tmp_path):

@@ -54,7 +54,11 @@ SAFE_GRASPS: dict[str, Any] = {"grasp_screen": True}
 #: 400 N/m): the first and middle fingers then push more nearly along their contact normals, so the friction
 #: rows leave FTODG its workspace (spam can −y 5.1 -> 7.4 mm) and K_max through the filter keeps its goals
 #: (spam can 0.915 -> 0.974); four times lost the round tuna can's, and skill 3's prism lost at four times.
-SAFE_STIFFNESS: dict[str, dict[str, Any]] = {"reposition": {"thumb_f_d_scale": 3.0}}
+#: Since revision 3, in skill 3 a lighter grasp, every finger's f_d three quarters of the preset's (300 N/m):
+#: a lighter grasp asks less normal force of the fingers, so the same orientation error commands a force
+#: nearer the contact normal, and K_max through the filter keeps the prism's goals (0.914 -> 0.934, against
+#: the paper filter's 0.970); no thumb weight did (0.914 at best). Skill 2 is revision 2's.
+SAFE_STIFFNESS: dict[str, dict[str, Any]] = {"reposition": {"thumb_f_d_scale": 3.0}, "reorient": {"f_d_scale": 0.75}}
 
 @dataclass(frozen=True)
 class Method:
@@ -102,7 +106,7 @@ METHOD_RECORDS: dict[str, Method] = {m.name: m for m in (
     # force, about the contact normal the fingertips measure (docs/findings/safe-filter.md)
     Method("tsigl-safe", {"use_cbf": True, "r_drop": 0.0, "band_penalty": 0.0, **SAFE_CONTACT, **SAFE_GRASPS},
            ("reposition", "reorient"), "TSIGL + contact-normal rows, goal ramp, grasp screen (ours)", benched=True,
-           skill_fields=SAFE_STIFFNESS, revision=2),
+           skill_fields=SAFE_STIFFNESS, revision=3),
     # soft1: the CBF replaced by a penalty on the force-band violation, and a drop penalty
     Method("soft1", {"use_cbf": False, "r_drop": SOFT_R_DROP, "band_penalty": SOFT_BAND_PENALTY},
            ("reposition", "reorient"), "Soft 1 (penalty)", style={"color": "#1c3f94", "ls": "-"}, speed_factor=1.2,
