@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tsigl.tasks import methods as M
+from tsigl.tasks.config import flatten_settings
 from tsigl.tasks.registry import task_config
 
 
@@ -42,6 +43,9 @@ def test_a_method_sets_a_field_in_one_skill_only(monkeypatch):
     cfg = M.with_method(task_config("skill2-reposition", method="tsigl"), "soft1")
     assert cfg.controller.thumb_f_d_scale == 1.0
     assert M.method_fields("tsigl", "reposition")["thumb_f_d_scale"] == 2.0
+    # ...and without its per-skill fields (the grasp screen's task) the method's fields for every skill alone
+    plain = M.with_method(task_config("skill2-reposition", method="soft1"), "tsigl", per_skill=False)
+    assert plain.controller.thumb_f_d_scale == 1.0 and plain.method == "tsigl"
     assert M.method_fields("tsigl", "reorient")["thumb_f_d_scale"] == 1.0
 
 
@@ -108,8 +112,6 @@ def test_the_shipped_revision_3_stress_ran_the_controller_main_runs():
     root = Path(__file__).resolve().parents[2] / "reference-results" / "stress-1e6-v2-r3"
     result = json.loads((root / "skill3-reorient-tsigl-safe-kmax" / "result.json").read_text())
     assert result["method_revision"] == 3
-    from tsigl.tasks.config import flatten_settings
-
     f_d = flatten_settings(result["task_config"])["f_d"]
     assert f_d == 300.0  # the candidate set it directly
     ran = task_config("skill3-reorient", method="tsigl-safe", f_d=f_d, f_d_scale=1.0)

@@ -52,7 +52,7 @@ from tsigl.rl.threads import UpdateThreads, torch_threads
 from tsigl.rl.vecenv import TsiglVecEnv
 from tsigl.tasks.base import END_TO_END_METHODS, TaskConfig, check_method
 from tsigl.tasks.config import VERSION_1_FIELDS, flatten_settings, setting_defaults
-from tsigl.tasks.methods import METHOD_RECORDS, method_revision
+from tsigl.tasks.methods import METHOD_RECORDS, PAPER_F_D_SCALES, method_revision
 from tsigl.tasks.registry import REGISTRY, make_task, task_config
 
 
@@ -269,8 +269,7 @@ def make_runner(env: TsiglVecEnv, ppo: PPOConfig):
 
 #: TaskConfig fields added after runs were shipped, whose default differs from what those runs simulated:
 #: the value a run's config.json means by leaving the field out (the hand model's noslip iterations).
-FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10, "thumb_f_d_scale": 1.0, "f_d_scale": 1.0,
-                                                   **VERSION_1_FIELDS}
+FIELDS_BEFORE_THEY_EXISTED: dict[str, Any] = {"noslip_iterations": 10, **PAPER_F_D_SCALES, **VERSION_1_FIELDS}
 
 
 def task_settings_diff(old_config: dict[str, Any], tcfg: TaskConfig) -> list[str]:

@@ -45,7 +45,7 @@ from tsigl.tasks.config import (CONTACT_ROW_ADDITIONS, GRASP_VERSION, GRASP_VERS
                                 with_hand)
 from tsigl.hand.hands import DEFAULT_HAND, hand_description
 from tsigl.tasks.grasps import PACKAGED_DIR, GraspSet, cache_dir, finger_sets, grasp_file, load_or_make_grasps
-from tsigl.tasks.methods import METHODS, check_method
+from tsigl.tasks.methods import PAPER_F_D_SCALES, with_method
 from tsigl.tasks.skills import SKILL2_REPOSITION, SKILL3_REORIENT, make_skill_task, preset_of_version
 
 #: Task settings left out of the screen's hash, so that adding one did not rename every shipped screen:
@@ -112,9 +112,7 @@ def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenC
     # the screen fixes a grasp version's pool once, for every method and revision that starts from it: it
     # holds K_max through the method's filter (its fields for every skill), not through the controller
     # changes a later revision makes in one skill (Method.skill_fields: a heavier thumb, another f_d)
-    preset = _preset(fingers, version)
-    check_method(cfg.method, preset.skill)
-    base = dataclasses.replace(preset, method=cfg.method, **METHODS[cfg.method])
+    base = with_method(_preset(fingers, version), cfg.method, per_skill=False)
     return dataclasses.replace(with_hand(base, hand), n_envs=n_envs, seed=cfg.seed, objects=(object_name,),
                                threads=1, grasp_screen=False)
 
@@ -135,8 +133,7 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
             task.pop(k)
     # fields added after the first screens were shipped: at the value every screen of before ran, a screen's
     # task hashes without them, so that those screens keep their names (the hand: every screen was the Shadow Hand's)
-    for k, before in {**VERSION_1_FIELDS, "hand": DEFAULT_HAND, "thumb_f_d_scale": 1.0,
-                      "f_d_scale": 1.0}.items():
+    for k, before in {**VERSION_1_FIELDS, "hand": DEFAULT_HAND, **PAPER_F_D_SCALES}.items():
         if task[k] == before:
             task.pop(k)
     blob = json.dumps([SCREEN_VERSION, grasps, dataclasses.asdict(cfg), task], sort_keys=True, default=str)

@@ -59,6 +59,9 @@ SAFE_GRASPS: dict[str, Any] = {"grasp_screen": True}
 #: nearer the contact normal, and K_max through the filter keeps the prism's goals (0.914 -> 0.934, against
 #: the paper filter's 0.970); no thumb weight did (0.914 at best). Skill 2 is revision 2's.
 SAFE_STIFFNESS: dict[str, dict[str, Any]] = {"reposition": {"thumb_f_d_scale": 3.0}, "reorient": {"f_d_scale": 0.75}}
+#: The f_d scales at the paper's f_d: what a method that does not set them resets them to, and what every run
+#: and grasp screen from before they existed simulated (their records leave them out).
+PAPER_F_D_SCALES: dict[str, float] = {"thumb_f_d_scale": 1.0, "f_d_scale": 1.0}
 
 @dataclass(frozen=True)
 class Method:
@@ -134,8 +137,8 @@ for _fields in METHODS.values():  # only our tsigl variants turn the friction/co
     _fields.setdefault("contact_mu", None)
     _fields.setdefault("cbf_rate", "control")
     _fields.setdefault("grasp_screen", False)
-    _fields.setdefault("thumb_f_d_scale", 1.0)
-    _fields.setdefault("f_d_scale", 1.0)
+    for _name, _paper in PAPER_F_D_SCALES.items():
+        _fields.setdefault(_name, _paper)
 # a field some method sets in one skill must be one every method sets, so that switching methods resets it
 # (with_method): add it above with its default before a Method's skill_fields name it
 assert all(k in f for m in METHOD_RECORDS.values() for sf in m.skill_fields.values() for k in sf
@@ -169,10 +172,12 @@ def check_method(method: str, skill: str | None = None) -> None:
                          f"{', '.join(methods_for_skill(skill))}")
 
 
-def with_method(cfg: TaskConfig, method: str) -> TaskConfig:
-    """``cfg`` with ``method`` and the fields it implies (see :data:`METHODS`); the method must fit the skill."""
+def with_method(cfg: TaskConfig, method: str, per_skill: bool = True) -> TaskConfig:
+    """``cfg`` with ``method`` and the fields it implies (see :data:`METHODS`); the method must fit the skill.
+    ``per_skill=False`` leaves out the fields it sets in ``cfg``'s skill only (:attr:`Method.skill_fields`)."""
     check_method(method, cfg.skill)
-    return dataclasses.replace(cfg, method=method, **method_fields(method, cfg.skill))
+    fields = method_fields(method, cfg.skill) if per_skill else METHODS[method]
+    return dataclasses.replace(cfg, method=method, **fields)
 
 
 def method_fields(method: str, skill: str) -> dict[str, Any]:
