@@ -345,6 +345,35 @@ def test_the_stress_claim_reads_the_newest_grasp_versions_complete_set(tmp_path)
     folder, runs = _stress_runs(Results.load(tmp_path), "skill3-reorient")
     assert folder == "stress-1e6-v2" and {k[0] for k in runs} == {"tsigl-safe", "tsigl"}
     assert _stress_runs(Results.load(tmp_path), "skill2-reposition")[1] == {}
+    # a later revision of the skill's preset on the same grasp version wins once its set is whole
+    for method, policy in (("tsigl-safe", "random"), ("tsigl-safe", "bang-bang"), ("tsigl-safe", "kmax")):
+        run("stress-1e6-v2-t2", method, policy, 2)
+        res = json.loads((tmp_path / "stress-1e6-v2-t2" / f"skill3-reorient-{method}-{policy}" / "result.json").read_text())
+        (tmp_path / "stress-1e6-v2-t2" / f"skill3-reorient-{method}-{policy}" / "result.json").write_text(
+            json.dumps({**res, "task_revision": 2}))
+    assert _stress_runs(Results.load(tmp_path), "skill3-reorient")[0] == "stress-1e6-v2"  # not whole yet
+    run("stress-1e6-v2-t2", "tsigl", "kmax", 2)
+    d = tmp_path / "stress-1e6-v2-t2" / "skill3-reorient-tsigl-kmax" / "result.json"
+    d.write_text(json.dumps({**json.loads(d.read_text()), "task_revision": 2}))
+    assert _stress_runs(Results.load(tmp_path), "skill3-reorient")[0] == "stress-1e6-v2-t2"
+
+
+def test_a_rows_label_names_the_task_revision_once_one_is_after_the_first(tmp_path):
+    import json
+
+    from tsigl.experiments.provenance import source_label, task_label, task_revisions
+
+    for name, task in (("old", {"grasp_version": 2}), ("new", {"grasp_version": 2, "task_revision": 2})):
+        run = tmp_path / name / "runs" / "tsigl-s1"
+        run.mkdir(parents=True)
+        (run / "config.json").write_text(json.dumps({"task": "skill3-reorient", "task_config": task}))
+        (run / "metrics.jsonl").write_text("{}\n")
+    old, new = "old/runs/tsigl-s1/metrics.jsonl", "new/runs/tsigl-s1/metrics.jsonl"
+    assert task_revisions(tmp_path, (old,)) == [1] and task_revisions(tmp_path, (new,)) == [2]
+    assert task_revisions(tmp_path, (old, new)) == [1, 2]
+    assert source_label(tmp_path, (old,), {}) == "grasps v2"  # the first revision goes unnamed
+    assert source_label(tmp_path, (new,), {}) == "grasps v2; task r2"
+    assert task_label([2], ["tsigl-safe r3"], [1, 2]) == "grasps v2; task r1, r2; tsigl-safe r3"
 
 
 def test_the_stress_share_carries_its_binomial_standard_error(results):

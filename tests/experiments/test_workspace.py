@@ -11,6 +11,7 @@ from tsigl.experiments.workspace import MIN_LIMIT_LOAD, _at_limit, _rotvec, mark
 from tsigl.hand import constants as C
 from tsigl.rotations import axis_angle_to_mat
 from tsigl.tasks.grasps import load_or_make_grasps
+from tsigl.tasks.skills import REVISION_1_FIELDS
 
 #: one object, two directions, a 12 mm ramp: 16 envs, about 70 control steps; on grasp version 1, whose
 #: abduction knuckles run out within it (version 2's follow it to the end: see the last test)
@@ -126,10 +127,11 @@ def test_version_2_grasps_push_towards_the_fingers_where_version_1_stalled():
 
 
 def test_a_stop_is_the_filters_only_where_the_hand_goes_further_without_it():
-    """The spam can's version-2 grasps at K_max. Skill 2: the paper's filter keeps about 0.9 of the gains at
-    the -y stop, and with the filter off the same ramp goes further (as soft1, which has none, does); at +x it
-    keeps them. tsigl-safe's rows cut far more and stop it sooner. Skill 3, -y: the filter cuts the gains at
-    the stop too, but the tilt without it is no larger, so the stop stays a stall."""
+    """The spam can's version-2 grasps at K_max (skill 3's at its task revision 1). Skill 2: the paper's filter
+    keeps about 0.9 of the gains at the -y stop, and with the filter off the same ramp goes further (as soft1,
+    which has none, does); at +x it keeps them. tsigl-safe's rows cut far more and stop it sooner. Skill 3,
+    -y: the filter cuts the gains at the stop too, but the tilt without it is no larger, so the stop stays a
+    stall."""
     kw = dict(objects=("spam_can",), action=1.0, distance=0.02, threads=1)
     res = {m: workspace("skill2-reposition", method=m, directions=("-y", "+x"), **kw)["objects"]["spam_can"]
            for m in ("tsigl", "soft1", "tsigl-safe")}
@@ -153,7 +155,9 @@ def test_a_stop_is_the_filters_only_where_the_hand_goes_further_without_it():
     assert s["soft1"]["+x"]["median_reach"] == pytest.approx(s["tsigl"]["+x"]["median_reach"], abs=0.1)
     assert s["tsigl-safe"]["-y"]["bounds"] == {"filter": 8}
     assert s["tsigl-safe"]["-y"]["median_reach"] < s["tsigl"]["-y"]["median_reach"] - 2.0
-    tilt = workspace("skill3-reorient", objects=("spam_can",), directions=("-y",), threads=1)["objects"]["spam_can"]
+    # skill 3's task revision 1 (K_max 10 N), the task the shipped workspace figures are of
+    tilt = workspace("skill3-reorient", objects=("spam_can",), directions=("-y",), threads=1,
+                     **REVISION_1_FIELDS["reorient"])["objects"]["spam_can"]
     for g in tilt["grasps"]:
         x = g["directions"]["-y"]
         assert x["bound"] == "stall" and x["reach_without_filter"] < x["reach"] + 0.01

@@ -31,7 +31,7 @@ FLAT_FIELDS_BEFORE_THE_GROUPS = (
     "action_latency_max rew_pos_error rew_rot_error rew_maintain rew_success").split()
 #: Fields added since, each of which a screen's file name leaves out at the value every screen of before ran
 #: (tests/tasks/test_grasp_versions.py checks the shipped names)
-FIELDS_ADDED_SINCE = ["thumb_f_d_scale", "f_d_scale"]
+FIELDS_ADDED_SINCE = ["thumb_f_d_scale", "f_d_scale", "task_revision"]
 
 
 def test_the_groups_hold_every_setting_of_before_once():

@@ -25,7 +25,7 @@ from pathlib import Path
 from tsigl.experiments import paper
 from tsigl.experiments.claims_table import (MARKERS, STYLES, ClaimRow, Verdict, marked_block, render_markdown,
                                            replace_block, verdict_text, write_tables)
-from tsigl.experiments.provenance import grasp_versions, source_label, task_label
+from tsigl.experiments.provenance import grasp_versions, source_label, task_label, task_revisions
 from tsigl.tasks.methods import METHOD_RECORDS, method_revision
 
 #: Iterations averaged for "success EMA over the last 50 iterations" (the experiment tables' window).
@@ -83,13 +83,14 @@ class Results:
     def training(self, experiment: str, budget: int) -> tuple[Path, dict] | None:
         """The folder of ``experiment`` whose runs all trained at least ``budget`` steps per env, or None. Of
         several, the newest grasp version's wins (the task the claims are about now; the older folders stay
-        the older version's evidence), then the most seeds."""
+        the older version's evidence), then the newest revision of the task's preset, then the most seeds."""
         best = None
         for d, s in self.experiments.get(experiment, []):
             res = s.get("results") or {}
             if res and all(r.get("steps_per_env", 0) >= budget for r in res.values()):
                 runs = tuple(self.rel(c) for c in sorted(d.glob("runs/*/config.json")))
-                rank = (max(grasp_versions(self.root, runs), default=1), sum(len(r.get("seeds", [])) for r in res.values()))
+                rank = (max(grasp_versions(self.root, runs), default=1), max(task_revisions(self.root, runs), default=1),
+                        sum(len(r.get("seeds", [])) for r in res.values()))
                 if best is None or rank > best[0]:
                     best = (rank, d, s)
         return None if best is None else (best[1], best[2])
@@ -528,9 +529,9 @@ STRESS_RATE_SHARE: float = 0.95
 def _stress_runs(r: Results, task: str) -> tuple[str, dict[tuple[str, str], tuple[Path, dict]]]:
     """The shipped stress folder (``stress-1e6*``) the claim reads for ``task``, and its (method, policy) -> run
     of ``task`` at the method's own settings (no ``--set``). Of the folders that hold the claim's whole set
-    (tsigl-safe under every policy, tsigl at K_max), the newest grasp version's, and of those the newest
-    revision of tsigl-safe (:attr:`tsigl.tasks.methods.Method.revision`); where none does, the one that
-    holds the most of it."""
+    (tsigl-safe under every policy, tsigl at K_max), the newest grasp version's and task revision's
+    (:attr:`tsigl.tasks.config.TaskConfig.task_revision`), and of those the newest revision of tsigl-safe
+    (:attr:`tsigl.tasks.methods.Method.revision`); where none does, the one that holds the most of it."""
     found = []
     for d in sorted(r.root.glob("stress-1e6*")):
         runs, versions, revisions = {}, set(), set()
@@ -538,14 +539,15 @@ def _stress_runs(r: Results, task: str) -> tuple[str, dict[tuple[str, str], tupl
             res = json.loads(f.read_text())
             if res.get("task") == task and not res.get("task_overrides"):
                 runs[(res["method"], res["policy"])] = (f, res)
-                versions.add(res.get("grasp_version", 1))
+                versions.add((res.get("grasp_version", 1), res.get("task_revision", 1)))
                 if res["method"] == "tsigl-safe":
                     revisions.add(res.get("method_revision", 1))
         need = [("tsigl-safe", p) for p in STRESS_POLICIES] + [("tsigl", "kmax")]
         have = sum(k in runs for k in need)
         # one folder, one revision: a folder whose tsigl-safe runs mix revisions holds no whole set
         whole = have == len(need) and len(revisions) == 1
-        rank = (whole, max(versions, default=1) if whole else 0, max(revisions, default=1) if whole else 0, have)
+        rank = (whole, max(versions, default=(1, 1)) if whole else (0, 0), max(revisions, default=1) if whole else 0,
+                have)
         found.append((rank, d.name, runs))
     if not found:
         return "stress-1e6", {}
@@ -616,4 +618,4 @@ def claims(root: str | Path = "reference-results") -> list[ClaimRow]:
 
 
 __all__ = ["MARKERS", "STYLES", "ClaimRow", "Results", "claims", "grasp_versions", "marked_block", "render_markdown",
-           "replace_block", "task_label", "verdict_text", "write_tables"]
+           "replace_block", "task_label", "task_revisions", "verdict_text", "write_tables"]

@@ -102,18 +102,18 @@ def finish_meta(out: Path, meta: dict[str, Any], session: dict[str, Any]) -> dic
 
 
 # ---- which task a result ran ------------------------------------------------------------------------
-def _version_in(d: Any) -> int | None:
-    """The first ``grasp_version`` recorded anywhere in a JSON value, or None."""
+def _version_in(d: Any, key: str = "grasp_version") -> int | None:
+    """The first ``key`` (``grasp_version``, ``task_revision``) recorded anywhere in a JSON value, or None."""
     if isinstance(d, dict):
-        if isinstance(d.get("grasp_version"), int):
-            return d["grasp_version"]
+        if isinstance(d.get(key), int) and not isinstance(d.get(key), bool):
+            return d[key]
         items = d.values()
     elif isinstance(d, list):
         items = d
     else:
         return None
     for v in items:
-        found = _version_in(v)
+        found = _version_in(v, key)
         if found is not None:
             return found
     return None
@@ -140,6 +140,13 @@ def grasp_versions(root: str | Path, sources: tuple[str, ...]) -> list[int]:
     return _versions_in([_record_of(Path(root), src) for src in sources])
 
 
+def task_revisions(root: str | Path, sources: tuple[str, ...]) -> list[int]:
+    """The revisions of their skill's preset (``TaskConfig.task_revision``) that the tasks that made ``sources``
+    were, sorted, read as :func:`grasp_versions` reads the grasp versions. Records made before revisions
+    existed hold none: revision 1."""
+    return _task_revisions_in([_record_of(Path(root), src) for src in sources])
+
+
 def method_revisions(root: str | Path, sources: tuple[str, ...], current: dict[str, int]) -> list[str]:
     """``"METHOD rN"`` for each revision of a method that ``sources`` ran, of the methods whose definition has
     changed (``current``: method -> its revision now, only those above 1), sorted. A record that names a
@@ -150,11 +157,15 @@ def method_revisions(root: str | Path, sources: tuple[str, ...], current: dict[s
 def source_label(root: str | Path, sources: tuple[str, ...], current: dict[str, int]) -> str:
     """:func:`task_label` of ``sources``' grasp versions and method revisions, each source read once."""
     records = [_record_of(Path(root), src) for src in sources]
-    return task_label(_versions_in(records), _revisions_in(records, current))
+    return task_label(_versions_in(records), _revisions_in(records, current), _task_revisions_in(records))
 
 
 def _versions_in(records: list[Any]) -> list[int]:
     return sorted({_version_in(record) or 1 for record in records})
+
+
+def _task_revisions_in(records: list[Any]) -> list[int]:
+    return sorted({_version_in(record, "task_revision") or 1 for record in records if record is not None})
 
 
 def _revisions_in(records: list[Any], current: dict[str, int]) -> list[str]:
@@ -163,7 +174,9 @@ def _revisions_in(records: list[Any], current: dict[str, int]) -> list[str]:
     return [f"{m} r{n}" for m, n in sorted(found)]
 
 
-def task_label(versions: list[int], revisions: list[str] = ()) -> str:
-    """``"grasps v1"``, ``"grasps v1, v2"``, ``"grasps v2; tsigl-safe r2"``; "" where nothing was read."""
+def task_label(versions: list[int], revisions: list[str] = (), task_revisions: list[int] = ()) -> str:
+    """``"grasps v1"``, ``"grasps v1, v2"``, ``"grasps v2; tsigl-safe r2"``, ``"grasps v2; task r2"``; ""
+    where nothing was read. A task revision is named once a source is of a revision after the first."""
     label = f"grasps {', '.join(f'v{v}' for v in versions)}" if versions else ""
-    return "; ".join(x for x in (label, ", ".join(revisions)) if x)
+    tasks = f"task {', '.join(f'r{v}' for v in task_revisions)}" if any(v > 1 for v in task_revisions) else ""
+    return "; ".join(x for x in (label, tasks, ", ".join(revisions)) if x)

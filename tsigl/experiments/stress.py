@@ -204,7 +204,7 @@ def stress(task: str = "skill2-reposition", method: str = "tsigl", policy: str =
         settings["policy_sha256"] = None if ck is None else policy_digest(ck)
     # which task version and hand the figures are of (the defaults change; a reader of the file must not guess)
     tcfg = task_config(task, method=method, **task_overrides)
-    res["grasp_version"], res["hand"] = tcfg.grasp_version, tcfg.hand
+    res["grasp_version"], res["task_revision"], res["hand"] = tcfg.grasp_version, tcfg.task_revision, tcfg.hand
     # a hand's own settings come from its description file, not the overrides: an edited one is another run
     own = hand_settings(tcfg.hand, tcfg.skill, tcfg.method)
     if own:

@@ -39,7 +39,9 @@ GRASP_VERSION = 2
 #: The fields added with grasp versions, at the value every task made before them had: what a run's
 #: ``config.json`` or a screen's task means by leaving them out, and part of version 1's presets.
 VERSION_1_FIELDS: dict[str, Any] = {"grasp_version": 1, "goal_pos_offset": (0.0, 0.0, 0.0),
-                                    "goal_rot_axis_weights": (1.0, 1.0, 1.0)}
+                                    "goal_rot_axis_weights": (1.0, 1.0, 1.0), "task_revision": 1}
+#: Revisions of a skill's preset on one grasp version (TaskConfig.task_revision); see tsigl.tasks.skills.
+TASK_REVISIONS: tuple[int, ...] = (1, 2)
 
 
 @dataclass(frozen=True, init=False)
@@ -77,6 +79,13 @@ class TaskConfig:
     """Which grasp layout the task's cached grasps come from (:data:`tsigl.tasks.grasps.LAYOUTS`): 1, the
     first reproduction's, whose grasps leave the hand little room to move; 2, chosen for workspace. Part of
     each grasp file's name, so a run records it with its grasp files."""
+    task_revision: int = 1
+    """Which revision of its skill's preset the task is, on its grasp version (ours): 1, the goals and gain
+    bound first calibrated with the grasp version; 2, skill 3's goals of 3 δ (goal range 0.44 rad, K_max of
+    the O gains 25 N; :mod:`tsigl.tasks.skills`). The presets set it; a run records it, so that its numbers
+    are told apart from those of the same skill's other revisions (``tsigl claims``). It is a record of the
+    settings the preset chose, not a switch: it changes no setting itself. A run that recorded none was
+    made before revisions existed: 1."""
     grasp_screen: bool = False
     """Our addition (False = the paper's pool of every cached grasp): start only from the cached grasps that
     K_max through the paper's filter did not drop in the grasp screen (:mod:`tsigl.tasks.grasp_screen`).
@@ -153,6 +162,9 @@ class TaskConfig:
         if isinstance(self.grasp_version, bool) or self.grasp_version not in GRASP_VERSIONS:
             raise ValueError(f"unknown grasp_version {self.grasp_version!r}; valid: "
                              f"{', '.join(map(str, GRASP_VERSIONS))}")
+        if isinstance(self.task_revision, bool) or self.task_revision not in TASK_REVISIONS:
+            raise ValueError(f"unknown task_revision {self.task_revision!r}; valid: "
+                             f"{', '.join(map(str, TASK_REVISIONS))}")
         if self.skill == "reorient" and len(self.fingers) < 4:
             raise ValueError("skill 'reorient' uses four fingers (th, ff, mf, rf)")
         if isinstance(self.controller.f_d, tuple) and len(self.controller.f_d) != len(self.fingers):

@@ -21,7 +21,8 @@ on one core), and a test names the screens that are missing.
 
 The screen is a task setting, :attr:`~tsigl.tasks.config.TaskConfig.grasp_screen`, off by default so the
 paper's reproduction keeps every grasp; the ``tsigl-safe`` method turns it on. It tests the grasp at the
-preset's K_max whatever the task that uses it sets (``--set k_max=...``): it is a property of the grasp.
+preset's K_max whatever the task that uses it sets (``--set k_max=...``): it is a property of the grasp,
+and of the preset's first revision on the grasp version (:attr:`~tsigl.tasks.config.TaskConfig.task_revision`).
 
 Which grasps a task starts from is decided here, before the task is built: :func:`grasp_pool` gives a
 config's pool (:func:`task_grasps` per object), which :func:`tsigl.tasks.registry.make_task` hands to the
@@ -98,11 +99,14 @@ def screen_config(version: int = GRASP_VERSION) -> ScreenConfig:
 
 
 def _preset(fingers: tuple[str, ...], version: int = GRASP_VERSION):
-    """The task preset whose grasps these are, as it was for grasp ``version``: skill 2 for three fingers,
-    skill 3 for four."""
+    """The task preset whose grasps these are, as it was when grasp ``version``'s screens were made: skill 2
+    for three fingers, skill 3 for four, each in its first revision. A screen is a property of the grasp, so
+    a later revision of the preset (skill 3's revision 2, with K_max 25 N instead of 10) starts from the same
+    pool; that its K_max through tsigl-safe drops nothing from that pool is measured in its stress run
+    (docs/findings/safe-filter.md), not assumed."""
     for preset in (SKILL2_REPOSITION, SKILL3_REORIENT):
         if tuple(fingers) == preset.fingers:
-            return preset_of_version(preset, version)
+            return preset_of_version(preset, version, revision=1)
     raise ValueError(f"no task preset screens grasps of fingers {tuple(fingers)}; valid: "
                      f"{SKILL2_REPOSITION.fingers}, {SKILL3_REORIENT.fingers}")
 

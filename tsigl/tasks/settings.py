@@ -146,7 +146,9 @@ class FilterSettings:
     k_max: float | None = None
     """K_max of every gain (N/m for P, N for O); None = 2000 N/m for reposition, 10 N for reorient.
     Measured (8 envs, no CBF, all gains at K_max for 3 s): P = 300 N/m closed ~40 % of a 1 cm goal
-    error, 1000 N/m ~70 %, 3000 N/m ~75 % with drops; O = 5-15 N reached 0.1 rad on some goals only."""
+    error, 1000 N/m ~70 %, 3000 N/m ~75 % with drops; O = 5-15 N reached 0.1 rad on some goals only.
+    The skill-3 preset sets 25 N since its task revision 2 (:data:`tsigl.tasks.skills.SKILL3_K_MAX`), the
+    bound at which mid gains reach about 94 % of goals up to 0.44 rad."""
     f_min: float = 4.0
     """CBF lower projected grasp force, N. Measured stable grasp at f_d = 400: 7-16 N per finger."""
     f_max: float = 25.0
@@ -250,15 +252,18 @@ class GoalSettings:
     where the grasp starts, when the grasp has more room one way than the other."""
     goal_rot_max: float = 0.3
     """Largest goal rotation from the object's orientation at reset, rad, about a random axis
-    (:attr:`goal_rot_axis_weights`; angle uniform in [0, goal_rot_max]). The skill-3 presets set 0.22 about
-    axes in the x-z plane, calibrated on grasp version 2 with fixed-gain FTODG on the training objects
-    (``tsigl eval --policy ftodg --task skill3-reorient --objects train --envs 16 --max-steps 400
-    --ftodg-action A --set goal_rot_max=R --set goal_rot_axis_weights=1,0,1 --json``, the mean of the
-    objects' ``goal_success_rate``), mid gains (A = 0): R = 0.22 rad 0.931, 0.25 rad 0.911, 0.35 rad 0.676;
-    K_max (A = 1) at 0.22 rad 0.993; no drops in any. The grasps allow no more at these gains: their tilt
-    about x reaches 0.1-0.36 rad, about z 0.2-0.53 rad, about y a few hundredths (``tsigl workspace --task
-    skill3-reorient``, docs/findings/workspace.md), so the median angle between consecutive goals is 0.153
-    rad, 1.5 δ. Grasp version 1's presets set 0.12 about a uniform axis (mid gains 95 %, K_max 99 %)."""
+    (:attr:`goal_rot_axis_weights`; angle uniform in [0, goal_rot_max]). The skill-3 preset sets 0.44 about
+    axes in the x-z plane at K_max 25 N (task revision 2), calibrated on grasp version 2 with fixed-gain
+    FTODG on the training objects (``tsigl eval --policy ftodg --task skill3-reorient --objects train
+    --envs 16 --max-steps 400 --ftodg-action A --set goal_rot_max=R --set k_max=K --json``, the mean of the
+    objects' ``goal_success_rate``): mid gains (A = 0) at R = 0.43 rad reach 0.885, 0.944, 0.962 at K = 20,
+    25, 30 N, and at 0.44 rad and 25 N 0.950; K_max (A = 1) there 0.968, with 5 drops. The median angle
+    between consecutive goals is then 0.306 rad, 3.1 δ (``tsigl goals``; 0.299 at 0.43 rad). Revision 1
+    set 0.22 rad at the skill's first K_max of 10 N (mid gains 0.931, K_max 0.993, no drop; 0.35 rad fell to
+    0.676), 1.5 δ: at 10 N the grasps' tilt about x reaches
+    0.1-0.36 rad, about z 0.2-0.53 rad, about y a few hundredths (``tsigl workspace --task
+    skill3-reorient``, docs/findings/workspace.md). Grasp version 1's presets set 0.12 about a uniform axis
+    (mid gains 95 %, K_max 99 %)."""
     goal_rot_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
     """Skill 3 (ours): the goal rotation's axis is a standard normal draw scaled by these per world axis (x
     across the fingers, y from the fingers to the thumb, z along the palm normal), then normalized: (1, 1, 1)
