@@ -101,6 +101,22 @@ def test_no_grasp_passing_is_an_error(tmp_cache, tmp_path, monkeypatch):
     assert "\n" not in str(e.value) and get_object(obj).name == "small_box"
 
 
+def test_each_task_revision_starts_from_its_own_screen():
+    four = ("th", "ff", "mf", "rf")
+    r1 = task_config("skill3-reorient", method="tsigl-safe", objects=(BOTTLE,), goal_rot_max=0.22, k_max=None,
+                     task_revision=1)
+    r2 = task_config("skill3-reorient", method="tsigl-safe", objects=(BOTTLE,))
+    assert grasp_files(r1) == {BOTTLE: screen_file(BOTTLE, four, revision=1)}
+    assert grasp_files(r2) == {BOTTLE: screen_file(BOTTLE, four, revision=2)} == {BOTTLE: screen_file(BOTTLE, four)}
+    assert screen_file(BOTTLE, four, revision=1) != screen_file(BOTTLE, four, revision=2)
+    # the simplified skill 3 is revision 1; grasp version 1 and the three fingers have one screen each
+    easy = task_config("skill3-reorient-easy", method="tsigl-safe", objects=(BOTTLE,))
+    assert grasp_files(easy) == grasp_files(r1)
+    assert screen_file(BOTTLE, four, version=1, revision=2) == screen_file(BOTTLE, four, version=1)
+    with pytest.raises(ValueError, match="no task revision 2"):
+        screen_file(BOTTLE, revision=2)
+
+
 def test_a_run_records_the_screen_it_started_from():
     safe = task_config("skill2-reposition", method="tsigl-safe", objects=(BOTTLE,))
     paper = task_config("skill2-reposition", method="tsigl", objects=(BOTTLE,))
@@ -140,16 +156,17 @@ def test_every_catalog_object_has_its_screen_in_the_package():
     """A change to the screen's task renames every screen; without the package's, each first use would screen
     again for minutes (``python -m tsigl.tasks.grasp_screen refresh`` writes them)."""
     from tsigl.objects import ALL_OBJECTS
+    from tsigl.tasks.grasp_screen import preset_revisions
     from tsigl.tasks.grasps import FINGER_SETS, LAYOUTS, PACKAGED_DIR
 
-    missing = [screen_file(o, f, version=v) for v in LAYOUTS for f in FINGER_SETS for o in ALL_OBJECTS
-               if not (PACKAGED_DIR / screen_file(o, f, version=v)).is_file()]
+    every = [(o, f, v, r) for v in LAYOUTS for f in FINGER_SETS for r in preset_revisions(f, v) for o in ALL_OBJECTS]
+    assert sum(r == 2 for *_, r in every) == len(ALL_OBJECTS)  # skill 3's revision 2 on version 2, of its own
+    missing = [screen_file(o, f, version=v, revision=r) for o, f, v, r in every
+               if not (PACKAGED_DIR / screen_file(o, f, version=v, revision=r)).is_file()]
     assert not missing, f"run `python -m tsigl.tasks.grasp_screen refresh VERSION`: missing {missing}"
     # and each names the grasp file it screened, with a verdict per grasp
-    for v in LAYOUTS:
-        for f in FINGER_SETS:
-            for o in ALL_OBJECTS:
-                r = json.loads((PACKAGED_DIR / screen_file(o, f, version=v)).read_text())
-                assert r["grasp_file"] == grasp_files(task_config(
-                    "skill2-reposition" if len(f) == 3 else "skill3-reorient", objects=(o,), grasp_version=v))[o]
-                assert len(r["drops"]) == len(load_or_make_grasps(o, f, version=v)) and r["kept"]
+    for o, f, v, rev in every:
+        r = json.loads((PACKAGED_DIR / screen_file(o, f, version=v, revision=rev)).read_text())
+        assert r["grasp_file"] == grasp_files(task_config(
+            "skill2-reposition" if len(f) == 3 else "skill3-reorient", objects=(o,), grasp_version=v))[o]
+        assert len(r["drops"]) == len(load_or_make_grasps(o, f, version=v)) and r["kept"]

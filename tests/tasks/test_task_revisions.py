@@ -50,9 +50,10 @@ def test_a_revision_a_preset_never_had_is_a_one_line_error():
         task_config("skill3-reorient", task_revision=True)
 
 
-def test_the_four_finger_screens_keep_their_names():
-    # the screen is revision 1's, so the pool tsigl-safe starts from is the one shipped (and old runs recorded)
-    assert screen_file("cube", FOUR) == "screen-cube-th-ff-mf-rf-bb308688c2-c00e425331.json"
+def test_revision_1s_screens_keep_their_names_and_revision_2_has_its_own():
+    # revision 1's pool is the one shipped before revision 2 existed, which its runs recorded
+    assert screen_file("cube", FOUR, revision=1) == "screen-cube-th-ff-mf-rf-bb308688c2-c00e425331.json"
+    assert screen_file("cube", FOUR) == screen_file("cube", FOUR, revision=2) != screen_file("cube", FOUR, revision=1)
 
 
 def _old_run_config() -> dict:

@@ -337,7 +337,8 @@ def grasp_files(tcfg: TaskConfig) -> dict[str, str]:
     from tsigl.tasks.grasps import grasp_file
 
     if tcfg.grasp_screen:
-        return {o: screen_file(o, tcfg.fingers, version=tcfg.grasp_version, hand=tcfg.hand) for o in tcfg.object_names}
+        return {o: screen_file(o, tcfg.fingers, version=tcfg.grasp_version, hand=tcfg.hand, revision=tcfg.task_revision)
+                for o in tcfg.object_names}
     return {o: grasp_file(o, tcfg.fingers, tcfg.grasp_version, tcfg.hand) for o in tcfg.object_names}
 
 

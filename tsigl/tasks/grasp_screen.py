@@ -21,8 +21,9 @@ on one core), and a test names the screens that are missing.
 
 The screen is a task setting, :attr:`~tsigl.tasks.config.TaskConfig.grasp_screen`, off by default so the
 paper's reproduction keeps every grasp; the ``tsigl-safe`` method turns it on. It tests the grasp at the
-preset's K_max whatever the task that uses it sets (``--set k_max=...``): it is a property of the grasp,
-and of the preset's first revision on the grasp version (:attr:`~tsigl.tasks.config.TaskConfig.task_revision`).
+preset's K_max whatever the task that uses it sets (``--set k_max=...``): it is a property of the grasp and
+of the preset's revision (:attr:`~tsigl.tasks.config.TaskConfig.task_revision`), each revision screened at its
+own K_max (skill 3: 10 N in revision 1, 25 N in revision 2).
 
 Which grasps a task starts from is decided here, before the task is built: :func:`grasp_pool` gives a
 config's pool (:func:`task_grasps` per object), which :func:`tsigl.tasks.registry.make_task` hands to the
@@ -98,36 +99,37 @@ def screen_config(version: int = GRASP_VERSION) -> ScreenConfig:
     return ScreenConfig(method=SCREEN_METHODS[version])
 
 
-def _preset(fingers: tuple[str, ...], version: int = GRASP_VERSION):
-    """The task preset whose grasps these are, as it was when grasp ``version``'s screens were made: skill 2
-    for three fingers, skill 3 for four, each in its first revision. A screen is a property of the grasp, so
-    a later revision of the preset (skill 3's revision 2, with K_max 25 N instead of 10) starts from the same
-    pool; that its K_max through tsigl-safe drops nothing from that pool is measured in its stress run
-    (docs/findings/safe-filter.md), not assumed."""
+def _preset(fingers: tuple[str, ...], version: int = GRASP_VERSION, revision: int | None = None):
+    """The task preset whose grasps these are, as it was for grasp ``version`` and task ``revision``
+    (:attr:`~tsigl.tasks.config.TaskConfig.task_revision`; None: the preset's own): skill 2 for three fingers,
+    skill 3 for four. A revision with another K_max screens at its own: skill 3's revision 2 holds 25 N
+    where revision 1 held 10, and the pool a task starts from is its revision's."""
     for preset in (SKILL2_REPOSITION, SKILL3_REORIENT):
-        if tuple(fingers) == preset.fingers:
-            return preset_of_version(preset, version, revision=1)
+        if tuple(fingers) == preset.fingers:  # grasp version 1 has one screen, its one revision's
+            return preset_of_version(preset, version, None if version == 1 else revision)
     raise ValueError(f"no task preset screens grasps of fingers {tuple(fingers)}; valid: "
                      f"{SKILL2_REPOSITION.fingers}, {SKILL3_REORIENT.fingers}")
 
 
 def _screen_task_config(object_name: str, fingers: tuple[str, ...], cfg: ScreenConfig, n_envs: int,
-                        version: int = GRASP_VERSION, hand: str = DEFAULT_HAND):
+                        version: int = GRASP_VERSION, hand: str = DEFAULT_HAND, revision: int | None = None):
     # the screen fixes a grasp version's pool once, for every method and revision that starts from it: it
     # holds K_max through the method's filter (its fields for every skill), not through the controller
     # changes a later revision makes in one skill (Method.skill_fields: a heavier thumb, another f_d)
-    base = with_method(_preset(fingers, version), cfg.method, per_skill=False)
+    base = with_method(_preset(fingers, version, revision), cfg.method, per_skill=False)
     return dataclasses.replace(with_hand(base, hand), n_envs=n_envs, seed=cfg.seed, objects=(object_name,),
                                threads=1, grasp_screen=False)
 
 
 def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                cfg: ScreenConfig | None = None, version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> str:
-    """The file name of the screen of ``object_name``'s default grasps of grasp ``version`` in ``hand``: it
-    hashes the grasp file, the screen's settings and the task it runs, so a change to any of them screens again."""
+                cfg: ScreenConfig | None = None, version: int = GRASP_VERSION, hand: str = DEFAULT_HAND,
+                revision: int | None = None) -> str:
+    """The file name of the screen of ``object_name``'s default grasps of grasp ``version`` in ``hand``, for
+    task ``revision`` (None: the preset's own): it hashes the grasp file, the screen's settings and the task it
+    runs, so a change to any of them screens again."""
     cfg = cfg or screen_config(version)
     grasps = grasp_file(object_name, fingers, version, hand)
-    task = _screen_task_config(object_name, tuple(fingers), cfg, 1, version, hand).flat_dict()
+    task = _screen_task_config(object_name, tuple(fingers), cfg, 1, version, hand, revision).flat_dict()
     if task["hand"] != DEFAULT_HAND:  # the grasp file names the hand (and hashes its files): not its path
         task["hand"] = hand_description(hand).name
     for k in ("n_envs", "objects", "threads"):  # what the screen sets per object; the grasp file names them
@@ -146,7 +148,7 @@ def screen_file(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
 
 def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
                cfg: ScreenConfig | None = None, progress: bool | None = None,
-               version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> dict[str, Any]:
+               version: int = GRASP_VERSION, hand: str = DEFAULT_HAND, revision: int | None = None) -> dict[str, Any]:
     """Screen every cached grasp of ``object_name`` (see the module docstring). Returns per grasp (in the
     grasp file's order) ``drops``, ``goals_reached`` and ``goals_ended``, and ``kept``, the indices of the
     grasps without a drop."""
@@ -156,7 +158,7 @@ def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
     fingers = tuple(fingers)
     gs = load_or_make_grasps(object_name, fingers, version=version, description=hand)
     k = len(gs)
-    screen_task = _screen_task_config(object_name, fingers, cfg, k * cfg.envs_per_grasp, version, hand)
+    screen_task = _screen_task_config(object_name, fingers, cfg, k * cfg.envs_per_grasp, version, hand, revision)
     # its pool is every cached grasp (the screen's task does not screen): grasp_pool gives it as for any task
     task = make_skill_task(screen_task, grasps=grasp_pool(screen_task))
     try:
@@ -181,14 +183,14 @@ def run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
 
 def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
                        cfg: ScreenConfig | None = None, version: int = GRASP_VERSION,
-                       hand: str = DEFAULT_HAND) -> dict[str, Any]:
+                       hand: str = DEFAULT_HAND, revision: int | None = None) -> dict[str, Any]:
     """The cached screen of ``object_name``'s grasps (the package's, else ``cache_dir()``'s), run on first use."""
     cfg = cfg or screen_config(version)
-    name = screen_file(object_name, fingers, cfg, version, hand)
+    name = screen_file(object_name, fingers, cfg, version, hand, revision)
     for path in (cache_dir() / name, PACKAGED_DIR / name):
         if path.exists():
             return json.loads(path.read_text())
-    res = run_screen(object_name, fingers, cfg, version=version, hand=hand)
+    res = run_screen(object_name, fingers, cfg, version=version, hand=hand, revision=revision)
     path = cache_dir() / name
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")  # two processes screening at once never share one
@@ -198,10 +200,11 @@ def load_or_run_screen(object_name: str, fingers: tuple[str, ...] = ("th", "ff",
 
 
 def screen_cached(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
-                  cfg: ScreenConfig | None = None, version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> bool:
+                  cfg: ScreenConfig | None = None, version: int = GRASP_VERSION, hand: str = DEFAULT_HAND,
+                  revision: int | None = None) -> bool:
     """Whether the screen of ``object_name``'s grasps is on disk (cache or package), i.e. whether
     :func:`load_or_run_screen` reads it instead of running it (minutes for an object from a file)."""
-    name = screen_file(object_name, fingers, cfg, version, hand)
+    name = screen_file(object_name, fingers, cfg, version, hand, revision)
     return (cache_dir() / name).exists() or (PACKAGED_DIR / name).exists()
 
 
@@ -213,8 +216,9 @@ def screened_grasps(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "m
     bug) for a catalog object."""
     version = version if version is not None else getattr(task, "grasp_version", GRASP_VERSION)
     hand = getattr(task, "hand", DEFAULT_HAND)
+    revision = getattr(task, "task_revision", None)
     gs = load_or_make_grasps(object_name, fingers, version=version, description=hand)
-    res = load_or_run_screen(object_name, fingers, cfg, version, hand)
+    res = load_or_run_screen(object_name, fingers, cfg, version, hand, revision)
     kept = res["kept"]
     if not kept:
         what = (f"object {get_object(object_name).name!r} ({object_name}): every one of its {len(gs)} grasps "
@@ -233,7 +237,7 @@ def what_to_try(object_name: str, fingers: tuple[str, ...] = ("th", "ff", "mf"),
     a lower K_max (the screen itself holds its preset's K_max whatever the task sets, so a lower K_max with
     the screen on changes nothing), the other finger set where the skill has one, a higher friction."""
     fingers = tuple(fingers)
-    preset = _preset(fingers)
+    preset = _preset(fingers, getattr(task, "grasp_version", GRASP_VERSION), getattr(task, "task_revision", None))
     unit = "N/m" if preset.skill == "reposition" else "N"
     method = getattr(task, "method", None)
     rest = f"; {method}'s other settings stay" if method and method != "tsigl" else ""
@@ -276,44 +280,58 @@ def grasp_pool(config: TaskConfig) -> dict[str, GraspSet]:
     return {name: task_grasps(name, config) for name in config.object_names}
 
 
-def _refresh_packaged(version: int = GRASP_VERSION, hand: str = DEFAULT_HAND) -> None:
+def _refresh_packaged(version: int = GRASP_VERSION, hand: str = DEFAULT_HAND,
+                      fingers_sets: tuple[tuple[str, ...], ...] | None = None) -> None:
     """Screen the packaged grasps of grasp ``version`` of every catalog object and every finger set of
-    ``hand``, into the package (the screens of other versions stay)."""
-    for fingers in finger_sets(version, hand):
-        for name in resolve_objects("all"):
-            res = load_or_run_screen(name, fingers, version=version, hand=hand)
-            path = PACKAGED_DIR / screen_file(name, fingers, version=version, hand=hand)
-            path.write_text(json.dumps(res, indent=1) + "\n")
-            print(path.name, "drops per grasp", res["drops"], "kept", res["kept"], flush=True)
+    ``hand`` (or those of ``fingers_sets``), for each task revision of the finger set's preset
+    (:func:`preset_revisions`), into the package (the screens of other versions stay)."""
+    for fingers in fingers_sets or finger_sets(version, hand):
+        for revision in preset_revisions(fingers, version):
+            for name in resolve_objects("all"):
+                res = load_or_run_screen(name, fingers, version=version, hand=hand, revision=revision)
+                path = PACKAGED_DIR / screen_file(name, fingers, version=version, hand=hand, revision=revision)
+                path.write_text(json.dumps(res, indent=1) + "\n")
+                print(path.name, "drops per grasp", res["drops"], "kept", res["kept"], flush=True)
+
+
+def preset_revisions(fingers: tuple[str, ...], version: int = GRASP_VERSION) -> tuple[int, ...]:
+    """The task revisions the preset of these fingers has on grasp ``version``, each screened on its own:
+    (1,) for the three fingers' skill 2 and for version 1, (1, 2) for skill 3 on version 2."""
+    now = _preset(fingers, version).task_revision
+    return tuple(range(1, now + 1))
 
 
 def table(fingers_sets: tuple[tuple[str, ...], ...] | None = None, version: int = GRASP_VERSION,
           hand: str = DEFAULT_HAND) -> str:
-    """The packaged screens of grasp ``version`` of ``hand`` as a markdown table: per object and finger set,
-    the drops of each grasp and the grasps kept."""
-    rows = ["| fingers | object | drops per grasp | kept | goals reached / ended |", "|---|---|---|---|---|"]
+    """The packaged screens of grasp ``version`` of ``hand`` as a markdown table: per object, finger set and
+    task revision of its preset, the drops of each grasp and the grasps kept."""
+    rows = ["| fingers | task revision | object | drops per grasp | kept | goals reached / ended |",
+            "|---|---|---|---|---|---|"]
     for fingers in fingers_sets or finger_sets(version, hand):
-        for name in resolve_objects("all"):
-            path = PACKAGED_DIR / screen_file(name, fingers, version=version, hand=hand)
-            if not path.exists():
-                rows.append(f"| {', '.join(fingers)} | {name} | (not screened) | | |")
-                continue
-            r = json.loads(path.read_text())
-            rows.append(f"| {', '.join(fingers)} | {name} | {', '.join(map(str, r['drops']))} | "
-                        f"{len(r['kept'])} of {len(r['drops'])} | {sum(r['goals_reached']):,} / {sum(r['goals_ended']):,} |")
+        for revision in preset_revisions(fingers, version):
+            for name in resolve_objects("all"):
+                path = PACKAGED_DIR / screen_file(name, fingers, version=version, hand=hand, revision=revision)
+                head = f"| {', '.join(fingers)} | {revision} | {name} |"
+                if not path.exists():
+                    rows.append(f"{head} (not screened) | | |")
+                    continue
+                r = json.loads(path.read_text())
+                rows.append(f"{head} {', '.join(map(str, r['drops']))} | {len(r['kept'])} of {len(r['drops'])} | "
+                            f"{sum(r['goals_reached']):,} / {sum(r['goals_ended']):,} |")
     return "\n".join(rows) + "\n"
 
 
 if __name__ == "__main__":
     import sys
 
-    # refresh [VERSION [HAND]]: screen every catalog object into the package (minutes); table: print them
-    if sys.argv[1:2] in (["refresh"], ["table"]) and len(sys.argv) <= 4:
+    # refresh [VERSION [HAND [FINGERS]]]: screen every catalog object into the package (minutes); table: print them
+    if sys.argv[1:2] in (["refresh"], ["table"]) and len(sys.argv) <= 5:
         v = int(sys.argv[2]) if len(sys.argv) >= 3 else GRASP_VERSION
-        h = sys.argv[3] if len(sys.argv) == 4 else DEFAULT_HAND
+        h = sys.argv[3] if len(sys.argv) >= 4 else DEFAULT_HAND
+        only = (tuple(sys.argv[4].split(",")),) if len(sys.argv) == 5 else None
         if sys.argv[1] == "refresh":
-            _refresh_packaged(v, h)
+            _refresh_packaged(v, h, only)
         else:
-            print(table(version=v, hand=h), end="")
+            print(table(only, version=v, hand=h), end="")
     else:
-        raise SystemExit("usage: python -m tsigl.tasks.grasp_screen refresh|table [GRASP_VERSION [HAND]]")
+        raise SystemExit("usage: python -m tsigl.tasks.grasp_screen refresh|table [GRASP_VERSION [HAND [FINGERS]]]")

@@ -74,7 +74,8 @@ def check_objects(task: str, objects: str | list[str] | tuple[str, ...], method:
 def _ready(obj: str, cfg) -> bool:
     """Whether ``obj``'s grasps (and screen, where ``cfg`` uses it) are on disk: no generation to wait for."""
     return (grasps_cached(obj, cfg.fingers, cfg.grasp_version, cfg.hand)
-            and (not cfg.grasp_screen or screen_cached(obj, cfg.fingers, version=cfg.grasp_version, hand=cfg.hand)))
+            and (not cfg.grasp_screen or screen_cached(obj, cfg.fingers, version=cfg.grasp_version, hand=cfg.hand,
+                                                        revision=cfg.task_revision)))
 
 
 __all__ = ["OBJECT_ERRORS", "check_objects"]
