@@ -134,7 +134,10 @@ def main() -> None:
     # a result written before stress recorded the grasp version is of version 1, the only one there was
     versions = sorted({r.get("grasp_version", 1) for r in res.values()})
     hands = sorted({r.get("hand", "shadow") for r in res.values()})
-    text = (f"{which}, grasp version {', '.join(map(str, versions))}, hand {', '.join(hands)}, seed "
+    # likewise a result without a task revision is of the first (TaskConfig.task_revision); named once it is not
+    revisions = sorted({r.get("task_revision", 1) for r in res.values()})
+    task_rev = f" (task revision {', '.join(map(str, revisions))})" if revisions != [1] else ""
+    text = (f"{which}, grasp version {', '.join(map(str, versions))}{task_rev}, hand {', '.join(hands)}, seed "
             f"{', '.join(map(str, seeds))}, physics {phys['physics_dt'] * 1000:g} ms with noslip "
             f"{phys['noslip_iterations']}, randomization on; from `python benchmarks/stress_table.py {a.root}`.\n")
     for task in sorted({k[0] for k in res}):

@@ -289,8 +289,9 @@ def test_each_row_says_which_grasp_version_its_sources_ran(tmp_path):
     assert task_label(both) == "grasps v1, v2" and task_label([]) == ""
     # the shipped results are version 1's, but for the stress claim, whose skill-2 set is version 2's
     rows = {x.key: x.task for x in claims(REPO / "reference-results") if x.sources}
-    # (skill 2 of tsigl-safe's revision 2, skill 3 of its revision 3), and tsigl-safe's rows name their revision
-    assert rows.pop("safe-stress") == "grasps v2; tsigl-safe r2, tsigl-safe r3"
+    # (skill 2 of tsigl-safe's revision 2, skill 3 of its revision 3, on skill 3's task revision 2 where skill 2
+    # has one revision), and tsigl-safe's rows name their revision
+    assert rows.pop("safe-stress") == "grasps v2; task r1, r2; tsigl-safe r2, tsigl-safe r3"
     assert {rows.pop(k) for k in ("safe-training", "skill2-learnt-vs-best-fixed-tsigl-safe",
                                   "skill3-learnt-vs-best-fixed-tsigl-safe")} == {"grasps v1; tsigl-safe r1"}
     assert set(rows.values()) == {"grasps v1"}
