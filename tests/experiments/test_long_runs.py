@@ -113,7 +113,10 @@ def test_what_to_try_names_only_what_applies():
     box = str(EXAMPLES / "small_box.json")
     four = what_to_try(box, ("th", "ff", "mf", "rf"), task_config("skill3-reorient", method="tsigl-safe"))
     assert "another finger set" not in four  # reorientation needs all four fingers
-    assert "the screen holds 10 N whatever k_max is set" in four and "tsigl-safe's other settings stay" in four
+    assert "the screen holds 25 N whatever k_max is set" in four and "tsigl-safe's other settings stay" in four
+    # the screen of skill 3's task revision 1 held its own K_max
+    first = what_to_try(box, ("th", "ff", "mf", "rf"), task_config("skill3-reorient-easy", method="tsigl-safe"))
+    assert "the screen holds 10 N whatever k_max is set" in first
     paper = what_to_try(box, ("th", "ff", "mf"), task_config("skill2-reposition", grasp_screen=True))
     assert "(--set grasp_screen=false)" in paper and "--set fingers=th,ff,mf,rf" in paper
 
