@@ -144,7 +144,7 @@ def task_revisions(root: str | Path, sources: tuple[str, ...]) -> list[int]:
     """The revisions of their skill's preset (``TaskConfig.task_revision``) that the tasks that made ``sources``
     were, sorted, read as :func:`grasp_versions` reads the grasp versions. Records made before revisions
     existed hold none: revision 1."""
-    return _task_revisions_in([_record_of(Path(root), src) for src in sources])
+    return _versions_in([_record_of(Path(root), src) for src in sources], "task_revision")
 
 
 def method_revisions(root: str | Path, sources: tuple[str, ...], current: dict[str, int]) -> list[str]:
@@ -157,15 +157,12 @@ def method_revisions(root: str | Path, sources: tuple[str, ...], current: dict[s
 def source_label(root: str | Path, sources: tuple[str, ...], current: dict[str, int]) -> str:
     """:func:`task_label` of ``sources``' grasp versions and method revisions, each source read once."""
     records = [_record_of(Path(root), src) for src in sources]
-    return task_label(_versions_in(records), _revisions_in(records, current), _task_revisions_in(records))
+    return task_label(_versions_in(records), _revisions_in(records, current), _versions_in(records, "task_revision"))
 
 
-def _versions_in(records: list[Any]) -> list[int]:
-    return sorted({_version_in(record) or 1 for record in records})
-
-
-def _task_revisions_in(records: list[Any]) -> list[int]:
-    return sorted({_version_in(record, "task_revision") or 1 for record in records if record is not None})
+def _versions_in(records: list[Any], key: str = "grasp_version") -> list[int]:
+    """The ``key`` values the records hold, sorted; a record that holds none (or none read) counts as 1."""
+    return sorted({_version_in(record, key) or 1 for record in records})
 
 
 def _revisions_in(records: list[Any], current: dict[str, int]) -> list[str]:

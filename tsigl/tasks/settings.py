@@ -260,10 +260,9 @@ class GoalSettings:
     25, 30 N, and at 0.44 rad and 25 N 0.950; K_max (A = 1) there 0.968, with 5 drops. The median angle
     between consecutive goals is then 0.306 rad, 3.1 δ (``tsigl goals``; 0.299 at 0.43 rad). Revision 1
     set 0.22 rad at the skill's first K_max of 10 N (mid gains 0.931, K_max 0.993, no drop; 0.35 rad fell to
-    0.676), 1.5 δ: at 10 N the grasps' tilt about x reaches
-    0.1-0.36 rad, about z 0.2-0.53 rad, about y a few hundredths (``tsigl workspace --task
-    skill3-reorient``, docs/findings/workspace.md). Grasp version 1's presets set 0.12 about a uniform axis
-    (mid gains 95 %, K_max 99 %)."""
+    0.676), 1.5 δ: at 10 N the grasps' tilt about x reaches 0.1-0.36 rad, about z 0.2-0.53 rad, about y a
+    few hundredths (``tsigl workspace --task skill3-reorient``, docs/findings/workspace.md). Grasp version
+    1's presets set 0.12 about a uniform axis (mid gains 95 %, K_max 99 %)."""
     goal_rot_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
     """Skill 3 (ours): the goal rotation's axis is a standard normal draw scaled by these per world axis (x
     across the fingers, y from the fingers to the thumb, z along the palm normal), then normalized: (1, 1, 1)
